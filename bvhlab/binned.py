@@ -1,0 +1,95 @@
+"""Stage 3 (article 3): binned SAH.
+
+Per node and axis, the centroid range is cut into :data:`BINS` equal bins; each bin keeps a
+triangle count and the box of its triangles, and the ``BINS - 1`` planes between bins are the
+candidate splits, with cost ``n_L * A_L + n_R * A_R``. A node becomes a leaf when no candidate
+beats ``n * A_node`` (or when every axis has a flat centroid range).
+
+Because :mod:`bvhlab.build` keeps every node's triangles sorted by centroid along each axis, the
+triangles of one bin are contiguous, so the bin boxes are one ``reduceat`` per axis and level
+(no scattered min/max updates).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import build as _build
+from .bvh import BVH, box_area
+from .mesh import Mesh, load
+
+#: Article 3's bin count.
+BINS = 8
+
+
+def build(mesh: Mesh | str, bins: int = BINS) -> BVH:
+    """Build a BVH with binned SAH splits (article 3).
+
+    Parameters
+    ----------
+    mesh : Mesh or str
+        The mesh, or anything :func:`bvhlab.mesh.load` takes.
+    bins : int
+        Bins per axis, at least 2.
+    """
+    bins = int(bins)
+    if bins < 2:
+        raise ValueError(f"bins must be >= 2, got {bins}")
+    return _build.build(load(mesh), lambda level: choose_split(level, bins), "binned",
+                        {"bins": bins})
+
+
+def choose_split(level: _build.Level, bins: int = BINS):
+    """Per node: the best of the ``3 * (bins - 1)`` bin planes, and its left count."""
+    S = len(level.count)
+    best_cost = np.full(S, np.inf)
+    best_axis = np.zeros(S, np.int64)
+    best_left = np.zeros(S, np.int64)
+    seg, starts = level.segment, level.starts
+    ends = starts + level.count - 1
+    for axis in range(3):
+        tris = level.sorted_along(axis)
+        c = level.centroids[tris, axis]
+        c_min, c_max = c[starts], c[ends]
+        flat = c_max <= c_min
+        scale = np.where(flat, 0.0, bins / np.where(flat, 1.0, c_max - c_min)).astype(np.float32)
+        b = np.minimum(((c - c_min[seg]) * scale[seg]).astype(np.int64), bins - 1)
+        group = seg * bins + b  # non-decreasing along the slots: bins are runs
+        run = np.flatnonzero(np.diff(group, prepend=-1))
+        # per-bin arrays laid out (bins, S): scans over bins then run over contiguous rows
+        at = b[run] * S + seg[run]
+        bin_min = np.full((bins * S, 3), np.inf, np.float32)
+        bin_max = np.full((bins * S, 3), -np.inf, np.float32)
+        bin_count = np.zeros(bins * S, np.int64)
+        bin_min[at] = np.minimum.reduceat(level.tri_min[tris], run)
+        bin_max[at] = np.maximum.reduceat(level.tri_max[tris], run)
+        bin_count[at] = np.diff(run, append=len(group))
+        bin_min, bin_max = bin_min.reshape(bins, S, 3), bin_max.reshape(bins, S, 3)
+        bin_count = bin_count.reshape(bins, S)
+
+        left_n, left_area = _sweep(bin_count, bin_min, bin_max)
+        right_n, right_area = _sweep(bin_count[::-1], bin_min[::-1], bin_max[::-1])
+        right_n, right_area = right_n[::-1], right_area[::-1]
+        cost = left_n * left_area + right_n * right_area
+        cost[(left_n == 0) | (right_n == 0) | flat[None, :]] = np.inf
+        j = np.argmin(cost, axis=0)
+        axis_cost = cost[j, np.arange(S)]
+        better = axis_cost < best_cost
+        best_cost[better] = axis_cost[better]
+        best_axis[better] = axis
+        best_left[better] = left_n[j, np.arange(S)][better]
+    leaf_cost = level.count * box_area(level.box_min, level.box_max)
+    return best_cost < leaf_cost, best_axis, best_left
+
+
+def _sweep(count, lo, hi):
+    """Counts and box areas of bins ``0..j`` for ``j = 0 .. bins - 2``: (bins - 1, S) each."""
+    n = np.cumsum(count[:-1], axis=0)
+    area = np.empty(n.shape)
+    run_lo, run_hi = lo[0].copy(), hi[0].copy()
+    for j in range(len(n)):  # a loop over bins
+        if j:
+            np.minimum(run_lo, lo[j], out=run_lo)
+            np.maximum(run_hi, hi[j], out=run_hi)
+        area[j] = box_area(run_lo, run_hi)
+    return n, area

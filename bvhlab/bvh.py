@@ -1,0 +1,179 @@
+"""The flat BVH: the contract between builders, traversal and the kernels.
+
+Nodes use the series' 32-byte layout (:data:`NODE_DTYPE`)::
+
+    aabb_min   float32 x 3   12 bytes
+    left_first uint32         4 bytes   interior: index of the left child; leaf: first triangle
+    aabb_max   float32 x 3   12 bytes
+    tri_count  uint32         4 bytes   0 for an interior node, else the leaf's triangle count
+
+A node is a leaf iff ``tri_count > 0``. The root is node 0; the children of an interior node are
+``left_first`` and ``left_first + 1``. Node 1 is never used (as in article 1), so that every
+sibling pair starts on a 64-byte boundary and shares one cache line. A leaf's triangles are
+``tri_index[left_first : left_first + tri_count]``, indices into ``mesh.tri``.
+
+The node is exactly two float4 (min + left_first, max + tri_count), which is how the kernels fetch it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .mesh import Mesh
+
+NODE_DTYPE = np.dtype(
+    [("aabb_min", "<f4", 3), ("left_first", "<u4"), ("aabb_max", "<f4", 3), ("tri_count", "<u4")]
+)
+assert NODE_DTYPE.itemsize == 32
+
+#: Builders turn a node at this depth into a leaf, whatever its size: the traversal stack of the
+#: kernels holds MAX_DEPTH entries, and a near-first traversal never holds more than the depth.
+MAX_DEPTH = 64
+#: Cost of one traversal step and of one triangle test in the tree's SAH cost (tinybvh's defaults).
+C_TRAV = 1.0
+C_INT = 1.0
+#: Index of the root; node ROOT + 1 is the unused padding slot.
+ROOT = 0
+
+
+@dataclass(eq=False)
+class BVH:
+    """A bounding volume hierarchy over one mesh, as flat arrays.
+
+    Attributes
+    ----------
+    mesh : Mesh
+        The mesh it was built over.
+    nodes : (N,) NODE_DTYPE
+        The node array (32 bytes a node); node 1 is padding.
+    tri_index : (F,) uint32
+        Triangle indices in leaf order.
+    method : str
+        The builder (``"naive"``, ``"sah"``, ``"binned"``).
+    params : dict
+        The builder's parameters (for example ``{"bins": 8}``).
+    build_seconds : float
+        Wall time of the build.
+    """
+
+    mesh: Mesh
+    nodes: np.ndarray
+    tri_index: np.ndarray
+    method: str
+    params: dict = field(default_factory=dict)
+    build_seconds: float = 0.0
+
+    @property
+    def leaf_mask(self) -> np.ndarray:
+        """(N,) bool: True for leaves (the padding slot is not a leaf)."""
+        return self.nodes["tri_count"] > 0
+
+    @property
+    def node_count(self) -> int:
+        """Nodes in use (the padding slot not counted)."""
+        return len(self.nodes) - 1 if len(self.nodes) > 1 else 1
+
+    def depths(self) -> np.ndarray:
+        """(N,) int32: depth of every node (root 0; the padding slot -1), one pass per level."""
+        nodes = self.nodes
+        depth = np.full(len(nodes), -1, np.int32)
+        depth[ROOT] = 0
+        level = np.array([ROOT])
+        d = 0
+        while len(level):
+            interior = level[nodes["tri_count"][level] == 0]
+            children = nodes["left_first"][interior].astype(np.int64)
+            level = np.concatenate([children, children + 1])
+            d += 1
+            depth[level] = d
+        return depth
+
+    def stats(self) -> dict:
+        """Node count, leaves, depth, leaf-size histogram, SAH cost and bytes per array."""
+        leaves = self.leaf_mask
+        sizes = self.nodes["tri_count"][leaves]
+        return {
+            "method": self.method,
+            "params": dict(self.params),
+            "triangles": len(self.mesh),
+            "nodes": self.node_count,
+            "leaves": int(leaves.sum()),
+            "depth": int(self.depths().max()),
+            "leaf_size_histogram": np.bincount(sizes).tolist(),
+            "mean_leaf_size": float(sizes.mean()),
+            "sah_cost": sah_cost(self),
+            "build_ms": 1e3 * self.build_seconds,
+            "bytes": {"nodes": self.nodes.nbytes, "tri_index": self.tri_index.nbytes,
+                      **{f"mesh.{k}": v for k, v in self.mesh.nbytes.items()}},
+        }
+
+
+def box_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Surface area of boxes ``lo``..``hi`` (..., 3) in float64; an empty box (lo > hi) has 0."""
+    e = np.maximum(hi.astype(np.float64) - lo, 0.0)
+    return 2.0 * (e[..., 0] * e[..., 1] + e[..., 1] * e[..., 2] + e[..., 2] * e[..., 0])
+
+
+def sah_cost(bvh: BVH, c_trav: float = C_TRAV, c_int: float = C_INT) -> float:
+    """The tree's SAH cost.
+
+    ``c_trav * sum(A_interior) / A_root + c_int * sum(n_leaf * A_leaf) / A_root``, with A the
+    surface area of a node's box.
+    """
+    nodes = bvh.nodes
+    used = np.ones(len(nodes), bool)
+    if len(nodes) > 1:
+        used[ROOT + 1] = False
+    area = box_area(nodes["aabb_min"], nodes["aabb_max"])
+    root_area = area[ROOT]
+    if root_area <= 0:  # a flat or point-like scene: fall back to counts
+        area = np.ones_like(area)
+        root_area = 1.0
+    count = nodes["tri_count"].astype(np.float64)
+    interior = used & (count == 0)
+    return float((c_trav * area[interior].sum() + c_int * (count * area).sum()) / root_area)
+
+
+def check(bvh: BVH) -> None:
+    """Assert the BVH invariants; raise ``AssertionError`` naming the first that fails.
+
+    Every triangle sits in exactly one leaf; every node's box contains its children's boxes and,
+    for a leaf, its triangles; every node is reachable from the root exactly once.
+    """
+    nodes, mesh = bvh.nodes, bvh.mesh
+    n_tri = len(mesh)
+    assert nodes.dtype == NODE_DTYPE and nodes.dtype.itemsize == 32, "node layout"
+    assert len(bvh.tri_index) == n_tri, "tri_index length"
+    assert np.array_equal(np.sort(bvh.tri_index), np.arange(n_tri)), "tri_index is a permutation"
+    depth = bvh.depths()
+    reached = depth >= 0
+    assert reached[ROOT], "root reachable"
+    if len(nodes) > 1:
+        assert not reached[ROOT + 1], "padding node 1 is unused"
+        assert reached[ROOT + 2:].all(), "every node but 1 reachable"
+    assert depth.max() < MAX_DEPTH, f"depth {depth.max()} fits the traversal stack"
+    leaf = bvh.leaf_mask
+    interior = reached & ~leaf
+    kids = nodes["left_first"][interior].astype(np.int64)
+    assert np.all(kids >= ROOT + 2) and np.all(kids + 1 < len(nodes)), "child indices in range"
+    children = np.concatenate([kids, kids + 1])
+    assert len(np.unique(children)) == len(children), "every node has one parent"
+    for child in (kids, kids + 1):
+        assert np.all(nodes["aabb_min"][child] >= nodes["aabb_min"][interior]), "child box inside"
+        assert np.all(nodes["aabb_max"][child] <= nodes["aabb_max"][interior]), "child box inside"
+    first = nodes["left_first"][leaf].astype(np.int64)
+    count = nodes["tri_count"][leaf].astype(np.int64)
+    covered = np.zeros(n_tri + 1, np.int64)
+    np.add.at(covered, first, 1)
+    np.add.at(covered, first + count, -1)
+    assert np.all(np.cumsum(covered)[:n_tri] == 1), "leaf ranges cover every slot exactly once"
+    # slot i of tri_index belongs to the leaf whose range holds it
+    slot_owner = np.empty(n_tri, np.int64)
+    slots = np.repeat(first - (np.cumsum(count) - count), count) + np.arange(count.sum())
+    slot_owner[slots] = np.repeat(np.flatnonzero(leaf), count)
+    corners = mesh.corners[bvh.tri_index]
+    tri_lo, tri_hi = corners.min(axis=1), corners.max(axis=1)
+    assert np.all(tri_lo >= nodes["aabb_min"][slot_owner]), "leaf box contains its triangles"
+    assert np.all(tri_hi <= nodes["aabb_max"][slot_owner]), "leaf box contains its triangles"

@@ -1,0 +1,121 @@
+"""The ``bvhlab`` command line: build, trace, demo, bench."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from .builders import BUILDERS, build_bvh
+
+
+def _add_build_args(p):
+    p.add_argument("mesh", help="mesh file (.tri, .obj, .ply, ...) or built-in scene name")
+    p.add_argument("--method", choices=BUILDERS, default="binned")
+    p.add_argument("--bins", type=int, default=None, help="bins for --method binned (default 8)")
+
+
+def cmd_build(args) -> int:
+    from .mesh import load
+
+    bvh = build_bvh(load(args.mesh), args.method, args.bins)
+    stats = bvh.stats()
+    stats["bytes"]["total"] = int(sum(stats["bytes"].values()))
+    if args.json:
+        print(json.dumps(stats))
+        return 0
+    print(f"{bvh.mesh.name}: {stats['triangles']} triangles, {args.method} "
+          f"{stats['params'] or ''}".rstrip())
+    for key in ("nodes", "leaves", "depth", "mean_leaf_size", "sah_cost", "build_ms"):
+        value = stats[key]
+        print(f"  {key:16s} {value:.3f}" if isinstance(value, float) else f"  {key:16s} {value}")
+    print(f"  {'leaf sizes':16s} " + ", ".join(
+        f"{size}: {n}" for size, n in enumerate(stats["leaf_size_histogram"]) if n))
+    print("  bytes            " + ", ".join(f"{k} {v}" for k, v in stats["bytes"].items()))
+    return 0
+
+
+def cmd_trace(args) -> int:
+    from .mesh import load
+    from .rays import Rays
+    from .trace import trace
+
+    try:
+        with np.load(args.rays) as data:
+            if "origins" not in data or "directions" not in data:
+                raise ValueError(f"{args.rays}: needs arrays 'origins' and 'directions'")
+            rays = Rays(data["origins"], data["directions"],
+                        data["tmax"] if "tmax" in data else None)
+    except (OSError, EOFError) as err:
+        raise ValueError(f"{args.rays}: cannot read rays: {err}") from None
+    bvh = build_bvh(load(args.mesh), args.method, args.bins)
+    start = time.perf_counter()
+    hits = trace(bvh, rays, backend=args.backend)
+    seconds = time.perf_counter() - start
+    np.savez(args.out, t=hits.t, prim=hits.prim, u=hits.u, v=hits.v)
+    print(f"{len(rays)} rays, {int(hits.hit.sum())} hits, {seconds * 1e3:.1f} ms "
+          f"({len(rays) / max(seconds, 1e-9) / 1e6:.3f} Mrays/s, {args.backend}) -> {args.out}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from .demo import run
+
+    run(scene=args.scene, out=args.out, size=args.size)
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from . import bench
+
+    return bench.main(args)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="bvhlab", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("build", help="build a BVH and print its statistics")
+    _add_build_args(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_build)
+
+    p = sub.add_parser("trace", help="closest hits for rays from an .npz file")
+    _add_build_args(p)
+    p.add_argument("--rays", required=True, help=".npz with origins, directions (N, 3), tmax (N,)")
+    p.add_argument("--out", required=True, help=".npz to write t, prim, u, v")
+    p.add_argument("--backend", default="numpy", help="numpy (default)")
+    p.set_defaults(func=cmd_trace)
+
+    p = sub.add_parser("demo", help="the three builders side by side on a built-in scene")
+    p.add_argument("--scene", default="spiky:100000")
+    p.add_argument("--out", default="demo.png", help="picture of the render")
+    p.add_argument("--size", type=int, default=512, help="image width and height")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("bench", help="benchmarks (reference measured in the same run)")
+    bsub = p.add_subparsers(dest="what", required=True)
+    b = bsub.add_parser("build", help="build times against Embree's, SAH cost against full sweep")
+    b.add_argument("--meshes", nargs="*", default=None, help="default: ../shared/data and icosphere:1300000")
+    b.add_argument("--data", default=None, help="folder of the shared meshes")
+    b.add_argument("--repeat", type=int, default=3)
+    b.set_defaults(func=cmd_bench)
+    t = bsub.add_parser("trace", help="numpy traversal speed, ordered and unordered")
+    t.add_argument("--mesh", default=None, help="default: ../shared/data/armadillo.tri")
+    t.add_argument("--size", type=int, default=1024)
+    t.add_argument("--threads", type=int, default=None)
+    t.set_defaults(func=cmd_bench)
+
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as err:
+        print(f"bvhlab: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,59 @@
+"""The main job: the stage 1-3 builders side by side on a built-in scene, and a render."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .builders import build_bvh
+from .mesh import load
+from .rays import Rays
+from .traverse import intersect
+
+#: Direction towards the light of the demo's diffuse shading.
+LIGHT = np.array([0.5, 0.8, 0.6]) / np.linalg.norm([0.5, 0.8, 0.6])
+
+
+def shade_normals(mesh, hits, rays) -> np.ndarray:
+    """(N, 3) float32 diffuse grey: face normal against :data:`LIGHT`, black background."""
+    prim = hits.prim
+    found = prim >= 0
+    c = mesh.corners[prim[found]]
+    n = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    n *= -np.sign(np.einsum("ij,ij->i", n, rays.directions[found]))[:, None]  # face the eye
+    rgb = np.zeros((len(rays), 3), np.float32)
+    rgb[found] = (0.1 + 0.85 * np.maximum(n @ LIGHT, 0))[:, None] * np.array([0.9, 0.8, 0.7])
+    return rgb
+
+
+def run(scene: str = "spiky:100000", out: str = "demo.png", size: int = 512) -> list[dict]:
+    """Build the scene with every builder, trace ``size`` x ``size`` camera rays, print a table,
+    write the render of the last builder to ``out``; returns the table rows."""
+    mesh = load(scene)
+    rays = Rays.looking_at(mesh.bounds, size, size)
+    rows = []
+    print(f"{mesh.name}: {len(mesh)} triangles, {len(rays)} primary rays (numpy traversal)")
+    print(f"{'method':8s} {'build ms':>9s} {'SAH cost':>9s} {'depth':>6s} {'nodes':>8s} "
+          f"{'Mrays/s':>8s} {'nodes/ray':>10s} {'tris/ray':>9s}")
+    for method in ("naive", "sah", "binned"):
+        bvh = build_bvh(mesh, method)
+        stats = bvh.stats()
+        start = time.perf_counter()
+        hits, visited, tested = intersect(bvh, rays, counters=True, threads=None)
+        seconds = time.perf_counter() - start
+        row = {"method": method, "build_ms": stats["build_ms"], "sah_cost": stats["sah_cost"],
+               "depth": stats["depth"], "nodes": stats["nodes"],
+               "mrays_per_s": len(rays) / seconds / 1e6,
+               "nodes_per_ray": float(visited.mean()), "tris_per_ray": float(tested.mean())}
+        rows.append(row)
+        print(f"{method:8s} {row['build_ms']:9.1f} {row['sah_cost']:9.2f} {row['depth']:6d} "
+              f"{row['nodes']:8d} {row['mrays_per_s']:8.3f} {row['nodes_per_ray']:10.1f} "
+              f"{row['tris_per_ray']:9.2f}")
+    if out:
+        from .image import write_png
+
+        write_png(out, shade_normals(mesh, hits, rays).reshape(size, size, 3))
+        print(f"render -> {out}")
+    return rows

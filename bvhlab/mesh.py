@@ -1,0 +1,262 @@
+"""Triangle meshes: the input of every builder.
+
+A :class:`Mesh` holds what the series keeps per triangle, split the way article 7 splits it:
+
+* ``tri`` (:data:`TRI_DTYPE`, 48 bytes a triangle): the three vertices and the centroid, the only
+  data that BVH construction and ray intersection read;
+* ``tri_ex`` (:data:`TRI_EX_DTYPE`, 64 bytes a triangle): per-vertex uv and normals for shading,
+  present only when the source has them (a mesh without uv or normals stores ``None``).
+
+Keeping the two apart means traversal never drags shading data through the cache.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Article 7's ``Tri``: three vertices and a centroid, float32 (48 bytes).
+TRI_DTYPE = np.dtype(
+    [("vertex0", "<f4", 3), ("vertex1", "<f4", 3), ("vertex2", "<f4", 3), ("centroid", "<f4", 3)]
+)
+#: Article 7's ``TriEx``: uv and normal per corner, float32, padded to 64 bytes like the series.
+TRI_EX_DTYPE = np.dtype(
+    [
+        ("uv0", "<f4", 2), ("uv1", "<f4", 2), ("uv2", "<f4", 2),
+        ("N0", "<f4", 3), ("N1", "<f4", 3), ("N2", "<f4", 3),
+        ("pad", "<f4"),
+    ]
+)
+assert TRI_DTYPE.itemsize == 48 and TRI_EX_DTYPE.itemsize == 64
+
+#: The ``.tri`` format ends with a line of nine of these.
+TRI_SENTINEL = 999.0
+
+
+@dataclass(eq=False)
+class Mesh:
+    """An indexed triangle mesh with the series' per-triangle intersection data.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float array
+        Vertex positions; stored as float32. NaN or inf is rejected.
+    faces : (F, 3) integer array
+        Vertex indices per triangle; stored as int32. Zero-area triangles are legal and kept.
+    uv : (V, 2) float array, optional
+        Per-vertex texture coordinates, stored only when given.
+    normals : (V, 3) float array, optional
+        Per-vertex normals, stored only when given.
+    name : str
+        Where the mesh came from (a file name or a scene name).
+
+    Attributes
+    ----------
+    tri : (F,) TRI_DTYPE
+        Vertices and centroid per triangle (48 bytes each).
+    tri_ex : (F,) TRI_EX_DTYPE or None
+        uv and normals per corner (64 bytes each), ``None`` without uv and normals.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    uv: np.ndarray | None = None
+    normals: np.ndarray | None = None
+    name: str = "mesh"
+    tri: np.ndarray = field(init=False, repr=False)
+    tri_ex: np.ndarray | None = field(init=False, repr=False)
+
+    def __post_init__(self):
+        self.vertices = _check_float_array(self.vertices, 3, "vertices")
+        self.faces = _check_faces(self.faces, len(self.vertices))
+        if self.uv is not None:
+            self.uv = _check_float_array(self.uv, 2, "uv", rows=len(self.vertices))
+        if self.normals is not None:
+            self.normals = _check_float_array(self.normals, 3, "normals", rows=len(self.vertices))
+        corners = self.vertices[self.faces]  # (F, 3, 3)
+        self.tri = np.empty(len(self.faces), TRI_DTYPE)
+        self.tri["vertex0"], self.tri["vertex1"], self.tri["vertex2"] = corners.transpose(1, 0, 2)
+        # centroid in float64 then rounded, so it does not depend on the corner order
+        self.tri["centroid"] = corners.astype(np.float64).mean(axis=1)
+        self.tri_ex = None
+        if self.uv is not None or self.normals is not None:
+            self.tri_ex = np.zeros(len(self.faces), TRI_EX_DTYPE)
+            for k in range(3):
+                if self.uv is not None:
+                    self.tri_ex[f"uv{k}"] = self.uv[self.faces[:, k]]
+                if self.normals is not None:
+                    self.tri_ex[f"N{k}"] = self.normals[self.faces[:, k]]
+
+    def __len__(self) -> int:
+        return len(self.faces)
+
+    @property
+    def corners(self) -> np.ndarray:
+        """(F, 3, 3) float32: the three corners of every triangle."""
+        return np.stack([self.tri["vertex0"], self.tri["vertex1"], self.tri["vertex2"]], axis=1)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) float32: the mesh's axis-aligned box, min row then max row."""
+        return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+    @property
+    def nbytes(self) -> dict:
+        """Bytes used per stored array."""
+        out = {"vertices": self.vertices.nbytes, "faces": self.faces.nbytes, "tri": self.tri.nbytes}
+        for key in ("uv", "normals", "tri_ex"):
+            value = getattr(self, key)
+            if value is not None:
+                out[key] = value.nbytes
+        return out
+
+    @classmethod
+    def from_triangles(cls, corners, name: str = "triangles") -> "Mesh":
+        """A triangle soup: ``corners`` is (F, 3, 3), every triangle with its own three vertices."""
+        corners = np.asarray(corners)
+        if corners.ndim != 3 or corners.shape[1:] != (3, 3):
+            raise ValueError(f"triangle corners must have shape (F, 3, 3), got {corners.shape}")
+        n = len(corners)
+        return cls(corners.reshape(-1, 3), np.arange(3 * n, dtype=np.int32).reshape(n, 3), name=name)
+
+
+def _check_float_array(a, width: int, what: str, rows: int | None = None) -> np.ndarray:
+    a = np.asarray(a)
+    if a.dtype.kind not in "fiu":
+        raise ValueError(f"{what} must be a numeric array, got dtype {a.dtype}")
+    if a.ndim != 2 or a.shape[1] != width:
+        raise ValueError(f"{what} must have shape (N, {width}), got {a.shape}")
+    if rows is not None and len(a) != rows:
+        raise ValueError(f"{what} has {len(a)} rows but the mesh has {rows} vertices")
+    if len(a) == 0:
+        raise ValueError(f"{what} is empty: a mesh needs at least one triangle")
+    a = np.ascontiguousarray(a, dtype=np.float32)
+    bad = ~np.isfinite(a).all(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{what} holds NaN or inf in {int(bad.sum())} rows (first: row {first})")
+    return a
+
+
+def _check_faces(faces, n_vertices: int) -> np.ndarray:
+    faces = np.asarray(faces)
+    if faces.ndim != 2:
+        raise ValueError(f"faces must have shape (F, 3), got {faces.shape}")
+    if faces.shape[1] != 3:
+        raise ValueError(
+            f"faces must be triangles, shape (F, 3); got {faces.shape[1]} indices a face "
+            "(triangulate first, e.g. with trimesh)"
+        )
+    if len(faces) == 0:
+        raise ValueError("faces is empty: a mesh needs at least one triangle")
+    if faces.dtype.kind not in "iu":
+        if faces.dtype.kind == "f" and np.all(faces == np.round(faces)):
+            faces = faces.astype(np.int64)
+        else:
+            raise ValueError(f"faces must be integer indices, got dtype {faces.dtype}")
+    lo, hi = int(faces.min()), int(faces.max())
+    if lo < 0 or hi >= n_vertices:
+        raise ValueError(
+            f"face indices out of range: found {lo}..{hi} for {n_vertices} vertices"
+        )
+    if n_vertices > np.iinfo(np.int32).max:
+        raise ValueError("more than 2**31 - 1 vertices are not supported")
+    return np.ascontiguousarray(faces, dtype=np.int32)
+
+
+# --------------------------------------------------------------------------------------------
+# loading
+
+
+def read_tri(path) -> Mesh:
+    """Read the series' ``.tri`` text format.
+
+    One triangle a line as nine floats (v0 xyz, v1 xyz, v2 xyz); a closing line of nine 999s is a
+    sentinel and is dropped.
+
+    Raises
+    ------
+    ValueError
+        When a line does not hold nine numbers, or the file holds no triangle.
+    """
+    path = os.fspath(path)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an empty file is reported below, not as a warning
+            data = np.loadtxt(path, dtype=np.float64, ndmin=2)
+    except ValueError as err:
+        raise ValueError(f"{path}: not a .tri file (nine floats a line): {err}") from None
+    if data.size == 0:
+        raise ValueError(f"{path}: holds no triangle")
+    if data.shape[1] != 9:
+        raise ValueError(f"{path}: a .tri line holds 9 floats, found {data.shape[1]}")
+    data = data[~np.all(data == TRI_SENTINEL, axis=1)]
+    if len(data) == 0:
+        raise ValueError(f"{path}: holds no triangle (only the 999 sentinel)")
+    name = os.path.basename(path)
+    try:
+        return Mesh.from_triangles(data.reshape(-1, 3, 3), name=name)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+
+
+def read_trimesh(path) -> Mesh:
+    """Read any mesh file that trimesh reads (OBJ, PLY, STL, GLB, OFF, ...).
+
+    Vertices are kept as stored (``process=False``: no merging, degenerate faces kept). uv and
+    normals are kept only when the file holds them: trimesh would otherwise compute normals on
+    demand, and a mesh without them should store none.
+    """
+    import trimesh
+
+    path = os.fspath(path)
+    try:
+        loaded = trimesh.load(path, process=False)
+    except Exception as err:  # trimesh raises many types for unreadable files
+        raise ValueError(f"{path}: trimesh cannot read it: {err}") from None
+    if isinstance(loaded, trimesh.Scene):
+        geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+        if not geoms:
+            raise ValueError(f"{path}: holds no triangle mesh")
+        loaded = geoms[0] if len(geoms) == 1 else trimesh.util.concatenate(geoms)
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise ValueError(f"{path}: holds no triangles")
+    uv = getattr(loaded.visual, "uv", None)
+    # file normals sit in trimesh's cache; asking for .vertex_normals would invent them
+    normals = loaded._cache.cache.get("vertex_normals") if hasattr(loaded, "_cache") else None
+    try:
+        return Mesh(
+            np.asarray(loaded.vertices),
+            np.asarray(loaded.faces),
+            uv=None if uv is None or len(uv) != len(loaded.vertices) else np.asarray(uv),
+            normals=None if normals is None else np.asarray(normals),
+            name=os.path.basename(path),
+        )
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+
+
+def load(source) -> Mesh:
+    """A mesh from a file path, a built-in scene name, or a :class:`Mesh` (returned as is).
+
+    ``.tri`` files go to :func:`read_tri`, other files to :func:`read_trimesh`; a string that is
+    not an existing file is looked up in :mod:`bvhlab.scenes` (``"icosphere:100000"``).
+    """
+    if isinstance(source, Mesh):
+        return source
+    if isinstance(source, (str, os.PathLike)):
+        path = os.fspath(source)
+        if os.path.isfile(path):
+            return read_tri(path) if path.lower().endswith(".tri") else read_trimesh(path)
+        from . import scenes
+
+        if scenes.is_scene_name(path):
+            return scenes.make(path)
+        raise ValueError(
+            f"{path!r} is neither a mesh file nor a built-in scene "
+            f"(scenes: {', '.join(scenes.SCENES)})"
+        )
+    raise ValueError(f"cannot load a mesh from {type(source).__name__}")

@@ -1,0 +1,67 @@
+"""The float64 brute-force intersector: the reference every builder and backend is checked against.
+
+Every ray is tested against every triangle with the same Möller–Trumbore predicate as the
+traversal (:func:`bvhlab.traverse.intersect_triangles`, same thresholds) in float64, in chunks
+of rays so that memory stays bounded.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .mesh import Mesh, load
+from .rays import MISS, Hits, Rays
+from .traverse import DET_EPSILON, intersect_triangles
+
+#: Ray-triangle pairs per chunk (small enough that the float64 temporaries stay in cache).
+PAIRS_PER_CHUNK = 1 << 16
+
+
+def intersect_brute(mesh: Mesh | str, rays: Rays, dtype=np.float64,
+                    det_epsilon: float = DET_EPSILON) -> tuple[Hits, np.ndarray]:
+    """Closest hit of every ray, testing every triangle (same ``det_epsilon`` as the traversal).
+
+    Returns
+    -------
+    hits : Hits
+        ``t`` rounded to float32 for the record.
+    t : (N,) float64
+        The unrounded distance (inf on a miss), for comparisons.
+    """
+    mesh = load(mesh)
+    tri = mesh.tri
+    v0, v1, v2 = (tri[k].astype(dtype)[None] for k in ("vertex0", "vertex1", "vertex2"))
+    n = len(rays)
+    t_out = np.full(n, np.inf)
+    hits = Hits.empty(n)
+    step = max(1, PAIRS_PER_CHUNK // len(mesh))
+    for lo in range(0, n, step):  # a loop over chunks of rays
+        hi = min(n, lo + step)
+        o = rays.origins[lo:hi, None].astype(dtype)
+        d = rays.directions[lo:hi, None].astype(dtype)
+        t, u, v = intersect_triangles(o, d, v0, v1, v2, dtype=dtype, det_epsilon=det_epsilon)
+        t = np.where(t < rays.t_max[lo:hi, None], t, np.inf)
+        best = np.argmin(t, axis=1)
+        rows = np.arange(hi - lo)
+        tb = t[rows, best]
+        found = np.isfinite(tb)
+        t_out[lo:hi] = tb
+        rec = hits.record[lo:hi]
+        rec["t"] = np.where(found, tb, np.inf)
+        rec["u"] = np.where(found, u[rows, best], 0)
+        rec["v"] = np.where(found, v[rows, best], 0)
+        rec["inst_prim"] = np.where(found, best, MISS)
+    return hits, t_out
+
+
+def agreement(hits: Hits, t_ref: np.ndarray, rtol: float = 1e-4, atol: float = 1e-5) -> np.ndarray:
+    """(N,) bool: where ``hits`` agrees with the reference distances ``t_ref``.
+
+    Both miss, or both hit at distances within ``atol + rtol * t_ref``. Ties (coplanar or
+    shared-edge hits) compare by distance only, never by triangle id.
+    """
+    t = hits.t.astype(np.float64)
+    both_miss = ~np.isfinite(t) & ~np.isfinite(t_ref)
+    with np.errstate(invalid="ignore"):
+        close = np.abs(t - t_ref) <= atol + rtol * np.abs(t_ref)
+    return both_miss | close

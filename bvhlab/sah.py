@@ -1,0 +1,95 @@
+"""Stage 2 (article 2): full-sweep SAH.
+
+Every split between two neighbours in centroid order, on every axis, is a candidate, with cost
+``n_L * A_L + n_R * A_R``; a node becomes a leaf when no candidate beats ``n * A_node``. Article 2
+evaluates each candidate plane in O(n) (O(n^2) a node); here the triangles of every node are
+already sorted per axis (:mod:`bvhlab.build`), so one prefix and one suffix scan of the triangle
+boxes give the cost of all ``n - 1`` splits at once, for all nodes of a level together.
+
+Candidates are object splits in sorted order, so triangles with equal centroids may still be
+separated; the tree's cost is then never worse than a plane sweep's.
+
+The scans run on integers: a float32 maps to a uint32 with the same order, and adding
+``node << 32`` (or ``(S - node) << 32``) makes one ``np.minimum.accumulate`` restart at every
+node, exactly, with no rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import build as _build
+from .bvh import BVH, box_area
+from .mesh import Mesh, load
+
+_LOW = np.int64(0xFFFFFFFF)
+
+
+def build(mesh: Mesh | str) -> BVH:
+    """Build a BVH with full-sweep SAH splits (article 2).
+
+    Parameters
+    ----------
+    mesh : Mesh or str
+        The mesh, or anything :func:`bvhlab.mesh.load` takes.
+    """
+    mesh = load(mesh)
+    corners = mesh.corners
+    keys = np.concatenate([float_to_key(corners.min(axis=1)), float_to_key(corners.max(axis=1))],
+                          axis=1).astype(np.int64)  # (F, 6): min xyz, max xyz
+    return _build.build(mesh, lambda level: choose_split(level, keys), "sah", {})
+
+
+def float_to_key(x: np.ndarray) -> np.ndarray:
+    """uint32 keys ordered like the float32 values ``x`` (-0.0 just below +0.0)."""
+    bits = np.ascontiguousarray(x, np.float32).view(np.uint32)
+    return np.where(bits >> 31, ~bits, bits | np.uint32(0x80000000))
+
+
+def key_to_float(k: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`float_to_key`."""
+    k = k.astype(np.uint32)
+    return np.where(k >> 31, k & np.uint32(0x7FFFFFFF), ~k).view(np.float32)
+
+
+def _segmented_scan(keys, segment, n_seg, reverse: bool):
+    """Running box (min of the first three keys, max of the last three) restarted per node."""
+    seg = segment[::-1] if reverse else segment
+    k = keys[::-1] if reverse else keys
+    down = (n_seg - seg if not reverse else seg)[:, None] << 32   # falls along the scan
+    up = (seg if not reverse else n_seg - seg)[:, None] << 32     # rises along the scan
+    lo = np.minimum.accumulate(k[:, :3] + down, axis=0) - down
+    hi = np.maximum.accumulate(k[:, 3:] + up, axis=0) - up
+    if reverse:
+        lo, hi = lo[::-1], hi[::-1]
+    return key_to_float(lo), key_to_float(hi)
+
+
+def choose_split(level: _build.Level, keys: np.ndarray):
+    """Per node: the cheapest of all sorted-order splits on all axes, and its left count."""
+    S = len(level.count)
+    m = len(level.slots)
+    seg, starts = level.segment, level.starts
+    local = np.arange(m) - starts[seg]
+    n_left = local + 1
+    n_right = level.count[seg] - n_left
+    last = n_right == 0
+    best_cost = np.full(S, np.inf)
+    best_axis = np.zeros(S, np.int64)
+    best_left = np.zeros(S, np.int64)
+    for axis in range(3):
+        k = keys[level.sorted_along(axis)]
+        pre_lo, pre_hi = _segmented_scan(k, seg, S, reverse=False)
+        suf_lo, suf_hi = _segmented_scan(k, seg, S, reverse=True)
+        right_area = np.zeros(m)
+        right_area[:-1] = box_area(suf_lo[1:], suf_hi[1:])
+        cost = n_left * box_area(pre_lo, pre_hi) + n_right * right_area
+        cost[last] = np.inf
+        seg_best = np.minimum.reduceat(cost, starts)
+        at = np.minimum.reduceat(np.where(cost == seg_best[seg], local, m), starts)
+        better = seg_best < best_cost
+        best_cost[better] = seg_best[better]
+        best_axis[better] = axis
+        best_left[better] = at[better] + 1
+    leaf_cost = level.count * box_area(level.box_min, level.box_max)
+    return best_cost < leaf_cost, best_axis, best_left

@@ -1,0 +1,1 @@
+"""warp kernels over bvhlab's flat arrays, installed as ``bvhlab.kernels``."""

@@ -1,0 +1,68 @@
+"""Shared fixtures: the meshes of ../shared/data, ray sets, and cached oracle answers."""
+
+from __future__ import annotations
+
+import functools
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bvhlab import oracle
+from bvhlab.mesh import load
+from bvhlab.rays import Rays, random_directions
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(os.environ.get("BVHLAB_DATA", ROOT.parent / "shared" / "data"))
+SHARED_MESHES = ["armadillo.tri", "bigben.tri", "unity.tri", "dragon.obj", "teapot.obj", "bunny.obj"]
+SCENES = ["article1", "soup:3000", "icosphere:2000", "spiky:2000", "terrain:2000"]
+
+
+def shared(name: str) -> Path:
+    path = DATA / name
+    if not path.exists():
+        pytest.skip(f"{path} not present (set BVHLAB_DATA to the folder of the shared meshes)")
+    return path
+
+
+@functools.lru_cache(maxsize=None)
+def mesh_named(name: str):
+    return load(shared(name) if name in SHARED_MESHES else name)
+
+
+def ray_sets(mesh, n: int = 384, seed: int = 7) -> dict[str, Rays]:
+    """The ray sets every traversal is checked on."""
+    rng = np.random.default_rng(seed)
+    lo, hi = mesh.bounds.astype(np.float64)
+    size = hi - lo
+    centre = (lo + hi) / 2
+    sets = {"camera": Rays.looking_at(mesh.bounds, 24, 24),
+            "random": Rays.random(mesh.bounds, n, seed=seed)}
+    # axis-parallel, with +0.0 and -0.0 in the other components
+    axes = np.repeat(np.eye(3), 2, axis=0) * np.array([1, -1] * 3)[:, None]
+    d = axes[rng.integers(0, 6, n)]
+    d[rng.random((n, 3)) < 0.5] *= -1  # flips zeros to -0.0 too
+    sets["axis_parallel"] = Rays(lo - 0.1 * size + rng.random((n, 3)) * 1.2 * size, d)
+    # starting inside the mesh's box, near its middle
+    sets["inside"] = Rays(centre + (rng.random((n, 3)) - 0.5) * 0.2 * size,
+                          random_directions(rng, n))
+    # pointing away from the box: all misses
+    out = random_directions(rng, n)
+    sets["missing"] = Rays(centre + out * (2 * np.linalg.norm(size) + 1), out)
+    # finite t_max
+    r = Rays.random(mesh.bounds, n, seed=seed + 1)
+    sets["t_max"] = Rays(r.origins, r.directions, rng.random(n) * np.linalg.norm(size) * 0.5 + 1e-3)
+    # rays starting on the surface: from triangle centroids, away from the surface or not
+    tri = mesh.tri[rng.integers(0, len(mesh), n)]
+    sets["on_surface"] = Rays(tri["centroid"], random_directions(rng, n))
+    return sets
+
+
+@functools.lru_cache(maxsize=None)
+def oracle_answers(name: str):
+    """{ray set name: (rays, float64 t)} for mesh ``name``."""
+    mesh = mesh_named(name)
+    n = 384 if len(mesh) < 25_000 else 192
+    return {key: (rays, oracle.intersect_brute(mesh, rays)[1])
+            for key, rays in ray_sets(mesh, n=n).items()}

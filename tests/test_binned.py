@@ -1,0 +1,37 @@
+import pytest
+
+from bvhlab import binned
+
+from builders_common import DEGENERATE, check_against_oracle, check_degenerate, check_invariants
+from conftest import SCENES, SHARED_MESHES
+
+
+@pytest.mark.parametrize("name", SHARED_MESHES + SCENES)
+def test_invariants(name):
+    check_invariants(binned.build, name)
+
+
+@pytest.mark.parametrize("name", list(DEGENERATE))
+def test_degenerate_input_terminates_with_a_valid_tree(name):
+    check_degenerate(binned.build, name)
+
+
+@pytest.mark.parametrize("name", SHARED_MESHES + SCENES)
+def test_traversal_matches_oracle(name):
+    check_against_oracle(binned.build, name)
+
+
+def test_more_bins_approach_the_full_sweep():
+    from bvhlab import sah
+    from conftest import mesh_named
+
+    m = mesh_named("bunny.obj")
+    full = sah.build(m).stats()["sah_cost"]
+    costs = [binned.build(m, bins=b).stats()["sah_cost"] for b in (4, 32)]
+    assert full <= costs[1] <= costs[0] * 1.001
+    assert costs[1] <= 1.02 * full  # measured 1.3% on bunny; see the README's build table
+
+
+def test_bad_bins():
+    with pytest.raises(ValueError, match="bins"):
+        binned.build("article1", bins=1)

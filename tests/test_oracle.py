@@ -1,0 +1,37 @@
+import numpy as np
+
+from bvhlab import oracle, traverse
+from bvhlab.mesh import Mesh
+from bvhlab.rays import Rays
+
+from conftest import mesh_named
+
+
+def test_chunking_does_not_change_the_answer():
+    m = mesh_named("icosphere:2000")
+    rays = Rays.random(m.bounds, 700, seed=2)
+    _, t_all = oracle.intersect_brute(m, rays)
+    old = oracle.PAIRS_PER_CHUNK
+    oracle.PAIRS_PER_CHUNK = 5000  # two rays a chunk
+    try:
+        _, t_small = oracle.intersect_brute(m, rays)
+    finally:
+        oracle.PAIRS_PER_CHUNK = old
+    np.testing.assert_array_equal(t_all, t_small)
+
+
+def test_oracle_hits_a_closed_sphere_from_inside_every_time():
+    m = mesh_named("sphere:2000")
+    rng = np.random.default_rng(0)
+    d = rng.standard_normal((500, 3))
+    hits, t = oracle.intersect_brute(m, Rays(np.zeros((500, 3)), d))
+    r = np.linalg.norm(d, axis=1)
+    assert hits.hit.all()
+    assert np.all(np.abs(t * r - 1) < 0.01)  # the sphere has radius ~1
+
+
+def test_series_epsilon_option_is_passed_through():
+    small = Mesh([[0, 0, 0], [0.005, 0, 0], [0, 0.005, 0]], [[0, 1, 2]])
+    ray = Rays([[0.001, 0.001, 1]], [[0, 0, -1]])
+    assert oracle.intersect_brute(small, ray)[0].hit[0]
+    assert not oracle.intersect_brute(small, ray, det_epsilon=traverse.SERIES_DET_EPSILON)[0].hit[0]

@@ -1,0 +1,44 @@
+import numpy as np
+import pytest
+
+from bvhlab import scenes
+from bvhlab.mesh import load
+
+
+@pytest.mark.parametrize("name", list(scenes.SCENES))
+def test_every_scene_builds_deterministically(name):
+    a, b = scenes.make(name), scenes.make(name)
+    assert len(a) > 0
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+
+
+def test_article1_has_64_triangles_in_its_cube():
+    m = load("article1")
+    assert len(m) == 64
+    assert m.vertices.min() >= -5 and m.vertices.max() <= 5
+
+
+@pytest.mark.parametrize("name, n", [("soup:1234", 1234), ("sphere:20000", 20000),
+                                     ("terrain:5000", 5000), ("icosphere:1300000", 1300000)])
+def test_sizes_are_close_to_asked(name, n):
+    base = name.split(":")[0]
+    m = scenes.make(name) if base != "icosphere" else None
+    if m is None:  # size rule only, without building 1.3M triangles here
+        f = round((n / 20) ** 0.5)
+        assert abs(20 * f * f - n) / n < 0.01
+        return
+    assert abs(len(m) - n) / n < 0.05
+
+
+def test_sphere_is_closed():
+    m = scenes.make("icosphere:2000")
+    edges = np.sort(np.concatenate([m.faces[:, [0, 1]], m.faces[:, [1, 2]], m.faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    assert np.all(counts == 2)  # every edge shared by exactly two triangles
+
+
+def test_bad_scene_names():
+    with pytest.raises(ValueError, match="integer"):
+        scenes.make("soup:many")
+    with pytest.raises(ValueError, match=">= 1"):
+        scenes.make("soup:0")
