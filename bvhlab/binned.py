@@ -48,8 +48,8 @@ def choose_split(level: _build.Level, bins: int = BINS):
     seg, starts = level.segment, level.starts
     ends = starts + level.count - 1
     for axis in range(3):
-        tris = level.sorted_along(axis)
-        c = level.centroids[tris, axis]
+        data = level.payload_along(axis)
+        c = data[_build.CENTROID]
         c_min, c_max = c[starts], c[ends]
         flat = c_max <= c_min
         scale = np.where(flat, 0.0, bins / np.where(flat, 1.0, c_max - c_min)).astype(np.float32)
@@ -61,8 +61,7 @@ def choose_split(level: _build.Level, bins: int = BINS):
         bin_min = np.full((bins * S, 3), np.inf, np.float32)
         bin_max = np.full((bins * S, 3), -np.inf, np.float32)
         bin_count = np.zeros(bins * S, np.int64)
-        bin_min[at] = np.minimum.reduceat(level.tri_min[tris], run)
-        bin_max[at] = np.maximum.reduceat(level.tri_max[tris], run)
+        bin_min[at], bin_max[at] = _build.run_boxes(data, run)
         bin_count[at] = np.diff(run, append=len(group))
         bin_min, bin_max = bin_min.reshape(bins, S, 3), bin_max.reshape(bins, S, 3)
         bin_count = bin_count.reshape(bins, S)
@@ -85,11 +84,11 @@ def choose_split(level: _build.Level, bins: int = BINS):
 def _sweep(count, lo, hi):
     """Counts and box areas of bins ``0..j`` for ``j = 0 .. bins - 2``: (bins - 1, S) each."""
     n = np.cumsum(count[:-1], axis=0)
-    area = np.empty(n.shape)
+    area = np.empty(n.shape, np.float32)
     run_lo, run_hi = lo[0].copy(), hi[0].copy()
     for j in range(len(n)):  # a loop over bins
         if j:
             np.minimum(run_lo, lo[j], out=run_lo)
             np.maximum(run_hi, hi[j], out=run_hi)
-        area[j] = box_area(run_lo, run_hi)
+        area[j] = _build.area32(run_lo, run_hi)
     return n, area

@@ -22,12 +22,17 @@ there, the policies make leaves of the triangles they cannot separate.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .bvh import BVH, MAX_DEPTH, NODE_DTYPE, ROOT
 from .mesh import Mesh
+
+
+#: Rows of the per-axis payload that travels with each order: the centroid along that axis,
+#: then the triangle's box (min x, y, z, max x, y, z).
+CENTROID, BOX_MIN, BOX_MAX = 0, slice(1, 4), slice(4, 7)
 
 
 @dataclass
@@ -47,13 +52,36 @@ class Level:
     box_min: np.ndarray  # (S, 3) float32: node boxes
     box_max: np.ndarray  # (S, 3) float32
     order: np.ndarray    # (3, F) int32: triangle index per slot, sorted by centroid per axis
-    centroids: np.ndarray  # (F, 3) float32
-    tri_min: np.ndarray  # (F, 3) float32: triangle boxes
-    tri_max: np.ndarray  # (F, 3) float32
+    payload: np.ndarray  # (3, 7, F) float32: per axis, CENTROID/BOX_MIN/BOX_MAX rows in that order
+    _gathered: dict = field(default_factory=dict, repr=False)
 
     def sorted_along(self, axis: int) -> np.ndarray:
         """(m,) int32: the triangles of every node, sorted by centroid ``axis``."""
         return self.order[axis, self.slots]
+
+    def payload_along(self, axis: int) -> np.ndarray:
+        """(7, m) float32: centroid ``axis`` and box of every triangle, in ``order[axis]``.
+
+        The payload is kept sorted with the order, so this reads memory nearly in sequence
+        instead of gathering by triangle index.
+        """
+        if axis not in self._gathered:  # the partition moves the same data: gather it once
+            self._gathered[axis] = np.take(self.payload[axis], self.slots, axis=1)
+        return self._gathered[axis]
+
+
+def run_boxes(payload: np.ndarray, run: np.ndarray):
+    """Boxes ((R, 3) min, (R, 3) max) of the runs of ``payload`` (7, m) starting at ``run``."""
+    return (np.minimum.reduceat(payload[BOX_MIN], run, axis=1).T,
+            np.maximum.reduceat(payload[BOX_MAX], run, axis=1).T)
+
+
+def area32(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Surface areas of boxes (..., 3) in float32, 0 for an empty box: the split policies'
+    working precision (the tree's reported cost uses :func:`bvhlab.bvh.box_area`)."""
+    e = np.maximum(hi - lo, np.float32(0))
+    x, y, z = e[..., 0], e[..., 1], e[..., 2]
+    return np.float32(2) * (x * y + y * z + z * x)
 
 
 def build(mesh: Mesh, choose_split, method: str, params: dict) -> BVH:
@@ -64,10 +92,11 @@ def build(mesh: Mesh, choose_split, method: str, params: dict) -> BVH:
     """
     start_time = time.perf_counter()
     corners = mesh.corners
-    tri_min, tri_max = corners.min(axis=1), corners.max(axis=1)
     centroids = mesh.tri["centroid"]
     n = len(mesh)
     order = np.stack([np.argsort(centroids[:, k], kind="stable") for k in range(3)]).astype(np.int32)
+    rows = np.concatenate([centroids.T, corners.min(axis=1).T, corners.max(axis=1).T])  # (9, F)
+    payload = np.stack([rows[[k, 3, 4, 5, 6, 7, 8]][:, order[k]] for k in range(3)])
     nodes = np.zeros(max(2 * n, 1), NODE_DTYPE)
     goes_left = np.zeros(n, bool)
 
@@ -79,18 +108,20 @@ def build(mesh: Mesh, choose_split, method: str, params: dict) -> BVH:
         starts = np.cumsum(count) - count
         slots = np.repeat(first - starts, count) + np.arange(count.sum())
         segment = np.repeat(np.arange(len(count)), count)
-        tris = order[0, slots]
-        box_min = np.minimum.reduceat(tri_min[tris], starts)
-        box_max = np.maximum.reduceat(tri_max[tris], starts)
-        nodes["aabb_min"][node_id] = box_min
-        nodes["aabb_max"][node_id] = box_max
-        level = Level(depth, first, count, starts, slots, segment, box_min, box_max,
-                      order, centroids, tri_min, tri_max)
-        if depth == MAX_DEPTH - 1:
-            split = np.zeros(len(count), bool)
-        else:
-            split, axis, n_left = choose_split(level)
-            split = split & (n_left >= 1) & (n_left < count)
+        level = Level(depth, first, count, starts, slots, segment, None, None, order, payload)
+        level.box_min, level.box_max = run_boxes(level.payload_along(0), starts)
+        nodes["aabb_min"][node_id] = level.box_min
+        nodes["aabb_max"][node_id] = level.box_max
+        # a single triangle cannot be split: only the others go to the policy
+        split = np.zeros(len(count), bool)
+        axis = np.zeros(len(count), np.int64)
+        n_left = np.zeros(len(count), np.int64)
+        several = count > 1
+        if depth < MAX_DEPTH - 1 and several.any():
+            asked = level if several.all() else _subset(level, several)
+            s, a, nl = choose_split(asked)
+            split[several], axis[several], n_left[several] = s, a, nl
+            split &= (n_left >= 1) & (n_left < count)
 
         leaf = ~split
         nodes["left_first"][node_id[leaf]] = first[leaf]
@@ -113,7 +144,7 @@ def build(mesh: Mesh, choose_split, method: str, params: dict) -> BVH:
 
 
 def _partition(level: Level, split, axis, n_left, goes_left) -> None:
-    """Stable in-range partition of all three orders of the splitting nodes (in place)."""
+    """Stable in-range partition of all three orders (and payloads) of the splitting nodes."""
     keep = split[level.segment]
     slots = level.slots[keep]
     seg = level.segment[keep]
@@ -135,4 +166,15 @@ def _partition(level: Level, split, axis, n_left, goes_left) -> None:
         lefts_before -= lefts_before[seg_start]
         new_slot = np.where(left, first + lefts_before, first + left_total + (local - lefts_before))
         level.order[k, new_slot] = tris
+        data = level.payload_along(k)
+        level.payload[k][:, new_slot] = data if len(slots) == len(level.slots) else data[:, keep]
 
+
+def _subset(level: Level, mask: np.ndarray) -> Level:
+    """The nodes of ``level`` where ``mask`` (S,) is True, as a level of their own."""
+    count = level.count[mask]
+    starts = np.cumsum(count) - count
+    keep = mask[level.segment]
+    return Level(level.depth, level.first[mask], count, starts, level.slots[keep],
+                 np.repeat(np.arange(len(count)), count), level.box_min[mask], level.box_max[mask],
+                 level.order, level.payload)

@@ -38,8 +38,8 @@ def choose_split(level: _build.Level):
     axis = np.argmax(extent, axis=1)
     plane = level.box_min[np.arange(len(axis)), axis] + 0.5 * extent[np.arange(len(axis)), axis]
     seg = level.segment
-    tris = level.order[axis[seg], level.slots]
-    below = level.centroids[tris, axis[seg]] < plane[seg]
+    centroid = level.payload[axis[seg], _build.CENTROID, level.slots]
+    below = centroid < plane[seg]
     n_left = np.add.reduceat(below.astype(np.int64), level.starts)
     split = level.count > LEAF_SIZE
     return split, axis, n_left

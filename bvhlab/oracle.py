@@ -54,13 +54,13 @@ def intersect_brute(mesh: Mesh | str, rays: Rays, dtype=np.float64,
     return hits, t_out
 
 
-def agreement(hits: Hits, t_ref: np.ndarray, rtol: float = 1e-4, atol: float = 1e-5) -> np.ndarray:
-    """(N,) bool: where ``hits`` agrees with the reference distances ``t_ref``.
+def agreement(hits, t_ref: np.ndarray, rtol: float = 1e-4, atol: float = 1e-5) -> np.ndarray:
+    """(N,) bool: where ``hits`` (Hits, or an (N,) array of distances) agrees with ``t_ref``.
 
     Both miss, or both hit at distances within ``atol + rtol * t_ref``. Ties (coplanar or
     shared-edge hits) compare by distance only, never by triangle id.
     """
-    t = hits.t.astype(np.float64)
+    t = np.asarray(hits.t if isinstance(hits, Hits) else hits, np.float64)
     both_miss = ~np.isfinite(t) & ~np.isfinite(t_ref)
     with np.errstate(invalid="ignore"):
         close = np.abs(t - t_ref) <= atol + rtol * np.abs(t_ref)

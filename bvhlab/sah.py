@@ -33,11 +33,7 @@ def build(mesh: Mesh | str) -> BVH:
     mesh : Mesh or str
         The mesh, or anything :func:`bvhlab.mesh.load` takes.
     """
-    mesh = load(mesh)
-    corners = mesh.corners
-    keys = np.concatenate([float_to_key(corners.min(axis=1)), float_to_key(corners.max(axis=1))],
-                          axis=1).astype(np.int64)  # (F, 6): min xyz, max xyz
-    return _build.build(mesh, lambda level: choose_split(level, keys), "sah", {})
+    return _build.build(load(mesh), choose_split, "sah", {})
 
 
 def float_to_key(x: np.ndarray) -> np.ndarray:
@@ -65,7 +61,7 @@ def _segmented_scan(keys, segment, n_seg, reverse: bool):
     return key_to_float(lo), key_to_float(hi)
 
 
-def choose_split(level: _build.Level, keys: np.ndarray):
+def choose_split(level: _build.Level):
     """Per node: the cheapest of all sorted-order splits on all axes, and its left count."""
     S = len(level.count)
     m = len(level.slots)
@@ -78,7 +74,8 @@ def choose_split(level: _build.Level, keys: np.ndarray):
     best_axis = np.zeros(S, np.int64)
     best_left = np.zeros(S, np.int64)
     for axis in range(3):
-        k = keys[level.sorted_along(axis)]
+        data = level.payload_along(axis)
+        k = float_to_key(data[1:]).astype(np.int64).T  # (m, 6): min xyz, max xyz
         pre_lo, pre_hi = _segmented_scan(k, seg, S, reverse=False)
         suf_lo, suf_hi = _segmented_scan(k, seg, S, reverse=True)
         right_area = np.zeros(m)

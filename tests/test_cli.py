@@ -34,10 +34,7 @@ def test_trace_end_to_end(tmp_path):
     assert hits["t"].dtype == np.float32 and hits["prim"].dtype == np.int64
     assert np.all((hits["prim"] == -1) == np.isinf(hits["t"]))
     _, t_ref = intersect_brute("icosphere:2000", Rays(rays.origins, rays.directions, 2.0))
-
-    class H:  # the agreement helper reads .t
-        t = hits["t"]
-    assert agreement(H, t_ref).all()
+    assert agreement(hits["t"], t_ref).all()
 
 
 def test_errors_exit_2(tmp_path, capsys):
