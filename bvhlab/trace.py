@@ -1,6 +1,8 @@
-"""One call for closest hits, whatever the backend.
+"""One call for closest (or any) hits, whatever the backend.
 
-Only ``"numpy"`` (:mod:`bvhlab.traverse`) exists at this stage; the warp backends plug in here.
+``"numpy"`` is the readable reference (:mod:`bvhlab.traverse`); ``"warp-cpu"`` and
+``"warp-cuda"`` run the kernels of :mod:`bvhlab.kernels` (:mod:`bvhlab.warp_trace`). Every backend
+returns the same hits on the same rays.
 """
 
 from __future__ import annotations
@@ -8,16 +10,21 @@ from __future__ import annotations
 from .bvh import BVH
 from .rays import Hits, Rays
 
-BACKENDS = ("numpy",)
+BACKENDS = ("numpy", "warp-cpu", "warp-cuda")
 
 
 def trace(bvh: BVH, rays: Rays, backend: str = "numpy", **options) -> Hits:
-    """Closest hits of ``rays`` against ``bvh`` on ``backend``.
+    """Hits of ``rays`` against ``bvh`` on ``backend``.
 
-    ``options`` go to the backend (numpy: ``order``, ``threads``).
+    ``options`` go to the backend: ``order``, ``any_hit``, ``counters``, ``threads``,
+    ``det_epsilon`` (see :func:`bvhlab.traverse.intersect`).
     """
     if backend == "numpy":
         from .traverse import intersect
 
         return intersect(bvh, rays, **options)
-    raise ValueError(f"unknown backend {backend!r}; available: {', '.join(BACKENDS)}")
+    if backend in ("warp-cpu", "warp-cuda"):
+        from .warp_trace import intersect
+
+        return intersect(bvh, rays, backend=backend, **options)
+    raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")

@@ -34,8 +34,12 @@ DET_EPSILON = 0.0
 #: A hit must lie at ``t > T_MIN`` (the series' 0.0001), which keeps a ray from hitting the
 #: surface it starts on.
 T_MIN = 1e-4
-#: "No hit" distance of the slab test (the series' 1e30).
+#: "No hit" distance of the slab test.
 NO_HIT = np.float32(np.inf)
+#: Reciprocal direction components are clamped to +-BIG_INVERSE (the series' 1e30), so that an
+#: axis-parallel ray starting exactly on a slab plane computes ``0 * 1e30 = 0``, not the NaN of
+#: ``0 * inf``: such a ray counts as inside that slab (it touches the box).
+BIG_INVERSE = np.float32(1e30)
 #: Rays per chunk when traversing on several threads.
 CHUNK = 1 << 16
 
@@ -90,22 +94,30 @@ def _dot(a, b):
 def intersect_boxes(origins, inv_directions, t_best, box_min, box_max):
     """Slab test of rays against boxes, elementwise (float32, as in article 2).
 
-    Returns the entry distance, or :data:`NO_HIT` where the ray misses the box, the box lies
-    behind the ray, or it starts beyond ``t_best``. ``fmin``/``fmax`` drop the NaN of
-    ``0 * inf`` (an axis-parallel ray starting exactly on a slab plane), like C's ``fminf``.
+    ``inv_directions`` come from :func:`safe_inverse`. Returns the entry distance, or
+    :data:`NO_HIT` where the ray misses the box, the box lies behind the ray, or it starts
+    beyond ``t_best``.
     """
     t_near, t_far = -NO_HIT, NO_HIT
     for k in range(3):  # the three slabs
         t1 = (box_min[..., k] - origins[..., k]) * inv_directions[..., k]
         t2 = (box_max[..., k] - origins[..., k]) * inv_directions[..., k]
-        t_near = np.fmax(t_near, np.fmin(t1, t2))
-        t_far = np.fmin(t_far, np.fmax(t1, t2))
+        t_near = np.maximum(t_near, np.minimum(t1, t2))
+        t_far = np.minimum(t_far, np.maximum(t1, t2))
     hit = (t_far >= t_near) & (t_near < t_best) & (t_far > 0)
     return np.where(hit, t_near, NO_HIT)
 
 
+def safe_inverse(directions: np.ndarray) -> np.ndarray:
+    """``1 / directions`` in float32, clamped to ``+-BIG_INVERSE`` (sign of the zero kept)."""
+    with np.errstate(divide="ignore", over="ignore"):
+        inv = np.float32(1) / directions.astype(np.float32)
+    big = ~(np.abs(inv) < BIG_INVERSE)
+    return np.where(big, np.copysign(BIG_INVERSE, inv), inv).astype(np.float32)
+
+
 def intersect(bvh: BVH, rays: Rays, order: str = "near", counters: bool = False,
-              threads: int | None = 1, det_epsilon: float = DET_EPSILON):
+              threads: int | None = 1, det_epsilon: float = DET_EPSILON, any_hit: bool = False):
     """Closest hits of ``rays`` against ``bvh``.
 
     Parameters
@@ -121,6 +133,9 @@ def intersect(bvh: BVH, rays: Rays, order: str = "near", counters: bool = False,
         GIL inside its loops, so threads overlap.
     det_epsilon : float
         Möller–Trumbore's parallel threshold (see :data:`SERIES_DET_EPSILON`).
+    any_hit : bool
+        Stop a ray after the first leaf that holds a hit (occlusion, shadow rays): the hit is
+        some hit below ``t_max``, not necessarily the closest.
 
     Returns
     -------
@@ -143,7 +158,7 @@ def intersect(bvh: BVH, rays: Rays, order: str = "near", counters: bool = False,
 
     def run(chunk):
         lo, hi = chunk
-        _traverse(bvh, rays[lo:hi], order, det_epsilon, record[lo:hi], visited[lo:hi],
+        _traverse(bvh, rays[lo:hi], order, det_epsilon, any_hit, record[lo:hi], visited[lo:hi],
                   tested[lo:hi])
 
     if threads > 1 and len(chunks) > 1:
@@ -156,7 +171,8 @@ def intersect(bvh: BVH, rays: Rays, order: str = "near", counters: bool = False,
     return (hits, visited, tested) if counters else hits
 
 
-def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, record, visited, tested) -> None:
+def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, record, visited,
+              tested) -> None:
     nodes, tri_index = bvh.nodes, bvh.tri_index
     # plain arrays of what the loop reads; sibling boxes side by side, fetched as one pair
     count_of = nodes["tri_count"].astype(np.int64)
@@ -169,8 +185,7 @@ def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, record, visited, te
     tri = bvh.mesh.tri
     v0, v1, v2 = (np.ascontiguousarray(tri[k][tri_index]) for k in ("vertex0", "vertex1", "vertex2"))
     origins, directions = rays.origins, rays.directions
-    with np.errstate(divide="ignore"):
-        inv_directions = np.float32(1) / directions
+    inv_directions = safe_inverse(directions)
     t_best = rays.t_max.copy()
     hit_u = np.zeros(len(rays), np.float32)
     hit_v = np.zeros(len(rays), np.float32)
@@ -207,6 +222,11 @@ def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, record, visited, te
                 cr = lr[closer]
                 t_best[cr], hit_u[cr], hit_v[cr], hit_slot[cr] = t[at], u[at], v[at], slot[at]
             pop[leaf] = True
+            if any_hit:  # a ray with a hit is done: it pops into "empty" below
+                found = np.zeros(len(ray), bool)
+                found[leaf] = hit_slot[lr] >= 0
+                pop &= ~found
+                done_early = found
 
         # interior nodes: test both children, go to the first hit, push the other
         inner = ~leaf
@@ -233,6 +253,8 @@ def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, record, visited, te
 
         # pop; rays with an empty stack are done
         empty = pop & (depth[ray] == 0)
+        if any_hit and leaf.any():
+            empty |= done_early
         take = pop & ~empty
         tr = ray[take]
         depth[tr] -= 1

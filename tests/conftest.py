@@ -66,3 +66,20 @@ def oracle_answers(name: str):
     n = 384 if len(mesh) < 25_000 else 192
     return {key: (rays, oracle.intersect_brute(mesh, rays)[1])
             for key, rays in ray_sets(mesh, n=n).items()}
+
+
+def pytest_sessionstart(session):
+    """Compile (or load from warp's disk cache) the kernels once per run, before any test."""
+    try:
+        from bvhlab import warp_trace
+    except ImportError:
+        return
+    try:
+        from bvhlab.mesh import Mesh
+
+        tiny = Mesh.from_triangles([[[0, 0, 0], [1, 0, 0], [0, 1, 0]]])
+        from bvhlab import binned
+
+        warp_trace.intersect(binned.build(tiny), Rays([[0.2, 0.2, 1]], [[0, 0, -1]]))
+    except ValueError:
+        pass  # no warp: the kernel tests skip

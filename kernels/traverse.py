@@ -1,0 +1,213 @@
+"""warp kernels that traverse bvhlab's 32-byte node array: closest hit and any hit.
+
+Read this beside :mod:`bvhlab.traverse`: the same names, the same steps, the same order. The numpy
+reference advances all rays one step at a time; here each thread walks one ray to the end.
+
+* :func:`intersect_box` is the slab test of ``traverse.intersect_boxes``, on reciprocals clamped
+  by :func:`safe_inverse` exactly as ``traverse.safe_inverse`` clamps them;
+* :func:`intersect_triangle` is ``traverse.intersect_triangles`` (Möller–Trumbore, same
+  ``det_epsilon`` rule, same ``T_MIN``);
+* :func:`closest_hit` is ``traverse._traverse``: root box first, then per node either test the
+  leaf's triangles and pop, or test both children, go to the near (or left) one, push the other.
+
+The stack is a fixed array of :data:`STACK_SIZE` entries; the builders cap the depth at
+``bvhlab.bvh.MAX_DEPTH`` so it cannot overflow, and the kernel still counts any push that would
+(``overflow[0]``), so an overflow is reported, never a silent miss. One source serves CPU and CUDA.
+"""
+
+import warp as wp
+
+# no gradients through traversal: skip generating the adjoint code (half the compile time)
+wp.set_module_options({"enable_backward": False})
+
+#: Entries of the per-thread traversal stack (== bvhlab.bvh.MAX_DEPTH).
+STACK_SIZE = 64
+#: The series' "no hit" distance for the slab test.
+NO_HIT = wp.constant(float("inf"))
+#: Smallest accepted hit distance (== bvhlab.traverse.T_MIN).
+T_MIN = wp.constant(1.0e-4)
+#: Largest reciprocal direction component (== bvhlab.traverse.BIG_INVERSE).
+BIG_INVERSE = wp.constant(1.0e30)
+#: ``inst_prim`` of a miss (== bvhlab.rays.MISS).
+MISS = wp.constant(wp.uint32(0xFFFFFFFF))
+
+
+@wp.struct
+class Node:
+    """The 32-byte node: two float4, ``aabb_min`` + ``left_first`` and ``aabb_max`` + ``tri_count``."""
+
+    aabb_min: wp.vec3
+    left_first: wp.uint32
+    aabb_max: wp.vec3
+    tri_count: wp.uint32
+
+
+@wp.struct
+class Hit:
+    """Article 7's 16-byte hit record."""
+
+    t: wp.float32
+    u: wp.float32
+    v: wp.float32
+    inst_prim: wp.uint32
+
+
+@wp.func
+def safe_inverse(d: float):
+    # 1/d, clamped to +-BIG_INVERSE: keeps 0 * inf (a NaN) out of the slab test
+    inv = 1.0 / d
+    if not (wp.abs(inv) < BIG_INVERSE):
+        if d < 0.0 or (d == 0.0 and 1.0 / d < 0.0):
+            return -BIG_INVERSE
+        return BIG_INVERSE
+    return inv
+
+
+@wp.func
+def intersect_box(origin: wp.vec3, inv_direction: wp.vec3, t_best: float,
+                  box_min: wp.vec3, box_max: wp.vec3):
+    t_near = -NO_HIT
+    t_far = NO_HIT
+    for k in range(3):  # the three slabs
+        t1 = (box_min[k] - origin[k]) * inv_direction[k]
+        t2 = (box_max[k] - origin[k]) * inv_direction[k]
+        t_near = wp.max(t_near, wp.min(t1, t2))
+        t_far = wp.min(t_far, wp.max(t1, t2))
+    if t_far >= t_near and t_near < t_best and t_far > 0.0:
+        return t_near
+    return NO_HIT
+
+
+@wp.func
+def intersect_triangle(origin: wp.vec3, direction: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3,
+                       det_epsilon: float):
+    """(t, u, v); t = NO_HIT on a miss."""
+    edge1 = b - a
+    edge2 = c - a
+    h = wp.cross(direction, edge2)
+    det = wp.dot(edge1, h)
+    if wp.abs(det) < det_epsilon or det == 0.0:
+        return wp.vec3(NO_HIT, 0.0, 0.0)
+    f = 1.0 / det
+    s = origin - a
+    u = f * wp.dot(s, h)
+    q = wp.cross(s, edge1)
+    v = f * wp.dot(direction, q)
+    t = f * wp.dot(edge2, q)
+    if u < 0.0 or u > 1.0 or v < 0.0 or u + v > 1.0 or not (t > T_MIN):
+        return wp.vec3(NO_HIT, u, v)
+    return wp.vec3(t, u, v)
+
+
+@wp.func
+def traverse_one(nodes: wp.array(dtype=Node), v0: wp.array(dtype=wp.vec3),
+                 v1: wp.array(dtype=wp.vec3), v2: wp.array(dtype=wp.vec3),
+                 origin: wp.vec3, direction: wp.vec3, t_max: float, det_epsilon: float,
+                 near_first: int, any_hit: int, overflow: wp.array(dtype=wp.int32)):
+    """Walk one ray; returns (t, u, v, slot, nodes visited, triangles tested)."""
+    inv_direction = wp.vec3(safe_inverse(direction[0]), safe_inverse(direction[1]),
+                            safe_inverse(direction[2]))
+    t_best = t_max
+    hit_u = float(0.0)
+    hit_v = float(0.0)
+    hit_slot = int(-1)
+    visited = int(0)
+    tested = int(0)
+    stack = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+    depth = int(0)
+
+    # start at the root, if the ray hits its box
+    node = int(-1)
+    if intersect_box(origin, inv_direction, t_best, nodes[0].aabb_min, nodes[0].aabb_max) < NO_HIT:
+        node = 0
+    while node >= 0:
+        visited += 1
+        current = nodes[node]
+        pop = False
+        if current.tri_count > wp.uint32(0):
+            # a leaf: test every triangle, keep the closest
+            first = int(current.left_first)
+            count = int(current.tri_count)
+            tested += count
+            for slot in range(first, first + count):
+                tuv = intersect_triangle(origin, direction, v0[slot], v1[slot], v2[slot], det_epsilon)
+                if tuv[0] < t_best:
+                    t_best = tuv[0]
+                    hit_u = tuv[1]
+                    hit_v = tuv[2]
+                    hit_slot = slot
+            pop = True
+            if any_hit != 0 and hit_slot >= 0:
+                node = -1
+                pop = False
+        else:
+            # an interior node: test both children, go to the first hit, push the other
+            left = int(current.left_first)
+            d0 = intersect_box(origin, inv_direction, t_best, nodes[left].aabb_min, nodes[left].aabb_max)
+            d1 = intersect_box(origin, inv_direction, t_best, nodes[left + 1].aabb_min,
+                               nodes[left + 1].aabb_max)
+            near = int(0)
+            if near_first != 0:
+                if d1 < d0:
+                    near = 1
+            else:
+                if d0 == NO_HIT:
+                    near = 1
+            d_near = d0
+            d_far = d1
+            if near == 1:
+                d_near = d1
+                d_far = d0
+            if d_near < NO_HIT:
+                if d_far < NO_HIT:
+                    if depth < STACK_SIZE:
+                        stack[depth] = left + 1 - near
+                        depth += 1
+                    else:
+                        wp.atomic_add(overflow, 0, 1)
+                node = left + near
+            else:
+                pop = True
+        if pop:
+            # pop; a ray with an empty stack is done
+            if depth == 0:
+                node = -1
+            else:
+                depth -= 1
+                node = stack[depth]
+    return t_best, hit_u, hit_v, hit_slot, visited, tested
+
+
+@wp.kernel
+def closest_hit(nodes: wp.array(dtype=Node), v0: wp.array(dtype=wp.vec3),
+                v1: wp.array(dtype=wp.vec3), v2: wp.array(dtype=wp.vec3),
+                tri_index: wp.array(dtype=wp.uint32), origins: wp.array(dtype=wp.vec3),
+                directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
+                det_epsilon: float, near_first: int, any_hit: int, count: int,
+                hits: wp.array(dtype=Hit), visited: wp.array(dtype=wp.int32),
+                tested: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32)):
+    """One thread per ray; writes the 16-byte hit record (inst_prim = triangle id, or MISS).
+
+    ``v0``, ``v1``, ``v2`` hold the corners in leaf order (``mesh.tri[...][tri_index]``), so a
+    leaf's triangles are read in sequence; the triangle id comes from ``tri_index`` at the end.
+    ``any_hit = 1`` stops at the first hit found (shadow rays).
+    """
+    i = wp.tid()
+    t, u, v, slot, n_visited, n_tested = traverse_one(
+        nodes, v0, v1, v2, origins[i], directions[i], t_max[i], det_epsilon, near_first, any_hit,
+        overflow)
+    hit = Hit()
+    if slot >= 0:
+        hit.t = t
+        hit.u = u
+        hit.v = v
+        hit.inst_prim = tri_index[slot]
+    else:
+        hit.t = NO_HIT
+        hit.u = 0.0
+        hit.v = 0.0
+        hit.inst_prim = MISS
+    hits[i] = hit
+    if count != 0:
+        visited[i] = n_visited
+        tested[i] = n_tested

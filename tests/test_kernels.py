@@ -1,0 +1,99 @@
+"""The warp kernels (bvhlab.kernels) against the numpy reference and the oracle."""
+
+import numpy as np
+import pytest
+
+from bvhlab import binned, naive, oracle, sah, traverse
+from bvhlab.rays import Rays
+from bvhlab.trace import trace
+
+from conftest import SCENES, SHARED_MESHES, mesh_named, oracle_answers
+
+warp_trace = pytest.importorskip("bvhlab.warp_trace", reason="warp-lang is not installed")
+BUILDERS = {"naive": naive.build, "sah": sah.build, "binned": binned.build}
+_trees = {}
+
+
+def tree(name, method="binned"):
+    if (name, method) not in _trees:
+        _trees[name, method] = BUILDERS[method](mesh_named(name))
+    return _trees[name, method]
+
+
+@pytest.mark.parametrize("name", SHARED_MESHES + SCENES)
+def test_warp_cpu_equals_numpy_and_oracle(name):
+    for method in BUILDERS:
+        t = tree(name, method)
+        for key, (rays, t_ref) in oracle_answers(name).items():
+            for order in traverse.ORDERS:
+                ref, ref_visited, _ = traverse.intersect(t, rays, order=order, counters=True)
+                got, visited, _ = warp_trace.intersect(t, rays, order=order, counters=True)
+                assert np.array_equal(got.record, ref.record), f"{name}/{method}/{key}/{order}"
+                assert np.array_equal(visited, ref_visited), "same steps as the reference"
+                assert oracle.agreement(got, t_ref).all(), f"{name}/{method}/{key}/{order}"
+
+
+@pytest.mark.parametrize("name", ["bunny.obj", "spiky:2000"])
+def test_any_hit_matches_reference_and_occlusion(name):
+    t = tree(name)
+    for key, (rays, t_ref) in oracle_answers(name).items():
+        ref = traverse.intersect(t, rays, any_hit=True)
+        got = warp_trace.intersect(t, rays, any_hit=True)
+        assert np.array_equal(got.record, ref.record)
+        # any hit: occluded exactly where the closest hit exists, with a valid (>= closest) t
+        assert np.array_equal(got.hit, np.isfinite(t_ref)), key
+        assert np.all(got.t[got.hit] >= t_ref[got.hit] * (1 - 1e-4) - 1e-5)
+
+
+def test_threads_are_bit_identical_to_one_launch(monkeypatch):
+    t = tree("armadillo.tri")
+    rays = Rays.looking_at(t.mesh.bounds, 160, 160)
+    monkeypatch.setattr(warp_trace, "CPU_CHUNK", 1000)
+    one = warp_trace.intersect(t, rays, threads=1)
+    many = warp_trace.intersect(t, rays, threads=4)
+    assert np.array_equal(one.record, many.record)
+
+
+def test_backend_dispatch_and_errors():
+    t = tree("article1")
+    rays = Rays.random(t.mesh.bounds, 200, seed=1)
+    np.testing.assert_array_equal(trace(t, rays, backend="warp-cpu").record,
+                                  trace(t, rays, backend="numpy").record)
+    with pytest.raises(ValueError, match="backend"):
+        trace(t, rays, backend="opencl")
+    if not warp_trace.cuda_available():
+        with pytest.raises(ValueError, match="CUDA"):
+            trace(t, rays, backend="warp-cuda")
+
+
+def test_overflow_is_reported_not_silent():
+    # a hand-made chain deeper than the stack: node 2k's far child is always hit
+    from bvhlab.bvh import BVH, NODE_DTYPE
+    from bvhlab.mesh import Mesh
+
+    depth = 80
+    mesh = Mesh.from_triangles(np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0]]] * (depth + 1)))
+    nodes = np.zeros(2 * depth + 2, NODE_DTYPE)
+    nodes["aabb_min"], nodes["aabb_max"] = [-1, -1, -1], [2, 2, 2]
+    interior = [0] + list(range(2, 2 * depth, 2))
+    for i, node in enumerate(interior):  # a loop over a hand-made test tree
+        nodes["left_first"][node] = 2 * i + 2
+    for j, leaf in enumerate(range(3, 2 * depth + 2, 2)):
+        nodes["left_first"][leaf], nodes["tri_count"][leaf] = j, 1
+    last = 2 * depth
+    nodes["left_first"][last], nodes["tri_count"][last] = depth, 1
+    bad = BVH(mesh, nodes, np.arange(depth + 1, dtype=np.uint32), "hand")
+    with pytest.raises(RuntimeError, match="overflow"):
+        warp_trace.intersect(bad, Rays([[0.2, 0.2, 1]], [[0, 0, -1]]), order="unordered")
+
+
+@pytest.mark.skipif("not __import__('bvhlab.warp_trace').warp_trace.cuda_available()",
+                    reason="no CUDA GPU on this machine (the CUDA path runs where one is present)")
+def test_warp_cuda_equals_numpy():
+    for name in ("armadillo.tri", "spiky:2000"):
+        t = tree(name)
+        for key, (rays, t_ref) in oracle_answers(name).items():
+            ref = traverse.intersect(t, rays)
+            got = warp_trace.intersect(t, rays, backend="warp-cuda")
+            assert oracle.agreement(got, t_ref).all(), f"{name}/{key}"
+            assert np.mean(got.record == ref.record) > 0.999, f"{name}/{key}"
