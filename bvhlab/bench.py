@@ -89,40 +89,166 @@ def bench_build(args) -> int:
     return 0
 
 
+def surface_points(mesh, n: int, rng) -> np.ndarray:
+    """(n, 3) float64 points uniform over the mesh's triangles (by count, not area)."""
+    c = mesh.corners[rng.integers(0, len(mesh), n)].astype(np.float64)
+    r1, r2 = rng.random((2, n, 1))
+    s = np.sqrt(r1)
+    return (1 - s) * c[:, 0] + s * (1 - r2) * c[:, 1] + s * r2 * c[:, 2]
+
+
+def incoherent_rays(mesh, n: int, seed: int = 0) -> Rays:
+    """Rays between random points on and around the mesh: each end is, with even odds, on the
+    surface or uniform in the mesh's box grown by 10%; unit directions, no ``t_max``. Each ray
+    starts a thousandth of the way to its other end, off the surface its point may lie on."""
+    rng = np.random.default_rng(seed)
+    lo, hi = mesh.bounds.astype(np.float64)
+    grow = 0.1 * (hi - lo)
+
+    def ends():
+        box = lo - grow + rng.random((n, 3)) * (hi - lo + 2 * grow)
+        return np.where(rng.random((n, 1)) < 0.5, surface_points(mesh, n, rng), box)
+    a, b = ends(), ends()
+    d = b - a
+    d[np.linalg.norm(d, axis=1) == 0] = (1.0, 0.0, 0.0)
+    return Rays(a + 1e-3 * d, d / np.linalg.norm(d, axis=1, keepdims=True))
+
+
+def shadow_rays(mesh, primary: Rays, hits) -> Rays:
+    """Segments from the primary hit points towards a point light above the mesh; each starts
+    a thousandth of the way along, so no engine needs its own self-intersection offset."""
+    lo, hi = mesh.bounds.astype(np.float64)
+    light = (lo + hi) / 2 + np.array([0.6, 1.5, 0.8]) * (hi - lo)
+    p = hits.points(primary)[hits.hit].astype(np.float64)
+    d = light - p
+    return Rays(p + 1e-3 * d, 0.999 * d, np.float32(0.998))
+
+
+def _engines(mesh, gpu: bool, threads: int):
+    """(name, prepare) pairs; prepare(rays, any_hit) -> run() -> t. Unavailable peers are
+    reported and skipped."""
+    from . import peers
+    from .warp_trace import Launch
+    from .traverse import intersect
+
+    trees = {m: build_bvh(mesh, m) for m in (("binned", "sah") if gpu else ("binned",))}
+
+    def ours(backend, method, n_threads):
+        tree = trees[method]
+
+        def prepare(rays, any_hit=False):
+            if backend == "numpy":
+                last = {}
+
+                def run():
+                    last["t"] = intersect(tree, rays, any_hit=any_hit, threads=n_threads).t
+                return run, lambda: last["t"]
+            launch = Launch(tree, rays, backend, any_hit=any_hit)
+            return (lambda: launch(n_threads)), (lambda: launch.result().t)
+        return prepare
+
+    # the first engine is the reference of the ratio column: Embree on the CPU, the fastest
+    # wp.Mesh constructor measured on the GPU (cubql)
+    if gpu:
+        peer_list = [(f"wp.Mesh cuda {c}", lambda c=c: peers.warp_mesh(mesh, "cuda:0", c))
+                     for c in ("cubql", "lbvh", "sah", "median")]
+        ours_list = [(f"bvhlab warp-cuda ({m})", ours("warp-cuda", m, 1)) for m in trees]
+    else:
+        peer_list = [("embreex (1 thread)", lambda: peers.embree(mesh)),
+                     ("open3d (all cores)", lambda: peers.open3d(mesh))]
+        peer_list += [(f"wp.Mesh cpu {c}", lambda c=c: peers.warp_mesh(mesh, "cpu", c))
+                      for c in ("sah", "median")]
+        ours_list = [("bvhlab warp-cpu 1 thread", ours("warp-cpu", "binned", 1)),
+                     (f"bvhlab warp-cpu {threads} threads", ours("warp-cpu", "binned", threads)),
+                     ("bvhlab numpy", ours("numpy", "binned", threads))]
+        tail = [("trimesh python (small set)", lambda: peers.trimesh_python(mesh))]
+    engines = []
+    for name, make in peer_list:
+        try:
+            engines.append((name, make()))
+        except peers.Unavailable as err:
+            print(f"  (skipped {name}: {err})")
+    engines += ours_list
+    for name, make in ([] if gpu else tail):
+        try:
+            engines.append((name, make()))
+        except peers.Unavailable as err:
+            print(f"  (skipped {name}: {err})")
+    return engines
+
+
 def bench_trace(args) -> int:
+    """Mrays/s of bvhlab and its peers on three ray sets, with agreement against the oracle."""
+    import json
+
     from .oracle import agreement, intersect_brute
     from .traverse import intersect
 
-    name = args.mesh
-    if name is None:
-        folder = data_dir()
-        if folder is None:
-            raise ValueError("armadillo.tri not found: pass --mesh or set BVHLAB_DATA")
-        name = str(folder / "armadillo.tri")
-    mesh = load(name)
-    rays = Rays.looking_at(mesh.bounds, args.size, args.size)
+    gpu = args.gpu
     threads = args.threads or os.cpu_count()
-    scene = embree_scene(mesh)
-    t_embree, out = _best_of(lambda: scene.run(rays.origins, rays.directions, output=1), 2)
-    # the oracle is brute force: check agreement on a fixed sample of the rays
-    sample = np.random.default_rng(0).choice(len(rays), min(len(rays), 2048), replace=False)
-    _, t_ref = intersect_brute(mesh, rays[sample])
-    print(f"{mesh.name}: {len(mesh)} triangles, {len(rays)} primary rays "
-          f"({args.size}x{args.size}), numpy on {threads} threads; agreement on {len(sample)} rays")
-    print(f"{'engine':28s} {'Mrays/s':>8s} {'x embree':>8s} {'nodes/ray':>9s} {'tris/ray':>8s} "
-          f"{'agree':>7s} {'hit %':>6s}")
-    embree_t = np.where(out["primID"] >= 0, out["tfar"], np.inf).astype(np.float32)
-    print(f"{'embreex (1 thread)':28s} {len(rays) / t_embree / 1e6:8.3f} {1.0:8.2f} {'':>9s} {'':>8s} "
-          f"{agreement(embree_t[sample], t_ref).mean():7.4f} {100 * np.isfinite(embree_t).mean():6.1f}")
-    for method in ("binned", "sah", "naive"):
-        bvh = build_bvh(mesh, method)
-        for order in ("near", "unordered"):
-            seconds, (hits, visited, tested) = _best_of(
-                lambda: intersect(bvh, rays, order=order, counters=True, threads=threads), 1)
-            ok = agreement(hits.t[sample], t_ref)
-            print(f"{'numpy ' + method + ' ' + order:28s} {len(rays) / seconds / 1e6:8.3f} "
-                  f"{t_embree / seconds:8.3f} {visited.mean():9.1f} {tested.mean():8.2f} "
-                  f"{ok.mean():7.4f} {100 * hits.hit.mean():6.1f}", flush=True)
+    names = args.meshes or _mesh_list(args)
+    width, height = (1920, 1080) if gpu else (args.size, args.size)
+    n_incoherent = args.incoherent or (4_000_000 if gpu else 1_000_000)
+    results = []
+    for name in names:
+        mesh = load(name)
+        primary = Rays.looking_at(mesh.bounds, width, height)
+        first = intersect(build_bvh(mesh, "binned"), primary, threads=threads)
+        sets = {"primary": primary, "incoherent": incoherent_rays(mesh, n_incoherent),
+                "shadow": shadow_rays(mesh, primary, first)}
+        rng = np.random.default_rng(1)
+        # the brute-force oracle costs rays x triangles: fewer rays on big meshes
+        n_check = int(min(args.sample, max(64, 2e8 // len(mesh))))
+        samples = {k: rng.choice(len(r), min(len(r), n_check), replace=False)
+                   for k, r in sets.items()}
+        refs = {k: intersect_brute(mesh, r[samples[k]])[1] for k, r in sets.items()}
+        print(f"\n{mesh.name}: {len(mesh)} triangles; primary {width}x{height}, "
+              f"{len(sets['incoherent'])} incoherent, {len(sets['shadow'])} shadow rays (any hit); "
+              f"agreement with the float64 oracle on {n_check} rays a set")
+        if gpu:
+            from .warp_trace import _warp
+            wp = _warp()
+            print(f"GPU: {wp.get_device('cuda:0').name}, warp {wp.__version__}; best of {args.repeat}")
+        engines = _engines(mesh, gpu, threads)
+        print(f"{'engine':30s}" + "".join(f" {k + ' Mr/s':>16s} {'ratio':>6s} {'agree':>7s}" for k in sets))
+        base = {}
+        for label, prepare in engines:
+            row = {"mesh": mesh.name, "engine": label}
+            line = f"{label[:30]:30s}"
+            for key, rays in sets.items():
+                small = "trimesh" in label
+                subset = samples[key][: min(2000, n_check)] if small else None
+                batch = rays[subset] if small else rays
+                try:
+                    run, fetch = prepare(batch, key == "shadow")
+                    repeat = 1 if ("numpy" in label or small) else args.repeat
+                    if repeat > 1:
+                        run()  # warm-up: compiles or loads kernels, commits lazy builds
+                    seconds, _ = _best_of(run, repeat)
+                    t = fetch()
+                except Exception as err:  # a peer failing on one set should not end the run
+                    print(f"  ({label} on {key}: {type(err).__name__}: {err})")
+                    line += f" {'-':>16s} {'':>6s} {'':>7s}"
+                    continue
+                mrays = len(batch) / seconds / 1e6
+                picked = slice(None) if small else samples[key]
+                t_sample = t[: len(subset)] if small else t[picked]
+                ref = refs[key][: len(subset)] if small else refs[key]
+                if key == "shadow":
+                    ok = np.isfinite(t_sample) == np.isfinite(ref)
+                else:
+                    ok = agreement(t_sample, ref)
+                base.setdefault(key, mrays)
+                row[key] = {"mrays_per_s": mrays, "agreement": float(ok.mean()),
+                            "ratio_to_first": mrays / base[key]}
+                line += f" {mrays:16.4g} {mrays / base[key]:6.2f} {ok.mean():7.4f}"
+            results.append(row)
+            print(line, flush=True)
+        print("ratio: Mrays/s over the table's first engine, measured in this run")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=1)
+        print(f"-> {args.json}")
     return 0
 
 

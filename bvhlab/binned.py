@@ -22,7 +22,7 @@ from .mesh import Mesh, load
 BINS = 8
 
 
-def build(mesh: Mesh | str, bins: int = BINS) -> BVH:
+def build(mesh: Mesh | str, bins: int = BINS, traversal_cost: float = 0.0) -> BVH:
     """Build a BVH with binned SAH splits (article 3).
 
     Parameters
@@ -31,15 +31,21 @@ def build(mesh: Mesh | str, bins: int = BINS) -> BVH:
         The mesh, or anything :func:`bvhlab.mesh.load` takes.
     bins : int
         Bins per axis, at least 2.
+    traversal_cost : float
+        Cost of one traversal step in units of a triangle test, charged to every split: a node
+        splits only when ``cost + traversal_cost * A_node < n * A_node``. 0 is article 3's rule;
+        1 is tinybvh's, which stops earlier and makes leaves of a few triangles.
     """
     bins = int(bins)
     if bins < 2:
         raise ValueError(f"bins must be >= 2, got {bins}")
-    return _build.build(load(mesh), lambda level: choose_split(level, bins), "binned",
-                        {"bins": bins})
+    if not traversal_cost >= 0:
+        raise ValueError(f"traversal_cost must be >= 0, got {traversal_cost}")
+    return _build.build(load(mesh), lambda level: choose_split(level, bins, traversal_cost),
+                        "binned", {"bins": bins, "traversal_cost": float(traversal_cost)})
 
 
-def choose_split(level: _build.Level, bins: int = BINS):
+def choose_split(level: _build.Level, bins: int = BINS, traversal_cost: float = 0.0):
     """Per node: the best of the ``3 * (bins - 1)`` bin planes, and its left count."""
     S = len(level.count)
     best_cost = np.full(S, np.inf)
@@ -77,8 +83,8 @@ def choose_split(level: _build.Level, bins: int = BINS):
         best_cost[better] = axis_cost[better]
         best_axis[better] = axis
         best_left[better] = left_n[j, np.arange(S)][better]
-    leaf_cost = level.count * box_area(level.box_min, level.box_max)
-    return best_cost < leaf_cost, best_axis, best_left
+    area = box_area(level.box_min, level.box_max)
+    return best_cost + traversal_cost * area < level.count * area, best_axis, best_left
 
 
 def _sweep(count, lo, hi):

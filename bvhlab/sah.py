@@ -25,15 +25,20 @@ from .mesh import Mesh, load
 _LOW = np.int64(0xFFFFFFFF)
 
 
-def build(mesh: Mesh | str) -> BVH:
+def build(mesh: Mesh | str, traversal_cost: float = 0.0) -> BVH:
     """Build a BVH with full-sweep SAH splits (article 2).
 
     Parameters
     ----------
     mesh : Mesh or str
         The mesh, or anything :func:`bvhlab.mesh.load` takes.
+    traversal_cost : float
+        As in :func:`bvhlab.binned.build`: 0 is the article's rule, 1 tinybvh's.
     """
-    return _build.build(load(mesh), choose_split, "sah", {})
+    if not traversal_cost >= 0:
+        raise ValueError(f"traversal_cost must be >= 0, got {traversal_cost}")
+    return _build.build(load(mesh), lambda level: choose_split(level, traversal_cost), "sah",
+                        {"traversal_cost": float(traversal_cost)})
 
 
 def float_to_key(x: np.ndarray) -> np.ndarray:
@@ -61,7 +66,7 @@ def _segmented_scan(keys, segment, n_seg, reverse: bool):
     return key_to_float(lo), key_to_float(hi)
 
 
-def choose_split(level: _build.Level):
+def choose_split(level: _build.Level, traversal_cost: float = 0.0):
     """Per node: the cheapest of all sorted-order splits on all axes, and its left count."""
     S = len(level.count)
     m = len(level.slots)
@@ -88,5 +93,5 @@ def choose_split(level: _build.Level):
         best_cost[better] = seg_best[better]
         best_axis[better] = axis
         best_left[better] = at[better] + 1
-    leaf_cost = level.count * box_area(level.box_min, level.box_max)
-    return best_cost < leaf_cost, best_axis, best_left
+    area = box_area(level.box_min, level.box_max)
+    return best_cost + traversal_cost * area < level.count * area, best_axis, best_left

@@ -85,6 +85,74 @@ def bvh_arrays(bvh: BVH, device: str) -> dict:
     return per_device[device]
 
 
+class Launch:
+    """Device arrays for one batch of rays, ready to launch again and again (for benchmarks).
+
+    ``Launch(bvh, rays, backend, ...)()`` traverses; :meth:`result` returns the hits. On the
+    CPU the arrays alias the numpy buffers; on CUDA the rays are uploaded once, here.
+    """
+
+    def __init__(self, bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "near",
+                 any_hit: bool = False, counters: bool = False, det_epsilon: float = DET_EPSILON):
+        if order not in ORDERS:
+            raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
+        if not isinstance(rays, Rays):
+            raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
+        self.device = device = device_name(backend)
+        wp, k = _warp(), _kernels()
+        self._wp, self._k = wp, k
+        self.arrays = bvh_arrays(bvh, device)
+        self.n = n = len(rays)
+        self.counters = counters
+        copy = device != "cpu"  # on the CPU, warp arrays alias the numpy buffers
+        self.origins = wp.array(rays.origins, dtype=wp.vec3, device=device, copy=copy)
+        self.directions = wp.array(rays.directions, dtype=wp.vec3, device=device, copy=copy)
+        self.t_max = wp.array(rays.t_max, dtype=wp.float32, device=device, copy=copy)
+        self.record = np.empty(n, HIT_DTYPE)
+        self.hits = wp.array(self.record, dtype=k.Hit, device=device, copy=copy)
+        self.visited_np = np.zeros(n if counters else 1, np.int32)
+        self.tested_np = np.zeros(n if counters else 1, np.int32)
+        self.visited = wp.array(self.visited_np, dtype=wp.int32, device=device, copy=copy)
+        self.tested = wp.array(self.tested_np, dtype=wp.int32, device=device, copy=copy)
+        self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
+        self.flags = [float(det_epsilon), int(order == "near"), int(any_hit), int(counters)]
+
+    def _launch(self, lo: int, hi: int) -> None:
+        if hi <= lo:
+            return
+        a, c = self.arrays, self.counters
+        self._wp.launch(self._k.closest_hit, dim=hi - lo, device=self.device, inputs=[
+            a["nodes"], a["v0"], a["v1"], a["v2"], a["tri_index"],
+            self.origins[lo:hi], self.directions[lo:hi], self.t_max[lo:hi], *self.flags,
+            self.hits[lo:hi], self.visited[lo:hi] if c else self.visited,
+            self.tested[lo:hi] if c else self.tested, self.overflow])
+
+    def __call__(self, threads: int | None = None) -> "Launch":
+        """Traverse all rays (CPU: on ``threads`` threads, None for one per core); waits."""
+        threads = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
+        if self.device == "cpu" and threads > 1 and self.n > CPU_CHUNK:
+            bounds = list(range(0, self.n, CPU_CHUNK)) + [self.n]
+            with ThreadPoolExecutor(threads) as pool:
+                list(pool.map(lambda b: self._launch(*b), zip(bounds[:-1], bounds[1:])))
+        else:
+            self._launch(0, self.n)
+            self._wp.synchronize_device(self.device)
+        return self
+
+    def result(self):
+        """Hits (and the counters, if asked for) of the last launch."""
+        record, visited, tested = self.record, self.visited_np, self.tested_np
+        if self.device != "cpu":
+            record = self.hits.numpy().view(HIT_DTYPE).copy()
+            visited, tested = self.visited.numpy(), self.tested.numpy()
+        overflow = int(self.overflow.numpy()[0])
+        if overflow:
+            raise RuntimeError(f"traversal stack overflow on {overflow} pushes: the tree is "
+                               f"deeper than the kernel's stack ({self._k.STACK_SIZE})")
+        hits = Hits(record)
+        return (hits, visited, tested) if self.counters else hits
+
+
 def intersect(bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "near",
               any_hit: bool = False, counters: bool = False, threads: int | None = None,
               det_epsilon: float = DET_EPSILON):
@@ -104,49 +172,5 @@ def intersect(bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "nea
     RuntimeError
         If a traversal stack overflowed (cannot happen for trees from bvhlab's builders).
     """
-    if order not in ORDERS:
-        raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
-    if not isinstance(rays, Rays):
-        raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
-    device = device_name(backend)
-    wp, k = _warp(), _kernels()
-    arrays = bvh_arrays(bvh, device)
-    n = len(rays)
-    on_cpu = device == "cpu"
-    copy = not on_cpu  # on the CPU, warp arrays alias the numpy buffers
-    origins = wp.array(rays.origins, dtype=wp.vec3, device=device, copy=copy)
-    directions = wp.array(rays.directions, dtype=wp.vec3, device=device, copy=copy)
-    t_max = wp.array(rays.t_max, dtype=wp.float32, device=device, copy=copy)
-    record = np.empty(n, HIT_DTYPE)
-    hits = wp.array(record, dtype=k.Hit, device=device, copy=copy)
-    visited_np = np.zeros(n if counters else 1, np.int32)
-    tested_np = np.zeros(n if counters else 1, np.int32)
-    visited = wp.array(visited_np, dtype=wp.int32, device=device, copy=copy)
-    tested = wp.array(tested_np, dtype=wp.int32, device=device, copy=copy)
-    overflow = wp.zeros(1, dtype=wp.int32, device=device)
-    flags = [float(det_epsilon), int(order == "near"), int(any_hit), int(counters)]
-
-    def launch(lo: int, hi: int):
-        if hi <= lo:
-            return
-        wp.launch(k.closest_hit, dim=hi - lo, device=device, inputs=[
-            arrays["nodes"], arrays["v0"], arrays["v1"], arrays["v2"], arrays["tri_index"],
-            origins[lo:hi], directions[lo:hi], t_max[lo:hi], *flags,
-            hits[lo:hi], visited[lo:hi] if counters else visited,
-            tested[lo:hi] if counters else tested, overflow])
-
-    threads = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
-    if on_cpu and threads > 1 and n > CPU_CHUNK:
-        bounds = list(range(0, n, CPU_CHUNK)) + [n]
-        with ThreadPoolExecutor(threads) as pool:
-            list(pool.map(lambda b: launch(*b), zip(bounds[:-1], bounds[1:])))
-    else:
-        launch(0, n)
-    if not on_cpu:
-        record = hits.numpy().view(HIT_DTYPE).copy()
-        visited_np, tested_np = visited.numpy(), tested.numpy()
-    if int(overflow.numpy()[0]):
-        raise RuntimeError(f"traversal stack overflow on {int(overflow.numpy()[0])} pushes: "
-                           f"the tree is deeper than the kernel's stack ({k.STACK_SIZE})")
-    result = Hits(record)
-    return (result, visited_np, tested_np) if counters else result
+    launch = Launch(bvh, rays, backend, order, any_hit, counters, det_epsilon)
+    return launch(threads).result()

@@ -66,13 +66,15 @@ def safe_inverse(d: float):
 @wp.func
 def intersect_box(origin: wp.vec3, inv_direction: wp.vec3, t_best: float,
                   box_min: wp.vec3, box_max: wp.vec3):
-    t_near = -NO_HIT
-    t_far = NO_HIT
-    for k in range(3):  # the three slabs
-        t1 = (box_min[k] - origin[k]) * inv_direction[k]
-        t2 = (box_max[k] - origin[k]) * inv_direction[k]
-        t_near = wp.max(t_near, wp.min(t1, t2))
-        t_far = wp.min(t_far, wp.max(t1, t2))
+    # the three slabs, written out
+    tx1 = (box_min[0] - origin[0]) * inv_direction[0]
+    tx2 = (box_max[0] - origin[0]) * inv_direction[0]
+    ty1 = (box_min[1] - origin[1]) * inv_direction[1]
+    ty2 = (box_max[1] - origin[1]) * inv_direction[1]
+    tz1 = (box_min[2] - origin[2]) * inv_direction[2]
+    tz2 = (box_max[2] - origin[2]) * inv_direction[2]
+    t_near = wp.max(wp.max(-NO_HIT, wp.min(tx1, tx2)), wp.max(wp.min(ty1, ty2), wp.min(tz1, tz2)))
+    t_far = wp.min(wp.min(NO_HIT, wp.max(tx1, tx2)), wp.min(wp.max(ty1, ty2), wp.max(tz1, tz2)))
     if t_far >= t_near and t_near < t_best and t_far > 0.0:
         return t_near
     return NO_HIT
@@ -143,9 +145,10 @@ def traverse_one(nodes: wp.array(dtype=Node), v0: wp.array(dtype=wp.vec3),
         else:
             # an interior node: test both children, go to the first hit, push the other
             left = int(current.left_first)
-            d0 = intersect_box(origin, inv_direction, t_best, nodes[left].aabb_min, nodes[left].aabb_max)
-            d1 = intersect_box(origin, inv_direction, t_best, nodes[left + 1].aabb_min,
-                               nodes[left + 1].aabb_max)
+            child0 = nodes[left]
+            child1 = nodes[left + 1]
+            d0 = intersect_box(origin, inv_direction, t_best, child0.aabb_min, child0.aabb_max)
+            d1 = intersect_box(origin, inv_direction, t_best, child1.aabb_min, child1.aabb_max)
             near = int(0)
             if near_first != 0:
                 if d1 < d0:
