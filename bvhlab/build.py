@@ -3,15 +3,18 @@
 The builders differ only in how they choose a split; this module does everything else, one tree
 level at a time, with no Python loop over nodes or triangles:
 
-1. Before the first level, sort the triangle indices by centroid once per axis: ``order[k]``.
-2. Every node owns one range ``first .. first + count`` of slots, the same range in all three
-   orders, and in ``order[k]`` its triangles are sorted by centroid ``k``.
-3. For all nodes of a level at once: compute the boxes (one ``reduceat`` over the range), ask the
-   split policy for ``(split, axis, n_left)`` per node, and partition every order *stably* within
-   each range: the first ``n_left`` triangles of ``order[axis]`` go left, all other go right. A
-   stable partition keeps each child's triangles sorted in all three orders, so nothing is sorted
-   again (that is what makes the full-sweep SAH of stage 2 affordable).
-4. The children become the next level; the loop runs once per level.
+1. Before the first level, sort the triangles by centroid once per axis: ``order[k]``, and next
+   to each order a *payload* (the centroid along ``k`` and the triangle's box) in the same order.
+2. The nodes of a level own consecutive ranges ``first .. first + count`` of these working
+   arrays, the same range in all three orders; in ``order[k]`` a node's triangles are sorted by
+   centroid ``k``.
+3. For all nodes of a level at once: compute the boxes (one ``reduceat`` over the ranges), ask
+   the split policy for ``(split, axis, n_left)`` per node, and partition every order and
+   payload *stably*: the first ``n_left`` triangles of ``order[axis]`` go left, the others right.
+   A stable partition keeps each child's triangles sorted in all three orders, so nothing is
+   sorted again (that is what makes the full-sweep SAH of stage 2 affordable).
+4. Leaves leave the working arrays (their triangles go to ``tri_index``), so the next level's
+   arrays hold only the triangles still to split, in order: the policies read plain slices.
 
 Depth is limited by :data:`bvhlab.bvh.MAX_DEPTH`: a node at depth ``MAX_DEPTH - 1`` becomes a
 leaf whatever its size, so the traversal stack never overflows. Splits always leave both children
@@ -22,13 +25,12 @@ there, the policies make leaves of the triangles they cannot separate.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .bvh import BVH, MAX_DEPTH, NODE_DTYPE, ROOT
 from .mesh import Mesh
-
 
 #: Rows of the per-axis payload that travels with each order: the centroid along that axis,
 #: then the triangle's box (min x, y, z, max x, y, z).
@@ -39,35 +41,31 @@ CENTROID, BOX_MIN, BOX_MAX = 0, slice(1, 4), slice(4, 7)
 class Level:
     """The nodes of one tree level, handed to a split policy.
 
-    ``S`` nodes own ``m`` slots in all; arrays of length ``S`` are per node, of length ``m`` per
-    slot (in slot order, so the slots of node ``s`` are ``starts[s] .. starts[s] + count[s]``).
+    ``S`` nodes, each with at least two triangles, own the ``m`` working slots in order: node
+    ``s`` owns ``first[s] .. first[s] + count[s]``.
     """
 
     depth: int
-    first: np.ndarray    # (S,) int64: first slot of each node
-    count: np.ndarray    # (S,) int64: triangles per node
-    starts: np.ndarray   # (S,) int64: index of each node's first slot in ``slots``
-    slots: np.ndarray    # (m,) int64: the slots of all nodes, ascending
+    first: np.ndarray    # (S,) int64: first working slot of each node
+    count: np.ndarray    # (S,) int64: triangles per node, >= 2
     segment: np.ndarray  # (m,) int64: which node (0..S-1) owns each slot
     box_min: np.ndarray  # (S, 3) float32: node boxes
     box_max: np.ndarray  # (S, 3) float32
-    order: np.ndarray    # (3, F) int32: triangle index per slot, sorted by centroid per axis
-    payload: np.ndarray  # (3, 7, F) float32: per axis, CENTROID/BOX_MIN/BOX_MAX rows in that order
-    _gathered: dict = field(default_factory=dict, repr=False)
+    order: np.ndarray    # (3, m) int32: triangle per slot, sorted by centroid per axis
+    payload: np.ndarray  # (3, 7, m) float32: per axis, CENTROID/BOX_MIN/BOX_MAX rows in that order
+
+    @property
+    def starts(self) -> np.ndarray:
+        """(S,) first slot of each node (the same as ``first``: slots are consecutive)."""
+        return self.first
 
     def sorted_along(self, axis: int) -> np.ndarray:
         """(m,) int32: the triangles of every node, sorted by centroid ``axis``."""
-        return self.order[axis, self.slots]
+        return self.order[axis]
 
     def payload_along(self, axis: int) -> np.ndarray:
-        """(7, m) float32: centroid ``axis`` and box of every triangle, in ``order[axis]``.
-
-        The payload is kept sorted with the order, so this reads memory nearly in sequence
-        instead of gathering by triangle index.
-        """
-        if axis not in self._gathered:  # the partition moves the same data: gather it once
-            self._gathered[axis] = np.take(self.payload[axis], self.slots, axis=1)
-        return self._gathered[axis]
+        """(7, m) float32: centroid ``axis`` and box of every triangle, in ``order[axis]``."""
+        return self.payload[axis]
 
 
 def run_boxes(payload: np.ndarray, run: np.ndarray):
@@ -98,83 +96,111 @@ def build(mesh: Mesh, choose_split, method: str, params: dict) -> BVH:
     rows = np.concatenate([centroids.T, corners.min(axis=1).T, corners.max(axis=1).T])  # (9, F)
     payload = np.stack([rows[[k, 3, 4, 5, 6, 7, 8]][:, order[k]] for k in range(3)])
     nodes = np.zeros(max(2 * n, 1), NODE_DTYPE)
+    tri_index = np.zeros(n, np.uint32)
     goes_left = np.zeros(n, bool)
 
+    if n == 1:
+        return _finish(mesh, nodes[:1], rows, order, method, params, start_time)
     node_id = np.array([ROOT])
-    first = np.array([0], np.int64)
+    first = np.array([0], np.int64)      # in the working arrays
+    out_first = np.array([0], np.int64)  # in tri_index
     count = np.array([n], np.int64)
     next_free = ROOT + 2  # node 1 stays unused: sibling pairs then share a 64-byte line
     for depth in range(MAX_DEPTH):
-        starts = np.cumsum(count) - count
-        slots = np.repeat(first - starts, count) + np.arange(count.sum())
         segment = np.repeat(np.arange(len(count)), count)
-        level = Level(depth, first, count, starts, slots, segment, None, None, order, payload)
-        level.box_min, level.box_max = run_boxes(level.payload_along(0), starts)
-        nodes["aabb_min"][node_id] = level.box_min
-        nodes["aabb_max"][node_id] = level.box_max
-        # a single triangle cannot be split: only the others go to the policy
-        split = np.zeros(len(count), bool)
-        axis = np.zeros(len(count), np.int64)
-        n_left = np.zeros(len(count), np.int64)
-        several = count > 1
-        if depth < MAX_DEPTH - 1 and several.any():
-            asked = level if several.all() else _subset(level, several)
-            s, a, nl = choose_split(asked)
-            split[several], axis[several], n_left[several] = s, a, nl
-            split &= (n_left >= 1) & (n_left < count)
+        box_min, box_max = run_boxes(payload[0], first)
+        nodes["aabb_min"][node_id] = box_min
+        nodes["aabb_max"][node_id] = box_max
+        level = Level(depth, first, count, segment, box_min, box_max, order, payload)
+        if depth < MAX_DEPTH - 1:
+            split, axis, n_left = choose_split(level)
+            split = split & (n_left >= 1) & (n_left < count)
+        else:
+            split = np.zeros(len(count), bool)
 
         leaf = ~split
-        nodes["left_first"][node_id[leaf]] = first[leaf]
-        nodes["tri_count"][node_id[leaf]] = count[leaf]
+        _emit_leaves(nodes, tri_index, node_id[leaf], first[leaf], out_first[leaf], count[leaf],
+                     order[0])
         if not split.any():
             break
         children = next_free + 2 * np.arange(split.sum())
         next_free += 2 * int(split.sum())
         nodes["left_first"][node_id[split]] = children
-        _partition(level, split, axis, n_left, goes_left)
+        nl, c, of = n_left[split], count[split], out_first[split]
+        child_id = np.stack([children, children + 1], axis=1).reshape(-1)
+        child_count = np.stack([nl, c - nl], axis=1).reshape(-1)
+        child_out = np.stack([of, of + nl], axis=1).reshape(-1)
+        order, payload, child_first = _partition(level, split, axis, n_left, goes_left,
+                                                 child_count, child_id, child_out, nodes,
+                                                 tri_index)
+        keep = child_count > 1  # single triangles became leaves in the partition
+        node_id, first = child_id[keep], child_first[keep]
+        out_first, count = child_out[keep], child_count[keep]
+        if not len(count):
+            break
 
-        nl, f, c = n_left[split], first[split], count[split]
-        node_id = np.stack([children, children + 1], axis=1).reshape(-1)
-        first = np.stack([f, f + nl], axis=1).reshape(-1)
-        count = np.stack([nl, c - nl], axis=1).reshape(-1)
-
-    nodes = nodes[: next_free if next_free > ROOT + 2 else 1]
-    return BVH(mesh, nodes, order[0].astype(np.uint32), method, dict(params),
-               time.perf_counter() - start_time)
+    return _finish(mesh, nodes[:next_free], tri_index, None, method, params, start_time)
 
 
-def _partition(level: Level, split, axis, n_left, goes_left) -> None:
-    """Stable in-range partition of all three orders (and payloads) of the splitting nodes."""
-    keep = split[level.segment]
-    slots = level.slots[keep]
-    seg = level.segment[keep]
+def _finish(mesh, nodes, tri_index, order, method, params, start_time):
+    if len(nodes) == 1:  # a single triangle: the root is the only node
+        corners = mesh.corners
+        nodes["aabb_min"][0], nodes["aabb_max"][0] = corners.min(axis=(0, 1)), corners.max(axis=(0, 1))
+        nodes["left_first"][0], nodes["tri_count"][0] = 0, len(mesh)
+        tri_index = np.arange(len(mesh), dtype=np.uint32)
+    return BVH(mesh, nodes, tri_index, method, dict(params), time.perf_counter() - start_time)
+
+
+def _emit_leaves(nodes, tri_index, ids, first, out_first, count, order0) -> None:
+    """Make leaves of nodes ``ids``: their triangles go to ``tri_index`` at ``out_first``."""
+    nodes["left_first"][ids] = out_first
+    nodes["tri_count"][ids] = count
+    local = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    tri_index[np.repeat(out_first, count) + local] = order0[np.repeat(first, count) + local]
+
+
+def _partition(level: Level, split, axis, n_left, goes_left, child_count, child_id, child_out,
+               nodes, tri_index):
+    """Stable partition of the splitting nodes' triangles into next level's working arrays.
+
+    Returns the new ``order``, ``payload`` and each child's first slot there. Children of one
+    triangle become leaves here and get no slot (they are written to a spare last column).
+    """
+    seg = level.segment
+    m = len(seg)
+    slot = np.arange(m)
     # which triangles go left: the first n_left of each node along its split axis
-    along_axis = level.order[axis[seg], slots]
-    rank = slots - level.first[seg]
-    goes_left[along_axis] = rank < n_left[seg]
+    along_axis = level.order[axis[seg], slot]
+    goes_left[along_axis] = slot - level.first[seg] < n_left[seg]
 
-    # slots are grouped by node; index of each node's first slot inside `slots`
-    counts = level.count[split]
-    seg_start = np.repeat(np.cumsum(counts) - counts, counts)
-    local = np.arange(len(slots)) - seg_start
+    keep_child = child_count > 1
+    child_first = np.cumsum(np.where(keep_child, child_count, 0)) - np.where(keep_child, child_count, 0)
+    m_next = int(child_count[keep_child].sum())
+    # per splitting node (index into the split nodes): its children are 2j and 2j + 1
+    split_rank = np.cumsum(split) - 1
+    in_split = split[seg]
+    j = split_rank[seg]
+    order = np.empty((3, m_next + 1), np.int32)
+    payload = np.empty((3, 7, m_next + 1), np.float32)
     first = level.first[seg]
-    left_total = n_left[seg]
     for k in range(3):
-        tris = level.order[k, slots]
+        tris = level.order[k]
         left = goes_left[tris]
         lefts_before = np.cumsum(left) - left
-        lefts_before -= lefts_before[seg_start]
-        new_slot = np.where(left, first + lefts_before, first + left_total + (local - lefts_before))
-        level.order[k, new_slot] = tris
-        data = level.payload_along(k)
-        level.payload[k][:, new_slot] = data if len(slots) == len(level.slots) else data[:, keep]
-
-
-def _subset(level: Level, mask: np.ndarray) -> Level:
-    """The nodes of ``level`` where ``mask`` (S,) is True, as a level of their own."""
-    count = level.count[mask]
-    starts = np.cumsum(count) - count
-    keep = mask[level.segment]
-    return Level(level.depth, level.first[mask], count, starts, level.slots[keep],
-                 np.repeat(np.arange(len(count)), count), level.box_min[mask], level.box_max[mask],
-                 level.order, level.payload)
+        lefts_before -= lefts_before[first]  # within the node
+        rights_before = (slot - first) - lefts_before
+        child = 2 * j + (~left)
+        rank = np.where(left, lefts_before, rights_before)
+        dest = np.where(in_split & keep_child[child], child_first[child] + rank, m_next)
+        order[k, dest] = tris
+        payload[k][:, dest] = level.payload[k]
+        if k == 0:  # single-triangle children: leaves now
+            single = np.flatnonzero(in_split & ~keep_child[child])
+            c = child[single]
+            tri_index[child_out[c]] = tris[single]
+            ids = child_id[c]
+            nodes["aabb_min"][ids] = level.payload[0][BOX_MIN, single].T
+            nodes["aabb_max"][ids] = level.payload[0][BOX_MAX, single].T
+            nodes["left_first"][ids] = child_out[c]
+            nodes["tri_count"][ids] = 1
+    return order[:, :m_next], payload[:, :, :m_next], child_first

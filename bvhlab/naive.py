@@ -38,7 +38,7 @@ def choose_split(level: _build.Level):
     axis = np.argmax(extent, axis=1)
     plane = level.box_min[np.arange(len(axis)), axis] + 0.5 * extent[np.arange(len(axis)), axis]
     seg = level.segment
-    centroid = level.payload[axis[seg], _build.CENTROID, level.slots]
+    centroid = level.payload[axis[seg], _build.CENTROID, np.arange(len(seg))]
     below = centroid < plane[seg]
     n_left = np.add.reduceat(below.astype(np.int64), level.starts)
     split = level.count > LEAF_SIZE

@@ -41,16 +41,23 @@ def build(mesh: Mesh | str, traversal_cost: float = 0.0) -> BVH:
                         {"traversal_cost": float(traversal_cost)})
 
 
+_SIGN = np.int32(-0x80000000)
+
+
 def float_to_key(x: np.ndarray) -> np.ndarray:
-    """uint32 keys ordered like the float32 values ``x`` (-0.0 just below +0.0)."""
-    bits = np.ascontiguousarray(x, np.float32).view(np.uint32)
-    return np.where(bits >> 31, ~bits, bits | np.uint32(0x80000000))
+    """uint32 keys ordered like the float32 values ``x`` (-0.0 just below +0.0).
+
+    Negative floats get all bits flipped, the others only the sign bit: ``bits ^ mask`` with
+    ``mask = (bits >> 31) | SIGN`` (an arithmetic shift), three cheap integer passes.
+    """
+    bits = np.ascontiguousarray(x, np.float32).view(np.int32)
+    return (bits ^ ((bits >> 31) | _SIGN)).view(np.uint32)
 
 
 def key_to_float(k: np.ndarray) -> np.ndarray:
     """Inverse of :func:`float_to_key`."""
-    k = k.astype(np.uint32)
-    return np.where(k >> 31, k & np.uint32(0x7FFFFFFF), ~k).view(np.float32)
+    k = np.ascontiguousarray(k.astype(np.uint32, copy=False)).view(np.int32)
+    return (k ^ (~(k >> 31) | _SIGN)).view(np.float32)
 
 
 def _segmented_scan(keys, segment, n_seg, reverse: bool):
@@ -69,7 +76,7 @@ def _segmented_scan(keys, segment, n_seg, reverse: bool):
 def choose_split(level: _build.Level, traversal_cost: float = 0.0):
     """Per node: the cheapest of all sorted-order splits on all axes, and its left count."""
     S = len(level.count)
-    m = len(level.slots)
+    m = len(level.segment)
     seg, starts = level.segment, level.starts
     local = np.arange(m) - starts[seg]
     n_left = local + 1
@@ -83,9 +90,9 @@ def choose_split(level: _build.Level, traversal_cost: float = 0.0):
         k = float_to_key(data[1:]).astype(np.int64).T  # (m, 6): min xyz, max xyz
         pre_lo, pre_hi = _segmented_scan(k, seg, S, reverse=False)
         suf_lo, suf_hi = _segmented_scan(k, seg, S, reverse=True)
-        right_area = np.zeros(m)
-        right_area[:-1] = box_area(suf_lo[1:], suf_hi[1:])
-        cost = n_left * box_area(pre_lo, pre_hi) + n_right * right_area
+        right_area = np.zeros(m, np.float32)
+        right_area[:-1] = _build.area32(suf_lo[1:], suf_hi[1:])
+        cost = n_left * _build.area32(pre_lo, pre_hi) + n_right * right_area
         cost[last] = np.inf
         seg_best = np.minimum.reduceat(cost, starts)
         at = np.minimum.reduceat(np.where(cost == seg_best[seg], local, m), starts)
