@@ -60,17 +60,25 @@ def key_to_float(k: np.ndarray) -> np.ndarray:
     return (k ^ (~(k >> 31) | _SIGN)).view(np.float32)
 
 
-def _segmented_scan(keys, segment, n_seg, reverse: bool):
-    """Running box (min of the first three keys, max of the last three) restarted per node."""
-    seg = segment[::-1] if reverse else segment
-    k = keys[::-1] if reverse else keys
-    down = (n_seg - seg if not reverse else seg)[:, None] << 32   # falls along the scan
-    up = (seg if not reverse else n_seg - seg)[:, None] << 32     # rises along the scan
-    lo = np.minimum.accumulate(k[:, :3] + down, axis=0) - down
-    hi = np.maximum.accumulate(k[:, 3:] + up, axis=0) - up
+def _segmented_scan(keys, down, up, reverse: bool):
+    """Running box of (6, m) keys (rows: min x, y, z, max x, y, z), restarted at every node.
+
+    ``down`` (m,) falls and ``up`` rises along the slots by ``1 << 32`` per node; adding them
+    to the keys makes one accumulate restart at each node boundary.
+    """
     if reverse:
-        lo, hi = lo[::-1], hi[::-1]
+        keys, down, up = keys[:, ::-1], up[::-1], down[::-1]
+    lo = np.minimum.accumulate(keys[:3] + down, axis=1) - down
+    hi = np.maximum.accumulate(keys[3:] + up, axis=1) - up
+    if reverse:
+        lo, hi = lo[:, ::-1], hi[:, ::-1]
     return key_to_float(lo), key_to_float(hi)
+
+
+def _area_rows(lo, hi):
+    """Areas of boxes given as rows (3, m) of min and max."""
+    e = np.maximum(hi - lo, np.float32(0))
+    return np.float32(2) * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0])
 
 
 def choose_split(level: _build.Level, traversal_cost: float = 0.0):
@@ -85,14 +93,15 @@ def choose_split(level: _build.Level, traversal_cost: float = 0.0):
     best_cost = np.full(S, np.inf)
     best_axis = np.zeros(S, np.int64)
     best_left = np.zeros(S, np.int64)
+    up = seg << 32
+    down = (S << 32) - up
     for axis in range(3):
-        data = level.payload_along(axis)
-        k = float_to_key(data[1:]).astype(np.int64).T  # (m, 6): min xyz, max xyz
-        pre_lo, pre_hi = _segmented_scan(k, seg, S, reverse=False)
-        suf_lo, suf_hi = _segmented_scan(k, seg, S, reverse=True)
+        keys = float_to_key(level.payload_along(axis)[1:]).astype(np.int64)  # (6, m)
+        pre_lo, pre_hi = _segmented_scan(keys, down, up, reverse=False)
+        suf_lo, suf_hi = _segmented_scan(keys, down, up, reverse=True)
         right_area = np.zeros(m, np.float32)
-        right_area[:-1] = _build.area32(suf_lo[1:], suf_hi[1:])
-        cost = n_left * _build.area32(pre_lo, pre_hi) + n_right * right_area
+        right_area[:-1] = _area_rows(suf_lo[:, 1:], suf_hi[:, 1:])
+        cost = n_left * _area_rows(pre_lo, pre_hi) + n_right * right_area
         cost[last] = np.inf
         seg_best = np.minimum.reduceat(cost, starts)
         at = np.minimum.reduceat(np.where(cost == seg_best[seg], local, m), starts)

@@ -69,17 +69,14 @@ def device_name(backend: str) -> str:
 
 
 def bvh_arrays(bvh: BVH, device: str) -> dict:
-    """warp arrays of ``bvh`` on ``device``: nodes (32-byte structs), corners in leaf order, ids."""
+    """warp arrays of ``bvh`` on ``device``: nodes (32-byte), ``Tri`` records (48-byte) in leaf
+    order, triangle ids."""
     per_device = _device_arrays.setdefault(bvh, {})
     if device not in per_device:
         wp, k = _warp(), _kernels()
-        tri = bvh.mesh.tri
-        corners = [np.ascontiguousarray(tri[key][bvh.tri_index]) for key in ("vertex0", "vertex1", "vertex2")]
         per_device[device] = {
             "nodes": wp.array(bvh.nodes, dtype=k.Node, device=device),
-            "v0": wp.array(corners[0], dtype=wp.vec3, device=device),
-            "v1": wp.array(corners[1], dtype=wp.vec3, device=device),
-            "v2": wp.array(corners[2], dtype=wp.vec3, device=device),
+            "tris": wp.array(bvh.mesh.tri[bvh.tri_index], dtype=k.Tri, device=device),
             "tri_index": wp.array(bvh.tri_index, dtype=wp.uint32, device=device),
         }
     return per_device[device]
@@ -122,7 +119,7 @@ class Launch:
             return
         a, c = self.arrays, self.counters
         self._wp.launch(self._k.closest_hit, dim=hi - lo, device=self.device, inputs=[
-            a["nodes"], a["v0"], a["v1"], a["v2"], a["tri_index"],
+            a["nodes"], a["tris"], a["tri_index"],
             self.origins[lo:hi], self.directions[lo:hi], self.t_max[lo:hi], *self.flags,
             self.hits[lo:hi], self.visited[lo:hi] if c else self.visited,
             self.tested[lo:hi] if c else self.tested, self.overflow])

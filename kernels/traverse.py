@@ -18,7 +18,7 @@ The stack is a fixed array of :data:`STACK_SIZE` entries; the builders cap the d
 import warp as wp
 
 # no gradients through traversal: skip generating the adjoint code (half the compile time)
-wp.set_module_options({"enable_backward": False})
+wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
 #: Entries of the per-thread traversal stack (== bvhlab.bvh.MAX_DEPTH).
 STACK_SIZE = 64
@@ -40,6 +40,16 @@ class Node:
     left_first: wp.uint32
     aabb_max: wp.vec3
     tri_count: wp.uint32
+
+
+@wp.struct
+class Tri:
+    """Article 7's 48-byte ``Tri``: what intersection reads, nothing else."""
+
+    vertex0: wp.vec3
+    vertex1: wp.vec3
+    vertex2: wp.vec3
+    centroid: wp.vec3
 
 
 @wp.struct
@@ -102,8 +112,7 @@ def intersect_triangle(origin: wp.vec3, direction: wp.vec3, a: wp.vec3, b: wp.ve
 
 
 @wp.func
-def traverse_one(nodes: wp.array(dtype=Node), v0: wp.array(dtype=wp.vec3),
-                 v1: wp.array(dtype=wp.vec3), v2: wp.array(dtype=wp.vec3),
+def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
                  origin: wp.vec3, direction: wp.vec3, t_max: float, det_epsilon: float,
                  near_first: int, any_hit: int, overflow: wp.array(dtype=wp.int32)):
     """Walk one ray; returns (t, u, v, slot, nodes visited, triangles tested)."""
@@ -132,7 +141,9 @@ def traverse_one(nodes: wp.array(dtype=Node), v0: wp.array(dtype=wp.vec3),
             count = int(current.tri_count)
             tested += count
             for slot in range(first, first + count):
-                tuv = intersect_triangle(origin, direction, v0[slot], v1[slot], v2[slot], det_epsilon)
+                tri = tris[slot]
+                tuv = intersect_triangle(origin, direction, tri.vertex0, tri.vertex1, tri.vertex2,
+                                         det_epsilon)
                 if tuv[0] < t_best:
                     t_best = tuv[0]
                     hit_u = tuv[1]
@@ -149,26 +160,20 @@ def traverse_one(nodes: wp.array(dtype=Node), v0: wp.array(dtype=wp.vec3),
             child1 = nodes[left + 1]
             d0 = intersect_box(origin, inv_direction, t_best, child0.aabb_min, child0.aabb_max)
             d1 = intersect_box(origin, inv_direction, t_best, child1.aabb_min, child1.aabb_max)
-            near = int(0)
-            if near_first != 0:
-                if d1 < d0:
+            if d0 < NO_HIT and d1 < NO_HIT:
+                near = int(0)
+                if near_first != 0 and d1 < d0:
                     near = 1
-            else:
-                if d0 == NO_HIT:
-                    near = 1
-            d_near = d0
-            d_far = d1
-            if near == 1:
-                d_near = d1
-                d_far = d0
-            if d_near < NO_HIT:
-                if d_far < NO_HIT:
-                    if depth < STACK_SIZE:
-                        stack[depth] = left + 1 - near
-                        depth += 1
-                    else:
-                        wp.atomic_add(overflow, 0, 1)
+                if depth < STACK_SIZE:
+                    stack[depth] = left + 1 - near
+                    depth += 1
+                else:
+                    wp.atomic_add(overflow, 0, 1)
                 node = left + near
+            elif d0 < NO_HIT:
+                node = left
+            elif d1 < NO_HIT:
+                node = left + 1
             else:
                 pop = True
         if pop:
@@ -182,8 +187,7 @@ def traverse_one(nodes: wp.array(dtype=Node), v0: wp.array(dtype=wp.vec3),
 
 
 @wp.kernel
-def closest_hit(nodes: wp.array(dtype=Node), v0: wp.array(dtype=wp.vec3),
-                v1: wp.array(dtype=wp.vec3), v2: wp.array(dtype=wp.vec3),
+def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
                 tri_index: wp.array(dtype=wp.uint32), origins: wp.array(dtype=wp.vec3),
                 directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
                 det_epsilon: float, near_first: int, any_hit: int, count: int,
@@ -191,13 +195,13 @@ def closest_hit(nodes: wp.array(dtype=Node), v0: wp.array(dtype=wp.vec3),
                 tested: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32)):
     """One thread per ray; writes the 16-byte hit record (inst_prim = triangle id, or MISS).
 
-    ``v0``, ``v1``, ``v2`` hold the corners in leaf order (``mesh.tri[...][tri_index]``), so a
+    ``tris`` holds the 48-byte ``Tri`` records in leaf order (``mesh.tri[tri_index]``), so a
     leaf's triangles are read in sequence; the triangle id comes from ``tri_index`` at the end.
     ``any_hit = 1`` stops at the first hit found (shadow rays).
     """
     i = wp.tid()
     t, u, v, slot, n_visited, n_tested = traverse_one(
-        nodes, v0, v1, v2, origins[i], directions[i], t_max[i], det_epsilon, near_first, any_hit,
+        nodes, tris, origins[i], directions[i], t_max[i], det_epsilon, near_first, any_hit,
         overflow)
     hit = Hit()
     if slot >= 0:
