@@ -252,5 +252,36 @@ def bench_trace(args) -> int:
     return 0
 
 
+def bench_numpy(args) -> int:
+    """The numpy reference on primary rays: builders x orders, with nodes and triangles per ray."""
+    from .oracle import agreement, intersect_brute
+    from .traverse import intersect
+
+    name = args.mesh
+    if name is None:
+        folder = data_dir(args.data)
+        if folder is None:
+            raise ValueError("armadillo.tri not found: pass --mesh, --data or set BVHLAB_DATA")
+        name = str(folder / "armadillo.tri")
+    mesh = load(name)
+    rays = Rays.looking_at(mesh.bounds, args.size, args.size)
+    threads = args.threads or os.cpu_count()
+    sample = np.random.default_rng(0).choice(len(rays), min(len(rays), 1024), replace=False)
+    _, t_ref = intersect_brute(mesh, rays[sample])
+    print(f"{mesh.name}: {len(mesh)} triangles, {args.size}x{args.size} primary rays, numpy "
+          f"traversal on {threads} threads (chunks of rays); agreement on {len(sample)} rays")
+    print(f"{'builder':8s} {'order':10s} {'Mrays/s':>8s} {'nodes/ray':>9s} {'tris/ray':>8s} "
+          f"{'hit %':>6s} {'agree':>6s}")
+    for method in ("naive", "sah", "binned"):
+        bvh = build_bvh(mesh, method)
+        for order in ("near", "unordered"):
+            seconds, (hits, visited, tested) = _best_of(
+                lambda: intersect(bvh, rays, order=order, counters=True, threads=threads), 1)
+            print(f"{method:8s} {order:10s} {len(rays) / seconds / 1e6:8.3f} {visited.mean():9.1f} "
+                  f"{tested.mean():8.2f} {100 * hits.hit.mean():6.1f} "
+                  f"{agreement(hits.t[sample], t_ref).mean():6.4f}", flush=True)
+    return 0
+
+
 def main(args) -> int:
-    return bench_build(args) if args.what == "build" else bench_trace(args)
+    return {"build": bench_build, "trace": bench_trace, "numpy": bench_numpy}[args.what](args)

@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 from .builders import BUILDERS, build_bvh
+from .trace import BACKENDS
 
 
 def _add_build_args(p):
@@ -87,7 +88,7 @@ def main(argv=None) -> int:
     _add_build_args(p)
     p.add_argument("--rays", required=True, help=".npz with origins, directions (N, 3), tmax (N,)")
     p.add_argument("--out", required=True, help=".npz to write t, prim, u, v")
-    p.add_argument("--backend", default="numpy", help="numpy (default)")
+    p.add_argument("--backend", choices=BACKENDS, default="numpy")
     p.set_defaults(func=cmd_trace)
 
     p = sub.add_parser("demo", help="the three builders side by side on a built-in scene")
@@ -114,6 +115,12 @@ def main(argv=None) -> int:
     t.add_argument("--gpu", action="store_true", help="CUDA engines, 1920x1080 and 4M rays")
     t.add_argument("--json", default=None, help="also write the results here")
     t.set_defaults(func=cmd_bench)
+    n = bsub.add_parser("numpy", help="numpy traversal: builders x near/unordered, nodes per ray")
+    n.add_argument("--mesh", default=None, help="default: armadillo.tri of the shared meshes")
+    n.add_argument("--data", default=None, help="folder of the shared meshes")
+    n.add_argument("--size", type=int, default=1024)
+    n.add_argument("--threads", type=int, default=None)
+    n.set_defaults(func=cmd_bench)
 
     args = parser.parse_args(argv)
     try:

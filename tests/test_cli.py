@@ -56,3 +56,19 @@ def test_demo_writes_a_picture(tmp_path, capsys):
     assert "naive" in text and "sah" in text and "binned" in text
     img = read_image(out)
     assert img.shape == (32, 32, 3) and img.max() > 0.2 and img.min() == 0
+
+
+def test_trace_backends_agree(tmp_path):
+    import pytest
+
+    pytest.importorskip("warp", reason="warp-lang is not installed")
+    rays = Rays.random(load("spiky:2000").bounds, 400, seed=9)
+    np.savez(tmp_path / "rays.npz", origins=rays.origins, directions=rays.directions)
+    outs = {}
+    for backend in ("numpy", "warp-cpu"):
+        out = tmp_path / f"{backend}.npz"
+        assert main(["trace", "spiky:2000", "--rays", str(tmp_path / "rays.npz"),
+                     "--out", str(out), "--backend", backend]) == 0
+        outs[backend] = np.load(out)
+    for key in ("t", "prim", "u", "v"):
+        np.testing.assert_array_equal(outs["numpy"][key], outs["warp-cpu"][key])
