@@ -90,17 +90,28 @@ def build(mesh: Mesh, choose_split, method: str, params: dict) -> BVH:
     """
     start_time = time.perf_counter()
     corners = mesh.corners
-    centroids = mesh.tri["centroid"]
-    n = len(mesh)
+    nodes, index = build_boxes(corners.min(axis=1), corners.max(axis=1), mesh.tri["centroid"],
+                               choose_split)
+    return BVH(mesh, nodes, index, method, dict(params), time.perf_counter() - start_time)
+
+
+def build_boxes(box_min, box_max, centroids, choose_split):
+    """The engine over any primitives given by their boxes and centroids ((P, 3) float32 each).
+
+    Returns ``(nodes, index)``: the node array and the primitive index per leaf slot.
+    """
+    n = len(centroids)
     order = np.stack([np.argsort(centroids[:, k], kind="stable") for k in range(3)]).astype(np.int32)
-    rows = np.concatenate([centroids.T, corners.min(axis=1).T, corners.max(axis=1).T])  # (9, F)
+    rows = np.concatenate([centroids.T, box_min.T, box_max.T]).astype(np.float32)  # (9, P)
     payload = np.stack([rows[[k, 3, 4, 5, 6, 7, 8]][:, order[k]] for k in range(3)])
     nodes = np.zeros(max(2 * n, 1), NODE_DTYPE)
     tri_index = np.zeros(n, np.uint32)
     goes_left = np.zeros(n, bool)
 
-    if n == 1:
-        return _finish(mesh, nodes[:1], rows, order, method, params, start_time)
+    if n == 1:  # a single primitive: the root is the only node, a leaf
+        nodes["aabb_min"][0], nodes["aabb_max"][0] = box_min[0], box_max[0]
+        nodes["tri_count"][0] = 1
+        return nodes[:1], tri_index
     node_id = np.array([ROOT])
     first = np.array([0], np.int64)      # in the working arrays
     out_first = np.array([0], np.int64)  # in tri_index
@@ -139,16 +150,7 @@ def build(mesh: Mesh, choose_split, method: str, params: dict) -> BVH:
         if not len(count):
             break
 
-    return _finish(mesh, nodes[:next_free], tri_index, None, method, params, start_time)
-
-
-def _finish(mesh, nodes, tri_index, order, method, params, start_time):
-    if len(nodes) == 1:  # a single triangle: the root is the only node
-        corners = mesh.corners
-        nodes["aabb_min"][0], nodes["aabb_max"][0] = corners.min(axis=(0, 1)), corners.max(axis=(0, 1))
-        nodes["left_first"][0], nodes["tri_count"][0] = 0, len(mesh)
-        tri_index = np.arange(len(mesh), dtype=np.uint32)
-    return BVH(mesh, nodes, tri_index, method, dict(params), time.perf_counter() - start_time)
+    return nodes[:next_free], tri_index
 
 
 def _emit_leaves(nodes, tri_index, ids, first, out_first, count, order0) -> None:

@@ -1,0 +1,287 @@
+"""Stage 6 (article 6): a TLAS over instances, and traversal of TLAS + BLAS.
+
+The TLAS uses the same 32-byte node layout as a BLAS; a leaf's ``left_first`` indexes
+``inst_index`` and ``tri_count`` counts its instances.
+
+Two builders over the instances' world boxes:
+
+* ``"agglomerative"``: Walter et al. (2008), as in article 6: repeatedly merge clusters that
+  are each other's best match, the best match being the cluster whose union box has the least
+  surface area. Article 6 searches all clusters for every match (O(N^2) a step); here the
+  candidates of a cluster are its ``WINDOW`` neighbours on either side in Morton order of the
+  box centres, and all mutual pairs of one round merge at once, so a round is a few array
+  operations and the number of rounds grows like the tree's depth.
+* ``"binned"``: the binned SAH builder of stage 3 over the instance boxes, for comparison.
+
+The hit record's ``inst_prim`` packs the instance id above the primitive id; the split is chosen
+from the scene (:func:`prim_bits`), and a scene that cannot fit 32 bits raises ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import build as _build
+from .bvh import MAX_DEPTH, NODE_DTYPE, ROOT, box_area
+from .instances import Instances, to_object_space
+from .rays import MISS, Hits, Rays
+
+#: Neighbours on either side in Morton order that a cluster considers as its best match.
+WINDOW = 8
+#: Bits per axis of the Morton code of box centres.
+MORTON_BITS = 10
+METHODS = ("agglomerative", "binned")
+
+
+def prim_bits(instances: Instances) -> int:
+    """Low bits of ``inst_prim`` for the primitive id: just enough for the largest BLAS.
+
+    Raises ``ValueError`` when the instance ids do not fit the remaining bits.
+    """
+    return split_bits(len(instances), max(len(b.mesh) for b in instances.blas))
+
+
+def split_bits(n_instances: int, max_prims: int) -> int:
+    """:func:`prim_bits` from the counts alone. Article 10's 11,042 dragons of 19,332 triangles
+    need 15 primitive bits, leaving 17 for instances (the series' fixed 20/12 split holds only
+    4,096 instances)."""
+    bits = max(1, int(max_prims - 1).bit_length())
+    inst_bits = 32 - bits
+    largest = ((n_instances - 1) << bits) | (max_prims - 1)
+    if inst_bits <= 0 or n_instances > (1 << inst_bits) or largest >= int(MISS):
+        raise ValueError(
+            f"{n_instances} instances of up to {max_prims} triangles do not fit the 32-bit "
+            f"inst_prim: the triangles need {bits} bits, leaving {inst_bits} for at most "
+            f"{(1 << max(inst_bits, 0)) - (1 if bits + inst_bits == 32 else 0)} instances")
+    return bits
+
+
+@dataclass(eq=False)
+class TLAS:
+    """A top-level tree over instances.
+
+    Attributes
+    ----------
+    instances : Instances
+    nodes : (N,) NODE_DTYPE
+        Leaves point into ``inst_index``.
+    inst_index : (I,) uint32
+        Instance ids in leaf order.
+    prim_bits : int
+        Split of ``inst_prim`` (see :func:`prim_bits`).
+    method : str
+    build_seconds : float
+    """
+
+    instances: Instances
+    nodes: np.ndarray
+    inst_index: np.ndarray
+    prim_bits: int
+    method: str
+    build_seconds: float
+
+    def sah_cost(self) -> float:
+        """The tree's SAH cost over the instance boxes (as :func:`bvhlab.bvh.sah_cost`)."""
+        from .bvh import sah_cost
+
+        return sah_cost(self)
+
+
+def build(instances: Instances, method: str = "agglomerative") -> TLAS:
+    """Build a TLAS over ``instances`` with ``method`` (see the module text)."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    bits = prim_bits(instances)
+    start = time.perf_counter()
+    lo = instances.world_bounds[:, 0].astype(np.float32)
+    hi = instances.world_bounds[:, 1].astype(np.float32)
+    if method == "binned":
+        from .binned import choose_split
+
+        nodes, index = _build.build_boxes(lo, hi, (lo + hi) / 2, lambda level: choose_split(level))
+    else:
+        left, right, box_lo, box_hi = agglomerate(lo, hi)
+        nodes, index = flatten(left, right, box_lo, box_hi)
+    return TLAS(instances, nodes, index, bits, method, time.perf_counter() - start)
+
+
+def _morton(centres: np.ndarray) -> np.ndarray:
+    """(K,) uint64 Morton codes of (K, 3) points, MORTON_BITS per axis over their bounds."""
+    lo, hi = centres.min(axis=0), centres.max(axis=0)
+    scale = np.where(hi > lo, ((1 << MORTON_BITS) - 1) / np.where(hi > lo, hi - lo, 1), 0)
+    q = ((centres - lo) * scale).astype(np.uint64)
+    code = np.zeros(len(centres), np.uint64)
+    for bit in range(MORTON_BITS):  # a loop over code bits
+        for axis in range(3):
+            code |= ((q[:, axis] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit + axis)
+    return code
+
+
+def agglomerate(lo: np.ndarray, hi: np.ndarray, window: int = WINDOW):
+    """Agglomerative clustering of boxes (P, 3) into a binary tree.
+
+    Returns ``(left, right, box_lo, box_hi)`` over 2P - 1 tree nodes: nodes 0..P-1 are the
+    leaves (primitive i is node i), the others interior with children ``left``/``right``; the
+    last node is the root.
+    """
+    n = len(lo)
+    total = 2 * n - 1
+    left = np.full(total, -1, np.int64)
+    right = np.full(total, -1, np.int64)
+    box_lo = np.empty((total, 3), np.float32)
+    box_hi = np.empty((total, 3), np.float32)
+    box_lo[:n], box_hi[:n] = lo, hi
+    active = np.arange(n)
+    next_id = n
+    while len(active) > 1:  # rounds; each merges a share of the clusters
+        active = active[np.argsort(_morton((box_lo[active] + box_hi[active]) / 2), kind="stable")]
+        k = len(active)
+        w = min(window, k - 1)
+        offsets = np.concatenate([np.arange(-w, 0), np.arange(1, w + 1)])
+        cand = np.arange(k)[:, None] + offsets[None]
+        valid = (cand >= 0) & (cand < k)
+        cand = np.clip(cand, 0, k - 1)
+        a_lo, a_hi = box_lo[active], box_hi[active]
+        area = box_area(np.minimum(a_lo[:, None], a_lo[cand]), np.maximum(a_hi[:, None], a_hi[cand]))
+        area[~valid] = np.inf
+        best = cand[np.arange(k), np.argmin(area, axis=1)]
+        i = np.flatnonzero((best[best] == np.arange(k)) & (np.arange(k) < best))
+        if len(i) == 0:  # ties everywhere: merge the single cheapest pair
+            flat = int(np.argmin(area))
+            i = np.array([flat // area.shape[1]])
+            best = best.copy()
+            best[i] = cand[i, flat % area.shape[1]]
+        j = best[i]
+        new = next_id + np.arange(len(i))
+        next_id += len(i)
+        left[new], right[new] = active[i], active[j]
+        box_lo[new] = np.minimum(box_lo[active[i]], box_lo[active[j]])
+        box_hi[new] = np.maximum(box_hi[active[i]], box_hi[active[j]])
+        merged = np.zeros(k, bool)
+        merged[i] = merged[j] = True
+        active = np.concatenate([active[~merged], new])
+    return left, right, box_lo, box_hi
+
+
+def flatten(left, right, box_lo, box_hi):
+    """A pointer tree (as from :func:`agglomerate`) in the flat 32-byte layout, level by level:
+    root at 0, node 1 unused, children in pairs. Leaves hold one primitive each.
+
+    Returns ``(nodes, index)``. A tree deeper than MAX_DEPTH raises ``ValueError``.
+    """
+    total = len(left)
+    n_leaves = (total + 1) // 2
+    nodes = np.zeros(max(total + 1, 1), NODE_DTYPE)
+    index = np.zeros(n_leaves, np.uint32)
+    level = np.array([total - 1])  # the root
+    slot = np.array([ROOT])
+    next_node, next_leaf = ROOT + 2, 0
+    for depth in range(MAX_DEPTH + 1):  # a loop over levels
+        if not len(level):
+            break
+        if depth == MAX_DEPTH:
+            raise ValueError(f"the TLAS is deeper than {MAX_DEPTH} levels")
+        nodes["aabb_min"][slot], nodes["aabb_max"][slot] = box_lo[level], box_hi[level]
+        leaf = left[level] < 0
+        leaf_slots = next_leaf + np.arange(leaf.sum())
+        next_leaf += int(leaf.sum())
+        nodes["left_first"][slot[leaf]] = leaf_slots
+        nodes["tri_count"][slot[leaf]] = 1
+        index[leaf_slots] = level[leaf]
+        inner = level[~leaf]
+        pairs = next_node + 2 * np.arange(len(inner))
+        next_node += 2 * len(inner)
+        nodes["left_first"][slot[~leaf]] = pairs
+        level = np.stack([left[inner], right[inner]], axis=1).reshape(-1)
+        slot = np.stack([pairs, pairs + 1], axis=1).reshape(-1)
+    return nodes[: max(next_node, 1) if total > 1 else 1], index
+
+
+# --------------------------------------------------------------------------------------------
+# traversal (numpy reference)
+
+
+def _candidates(tlas: TLAS, rays: Rays):
+    """All (ray, instance, entry distance) whose instance box the ray enters before t_max,
+    found level by level through the TLAS."""
+    from .traverse import NO_HIT, intersect_boxes, safe_inverse
+
+    nodes = tlas.nodes
+    inv = safe_inverse(rays.directions)
+    box = np.concatenate([nodes["aabb_min"], nodes["aabb_max"]], axis=1)
+    ray = np.arange(len(rays))
+    node = np.zeros(len(rays), np.int64)
+    out_ray, out_inst, out_t = [], [], []
+    for _ in range(MAX_DEPTH + 1):  # a loop over TLAS levels
+        if not len(ray):
+            break
+        b = box[node]
+        t = intersect_boxes(rays.origins[ray], inv[ray], rays.t_max[ray], b[:, :3], b[:, 3:])
+        hit = t < NO_HIT
+        ray, node, t = ray[hit], node[hit], t[hit]
+        count = nodes["tri_count"][node].astype(np.int64)
+        first = nodes["left_first"][node].astype(np.int64)
+        leaf = count > 0
+        lc = count[leaf]
+        slots = np.repeat(first[leaf] - (np.cumsum(lc) - lc), lc) + np.arange(lc.sum())
+        out_ray.append(np.repeat(ray[leaf], lc))
+        out_inst.append(tlas.inst_index[slots].astype(np.int64))
+        out_t.append(np.repeat(t[leaf], lc))
+        inner = ~leaf
+        ray = np.repeat(ray[inner], 2)
+        node = (first[inner][:, None] + np.arange(2)).reshape(-1)
+    return np.concatenate(out_ray), np.concatenate(out_inst), np.concatenate(out_t)
+
+
+def intersect(tlas: TLAS, rays: Rays, any_hit: bool = False, threads: int | None = 1) -> Hits:
+    """Closest (or any) hits of world-space ``rays`` against the instanced scene.
+
+    The TLAS gives every ray its candidate instances, nearest box first; candidates are then
+    taken rank by rank (the nearest of every ray, then the second, ...), each ray transformed
+    into its instance's object space and traced through the BLAS with ``t_max`` = its closest
+    hit so far, skipping instances whose box starts beyond it.
+
+    Returns
+    -------
+    Hits
+        ``inst_prim`` packs (instance, triangle) with ``tlas.prim_bits`` low bits; ``t`` is in
+        world units.
+    """
+    from .traverse import intersect as blas_intersect
+
+    inst = tlas.instances
+    n = len(rays)
+    record = Hits.empty(n, tlas.prim_bits).record
+    best = rays.t_max.copy()
+    found = np.zeros(n, bool)
+    ray, cand, entry = _candidates(tlas, rays)
+    order = np.lexsort((entry, ray))
+    ray, cand, entry = ray[order], cand[order], entry[order]
+    starts = np.flatnonzero(np.diff(ray, prepend=-1))
+    rank = np.arange(len(ray)) - np.repeat(starts, np.diff(np.append(starts, len(ray))))
+    for r in range(int(rank.max()) + 1 if len(rank) else 0):  # ranks: overlap depth, not count
+        pick = rank == r
+        rr, ii, tt = ray[pick], cand[pick], entry[pick]
+        live = tt < best[rr]
+        if any_hit:
+            live &= ~found[rr]
+        rr, ii = rr[live], ii[live]
+        for b, tree in enumerate(inst.blas):  # a loop over distinct BLAS
+            sel = inst.blas_id[ii] == b
+            if not sel.any():
+                continue
+            r_sel, i_sel = rr[sel], ii[sel]
+            local = to_object_space(Rays(rays.origins[r_sel], rays.directions[r_sel], best[r_sel]),
+                                    inst.inverses[i_sel])
+            hits = blas_intersect(tree, local, any_hit=any_hit, threads=threads)
+            got = hits.hit & (hits.t < best[r_sel])
+            g = r_sel[got]
+            best[g] = hits.t[got]
+            found[g] = True
+            record["t"][g], record["u"][g], record["v"][g] = hits.t[got], hits.u[got], hits.v[got]
+            record["inst_prim"][g] = ((i_sel[got].astype(np.uint64) << tlas.prim_bits)
+                                      | hits.record["inst_prim"][got]).astype(np.uint32)
+    return Hits(record, tlas.prim_bits)
