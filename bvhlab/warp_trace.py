@@ -171,3 +171,82 @@ def intersect(bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "nea
     """
     launch = Launch(bvh, rays, backend, order, any_hit, counters, det_epsilon)
     return launch(threads).result()
+
+
+_scene_arrays: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def tlas_arrays(tlas, device: str) -> dict:
+    """warp arrays of an instanced scene: the TLAS, per-instance BLAS ids and inverses (float32),
+    and all distinct BLAS concatenated with their node and triangle offsets."""
+    per_device = _scene_arrays.setdefault(tlas, {})
+    if device not in per_device:
+        wp, k = _warp(), _kernels()
+        blas = tlas.instances.blas
+        node_counts = np.array([len(b.nodes) for b in blas])
+        tri_counts = np.array([len(b.tri_index) for b in blas])
+        nodes = np.concatenate([b.nodes for b in blas])
+        tris = np.concatenate([b.mesh.tri[b.tri_index] for b in blas])
+        ids = np.concatenate([b.tri_index for b in blas])
+        per_device[device] = {
+            "tlas": wp.array(tlas.nodes, dtype=k.Node, device=device),
+            "inst_index": wp.array(tlas.inst_index, dtype=wp.uint32, device=device),
+            "inst_blas": wp.array(tlas.instances.blas_id, dtype=wp.int32, device=device),
+            "inverses": wp.array(tlas.instances.inverses.astype(np.float32), dtype=wp.mat44,
+                                 device=device),
+            "blas_nodes": wp.array(nodes, dtype=k.Node, device=device),
+            "blas_tris": wp.array(tris, dtype=k.Tri, device=device),
+            "blas_tri_index": wp.array(ids, dtype=wp.uint32, device=device),
+            "node_base": wp.array((np.cumsum(node_counts) - node_counts).astype(np.int32),
+                                  dtype=wp.int32, device=device),
+            "tri_base": wp.array((np.cumsum(tri_counts) - tri_counts).astype(np.int32),
+                                 dtype=wp.int32, device=device),
+        }
+    return per_device[device]
+
+
+class InstancedLaunch:
+    """Like :class:`Launch`, for a TLAS over instances (``bvhlab.tlas.TLAS``)."""
+
+    def __init__(self, tlas, rays: Rays, backend: str = "warp-cpu", any_hit: bool = False,
+                 det_epsilon: float = DET_EPSILON):
+        if not isinstance(rays, Rays):
+            raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
+        self.device = device = device_name(backend)
+        wp, k = _warp(), _kernels()
+        self._wp, self._k, self.tlas = wp, k, tlas
+        self.arrays = tlas_arrays(tlas, device)
+        self.n = len(rays)
+        copy = device != "cpu"
+        self.origins = wp.array(rays.origins, dtype=wp.vec3, device=device, copy=copy)
+        self.directions = wp.array(rays.directions, dtype=wp.vec3, device=device, copy=copy)
+        self.t_max = wp.array(rays.t_max, dtype=wp.float32, device=device, copy=copy)
+        self.record = np.empty(self.n, HIT_DTYPE)
+        self.hits = wp.array(self.record, dtype=k.Hit, device=device, copy=copy)
+        self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
+        self.flags = [float(det_epsilon), int(any_hit)]
+
+    def _launch(self, lo: int, hi: int) -> None:
+        if hi <= lo:
+            return
+        a = self.arrays
+        self._wp.launch(self._k.closest_hit_instanced, dim=hi - lo, device=self.device, inputs=[
+            a["tlas"], a["inst_index"], a["inst_blas"], a["inverses"], a["blas_nodes"],
+            a["blas_tris"], a["blas_tri_index"], a["node_base"], a["tri_base"],
+            int(self.tlas.prim_bits), self.origins[lo:hi], self.directions[lo:hi],
+            self.t_max[lo:hi], *self.flags, self.hits[lo:hi], self.overflow])
+
+    __call__ = Launch.__call__
+
+    def result(self):
+        record = self.record if self.device == "cpu" else self.hits.numpy().view(HIT_DTYPE).copy()
+        if int(self.overflow.numpy()[0]):
+            raise RuntimeError("traversal stack overflow in the instanced kernel")
+        return Hits(record, self.tlas.prim_bits)
+
+
+def intersect_instanced(tlas, rays: Rays, backend: str = "warp-cpu", any_hit: bool = False,
+                        threads: int | None = None, det_epsilon: float = DET_EPSILON) -> Hits:
+    """Closest (or any) hits against an instanced scene on a warp device; the same hits as
+    :func:`bvhlab.tlas.intersect` (``t`` to float32 rounding of the object-space rays)."""
+    return InstancedLaunch(tlas, rays, backend, any_hit, det_epsilon)(threads).result()

@@ -112,10 +112,13 @@ def intersect_triangle(origin: wp.vec3, direction: wp.vec3, a: wp.vec3, b: wp.ve
 
 
 @wp.func
-def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
-                 origin: wp.vec3, direction: wp.vec3, t_max: float, det_epsilon: float,
-                 near_first: int, any_hit: int, overflow: wp.array(dtype=wp.int32)):
-    """Walk one ray; returns (t, u, v, slot, nodes visited, triangles tested)."""
+def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_base: int,
+                 tri_base: int, origin: wp.vec3, direction: wp.vec3, t_max: float,
+                 det_epsilon: float, near_first: int, any_hit: int,
+                 overflow: wp.array(dtype=wp.int32)):
+    """Walk one ray through the tree whose root is ``nodes[node_base]`` (its indices are
+    relative to ``node_base`` and ``tri_base``: several BLAS share one array);
+    returns (t, u, v, slot, nodes visited, triangles tested), slot relative to ``tri_base``."""
     inv_direction = wp.vec3(safe_inverse(direction[0]), safe_inverse(direction[1]),
                             safe_inverse(direction[2]))
     t_best = t_max
@@ -129,11 +132,12 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
 
     # start at the root, if the ray hits its box
     node = int(-1)
-    if intersect_box(origin, inv_direction, t_best, nodes[0].aabb_min, nodes[0].aabb_max) < NO_HIT:
+    if intersect_box(origin, inv_direction, t_best, nodes[node_base].aabb_min,
+                     nodes[node_base].aabb_max) < NO_HIT:
         node = 0
     while node >= 0:
         visited += 1
-        current = nodes[node]
+        current = nodes[node_base + node]
         pop = False
         if current.tri_count > wp.uint32(0):
             # a leaf: test every triangle, keep the closest
@@ -141,7 +145,7 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
             count = int(current.tri_count)
             tested += count
             for slot in range(first, first + count):
-                tri = tris[slot]
+                tri = tris[tri_base + slot]
                 tuv = intersect_triangle(origin, direction, tri.vertex0, tri.vertex1, tri.vertex2,
                                          det_epsilon)
                 if tuv[0] < t_best:
@@ -156,8 +160,8 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
         else:
             # an interior node: test both children, go to the first hit, push the other
             left = int(current.left_first)
-            child0 = nodes[left]
-            child1 = nodes[left + 1]
+            child0 = nodes[node_base + left]
+            child1 = nodes[node_base + left + 1]
             d0 = intersect_box(origin, inv_direction, t_best, child0.aabb_min, child0.aabb_max)
             d1 = intersect_box(origin, inv_direction, t_best, child1.aabb_min, child1.aabb_max)
             if d0 < NO_HIT and d1 < NO_HIT:
@@ -201,7 +205,7 @@ def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
     """
     i = wp.tid()
     t, u, v, slot, n_visited, n_tested = traverse_one(
-        nodes, tris, origins[i], directions[i], t_max[i], det_epsilon, near_first, any_hit,
+        nodes, tris, 0, 0, origins[i], directions[i], t_max[i], det_epsilon, near_first, any_hit,
         overflow)
     hit = Hit()
     if slot >= 0:
@@ -218,3 +222,103 @@ def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
     if count != 0:
         visited[i] = n_visited
         tested[i] = n_tested
+
+
+@wp.kernel
+def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype=wp.uint32),
+                          inst_blas: wp.array(dtype=wp.int32), inverses: wp.array(dtype=wp.mat44),
+                          blas_nodes: wp.array(dtype=Node), blas_tris: wp.array(dtype=Tri),
+                          blas_tri_index: wp.array(dtype=wp.uint32),
+                          node_base: wp.array(dtype=wp.int32), tri_base: wp.array(dtype=wp.int32),
+                          prim_bits: int, origins: wp.array(dtype=wp.vec3),
+                          directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
+                          det_epsilon: float, any_hit: int, hits: wp.array(dtype=Hit),
+                          overflow: wp.array(dtype=wp.int32)):
+    """TLAS + BLAS (stage 6), one thread per ray: the TLAS is walked nearest box first; at a
+    leaf every instance gets the ray in its object space (direction not renormalised, so ``t``
+    stays in world units) and its BLAS is walked with ``t_max`` = the closest hit so far. The
+    BLAS of all instances sit in ``blas_nodes``/``blas_tris`` at offsets ``node_base[b]``,
+    ``tri_base[b]``. Mirrors ``bvhlab.tlas.intersect``."""
+    i = wp.tid()
+    origin = origins[i]
+    direction = directions[i]
+    inv_direction = wp.vec3(safe_inverse(direction[0]), safe_inverse(direction[1]),
+                            safe_inverse(direction[2]))
+    t_best = t_max[i]
+    hit_u = float(0.0)
+    hit_v = float(0.0)
+    hit_id = wp.uint32(0)
+    found = int(0)
+    stack = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+    depth = int(0)
+    node = int(-1)
+    if intersect_box(origin, inv_direction, t_best, tlas[0].aabb_min, tlas[0].aabb_max) < NO_HIT:
+        node = 0
+    while node >= 0:
+        current = tlas[node]
+        pop = False
+        if current.tri_count > wp.uint32(0):
+            first = int(current.left_first)
+            for slot in range(first, first + int(current.tri_count)):
+                inst = int(inst_index[slot])
+                m = inverses[inst]
+                o = wp.vec3(m[0, 0] * origin[0] + m[0, 1] * origin[1] + m[0, 2] * origin[2] + m[0, 3],
+                            m[1, 0] * origin[0] + m[1, 1] * origin[1] + m[1, 2] * origin[2] + m[1, 3],
+                            m[2, 0] * origin[0] + m[2, 1] * origin[1] + m[2, 2] * origin[2] + m[2, 3])
+                d = wp.vec3(m[0, 0] * direction[0] + m[0, 1] * direction[1] + m[0, 2] * direction[2],
+                            m[1, 0] * direction[0] + m[1, 1] * direction[1] + m[1, 2] * direction[2],
+                            m[2, 0] * direction[0] + m[2, 1] * direction[1] + m[2, 2] * direction[2])
+                b = inst_blas[inst]
+                t, u, v, hit_slot, n_visited, n_tested = traverse_one(
+                    blas_nodes, blas_tris, node_base[b], tri_base[b], o, d, t_best, det_epsilon,
+                    1, any_hit, overflow)
+                if hit_slot >= 0 and t < t_best:
+                    t_best = t
+                    hit_u = u
+                    hit_v = v
+                    hit_id = (wp.uint32(inst) << wp.uint32(prim_bits)) | blas_tri_index[tri_base[b] + hit_slot]
+                    found = 1
+            pop = True
+            if any_hit != 0 and found != 0:
+                node = -1
+                pop = False
+        else:
+            left = int(current.left_first)
+            child0 = tlas[left]
+            child1 = tlas[left + 1]
+            d0 = intersect_box(origin, inv_direction, t_best, child0.aabb_min, child0.aabb_max)
+            d1 = intersect_box(origin, inv_direction, t_best, child1.aabb_min, child1.aabb_max)
+            if d0 < NO_HIT and d1 < NO_HIT:
+                near = int(0)
+                if d1 < d0:
+                    near = 1
+                if depth < STACK_SIZE:
+                    stack[depth] = left + 1 - near
+                    depth += 1
+                else:
+                    wp.atomic_add(overflow, 0, 1)
+                node = left + near
+            elif d0 < NO_HIT:
+                node = left
+            elif d1 < NO_HIT:
+                node = left + 1
+            else:
+                pop = True
+        if pop:
+            if depth == 0:
+                node = -1
+            else:
+                depth -= 1
+                node = stack[depth]
+    hit = Hit()
+    if found != 0:
+        hit.t = t_best
+        hit.u = hit_u
+        hit.v = hit_v
+        hit.inst_prim = hit_id
+    else:
+        hit.t = NO_HIT
+        hit.u = 0.0
+        hit.v = 0.0
+        hit.inst_prim = MISS
+    hits[i] = hit

@@ -93,3 +93,19 @@ def test_bad_transforms():
         Instances.of(tree, np.ones((4, 4)))
     with pytest.raises(ValueError, match="NaN"):
         Instances.of(tree, np.full((4, 4), np.nan))
+
+
+def test_warp_instanced_matches_numpy_and_oracle():
+    pytest.importorskip("warp", reason="warp-lang is not installed")
+    from bvhlab import warp_trace
+
+    inst = random_scene(25)
+    t = tlas.build(inst)
+    rays = scene_rays(inst)
+    ref = tlas.intersect(t, rays)
+    got = warp_trace.intersect_instanced(t, rays)
+    _, t_ref = oracle.intersect_brute(inst.flatten(), rays)
+    assert oracle.agreement(got, t_ref).all()
+    assert np.mean(got.record["inst_prim"] == ref.record["inst_prim"]) > 0.99
+    occluded = warp_trace.intersect_instanced(t, rays, any_hit=True).hit
+    assert np.array_equal(occluded, np.isfinite(t_ref))
