@@ -283,5 +283,62 @@ def bench_numpy(args) -> int:
     return 0
 
 
+def bench_animate(args) -> int:
+    """Stages 4-6: refit against rebuild per frame, TLAS builds, article 6 frame times."""
+    from . import refit, tlas, worlds
+    from .bvh import sah_cost
+
+    mesh = load(args.mesh)
+    print(f"refit vs rebuild (binned), {mesh.name}, {len(mesh)} triangles; cost = SAH cost of "
+          f"the refitted tree over a fresh build of the same frame")
+    print(f"{'animation':10s} {'frame':>5s} {'refit ms':>9s} {'rebuild ms':>10s} {'refit/rebuild':>13s} "
+          f"{'cost ratio':>10s}")
+    soup = refit.explode(mesh, 0.0)
+    for name, base, move in (("twist", mesh, lambda f: refit.twist(mesh, 0.3 * f)),
+                             ("wave", mesh, lambda f: refit.wave(mesh, 0.5 * f)),
+                             ("explode", soup, lambda f: refit.explode(mesh, 0.05 * f))):
+        tree = build_bvh(base, "binned")
+        for frame in range(1, args.frames + 1):  # a loop over animation frames
+            moved = move(frame)
+            fitted = refit.refit(tree, moved)
+            fresh = build_bvh(moved, "binned")
+            print(f"{name:10s} {frame:5d} {1e3 * fitted.build_seconds:9.1f} "
+                  f"{1e3 * fresh.build_seconds:10.1f} {fitted.build_seconds / fresh.build_seconds:13.3f} "
+                  f"{sah_cost(fitted) / sah_cost(fresh):10.3f}", flush=True)
+
+    crowd = worlds.article10(args.instances, mesh=args.instance_mesh)
+    print(f"\nTLAS over {len(crowd)} instances ({crowd.triangle_count} instanced triangles), "
+          f"best of {args.repeat}")
+    costs = {}
+    for method in tlas.METHODS:
+        seconds, t = _best_of(lambda: tlas.build(crowd, method), args.repeat)
+        costs[method] = t.sah_cost()
+        print(f"  {method:14s} {1e3 * seconds:8.1f} ms   SAH cost {costs[method]:.3f}")
+    print(f"  agglomerative / binned SAH cost: {costs['agglomerative'] / costs['binned']:.3f}")
+
+    from .warp_trace import InstancedLaunch, cuda_available
+
+    backends = ["warp-cpu"] + (["warp-cuda"] if cuda_available() else [])
+    print(f"\narticle 6: 256 moving instances, TLAS rebuild + {args.size}x{args.size} primary rays a frame")
+    blas = build_bvh(load("icosphere:2000"), "binned")
+    for backend in backends:
+        times, builds = [], []
+        for frame in range(args.frames + 1):  # a loop over frames; the first warms up
+            start = time.perf_counter()
+            scene = worlds.article6(frame / 30, blas=blas)
+            top = tlas.build(scene)
+            bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])
+            rays = Rays.looking_at(bounds, args.size, args.size, direction=(0.3, 1.0, 0.8))
+            InstancedLaunch(top, rays, backend)(None).result()
+            if frame:
+                times.append(time.perf_counter() - start)
+                builds.append(top.build_seconds)
+        print(f"  {backend:10s} frame {1e3 * np.median(times):8.1f} ms (median of {len(times)}), "
+              f"of which TLAS build {1e3 * np.median(builds):.2f} ms; "
+              f"{args.size ** 2 / np.median(times) / 1e6:.2f} Mrays/s")
+    return 0
+
+
 def main(args) -> int:
-    return {"build": bench_build, "trace": bench_trace, "numpy": bench_numpy}[args.what](args)
+    return {"build": bench_build, "trace": bench_trace, "numpy": bench_numpy,
+            "animate": bench_animate}[args.what](args)

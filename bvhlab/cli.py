@@ -121,6 +121,14 @@ def main(argv=None) -> int:
     n.add_argument("--size", type=int, default=1024)
     n.add_argument("--threads", type=int, default=None)
     n.set_defaults(func=cmd_bench)
+    a = bsub.add_parser("animate", help="refit vs rebuild, TLAS builds, article 6 frame times")
+    a.add_argument("--mesh", default="icosphere:1000000", help="mesh to animate")
+    a.add_argument("--frames", type=int, default=5)
+    a.add_argument("--instances", type=int, default=11_042)
+    a.add_argument("--instance-mesh", default="spiky:20000")
+    a.add_argument("--size", type=int, default=1024)
+    a.add_argument("--repeat", type=int, default=5)
+    a.set_defaults(func=cmd_bench)
 
     args = parser.parse_args(argv)
     try:

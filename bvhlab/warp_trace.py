@@ -34,7 +34,8 @@ def _warp():
         import warp as wp
     except ImportError:
         raise ValueError("the warp backends need warp-lang: pip install 'bvhlab[warp]'") from None
-    wp.config.quiet = True
+    from . import kernels  # noqa: F401  (sets warp's log level before it starts)
+
     wp.init()
     return wp
 
