@@ -124,14 +124,16 @@ def shadow_rays(mesh, primary: Rays, hits) -> Rays:
     return Rays(p + 1e-3 * d, 0.999 * d, np.float32(0.998))
 
 
-def _engines(mesh, gpu: bool, threads: int):
+def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
     """(name, prepare) pairs; prepare(rays, any_hit) -> run() -> t. Unavailable peers are
     reported and skipped."""
     from . import peers
     from .warp_trace import Launch
     from .traverse import intersect
 
-    trees = {m: build_bvh(mesh, m) for m in (("binned", "sah") if gpu else ("binned",))}
+    trees = {"binned": binned_tree or build_bvh(mesh, "binned")}
+    if gpu:
+        trees["sah"] = build_bvh(mesh, "sah")
 
     def ours(backend, method, n_threads):
         tree = trees[method]
@@ -193,7 +195,8 @@ def bench_trace(args) -> int:
     for name in names:
         mesh = load(name)
         primary = Rays.looking_at(mesh.bounds, width, height)
-        first = intersect(build_bvh(mesh, "binned"), primary, threads=threads)
+        binned_tree = build_bvh(mesh, "binned")
+        first = intersect(binned_tree, primary, threads=threads)
         sets = {"primary": primary, "incoherent": incoherent_rays(mesh, n_incoherent),
                 "shadow": shadow_rays(mesh, primary, first)}
         rng = np.random.default_rng(1)
@@ -209,7 +212,7 @@ def bench_trace(args) -> int:
             from .warp_trace import _warp
             wp = _warp()
             print(f"GPU: {wp.get_device('cuda:0').name}, warp {wp.__version__}; best of {args.repeat}")
-        engines = _engines(mesh, gpu, threads)
+        engines = _engines(mesh, gpu, threads, binned_tree)
         print(f"{'engine':30s}" + "".join(f" {k + ' Mr/s':>16s} {'ratio':>6s} {'agree':>7s}" for k in sets))
         base = {}
         for label, prepare in engines:
@@ -289,6 +292,8 @@ def bench_animate(args) -> int:
     from .bvh import sah_cost
 
     mesh = load(args.mesh)
+    if args.frames < 1:
+        raise ValueError("--frames must be >= 1")
     print(f"refit vs rebuild (binned), {mesh.name}, {len(mesh)} triangles; cost = SAH cost of "
           f"the refitted tree over a fresh build of the same frame")
     print(f"{'animation':10s} {'frame':>5s} {'refit ms':>9s} {'rebuild ms':>10s} {'refit/rebuild':>13s} "
@@ -323,16 +328,20 @@ def bench_animate(args) -> int:
     blas = build_bvh(load("icosphere:2000"), "binned")
     for backend in backends:
         times, builds = [], []
-        for frame in range(args.frames + 1):  # a loop over frames; the first warms up
-            start = time.perf_counter()
-            scene = worlds.article6(frame / 30, blas=blas)
-            top = tlas.build(scene)
-            bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])
-            rays = Rays.looking_at(bounds, args.size, args.size, direction=(0.3, 1.0, 0.8))
-            InstancedLaunch(top, rays, backend)(None).result()
-            if frame:
-                times.append(time.perf_counter() - start)
-                builds.append(top.build_seconds)
+        try:
+            for frame in range(args.frames + 1):  # a loop over frames; the first warms up
+                start = time.perf_counter()
+                scene = worlds.article6(frame / 30, blas=blas)
+                top = tlas.build(scene)
+                bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])
+                rays = Rays.looking_at(bounds, args.size, args.size, direction=(0.3, 1.0, 0.8))
+                InstancedLaunch(top, rays, backend)(None).result()
+                if frame:
+                    times.append(time.perf_counter() - start)
+                    builds.append(top.build_seconds)
+        except Exception as err:  # e.g. no CPU compiler on a GPU machine
+            print(f"  {backend:10s} failed: {type(err).__name__}: {err}")
+            continue
         print(f"  {backend:10s} frame {1e3 * np.median(times):8.1f} ms (median of {len(times)}), "
               f"of which TLAS build {1e3 * np.median(builds):.2f} ms; "
               f"{args.size ** 2 / np.median(times) / 1e6:.2f} Mrays/s")

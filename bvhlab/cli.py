@@ -63,9 +63,13 @@ def cmd_trace(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from .demo import run
+    from .demo import run, run_world
 
-    run(scene=args.scene, out=args.out, size=args.size)
+    if args.world:
+        run_world(args.world, out=args.out, size=args.size, backend=args.backend,
+                  count=args.count)
+    else:
+        run(scene=args.scene, out=args.out, size=args.size)
     return 0
 
 
@@ -95,6 +99,10 @@ def main(argv=None) -> int:
     p.add_argument("--scene", default="spiky:100000")
     p.add_argument("--out", default="demo.png", help="picture of the render")
     p.add_argument("--size", type=int, default=512, help="image width and height")
+    p.add_argument("--world", choices=("article5", "article6", "article10"), default=None,
+                   help="render an instanced scene (TLAS + BLAS) instead")
+    p.add_argument("--count", type=int, default=None, help="instances (article6, article10)")
+    p.add_argument("--backend", choices=BACKENDS, default="warp-cpu", help="for --world")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("bench", help="benchmarks (reference measured in the same run)")

@@ -57,3 +57,43 @@ def run(scene: str = "spiky:100000", out: str = "demo.png", size: int = 512) -> 
         write_png(out, shade_normals(mesh, hits, rays).reshape(size, size, 3))
         print(f"render -> {out}")
     return rows
+
+
+def run_world(name: str = "article10", out: str = "world.png", size: int = 512,
+              backend: str = "warp-cpu", count: int | None = None) -> dict:
+    """Render one of :mod:`bvhlab.worlds` (TLAS + BLAS) with diffuse grey shading."""
+    from . import tlas, worlds
+
+    kwargs = {} if count is None else {"count": count}
+    scene = getattr(worlds, name)(**kwargs) if name != "article6" else worlds.article6(0.5, **kwargs)
+    top = tlas.build(scene)
+    bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])
+    rays = Rays.looking_at(bounds, size, size, direction=(0.3, 1.0, 0.8))
+    start = time.perf_counter()
+    if backend == "numpy":
+        hits = tlas.intersect(top, rays, threads=None)
+    else:
+        from .warp_trace import intersect_instanced
+
+        hits = intersect_instanced(top, rays, backend=backend)
+    seconds = time.perf_counter() - start
+    print(f"{name}: {len(scene)} instances, {scene.triangle_count} instanced triangles; TLAS "
+          f"{1e3 * top.build_seconds:.1f} ms; {len(rays)} rays in {seconds:.2f} s on {backend}")
+    found = hits.hit
+    inst, prim = hits.inst[found], hits.prim[found]
+    normal = np.zeros((int(found.sum()), 3))
+    for b, tree in enumerate(scene.blas):  # a loop over distinct BLAS
+        sel = scene.blas_id[inst] == b
+        c = tree.mesh.corners[prim[sel]].astype(np.float64)
+        n = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
+        normal[sel] = np.einsum("nba,nb->na", scene.inverses[inst[sel], :3, :3], n)  # inverse^T n
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
+    normal *= -np.sign(np.einsum("ij,ij->i", normal, rays.directions[found]))[:, None]
+    rgb = np.zeros((len(rays), 3), np.float32)
+    rgb[found] = (0.1 + 0.85 * np.maximum(normal @ LIGHT, 0))[:, None] * np.array([0.8, 0.85, 0.9])
+    if out:
+        from .image import write_png
+
+        write_png(out, rgb.reshape(size, size, 3))
+        print(f"render -> {out}")
+    return {"seconds": seconds, "hit_fraction": float(found.mean())}

@@ -49,7 +49,7 @@ def article10(count: int = 11_042, mesh="spiky:20000", seed: int = 10, blas=None
     blas = blas or _blas(mesh)
     rng = np.random.default_rng(seed)
     size = float(np.max(blas.nodes[0]["aabb_max"] - blas.nodes[0]["aabb_min"]))
-    extent = 2.0 * size * np.sqrt(count)
+    extent = 0.6 * size * np.sqrt(count)  # about one mesh size of ground per instance
     m = np.tile(np.eye(4), (count, 1, 1))
     angle = rng.uniform(0, 2 * np.pi, count)
     c, s = np.cos(angle), np.sin(angle)

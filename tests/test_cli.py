@@ -72,3 +72,13 @@ def test_trace_backends_agree(tmp_path):
         outs[backend] = np.load(out)
     for key in ("t", "prim", "u", "v"):
         np.testing.assert_array_equal(outs["numpy"][key], outs["warp-cpu"][key])
+
+
+def test_demo_renders_an_instanced_world(tmp_path):
+    from bvhlab.image import read_image
+
+    out = tmp_path / "world.png"
+    assert main(["demo", "--world", "article6", "--count", "16", "--size", "48",
+                 "--backend", "numpy", "--out", str(out)]) == 0
+    img = read_image(out)
+    assert img.shape == (48, 48, 3) and img.max() > 0.2
