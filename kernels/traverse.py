@@ -112,6 +112,41 @@ def intersect_triangle(origin: wp.vec3, direction: wp.vec3, a: wp.vec3, b: wp.ve
 
 
 @wp.func
+def visit_children(nodes: wp.array(dtype=Node), node_base: int, left: int, origin: wp.vec3,
+                   inv_direction: wp.vec3, t_best: float, near_first: int,
+                   stack: wp.array(dtype=wp.int32), depth: int, overflow: wp.array(dtype=wp.int32)):
+    """An interior node: test both children, go to the near (or left) one that is hit, push the
+    other if it is hit too. Returns (next node, stack depth, pop?)."""
+    child0 = nodes[node_base + left]
+    child1 = nodes[node_base + left + 1]
+    d0 = intersect_box(origin, inv_direction, t_best, child0.aabb_min, child0.aabb_max)
+    d1 = intersect_box(origin, inv_direction, t_best, child1.aabb_min, child1.aabb_max)
+    if d0 < NO_HIT and d1 < NO_HIT:
+        near = int(0)
+        if near_first != 0 and d1 < d0:
+            near = 1
+        if depth < STACK_SIZE:
+            stack[depth] = left + 1 - near
+            depth += 1
+        else:
+            wp.atomic_add(overflow, 0, 1)
+        return left + near, depth, False
+    if d0 < NO_HIT:
+        return left, depth, False
+    if d1 < NO_HIT:
+        return left + 1, depth, False
+    return -1, depth, True
+
+
+@wp.func
+def pop_node(stack: wp.array(dtype=wp.int32), depth: int):
+    """The next node from the stack, or -1 when it is empty (the ray is done)."""
+    if depth == 0:
+        return -1, depth
+    return stack[depth - 1], depth - 1
+
+
+@wp.func
 def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_base: int,
                  tri_base: int, origin: wp.vec3, direction: wp.vec3, t_max: float,
                  det_epsilon: float, near_first: int, any_hit: int,
@@ -158,35 +193,11 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_ba
                 node = -1
                 pop = False
         else:
-            # an interior node: test both children, go to the first hit, push the other
-            left = int(current.left_first)
-            child0 = nodes[node_base + left]
-            child1 = nodes[node_base + left + 1]
-            d0 = intersect_box(origin, inv_direction, t_best, child0.aabb_min, child0.aabb_max)
-            d1 = intersect_box(origin, inv_direction, t_best, child1.aabb_min, child1.aabb_max)
-            if d0 < NO_HIT and d1 < NO_HIT:
-                near = int(0)
-                if near_first != 0 and d1 < d0:
-                    near = 1
-                if depth < STACK_SIZE:
-                    stack[depth] = left + 1 - near
-                    depth += 1
-                else:
-                    wp.atomic_add(overflow, 0, 1)
-                node = left + near
-            elif d0 < NO_HIT:
-                node = left
-            elif d1 < NO_HIT:
-                node = left + 1
-            else:
-                pop = True
+            node, depth, pop = visit_children(nodes, node_base, int(current.left_first), origin,
+                                              inv_direction, t_best, near_first, stack, depth,
+                                              overflow)
         if pop:
-            # pop; a ray with an empty stack is done
-            if depth == 0:
-                node = -1
-            else:
-                depth -= 1
-                node = stack[depth]
+            node, depth = pop_node(stack, depth)
     return t_best, hit_u, hit_v, hit_slot, visited, tested
 
 
@@ -283,33 +294,10 @@ def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype
                 node = -1
                 pop = False
         else:
-            left = int(current.left_first)
-            child0 = tlas[left]
-            child1 = tlas[left + 1]
-            d0 = intersect_box(origin, inv_direction, t_best, child0.aabb_min, child0.aabb_max)
-            d1 = intersect_box(origin, inv_direction, t_best, child1.aabb_min, child1.aabb_max)
-            if d0 < NO_HIT and d1 < NO_HIT:
-                near = int(0)
-                if d1 < d0:
-                    near = 1
-                if depth < STACK_SIZE:
-                    stack[depth] = left + 1 - near
-                    depth += 1
-                else:
-                    wp.atomic_add(overflow, 0, 1)
-                node = left + near
-            elif d0 < NO_HIT:
-                node = left
-            elif d1 < NO_HIT:
-                node = left + 1
-            else:
-                pop = True
+            node, depth, pop = visit_children(tlas, 0, int(current.left_first), origin,
+                                              inv_direction, t_best, 1, stack, depth, overflow)
         if pop:
-            if depth == 0:
-                node = -1
-            else:
-                depth -= 1
-                node = stack[depth]
+            node, depth = pop_node(stack, depth)
     hit = Hit()
     if found != 0:
         hit.t = t_best
