@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The GPU measurements of the README, on a machine with CUDA and warp importable.
 # Usage: benchmarks/gpu_run.sh OUTDIR [ARMADILLO.tri]
-# Writes OUTDIR/gpu_trace.txt (+ .json), OUTDIR/gpu_world.txt and OUTDIR/article10_gpu.png.
+# Writes OUTDIR/card.txt, OUTDIR/gpu_world.txt, OUTDIR/gpu_trace.txt (+ .json); set PNG=path to
+# also write the article 10 render (needs OpenImageIO).
 set -uo pipefail
 out=${1:?output folder}
 armadillo=${2:-../shared/data/armadillo.tri}
@@ -10,7 +11,7 @@ export PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$out/card.txt"
 python3 -c "import warp; print('warp', warp.__version__)" | tee -a "$out/card.txt"
 python3 -m bvhlab.cli demo --world article10 --size 1024 --backend warp-cuda \
-    --out "$out/article10_gpu.png" 2>&1 | tee "$out/gpu_world.txt"
+    --out "${PNG:-}" 2>&1 | tee "$out/gpu_world.txt"
 python3 - <<'PY' 2>&1 | tee -a "$out/gpu_world.txt"
 import time, numpy as np
 from bvhlab import worlds, tlas, binned, load
