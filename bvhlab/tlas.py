@@ -204,7 +204,7 @@ def flatten(left, right, box_lo, box_hi):
 # traversal (numpy reference)
 
 
-def _candidates(tlas: TLAS, rays: Rays):
+def _candidates(tlas: TLAS, rays: Rays, conservative: bool = False):
     """All (ray, instance, entry distance) whose instance box the ray enters before t_max,
     found level by level through the TLAS."""
     from .traverse import NO_HIT, intersect_boxes, safe_inverse
@@ -219,7 +219,8 @@ def _candidates(tlas: TLAS, rays: Rays):
         if not len(ray):
             break
         b = box[node]
-        t = intersect_boxes(rays.origins[ray], inv[ray], rays.t_max[ray], b[:, :3], b[:, 3:])
+        t = intersect_boxes(rays.origins[ray], inv[ray], rays.t_max[ray], b[:, :3], b[:, 3:],
+                            conservative)
         hit = t < NO_HIT
         ray, node, t = ray[hit], node[hit], t[hit]
         count = nodes["tri_count"][node].astype(np.int64)
@@ -236,7 +237,8 @@ def _candidates(tlas: TLAS, rays: Rays):
     return np.concatenate(out_ray), np.concatenate(out_inst), np.concatenate(out_t)
 
 
-def intersect(tlas: TLAS, rays: Rays, any_hit: bool = False, threads: int | None = 1) -> Hits:
+def intersect(tlas: TLAS, rays: Rays, any_hit: bool = False, threads: int | None = 1,
+              watertight: bool = False, conservative: bool = False) -> Hits:
     """Closest (or any) hits of world-space ``rays`` against the instanced scene.
 
     The TLAS gives every ray its candidate instances, nearest box first; candidates are then
@@ -248,7 +250,8 @@ def intersect(tlas: TLAS, rays: Rays, any_hit: bool = False, threads: int | None
     -------
     Hits
         ``inst_prim`` packs (instance, triangle) with ``tlas.prim_bits`` low bits; ``t`` is in
-        world units.
+        world units. ``watertight`` and ``conservative`` choose the robust tests (see
+    :func:`bvhlab.traverse.intersect`).
     """
     from .traverse import intersect as blas_intersect
 
@@ -257,7 +260,7 @@ def intersect(tlas: TLAS, rays: Rays, any_hit: bool = False, threads: int | None
     record = Hits.empty(n, tlas.prim_bits).record
     best = rays.t_max.copy()
     found = np.zeros(n, bool)
-    ray, cand, entry = _candidates(tlas, rays)
+    ray, cand, entry = _candidates(tlas, rays, conservative)
     order = np.lexsort((entry, ray))
     ray, cand, entry = ray[order], cand[order], entry[order]
     starts = np.flatnonzero(np.diff(ray, prepend=-1))
@@ -276,7 +279,8 @@ def intersect(tlas: TLAS, rays: Rays, any_hit: bool = False, threads: int | None
             r_sel, i_sel = rr[sel], ii[sel]
             local = to_object_space(Rays(rays.origins[r_sel], rays.directions[r_sel], best[r_sel]),
                                     inst.inverses[i_sel])
-            hits = blas_intersect(tree, local, any_hit=any_hit, threads=threads)
+            hits = blas_intersect(tree, local, any_hit=any_hit, threads=threads,
+                                  watertight=watertight, conservative=conservative)
             got = hits.hit & (hits.t < best[r_sel])
             g = r_sel[got]
             best[g] = hits.t[got]

@@ -40,6 +40,10 @@ NO_HIT = np.float32(np.inf)
 #: axis-parallel ray starting exactly on a slab plane computes ``0 * 1e30 = 0``, not the NaN of
 #: ``0 * inf``: such a ray counts as inside that slab (it touches the box).
 BIG_INVERSE = np.float32(1e30)
+#: Ize's conservative slab test (JCGT 2013) widens each box's exit distance by this factor,
+#: ``1 + 2 gamma(3)`` with ``gamma(n) = n u / (1 - n u)``, ``u = 2**-24``: the worst rounding of
+#: the three float32 operations behind a slab distance, so a box is never missed by rounding.
+CONSERVATIVE_FAR = np.float32(1 + 2 * (3 * 2.0**-24) / (1 - 3 * 2.0**-24))
 #: Rays per chunk when traversing on several threads.
 CHUNK = 1 << 16
 
@@ -78,6 +82,49 @@ def intersect_triangles(origins, directions, v0, v1, v2, dtype=np.float32,
     return np.where(miss, dtype(np.inf), t), u, v
 
 
+def intersect_triangles_watertight(origins, directions, v0, v1, v2, dtype=np.float32):
+    """The watertight ray-triangle test of Woop, Benthin and Wald (JCGT 2013), elementwise.
+
+    The triangle is moved into a frame where the ray runs along +z from the origin (a
+    permutation of axes and a shear, no rotation), so the 2D edge functions ``U, V, W`` of the
+    three edges are computed the same way for a triangle and its neighbour: a ray through a
+    shared edge or vertex cannot slip between them. The sheared 2D corners are float32, as in
+    the paper; the edge functions are evaluated in float64, where the products of float32
+    values are exact, so their signs are exact (the paper falls back to double only for exact
+    zeros, which mixes precisions between neighbours). Edges count as inside. Same outputs as
+    :func:`intersect_triangles` (``u``, ``v`` the weights of ``v1``, ``v2``).
+    """
+    o, d, a, b, c = (np.asarray(x, dtype) for x in (origins, directions, v0, v1, v2))
+    shape = np.broadcast_shapes(o.shape, d.shape, a.shape, b.shape, c.shape)
+    o, d, a, b, c = (np.broadcast_to(x, shape) for x in (o, d, a, b, c))
+    kz = np.argmax(np.abs(d), axis=-1)
+    kx = (kz + 1) % 3
+    ky = (kx + 1) % 3
+    flip = np.take_along_axis(d, kz[..., None], -1)[..., 0] < 0
+    kx, ky = np.where(flip, ky, kx), np.where(flip, kx, ky)  # keep the winding
+
+    def pick(v, k):
+        return np.take_along_axis(v, k[..., None], -1)[..., 0]
+
+    dz = pick(d, kz)
+    sx, sy = pick(d, kx) / dz, pick(d, ky) / dz
+    rel = [v - o for v in (a, b, c)]
+    (ax, ay), (bx, by), (cx, cy) = (
+        ((pick(r, kx) - sx * pick(r, kz)).astype(np.float64),
+         (pick(r, ky) - sy * pick(r, kz)).astype(np.float64)) for r in rel)
+    # products of float32 values are exact in float64, so each edge function has its exact
+    # sign, the same for both triangles of an edge
+    U, V, W = cx * by - cy * bx, ax * cy - ay * cx, bx * ay - by * ax
+    z = [pick(r, kz) / dz for r in rel]
+    outside = ((U < 0) | (V < 0) | (W < 0)) & ((U > 0) | (V > 0) | (W > 0))
+    det = U + V + W
+    bad = outside | (det == 0)
+    det = np.where(bad, 1, det)
+    t = ((U * z[0] + V * z[1] + W * z[2]) / det).astype(dtype)
+    miss = bad | ~(t > T_MIN)
+    return (np.where(miss, dtype(np.inf), t), (V / det).astype(dtype), (W / det).astype(dtype))
+
+
 def _xyz(x, dtype):
     x = np.asarray(x, dtype)
     return x[..., 0], x[..., 1], x[..., 2]
@@ -91,12 +138,12 @@ def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def intersect_boxes(origins, inv_directions, t_best, box_min, box_max):
+def intersect_boxes(origins, inv_directions, t_best, box_min, box_max, conservative=False):
     """Slab test of rays against boxes, elementwise (float32, as in article 2).
 
     ``inv_directions`` come from :func:`safe_inverse`. Returns the entry distance, or
     :data:`NO_HIT` where the ray misses the box, the box lies behind the ray, or it starts
-    beyond ``t_best``.
+    beyond ``t_best``. ``conservative`` multiplies the exit distance by :data:`CONSERVATIVE_FAR`.
     """
     t_near, t_far = -NO_HIT, NO_HIT
     for k in range(3):  # the three slabs
@@ -104,6 +151,8 @@ def intersect_boxes(origins, inv_directions, t_best, box_min, box_max):
         t2 = (box_max[..., k] - origins[..., k]) * inv_directions[..., k]
         t_near = np.maximum(t_near, np.minimum(t1, t2))
         t_far = np.minimum(t_far, np.maximum(t1, t2))
+    if conservative:
+        t_far = t_far * CONSERVATIVE_FAR
     hit = (t_far >= t_near) & (t_near < t_best) & (t_far > 0)
     return np.where(hit, t_near, NO_HIT)
 
@@ -117,7 +166,8 @@ def safe_inverse(directions: np.ndarray) -> np.ndarray:
 
 
 def intersect(bvh: BVH, rays: Rays, order: str = "near", counters: bool = False,
-              threads: int | None = 1, det_epsilon: float = DET_EPSILON, any_hit: bool = False):
+              threads: int | None = 1, det_epsilon: float = DET_EPSILON, any_hit: bool = False,
+              watertight: bool = False, conservative: bool = False):
     """Closest hits of ``rays`` against ``bvh``.
 
     Parameters
@@ -136,6 +186,11 @@ def intersect(bvh: BVH, rays: Rays, order: str = "near", counters: bool = False,
     any_hit : bool
         Stop a ray after the first leaf that holds a hit (occlusion, shadow rays): the hit is
         some hit below ``t_max``, not necessarily the closest.
+    watertight : bool
+        Use :func:`intersect_triangles_watertight` instead of Möller–Trumbore
+        (``det_epsilon`` then plays no part).
+    conservative : bool
+        Ize's conservative slab test (:data:`CONSERVATIVE_FAR`).
 
     Returns
     -------
@@ -158,8 +213,8 @@ def intersect(bvh: BVH, rays: Rays, order: str = "near", counters: bool = False,
 
     def run(chunk):
         lo, hi = chunk
-        _traverse(bvh, rays[lo:hi], order, det_epsilon, any_hit, record[lo:hi], visited[lo:hi],
-                  tested[lo:hi])
+        _traverse(bvh, rays[lo:hi], order, det_epsilon, any_hit, watertight, conservative,
+                  record[lo:hi], visited[lo:hi], tested[lo:hi])
 
     if threads > 1 and len(chunks) > 1:
         with ThreadPoolExecutor(threads) as pool:
@@ -171,8 +226,8 @@ def intersect(bvh: BVH, rays: Rays, order: str = "near", counters: bool = False,
     return (hits, visited, tested) if counters else hits
 
 
-def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, record, visited,
-              tested) -> None:
+def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, watertight, conservative,
+              record, visited, tested) -> None:
     nodes, tri_index = bvh.nodes, bvh.tri_index
     # plain arrays of what the loop reads; sibling boxes side by side, fetched as one pair
     count_of = nodes["tri_count"].astype(np.int64)
@@ -194,7 +249,8 @@ def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, record, vi
     depth = np.zeros(len(rays), np.int64)
 
     # start at the root, for the rays that hit its box
-    entry = intersect_boxes(origins, inv_directions, t_best, box[ROOT, :3], box[ROOT, 3:])
+    entry = intersect_boxes(origins, inv_directions, t_best, box[ROOT, :3], box[ROOT, 3:],
+                            conservative)
     ray = np.flatnonzero(entry < NO_HIT)
     node = np.full(len(ray), ROOT, np.int64)
     while len(ray):
@@ -210,9 +266,13 @@ def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, record, vi
             pair_ray = np.repeat(lr, count)
             starts = np.cumsum(count) - count
             slot = np.repeat(first - starts, count) + np.arange(count.sum())
-            t, u, v = intersect_triangles(origins[pair_ray], directions[pair_ray],
-                                          v0[slot], v1[slot], v2[slot],
-                                          det_epsilon=det_epsilon)
+            if watertight:
+                t, u, v = intersect_triangles_watertight(origins[pair_ray], directions[pair_ray],
+                                                         v0[slot], v1[slot], v2[slot])
+            else:
+                t, u, v = intersect_triangles(origins[pair_ray], directions[pair_ray],
+                                              v0[slot], v1[slot], v2[slot],
+                                              det_epsilon=det_epsilon)
             t_leaf = np.minimum.reduceat(t, starts)
             closer = t_leaf < t_best[lr]
             if closer.any():
@@ -234,7 +294,7 @@ def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, record, vi
             ir, left = ray[inner], first_of[node[inner]]
             o, inv, tb = origins[ir, None], inv_directions[ir, None], t_best[ir, None]
             pair = pair_box[left >> 1]  # (k, 2, 6): both children's boxes
-            dist = intersect_boxes(o, inv, tb, pair[..., :3], pair[..., 3:])
+            dist = intersect_boxes(o, inv, tb, pair[..., :3], pair[..., 3:], conservative)
             near = np.zeros(len(ir), np.int64)
             if order == "near":
                 near = (dist[:, 1] < dist[:, 0]).astype(np.int64)

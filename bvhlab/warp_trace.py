@@ -21,7 +21,7 @@ import numpy as np
 
 from .bvh import BVH, MAX_DEPTH
 from .rays import HIT_DTYPE, Hits, Rays
-from .traverse import DET_EPSILON, ORDERS
+from .traverse import CONSERVATIVE_FAR, DET_EPSILON, ORDERS
 
 #: Rays per CPU launch when several threads share the work.
 CPU_CHUNK = 1 << 14
@@ -91,7 +91,8 @@ class Launch:
     """
 
     def __init__(self, bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "near",
-                 any_hit: bool = False, counters: bool = False, det_epsilon: float = DET_EPSILON):
+                 any_hit: bool = False, counters: bool = False, det_epsilon: float = DET_EPSILON,
+                 watertight: bool = False, conservative: bool = False):
         if order not in ORDERS:
             raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
         if not isinstance(rays, Rays):
@@ -113,7 +114,9 @@ class Launch:
         self.visited = wp.array(self.visited_np, dtype=wp.int32, device=device, copy=copy)
         self.tested = wp.array(self.tested_np, dtype=wp.int32, device=device, copy=copy)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
-        self.flags = [float(det_epsilon), int(order == "near"), int(any_hit), int(counters)]
+        self.flags = [float(det_epsilon), int(watertight),
+                      float(CONSERVATIVE_FAR) if conservative else 1.0, int(order == "near"),
+                      int(any_hit), int(counters)]
 
     def _launch(self, lo: int, hi: int) -> None:
         if hi <= lo:
@@ -153,7 +156,8 @@ class Launch:
 
 def intersect(bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "near",
               any_hit: bool = False, counters: bool = False, threads: int | None = None,
-              det_epsilon: float = DET_EPSILON):
+              det_epsilon: float = DET_EPSILON, watertight: bool = False,
+              conservative: bool = False):
     """Closest (or any) hits on a warp device; the same results as :func:`bvhlab.traverse.intersect`.
 
     Parameters
@@ -170,7 +174,8 @@ def intersect(bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "nea
     RuntimeError
         If a traversal stack overflowed (cannot happen for trees from bvhlab's builders).
     """
-    launch = Launch(bvh, rays, backend, order, any_hit, counters, det_epsilon)
+    launch = Launch(bvh, rays, backend, order, any_hit, counters, det_epsilon, watertight,
+                    conservative)
     return launch(threads).result()
 
 
@@ -210,7 +215,8 @@ class InstancedLaunch:
     """Like :class:`Launch`, for a TLAS over instances (``bvhlab.tlas.TLAS``)."""
 
     def __init__(self, tlas, rays: Rays, backend: str = "warp-cpu", any_hit: bool = False,
-                 det_epsilon: float = DET_EPSILON):
+                 det_epsilon: float = DET_EPSILON, watertight: bool = False,
+                 conservative: bool = False):
         if not isinstance(rays, Rays):
             raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
         self.device = device = device_name(backend)
@@ -225,7 +231,8 @@ class InstancedLaunch:
         self.record = np.empty(self.n, HIT_DTYPE)
         self.hits = wp.array(self.record, dtype=k.Hit, device=device, copy=copy)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
-        self.flags = [float(det_epsilon), int(any_hit)]
+        self.flags = [float(det_epsilon), int(watertight),
+                      float(CONSERVATIVE_FAR) if conservative else 1.0, int(any_hit)]
 
     def _launch(self, lo: int, hi: int) -> None:
         if hi <= lo:
@@ -247,7 +254,9 @@ class InstancedLaunch:
 
 
 def intersect_instanced(tlas, rays: Rays, backend: str = "warp-cpu", any_hit: bool = False,
-                        threads: int | None = None, det_epsilon: float = DET_EPSILON) -> Hits:
+                        threads: int | None = None, det_epsilon: float = DET_EPSILON,
+                        watertight: bool = False, conservative: bool = False) -> Hits:
     """Closest (or any) hits against an instanced scene on a warp device; the same hits as
     :func:`bvhlab.tlas.intersect` (``t`` to float32 rounding of the object-space rays)."""
-    return InstancedLaunch(tlas, rays, backend, any_hit, det_epsilon)(threads).result()
+    return InstancedLaunch(tlas, rays, backend, any_hit, det_epsilon, watertight,
+                           conservative)(threads).result()

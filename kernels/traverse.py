@@ -75,7 +75,7 @@ def safe_inverse(d: float):
 
 @wp.func
 def intersect_box(origin: wp.vec3, inv_direction: wp.vec3, t_best: float,
-                  box_min: wp.vec3, box_max: wp.vec3):
+                  box_min: wp.vec3, box_max: wp.vec3, far_scale: float):
     # the three slabs, written out
     tx1 = (box_min[0] - origin[0]) * inv_direction[0]
     tx2 = (box_max[0] - origin[0]) * inv_direction[0]
@@ -85,6 +85,7 @@ def intersect_box(origin: wp.vec3, inv_direction: wp.vec3, t_best: float,
     tz2 = (box_max[2] - origin[2]) * inv_direction[2]
     t_near = wp.max(wp.max(-NO_HIT, wp.min(tx1, tx2)), wp.max(wp.min(ty1, ty2), wp.min(tz1, tz2)))
     t_far = wp.min(wp.min(NO_HIT, wp.max(tx1, tx2)), wp.min(wp.max(ty1, ty2), wp.max(tz1, tz2)))
+    t_far = t_far * far_scale  # 1, or traverse.CONSERVATIVE_FAR for Ize's conservative test
     if t_far >= t_near and t_near < t_best and t_far > 0.0:
         return t_near
     return NO_HIT
@@ -112,15 +113,47 @@ def intersect_triangle(origin: wp.vec3, direction: wp.vec3, a: wp.vec3, b: wp.ve
 
 
 @wp.func
+def intersect_triangle_watertight(origin: wp.vec3, kx: int, ky: int, kz: int, dz: float,
+                                  sx: float, sy: float, a: wp.vec3, b: wp.vec3, c: wp.vec3):
+    """``traverse.intersect_triangles_watertight``: shear into the ray's frame in float32, edge
+    functions in float64 (exact products, exact signs). (t, u, v); t = NO_HIT on a miss."""
+    ra = a - origin
+    rb = b - origin
+    rc = c - origin
+    ax = wp.float64(ra[kx] - sx * ra[kz])
+    ay = wp.float64(ra[ky] - sy * ra[kz])
+    bx = wp.float64(rb[kx] - sx * rb[kz])
+    by = wp.float64(rb[ky] - sy * rb[kz])
+    cx = wp.float64(rc[kx] - sx * rc[kz])
+    cy = wp.float64(rc[ky] - sy * rc[kz])
+    U = cx * by - cy * bx
+    V = ax * cy - ay * cx
+    W = bx * ay - by * ax
+    zero = wp.float64(0.0)
+    if (U < zero or V < zero or W < zero) and (U > zero or V > zero or W > zero):
+        return wp.vec3(NO_HIT, 0.0, 0.0)
+    det = U + V + W
+    if det == zero:
+        return wp.vec3(NO_HIT, 0.0, 0.0)
+    za = wp.float64(ra[kz] / dz)
+    zb = wp.float64(rb[kz] / dz)
+    zc = wp.float64(rc[kz] / dz)
+    t = wp.float32((U * za + V * zb + W * zc) / det)
+    if not (t > T_MIN):
+        return wp.vec3(NO_HIT, 0.0, 0.0)
+    return wp.vec3(t, wp.float32(V / det), wp.float32(W / det))
+
+
+@wp.func
 def visit_children(nodes: wp.array(dtype=Node), node_base: int, left: int, origin: wp.vec3,
-                   inv_direction: wp.vec3, t_best: float, near_first: int,
+                   inv_direction: wp.vec3, t_best: float, far_scale: float, near_first: int,
                    stack: wp.array(dtype=wp.int32), depth: int, overflow: wp.array(dtype=wp.int32)):
     """An interior node: test both children, go to the near (or left) one that is hit, push the
     other if it is hit too. Returns (next node, stack depth, pop?)."""
     child0 = nodes[node_base + left]
     child1 = nodes[node_base + left + 1]
-    d0 = intersect_box(origin, inv_direction, t_best, child0.aabb_min, child0.aabb_max)
-    d1 = intersect_box(origin, inv_direction, t_best, child1.aabb_min, child1.aabb_max)
+    d0 = intersect_box(origin, inv_direction, t_best, child0.aabb_min, child0.aabb_max, far_scale)
+    d1 = intersect_box(origin, inv_direction, t_best, child1.aabb_min, child1.aabb_max, far_scale)
     if d0 < NO_HIT and d1 < NO_HIT:
         near = int(0)
         if near_first != 0 and d1 < d0:
@@ -149,13 +182,28 @@ def pop_node(stack: wp.array(dtype=wp.int32), depth: int):
 @wp.func
 def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_base: int,
                  tri_base: int, origin: wp.vec3, direction: wp.vec3, t_max: float,
-                 det_epsilon: float, near_first: int, any_hit: int,
-                 overflow: wp.array(dtype=wp.int32)):
+                 det_epsilon: float, watertight: int, far_scale: float, near_first: int,
+                 any_hit: int, overflow: wp.array(dtype=wp.int32)):
     """Walk one ray through the tree whose root is ``nodes[node_base]`` (its indices are
     relative to ``node_base`` and ``tri_base``: several BLAS share one array);
     returns (t, u, v, slot, nodes visited, triangles tested), slot relative to ``tri_base``."""
     inv_direction = wp.vec3(safe_inverse(direction[0]), safe_inverse(direction[1]),
                             safe_inverse(direction[2]))
+    # the watertight test's ray frame: kz the dominant axis, kx and ky keeping the winding
+    kz = int(0)
+    if wp.abs(direction[1]) > wp.abs(direction[kz]):
+        kz = 1
+    if wp.abs(direction[2]) > wp.abs(direction[kz]):
+        kz = 2
+    kx = (kz + 1) % 3
+    ky = (kx + 1) % 3
+    if direction[kz] < 0.0:
+        swap = kx
+        kx = ky
+        ky = swap
+    dz = direction[kz]
+    sx = direction[kx] / dz
+    sy = direction[ky] / dz
     t_best = t_max
     hit_u = float(0.0)
     hit_v = float(0.0)
@@ -168,7 +216,7 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_ba
     # start at the root, if the ray hits its box
     node = int(-1)
     if intersect_box(origin, inv_direction, t_best, nodes[node_base].aabb_min,
-                     nodes[node_base].aabb_max) < NO_HIT:
+                     nodes[node_base].aabb_max, far_scale) < NO_HIT:
         node = 0
     while node >= 0:
         visited += 1
@@ -181,8 +229,13 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_ba
             tested += count
             for slot in range(first, first + count):
                 tri = tris[tri_base + slot]
-                tuv = intersect_triangle(origin, direction, tri.vertex0, tri.vertex1, tri.vertex2,
-                                         det_epsilon)
+                tuv = wp.vec3()
+                if watertight != 0:
+                    tuv = intersect_triangle_watertight(origin, kx, ky, kz, dz, sx, sy,
+                                                        tri.vertex0, tri.vertex1, tri.vertex2)
+                else:
+                    tuv = intersect_triangle(origin, direction, tri.vertex0, tri.vertex1,
+                                             tri.vertex2, det_epsilon)
                 if tuv[0] < t_best:
                     t_best = tuv[0]
                     hit_u = tuv[1]
@@ -194,8 +247,8 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_ba
                 pop = False
         else:
             node, depth, pop = visit_children(nodes, node_base, int(current.left_first), origin,
-                                              inv_direction, t_best, near_first, stack, depth,
-                                              overflow)
+                                              inv_direction, t_best, far_scale, near_first, stack,
+                                              depth, overflow)
         if pop:
             node, depth = pop_node(stack, depth)
     return t_best, hit_u, hit_v, hit_slot, visited, tested
@@ -205,8 +258,8 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_ba
 def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
                 tri_index: wp.array(dtype=wp.uint32), origins: wp.array(dtype=wp.vec3),
                 directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
-                det_epsilon: float, near_first: int, any_hit: int, count: int,
-                hits: wp.array(dtype=Hit), visited: wp.array(dtype=wp.int32),
+                det_epsilon: float, watertight: int, far_scale: float, near_first: int,
+                any_hit: int, count: int, hits: wp.array(dtype=Hit), visited: wp.array(dtype=wp.int32),
                 tested: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32)):
     """One thread per ray; writes the 16-byte hit record (inst_prim = triangle id, or MISS).
 
@@ -216,8 +269,8 @@ def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
     """
     i = wp.tid()
     t, u, v, slot, n_visited, n_tested = traverse_one(
-        nodes, tris, 0, 0, origins[i], directions[i], t_max[i], det_epsilon, near_first, any_hit,
-        overflow)
+        nodes, tris, 0, 0, origins[i], directions[i], t_max[i], det_epsilon, watertight, far_scale,
+        near_first, any_hit, overflow)
     hit = Hit()
     if slot >= 0:
         hit.t = t
@@ -243,7 +296,8 @@ def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype
                           node_base: wp.array(dtype=wp.int32), tri_base: wp.array(dtype=wp.int32),
                           prim_bits: int, origins: wp.array(dtype=wp.vec3),
                           directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
-                          det_epsilon: float, any_hit: int, hits: wp.array(dtype=Hit),
+                          det_epsilon: float, watertight: int, far_scale: float, any_hit: int,
+                          hits: wp.array(dtype=Hit),
                           overflow: wp.array(dtype=wp.int32)):
     """TLAS + BLAS (stage 6), one thread per ray: the TLAS is walked nearest box first; at a
     leaf every instance gets the ray in its object space (direction not renormalised, so ``t``
@@ -263,7 +317,8 @@ def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype
     stack = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
     depth = int(0)
     node = int(-1)
-    if intersect_box(origin, inv_direction, t_best, tlas[0].aabb_min, tlas[0].aabb_max) < NO_HIT:
+    if intersect_box(origin, inv_direction, t_best, tlas[0].aabb_min, tlas[0].aabb_max,
+                     far_scale) < NO_HIT:
         node = 0
     while node >= 0:
         current = tlas[node]
@@ -282,7 +337,7 @@ def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype
                 b = inst_blas[inst]
                 t, u, v, hit_slot, n_visited, n_tested = traverse_one(
                     blas_nodes, blas_tris, node_base[b], tri_base[b], o, d, t_best, det_epsilon,
-                    1, any_hit, overflow)
+                    watertight, far_scale, 1, any_hit, overflow)
                 if hit_slot >= 0 and t < t_best:
                     t_best = t
                     hit_u = u
@@ -295,7 +350,8 @@ def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype
                 pop = False
         else:
             node, depth, pop = visit_children(tlas, 0, int(current.left_first), origin,
-                                              inv_direction, t_best, 1, stack, depth, overflow)
+                                              inv_direction, t_best, far_scale, 1, stack, depth,
+                                              overflow)
         if pop:
             node, depth = pop_node(stack, depth)
     hit = Hit()

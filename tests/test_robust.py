@@ -1,0 +1,69 @@
+"""Hard cases: rays aimed exactly at the shared vertices and edges of closed meshes."""
+
+import numpy as np
+import pytest
+
+from bvhlab import binned, oracle, traverse
+from bvhlab.mesh import Mesh, load
+from bvhlab.rays import Rays
+
+BACKENDS = ["numpy", "warp-cpu"]
+
+
+def aimed_rays(mesh, at="vertices"):
+    """From outside a unit-ish closed mesh centred at the origin, straight at its vertices or
+    at the midpoints of its edges."""
+    v = mesh.vertices.astype(np.float64)
+    if at == "vertices":
+        target = v
+    else:
+        e = np.concatenate([mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]], mesh.faces[:, [2, 0]]])
+        target = (v[e[:, 0]] + v[e[:, 1]]) / 2
+    away = target / np.linalg.norm(target, axis=1, keepdims=True)
+    return Rays(target + 3 * away, -3 * away)
+
+
+def trace(tree, rays, backend, **kw):
+    if backend == "numpy":
+        return traverse.intersect(tree, rays, **kw)
+    warp_trace = pytest.importorskip("bvhlab.warp_trace", reason="warp-lang is not installed")
+    return warp_trace.intersect(tree, rays, **kw)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", ["icosphere:2000", "sphere:20000", "spiky:5000"])
+@pytest.mark.parametrize("at", ["vertices", "edges"])
+def test_watertight_and_conservative_never_leak(backend, name, at):
+    mesh = load(name)
+    tree = binned.build(mesh)
+    rays = aimed_rays(mesh, at)
+    hits = trace(tree, rays, backend, watertight=True, conservative=True)
+    assert hits.hit.all(), f"{int((~hits.hit).sum())} leaks"
+
+
+def test_moller_trumbore_leaks_where_watertight_does_not():
+    mesh = load("sphere:20000")
+    tree = binned.build(mesh)
+    rays = aimed_rays(mesh, "vertices")
+    leaks = int((~traverse.intersect(tree, rays).hit).sum())
+    assert leaks > 0  # the float32 test slips between triangles at shared vertices
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_watertight_agrees_with_oracle_and_backends_agree(backend):
+    mesh = load("spiky:2000")
+    tree = binned.build(mesh)
+    rays = Rays.random(mesh.bounds, 1500, seed=8)
+    _, t_ref = oracle.intersect_brute(mesh, rays)
+    hits = trace(tree, rays, backend, watertight=True, conservative=True)
+    assert oracle.agreement(hits, t_ref).all()
+    ref = traverse.intersect(tree, rays, watertight=True, conservative=True)
+    np.testing.assert_array_equal(hits.record, ref.record)
+
+
+def test_watertight_barycentrics_match_moller_trumbore():
+    m = Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    o, d = np.array([[0.2, 0.3, 1.0]]), np.array([[0.0, 0.0, -1.0]])
+    t1, u1, v1 = traverse.intersect_triangles(o, d, *m.corners.transpose(1, 0, 2))
+    t2, u2, v2 = traverse.intersect_triangles_watertight(o, d, *m.corners.transpose(1, 0, 2))
+    np.testing.assert_allclose([t1[0], u1[0], v1[0]], [t2[0], u2[0], v2[0]], rtol=1e-6)
