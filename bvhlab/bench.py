@@ -132,8 +132,6 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
     from .traverse import intersect
 
     trees = {"binned": binned_tree or build_bvh(mesh, "binned")}
-    if gpu:
-        trees["sah"] = build_bvh(mesh, "sah")
 
     def ours(backend, method, n_threads):
         tree = trees[method]
