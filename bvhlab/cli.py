@@ -73,6 +73,15 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_robustness(args) -> int:
+    from .robust import run
+
+    run(quick=args.quick, backends=args.backends, json_path=args.json, svg_path=args.svg)
+    if args.svg:
+        print(f"plot -> {args.svg}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from . import bench
 
@@ -137,6 +146,13 @@ def main(argv=None) -> int:
     a.add_argument("--size", type=int, default=1024)
     a.add_argument("--repeat", type=int, default=5)
     a.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("robustness", help="speed against error of the intersection variants")
+    p.add_argument("--quick", action="store_true", help="small cases")
+    p.add_argument("--json", default=None)
+    p.add_argument("--svg", default="robustness.svg", help="plot of speed against error")
+    p.add_argument("--backends", nargs="*", default=["numpy", "warp-cpu"], choices=BACKENDS)
+    p.set_defaults(func=cmd_robustness)
 
     args = parser.parse_args(argv)
     try:

@@ -11,15 +11,20 @@ import numpy as np
 
 from .mesh import Mesh, load
 from .rays import MISS, Hits, Rays
-from .traverse import DET_EPSILON, intersect_triangles
+from .traverse import DET_EPSILON, intersect_triangles, intersect_triangles_watertight
 
 #: Ray-triangle pairs per chunk (small enough that the float64 temporaries stay in cache).
 PAIRS_PER_CHUNK = 1 << 16
 
 
 def intersect_brute(mesh: Mesh | str, rays: Rays, dtype=np.float64,
-                    det_epsilon: float = DET_EPSILON) -> tuple[Hits, np.ndarray]:
+                    det_epsilon: float = DET_EPSILON,
+                    watertight: bool = False) -> tuple[Hits, np.ndarray]:
     """Closest hit of every ray, testing every triangle (same ``det_epsilon`` as the traversal).
+
+    ``watertight`` uses the watertight test in ``dtype`` instead of Möller–Trumbore: the
+    reference for rays aimed at shared edges and vertices, where float64 Möller–Trumbore can
+    slip between two triangles too.
 
     Returns
     -------
@@ -39,7 +44,10 @@ def intersect_brute(mesh: Mesh | str, rays: Rays, dtype=np.float64,
         hi = min(n, lo + step)
         o = rays.origins[lo:hi, None].astype(dtype)
         d = rays.directions[lo:hi, None].astype(dtype)
-        t, u, v = intersect_triangles(o, d, v0, v1, v2, dtype=dtype, det_epsilon=det_epsilon)
+        if watertight:
+            t, u, v = intersect_triangles_watertight(o, d, v0, v1, v2, dtype=dtype)
+        else:
+            t, u, v = intersect_triangles(o, d, v0, v1, v2, dtype=dtype, det_epsilon=det_epsilon)
         t = np.where(t < rays.t_max[lo:hi, None], t, np.inf)
         best = np.argmin(t, axis=1)
         rows = np.arange(hi - lo)

@@ -67,3 +67,19 @@ def test_watertight_barycentrics_match_moller_trumbore():
     t1, u1, v1 = traverse.intersect_triangles(o, d, *m.corners.transpose(1, 0, 2))
     t2, u2, v2 = traverse.intersect_triangles_watertight(o, d, *m.corners.transpose(1, 0, 2))
     np.testing.assert_allclose([t1[0], u1[0], v1[0]], [t2[0], u2[0], v2[0]], rtol=1e-6)
+
+
+def test_robustness_report_runs_and_targets_hold(tmp_path):
+    from bvhlab import robust
+
+    rows = robust.run(quick=True, backends=("numpy",), json_path=tmp_path / "r.json",
+                      svg_path=tmp_path / "r.svg")
+    assert (tmp_path / "r.svg").read_text().startswith("<svg")
+    for r in rows:
+        assert set(r) >= {"case", "variant", "backend", "mrays_per_s", "leak_rate",
+                          "false_hit_rate", "max_rel_t_error"}
+    robust_rows = [r for r in rows if r["variant"] == "watertight + conservative"
+                   and "1e+07" not in r["case"]]
+    assert robust_rows and all(r["leak_rate"] == 0 for r in robust_rows)
+    series = [r for r in rows if r["variant"].startswith("mt series") and "x0.001" in r["case"]]
+    assert series[0]["leak_rate"] == 1.0  # the absolute epsilon rejects every tiny triangle

@@ -1,0 +1,106 @@
+"""Hard cases for intersection and traversal, as (mesh, rays, expectation) triples.
+
+Every generator returns a :class:`Case`: a mesh, rays, and ``must_hit`` (N,) bool, True where
+geometry alone says the ray hits (a ray from outside a closed mesh aimed at its surface). A
+*leak* is a ray that must hit but misses; a *false hit* is a hit where the float64 oracle finds
+none; the *t error* compares with the oracle's distance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mesh import Mesh
+from .rays import Rays
+from .scenes import geodesic_sphere
+
+
+@dataclass
+class Case:
+    name: str
+    mesh: Mesh
+    rays: Rays
+    must_hit: np.ndarray | None  # (N,) bool, or None: the float64 oracle decides
+
+
+def _aimed(mesh: Mesh, targets: np.ndarray, centre: np.ndarray, distance: float) -> Rays:
+    away = targets - centre
+    away /= np.linalg.norm(away, axis=1, keepdims=True)
+    return Rays(targets + distance * away, -distance * away)
+
+
+def closed_mesh_case(at: str = "vertices", offset: float = 0.0, scale: float = 1.0,
+                     n: int = 20_000, noise: float = 0.02) -> Case:
+    """A closed bumpy sphere (radius ``scale``, centred at ``(offset, offset, offset)``), with
+    rays from outside aimed exactly at its vertices or at the midpoints of its edges."""
+    base = geodesic_sphere(n, noise=noise, rng=3)
+    centre = np.full(3, offset, np.float64)
+    mesh = Mesh(base.vertices.astype(np.float64) * scale + centre, base.faces,
+                name=f"closed sphere x{scale:g} at {offset:g}")
+    v = mesh.vertices.astype(np.float64)  # the float32 vertices, exactly
+    if at == "vertices":
+        targets = v
+    else:
+        e = np.unique(np.sort(np.concatenate([mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]],
+                                              mesh.faces[:, [2, 0]]]), axis=1), axis=0)
+        targets = (v[e[:, 0]] + v[e[:, 1]]) / 2
+    rays = _aimed(mesh, targets, centre, 3.0 * scale)
+    # far from the origin float32 rounds a unit sphere's vertices onto a coarse grid; from
+    # 1e6 on the surface is no longer a sphere and only the oracle can say what must be hit
+    sure = abs(offset) * 2.0**-23 < 1e-2 * scale
+    return Case(f"{at} of {mesh.name}", mesh, rays, np.ones(len(rays), bool) if sure else None)
+
+
+def axis_parallel_case(n: int = 4000, seed: int = 0) -> Case:
+    """Axis-parallel rays with +0.0 and -0.0 in the other components, half of them starting
+    exactly on a face plane of a closed box mesh (the ``0 * inf`` case of the slab test)."""
+    rng = np.random.default_rng(seed)
+    import trimesh
+
+    box = trimesh.creation.box(extents=(2, 2, 2))
+    mesh = Mesh(box.vertices, box.faces, name="box")
+    axis = rng.integers(0, 3, n)
+    sign = rng.choice([-1.0, 1.0], n)
+    d = np.zeros((n, 3))
+    d[np.arange(n), axis] = sign
+    flip = rng.random((n, 3)) < 0.5
+    flip[np.arange(n), axis] = False
+    d[flip] *= -1.0  # -0.0 in the other components
+    o = rng.uniform(-0.9, 0.9, (n, 3))
+    o[np.arange(n), axis] = -3.0 * sign  # outside, aimed inwards
+    on_plane = rng.random(n) < 0.5
+    other = (axis + 1 + rng.integers(0, 2, n)) % 3
+    o[np.flatnonzero(on_plane), other[on_plane]] = rng.choice([-1.0, 1.0], int(on_plane.sum()))
+    return Case("axis-parallel rays, origins on face planes", mesh, Rays(o, d), ~on_plane)
+
+
+def degenerate_case(n: int = 2000, seed: int = 0) -> Case:
+    """Zero-area, sliver, duplicate and coplanar overlapping triangles under random rays."""
+    rng = np.random.default_rng(seed)
+    base = rng.uniform(-1, 1, (n, 1, 3)) + rng.uniform(-0.05, 0.05, (n, 3, 3))
+    zero = base.copy()
+    zero[: n // 4, 2] = zero[: n // 4, 1]  # a repeated corner: zero area
+    zero[n // 4: n // 2, 2] = (zero[n // 4: n // 2, 0] + zero[n // 4: n // 2, 1]) / 2  # collinear
+    sliver = base[: n // 4].copy()
+    sliver[:, 2] = sliver[:, 0] + 1e-6 * (sliver[:, 1] - sliver[:, 0])[:, ::-1]
+    tris = np.concatenate([zero, sliver, base[: n // 4]])  # the last block duplicates triangles
+    flat = np.array([[[-1, -1, 0.0], [1, -1, 0], [0, 1, 0]], [[-1, 1, 0], [1, 1, 0], [0, -1, 0]]])
+    tris = np.concatenate([tris, flat, flat])  # coplanar overlapping pairs, twice
+    mesh = Mesh.from_triangles(tris, name="degenerate soup")
+    rays = Rays.random(mesh.bounds, 4000, seed=seed)
+    return Case("zero-area, sliver, duplicate and coplanar triangles", mesh, rays,
+                np.zeros(len(rays), bool))
+
+
+def cases(quick: bool = False) -> list[Case]:
+    """The report's cases; ``quick`` keeps them small (for tests)."""
+    n = 2000 if quick else 5000
+    out = [closed_mesh_case(at, n=n) for at in ("vertices", "edges")]
+    for offset in (1e3, 1e5, 1e7):
+        out.append(closed_mesh_case("edges", offset=offset, n=n))
+    out.append(closed_mesh_case("edges", scale=1e-4 * np.sqrt(n / 20), n=n))  # ~1e-4 edges
+    out.append(axis_parallel_case(1000 if quick else 4000))
+    out.append(degenerate_case(500 if quick else 2000))
+    return out
