@@ -1,0 +1,48 @@
+"""Property-based tests: random meshes and rays, every builder, variant and CPU backend."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from bvhlab import binned, bvh as bvh_module, naive, oracle, sah, traverse
+from bvhlab.mesh import Mesh
+from bvhlab.rays import Rays
+
+BUILDS = {"naive": naive.build, "sah": sah.build, "binned": binned.build}
+VARIANTS = [{}, {"watertight": True, "conservative": True}]
+
+
+@st.composite
+def scenes(draw):
+    seed = draw(st.integers(0, 2**31 - 1))
+    n_tris = draw(st.integers(1, 60))
+    spread = draw(st.sampled_from([1e-2, 1.0, 100.0]))
+    rng = np.random.default_rng(seed)
+    base = rng.uniform(-spread, spread, (n_tris, 1, 3))
+    size = spread * draw(st.sampled_from([1e-3, 0.1, 1.0]))
+    corners = base + rng.uniform(-size, size, (n_tris, 3, 3))
+    if draw(st.booleans()):  # some degenerate triangles: repeated corners
+        corners[: n_tris // 3, 2] = corners[: n_tris // 3, 1]
+    mesh = Mesh.from_triangles(corners)
+    rays = Rays.random(mesh.bounds + np.array([[-1e-3], [1e-3]]), 64, seed=seed % 1000)
+    return mesh, rays
+
+
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(scenes(), st.sampled_from(list(BUILDS)), st.sampled_from(range(len(VARIANTS))))
+def test_traversal_equals_oracle_and_invariants_hold(scene, method, variant):
+    mesh, rays = scene
+    tree = BUILDS[method](mesh)
+    bvh_module.check(tree)
+    options = VARIANTS[variant]
+    _, t_ref = oracle.intersect_brute(mesh, rays, watertight=bool(options))
+    hits = traverse.intersect(tree, rays, **options)
+    assert oracle.agreement(hits, t_ref).all()
+    try:
+        from bvhlab import warp_trace
+    except ImportError:
+        return
+    np.testing.assert_array_equal(warp_trace.intersect(tree, rays, **options).record,
+                                  hits.record)
