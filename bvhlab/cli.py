@@ -95,6 +95,16 @@ def cmd_viz(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from .compare import run
+
+    run(args.meshes, size=args.size, refit_frames=args.frames, backends=tuple(args.backends),
+        json_path=args.json, html_path=args.html)
+    if args.html:
+        print(f"report -> {args.html}")
+    return 0
+
+
 def cmd_robustness(args) -> int:
     from .robust import run
 
@@ -178,6 +188,15 @@ def main(argv=None) -> int:
     p.add_argument("--vmax", type=float, default=None, help="top of the heat map's colour bar")
     p.add_argument("--out", default="bvh.png")
     p.set_defaults(func=cmd_viz)
+
+    p = sub.add_parser("compare", help="the build-heuristics report: table, JSON, HTML page")
+    p.add_argument("meshes", nargs="+", help="mesh files or built-in scene names")
+    p.add_argument("--size", type=int, default=128, help="primary rays: size x size")
+    p.add_argument("--frames", type=int, default=5, help="twist frames before the refit")
+    p.add_argument("--json", default=None)
+    p.add_argument("--html", default="compare.html")
+    p.add_argument("--backends", nargs="*", default=["numpy", "warp-cpu"], choices=BACKENDS)
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("robustness", help="speed against error of the intersection variants")
     p.add_argument("--quick", action="store_true", help="small cases")

@@ -1,0 +1,217 @@
+"""``bvhlab compare MESH...``: the build-heuristics report.
+
+For every builder and setting (naive, full-sweep SAH, binned with 4 to 64 bins, a binned tree
+refitted after N frames of a twist, and warp's own ``wp.Mesh`` builders for reference): build
+time, SAH cost, nodes visited and triangles tested per primary ray, Mrays/s on each CPU backend,
+bytes per triangle and agreement with the float64 oracle. Output: a terminal table, JSON, and a
+self-contained HTML page with plots (SVG), level views and heat maps (embedded PNG).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import time
+
+import numpy as np
+
+from .builders import build_bvh
+from .mesh import load
+from .rays import Rays
+
+BIN_COUNTS = (4, 8, 16, 32, 64)
+
+
+def _settings(refit_frames: int):
+    from . import refit
+
+    out = [("naive", lambda m: build_bvh(m, "naive")), ("sah (full sweep)", lambda m: build_bvh(m, "sah"))]
+    out += [(f"binned {b}", lambda m, b=b: build_bvh(m, "binned", b)) for b in BIN_COUNTS]
+
+    def refitted(m):
+        tree = build_bvh(m, "binned")
+        moved = refit.twist(m, 0.25 * refit_frames)
+        start = time.perf_counter()
+        fitted = refit.refit(tree, moved)
+        fitted.build_seconds = time.perf_counter() - start
+        return fitted
+    out.append((f"binned 8, refit after {refit_frames} twist frames", refitted))
+    return out
+
+
+def _png_base64(rgb) -> str:
+    from .image import write_png
+    import os
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "x.png")
+        write_png(path, rgb, srgb=False)
+        with open(path, "rb") as f:
+            return base64.b64encode(f.read()).decode()
+
+
+def _scatter_svg(points, xlabel, ylabel, logx=False, width=460, height=300) -> str:
+    """A small SVG scatter of labelled points [(x, y, label)]."""
+    xs = np.array([p[0] for p in points], float)
+    ys = np.array([p[1] for p in points], float)
+    fx = np.log if logx else (lambda v: v)
+    x0, x1 = fx(xs.min() * (0.8 if logx else 1)) , fx(xs.max() * (1.25 if logx else 1))
+    if x1 == x0:
+        x1 = x0 + 1
+    y0, y1 = ys.min(), ys.max()
+    y0, y1 = y0 - 0.1 * (y1 - y0 + 1e-9), y1 + 0.1 * (y1 - y0 + 1e-9)
+    L, R, T, B = 60, 20, 15, 40
+    pw, ph = width - L - R, height - T - B
+    sx = lambda v: L + pw * (fx(v) - x0) / (x1 - x0)  # noqa: E731
+    sy = lambda v: T + ph * (1 - (v - y0) / (y1 - y0))  # noqa: E731
+    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
+             f'font-family="sans-serif" font-size="10">',
+             f'<rect x="{L}" y="{T}" width="{pw}" height="{ph}" fill="none" stroke="#555"/>',
+             f'<text x="{L + pw / 2}" y="{height - 8}" text-anchor="middle">{html.escape(xlabel)}</text>',
+             f'<text x="12" y="{T + ph / 2}" transform="rotate(-90 12 {T + ph / 2})" '
+             f'text-anchor="middle">{html.escape(ylabel)}</text>',
+             f'<text x="{L}" y="{T + ph + 14}">{xs.min():.3g}</text>',
+             f'<text x="{L + pw}" y="{T + ph + 14}" text-anchor="end">{xs.max():.3g}</text>',
+             f'<text x="{L - 4}" y="{T + ph}" text-anchor="end">{ys.min():.3g}</text>',
+             f'<text x="{L - 4}" y="{T + 8}" text-anchor="end">{ys.max():.3g}</text>']
+    for x, y, label in points:
+        parts.append(f'<circle cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="4" fill="#c0392b"/>'
+                     f'<text x="{sx(x) + 6:.1f}" y="{sy(y) + 3:.1f}">{html.escape(label)}</text>')
+    parts.append("</svg>")
+    return "\n".join(parts)
+
+
+def run(meshes, size: int = 128, refit_frames: int = 5, backends=("numpy", "warp-cpu"),
+        json_path=None, html_path=None, pictures: bool = True) -> list[dict]:
+    """Measure every setting on every mesh; returns the rows (and writes JSON / HTML)."""
+    from . import viz
+    from .oracle import agreement, intersect_brute
+    from .trace import trace
+
+    rows, sections = [], []
+    header = (f"{'mesh':16s} {'setting':34s} {'build ms':>9s} {'SAH cost':>9s} {'nodes/ray':>9s} "
+              f"{'tris/ray':>8s} " + " ".join(f"{b + ' Mr/s':>14s}" for b in backends)
+              + f" {'B/tri':>6s} {'agree':>6s}")
+    print(header)
+    for name in meshes:
+        mesh = load(name)
+        rays = Rays.looking_at(mesh.bounds, size, size)
+        sample = np.random.default_rng(0).choice(len(rays), min(len(rays), 512), replace=False)
+        _, t_ref = intersect_brute(mesh, rays[sample])
+        pics = []
+        for label, make in _settings(refit_frames):
+            tree = make(mesh)
+            moved = tree.mesh is not mesh
+            stats = tree.stats()
+            rr = Rays.looking_at(tree.mesh.bounds, size, size) if moved else rays
+            from .traverse import intersect
+
+            hits, visited, tested = intersect(tree, rr, counters=True, threads=None)
+            speeds = {}
+            for backend in backends:
+                try:
+                    trace(tree, rr[:64], backend=backend)  # warm-up
+                    start = time.perf_counter()
+                    trace(tree, rr, backend=backend, threads=None)
+                    speeds[backend] = len(rr) / (time.perf_counter() - start) / 1e6
+                except ValueError as err:
+                    speeds[backend] = float("nan")
+                    print(f"  ({backend}: {err})")
+            if moved:
+                _, t_moved = intersect_brute(tree.mesh, rr[sample])
+                agree = float(agreement(hits.t[sample], t_moved).mean())
+            else:
+                agree = float(agreement(hits.t[sample], t_ref).mean())
+            nbytes = stats["bytes"]["nodes"] + stats["bytes"]["tri_index"]
+            row = {"mesh": mesh.name, "setting": label, "build_ms": stats["build_ms"],
+                   "sah_cost": stats["sah_cost"], "nodes_per_ray": float(visited.mean()),
+                   "tris_per_ray": float(tested.mean()),
+                   "mrays_per_s": speeds, "bytes_per_triangle": nbytes / len(mesh),
+                   "agreement": agree}
+            rows.append(row)
+            print(f"{mesh.name[:16]:16s} {label[:34]:34s} {row['build_ms']:9.1f} {row['sah_cost']:9.2f} "
+                  f"{row['nodes_per_ray']:9.1f} {row['tris_per_ray']:8.2f} "
+                  + " ".join(f"{speeds[b]:14.3f}" for b in backends)
+                  + f" {row['bytes_per_triangle']:6.1f} {agree:6.3f}", flush=True)
+            if pictures and html_path and label in ("naive", "binned 8"):
+                img, _ = viz.traversal_heatmap(tree, 160, 160, "nodes", vmax=120)
+                pics.append((f"{label}: nodes visited per ray", _png_base64(img)))
+        rows += _warp_reference(mesh)
+        if html_path:
+            sections.append(_section(mesh, [r for r in rows if r["mesh"] == mesh.name], pics,
+                                     pictures, backends))
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump(rows, f, indent=1)
+    if html_path:
+        with open(html_path, "w") as f:
+            f.write("<!doctype html><html><head><meta charset='utf-8'><title>bvhlab compare</title>"
+                    "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}"
+                    "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}"
+                    "figure{display:inline-block;margin:0 1em 1em 0}</style></head><body>"
+                    "<h1>bvhlab build heuristics</h1>" + "".join(sections) + "</body></html>")
+    return rows
+
+
+def _warp_reference(mesh) -> list[dict]:
+    """warp's own ``wp.Mesh`` builders: build time only (their trees are not bvhlab arrays)."""
+    try:
+        from .warp_trace import _warp
+
+        wp = _warp()
+    except ValueError:
+        return []
+    out = []
+    points = wp.array(mesh.vertices, dtype=wp.vec3, device="cpu")
+    indices = wp.array(mesh.faces.reshape(-1), dtype=wp.int32, device="cpu")
+    for constructor in ("sah", "median"):
+        start = time.perf_counter()
+        wp.Mesh(points, indices, bvh_constructor=constructor)
+        out.append({"mesh": mesh.name, "setting": f"wp.Mesh {constructor} (reference)",
+                    "build_ms": 1e3 * (time.perf_counter() - start)})
+        print(f"{mesh.name[:16]:16s} {'wp.Mesh ' + constructor + ' (reference)':34s} "
+              f"{out[-1]['build_ms']:9.1f}")
+    return out
+
+
+def _section(mesh, rows, pics, pictures, backends) -> str:
+    ours = [r for r in rows if "sah_cost" in r]
+    cells = "".join(
+        f"<tr><td style='text-align:left'>{html.escape(r['setting'])}</td><td>{r['build_ms']:.1f}</td>"
+        + (f"<td>{r['sah_cost']:.2f}</td><td>{r['nodes_per_ray']:.1f}</td><td>{r['tris_per_ray']:.2f}</td>"
+           + "".join(f"<td>{r['mrays_per_s'][b]:.3f}</td>" for b in backends)
+           + f"<td>{r['bytes_per_triangle']:.1f}</td><td>{r['agreement']:.3f}</td>"
+           if "sah_cost" in r else "<td colspan='99'></td>") + "</tr>" for r in rows)
+    head = ("<tr><th>setting</th><th>build ms</th><th>SAH cost</th><th>nodes/ray</th><th>tris/ray</th>"
+            + "".join(f"<th>{b} Mrays/s</th>" for b in backends) + "<th>bytes/tri</th><th>agree</th></tr>")
+    plot1 = _scatter_svg([(r["build_ms"], r["sah_cost"], r["setting"].split(",")[0]) for r in ours],
+                         "build time (ms, log)", "SAH cost", logx=True)
+    main = backends[-1]
+    plot2 = _scatter_svg([(r["build_ms"], r["mrays_per_s"][main], r["setting"].split(",")[0])
+                          for r in ours if np.isfinite(r["mrays_per_s"][main])],
+                         "build time (ms, log)", f"{main} Mrays/s", logx=True)
+    plot3 = _scatter_svg([(r["mrays_per_s"]["numpy"], 1 - r["agreement"], r["setting"].split(",")[0])
+                          for r in ours], "numpy Mrays/s", "disagreement with the oracle")
+    figs = "".join(f"<figure><img src='data:image/png;base64,{b64}'><figcaption>{html.escape(c)}"
+                   f"</figcaption></figure>" for c, b64 in pics)
+    if pictures:
+        try:
+            from . import viz
+            import os
+            import tempfile
+
+            with tempfile.TemporaryDirectory() as d:
+                path = os.path.join(d, "levels.png")
+                viz.plot_levels(build_bvh(mesh, "binned"), range(0, 5), out=path, size=360)
+                with open(path, "rb") as f:
+                    b64 = base64.b64encode(f.read()).decode()
+            figs += (f"<figure><img src='data:image/png;base64,{b64}'><figcaption>binned 8: "
+                     f"levels 0-4</figcaption></figure>")
+        except ImportError:
+            figs += "<p>(level view skipped: pyvista is not installed)</p>"
+    return (f"<h2>{html.escape(mesh.name)} ({len(mesh)} triangles)</h2><table>{head}{cells}</table>"
+            f"<h3>build time against SAH cost</h3>{plot1}<h3>trace speed against build time</h3>{plot2}"
+            f"<h3>speed against error</h3>{plot3}<h3>pictures</h3>{figs}")
