@@ -77,18 +77,7 @@ class BVH:
 
     def depths(self) -> np.ndarray:
         """(N,) int32: depth of every node (root 0; the padding slot -1), one pass per level."""
-        nodes = self.nodes
-        depth = np.full(len(nodes), -1, np.int32)
-        depth[ROOT] = 0
-        level = np.array([ROOT])
-        d = 0
-        while len(level):
-            interior = level[nodes["tri_count"][level] == 0]
-            children = nodes["left_first"][interior].astype(np.int64)
-            level = np.concatenate([children, children + 1])
-            d += 1
-            depth[level] = d
-        return depth
+        return node_depths(self.nodes)
 
     def stats(self) -> dict:
         """Node count, leaves, depth, leaf-size histogram, SAH cost and bytes per array."""
@@ -108,6 +97,21 @@ class BVH:
             "bytes": {"nodes": self.nodes.nbytes, "tri_index": self.tri_index.nbytes,
                       **{f"mesh.{k}": v for k, v in self.mesh.nbytes.items()}},
         }
+
+
+def node_depths(nodes: np.ndarray) -> np.ndarray:
+    """(N,) int32: depth of every node of a flat node array (root 0, unreachable -1)."""
+    depth = np.full(len(nodes), -1, np.int32)
+    depth[ROOT] = 0
+    level = np.array([ROOT])
+    d = 0
+    while len(level):  # a loop over tree levels
+        interior = level[nodes["tri_count"][level] == 0]
+        children = nodes["left_first"][interior].astype(np.int64)
+        level = np.concatenate([children, children + 1])
+        d += 1
+        depth[level] = d
+    return depth
 
 
 def box_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

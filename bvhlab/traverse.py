@@ -226,8 +226,26 @@ def intersect(bvh: BVH, rays: Rays, order: str = "near", counters: bool = False,
     return (hits, visited, tested) if counters else hits
 
 
+def visited_nodes(bvh: BVH, rays: Rays, **options) -> list[np.ndarray]:
+    """The nodes each ray visits, in order: a list of (k,) int64 arrays, one per ray (for
+    pictures and teaching; ``options`` as in :func:`intersect`)."""
+    log = []
+    record = Hits.empty(len(rays)).record
+    _traverse(bvh, rays, options.get("order", "near"), options.get("det_epsilon", DET_EPSILON),
+              options.get("any_hit", False), options.get("watertight", False),
+              options.get("conservative", False), record, np.zeros(len(rays), np.int32),
+              np.zeros(len(rays), np.int32), log)
+    if not log:
+        return [np.zeros(0, np.int64) for _ in range(len(rays))]
+    ray = np.concatenate([r for r, _ in log])
+    node = np.concatenate([n for _, n in log])
+    order = np.argsort(ray, kind="stable")  # steps stay in order within a ray
+    ray, node = ray[order], node[order]
+    return np.split(node, np.searchsorted(ray, np.arange(1, len(rays))))
+
+
 def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, watertight, conservative,
-              record, visited, tested) -> None:
+              record, visited, tested, log=None) -> None:
     nodes, tri_index = bvh.nodes, bvh.tri_index
     # plain arrays of what the loop reads; sibling boxes side by side, fetched as one pair
     count_of = nodes["tri_count"].astype(np.int64)
@@ -255,6 +273,8 @@ def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, watertight
     node = np.full(len(ray), ROOT, np.int64)
     while len(ray):
         visited[ray] += 1
+        if log is not None:
+            log.append((ray.copy(), node.copy()))
         leaf = is_leaf[node]
         pop = np.zeros(len(ray), bool)
 

@@ -75,14 +75,23 @@ def traversal_heatmap(bvh: BVH, width: int = 256, height: int = 256, what: str =
     return heatmap_image(counts, width, height, vmax), counts
 
 
-def level_lines(bvh: BVH, depths=None):
+def level_lines(bvh, depths=None, leaves_only: bool = False, nodes=None):
     """The boxes of the nodes at ``depths`` (default: all) as one pyvista line dataset with a
-    ``depth`` cell array; the padding node is skipped."""
+    ``depth`` cell array; the padding node is skipped. ``leaves_only`` keeps only leaves;
+    ``nodes`` (an index array) picks the nodes instead. ``bvh`` may be a BVH or a TLAS."""
     import pyvista as pv
 
-    depth = bvh.depths()
-    chosen = depth >= 0 if depths is None else np.isin(depth, np.asarray(list(depths)))
-    ids = np.flatnonzero(chosen)
+    from .bvh import node_depths
+
+    depth = node_depths(bvh.nodes)
+    if nodes is not None:
+        chosen = np.zeros(len(depth), bool)
+        chosen[np.asarray(nodes, np.int64)] = True
+    else:
+        chosen = depth >= 0 if depths is None else np.isin(depth, np.asarray(list(depths)))
+    if leaves_only:
+        chosen &= bvh.nodes["tri_count"] > 0
+    ids = np.flatnonzero(chosen & (depth >= 0))
     lo, hi = bvh.nodes["aabb_min"][ids], bvh.nodes["aabb_max"][ids]
     pick = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)])  # box corners
     corners = np.where(pick[None] == 0, lo[:, None], hi[:, None]).reshape(-1, 3)
@@ -95,9 +104,13 @@ def level_lines(bvh: BVH, depths=None):
     return data
 
 
-def plot_levels(bvh: BVH, depths, out: str | None = None, size: int = 768, show_mesh: bool = True):
-    """Draw the boxes of ``depths`` coloured by depth (and the mesh); off screen to ``out``
-    (PNG) when given, else an interactive pyvista plotter (in Jupyter too). Returns the plotter."""
+def plot_levels(bvh: BVH, depths=None, out: str | None = None, size: int = 768,
+                show_mesh: bool = True, leaves_only: bool = False, nodes=None, ray=None):
+    """Draw node boxes coloured by depth (and the mesh): those at ``depths``, only leaves, or the
+    given ``nodes`` (for example ``traverse.visited_nodes(bvh, rays)[0]``, with ``ray`` = that
+    ray's (origin, end) drawn as a line). Off screen to ``out`` (PNG) when given, else an
+    interactive pyvista plotter (in Jupyter too). ``bvh`` may be a TLAS (no mesh is drawn).
+    Returns the plotter."""
     import os
 
     if out is not None and not os.environ.get("DISPLAY"):
@@ -107,11 +120,15 @@ def plot_levels(bvh: BVH, depths, out: str | None = None, size: int = 768, show_
     import pyvista as pv
 
     plotter = pv.Plotter(off_screen=out is not None, window_size=(size, size))
-    if show_mesh:
+    if show_mesh and hasattr(bvh, "mesh"):
         m = bvh.mesh
         faces = np.concatenate([np.full((len(m.faces), 1), 3), m.faces], axis=1).ravel()
         plotter.add_mesh(pv.PolyData(m.vertices, faces), color="lightgrey", opacity=0.35)
-    plotter.add_mesh(level_lines(bvh, depths), scalars="depth", cmap="plasma", line_width=1)
+    plotter.add_mesh(level_lines(bvh, depths, leaves_only, nodes), scalars="depth",
+                     cmap="plasma", line_width=1)
+    if ray is not None:
+        plotter.add_mesh(pv.Line(np.asarray(ray[0], float), np.asarray(ray[1], float)),
+                         color="red", line_width=3)
     plotter.view_isometric()
     if out is not None:
         plotter.screenshot(out)

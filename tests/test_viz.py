@@ -44,3 +44,23 @@ def test_level_view_writes_a_picture_headless(tmp_path):
                  "--out", str(out)]) == 0
     img = read_image(out)
     assert img.shape[:2] == (160, 160) and img.std() > 0.02
+
+
+def test_single_ray_visits_and_views_of_leaves_and_tlas(tmp_path):
+    pytest.importorskip("pyvista", reason="pyvista is not installed")
+    from bvhlab import tlas, traverse, worlds
+    from bvhlab.rays import Rays
+
+    tree = binned.build(mesh_named("bunny.obj"))
+    rays = Rays.looking_at(tree.mesh.bounds, 8, 8)
+    visits = traverse.visited_nodes(tree, rays)
+    _, counted, _ = traverse.intersect(tree, rays, counters=True)
+    assert [len(v) for v in visits] == list(counted)
+    assert all(v[0] == 0 for v in visits if len(v))  # every walk starts at the root
+    lines = viz.level_lines(tree, nodes=visits[27])
+    assert lines.n_cells == 12 * len(set(visits[27].tolist()))
+    leaves = viz.level_lines(tree, leaves_only=True)
+    assert leaves.n_cells == 12 * int((tree.nodes["tri_count"] > 0).sum())
+    top = tlas.build(worlds.article6(0.0, count=16, mesh="icosphere:200"))
+    viz.plot_levels(top, out=str(tmp_path / "tlas.png"), size=96)
+    assert (tmp_path / "tlas.png").stat().st_size > 0
