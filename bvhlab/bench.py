@@ -42,18 +42,6 @@ def _best_of(fn, repeat: int):
     return best, result
 
 
-def embree_scene(mesh):
-    """An embreex scene over ``mesh``, committed (the first ``run`` commits, which builds)."""
-    try:
-        from embreex import mesh_construction, rtcore_scene
-    except ImportError:
-        raise ValueError("the benchmark's reference needs embreex: pip install 'bvhlab[bench]'") from None
-    scene = rtcore_scene.EmbreeScene()
-    mesh_construction.TriangleMesh(scene, mesh.corners.astype(np.float32))
-    scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
-    return scene
-
-
 def _mesh_list(args):
     if args.meshes:
         return list(args.meshes)
@@ -65,6 +53,8 @@ def _mesh_list(args):
 
 
 def bench_build(args) -> int:
+    from . import peers
+
     rows = []
     header = (f"{'mesh':18s} {'tris':>8s} {'embree ms':>9s} {'binned8 ms':>10s} {'x embree':>8s} "
               f"{'sah ms':>8s} {'x embree':>8s} {'sah cost':>8s} {'b8/sah':>7s} {'b32/sah':>7s}")
@@ -73,7 +63,10 @@ def bench_build(args) -> int:
     for name in _mesh_list(args):
         mesh = load(name)
         big = len(mesh) > 1_000_000
-        t_embree, _ = _best_of(lambda: embree_scene(mesh), args.repeat)
+        try:
+            t_embree, _ = _best_of(lambda: peers.embree_scene(mesh), args.repeat)
+        except peers.Unavailable as err:
+            raise ValueError(f"the reference needs embreex ({err}): pip install 'bvhlab[bench]'") from None
         t_binned, b8 = _best_of(lambda: build_bvh(mesh, "binned", 8), args.repeat)
         t_sah, full = _best_of(lambda: build_bvh(mesh, "sah"), 1 if big else args.repeat)
         b32 = build_bvh(mesh, "binned", 32)

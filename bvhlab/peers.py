@@ -20,8 +20,8 @@ class Unavailable(Exception):
     """The peer's package is not installed (or cannot run here)."""
 
 
-def embree(mesh: Mesh):
-    """Embree through embreex: one thread a call (as trimesh uses it); commits on the first run."""
+def embree_scene(mesh: Mesh):
+    """An embreex scene over ``mesh``, built: the first ``run`` commits the scene."""
     try:
         from embreex import mesh_construction, rtcore_scene
     except ImportError as err:
@@ -29,6 +29,12 @@ def embree(mesh: Mesh):
     scene = rtcore_scene.EmbreeScene()
     mesh_construction.TriangleMesh(scene, mesh.corners.astype(np.float32))
     scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
+    return scene
+
+
+def embree(mesh: Mesh):
+    """Embree through embreex: one thread a call (as trimesh uses it)."""
+    scene = embree_scene(mesh)
 
     def prepare(rays: Rays, any_hit: bool = False):
         o, d = rays.origins, rays.directions

@@ -145,6 +145,22 @@ def intersect_triangle_watertight(origin: wp.vec3, kx: int, ky: int, kz: int, dz
 
 
 @wp.func
+def hit_record(found: bool, t: float, u: float, v: float, inst_prim: wp.uint32):
+    """The 16-byte record; a miss is t = inf, u = v = 0, inst_prim = MISS."""
+    hit = Hit()
+    hit.t = NO_HIT
+    hit.u = 0.0
+    hit.v = 0.0
+    hit.inst_prim = MISS
+    if found:
+        hit.t = t
+        hit.u = u
+        hit.v = v
+        hit.inst_prim = inst_prim
+    return hit
+
+
+@wp.func
 def visit_children(nodes: wp.array(dtype=Node), node_base: int, left: int, origin: wp.vec3,
                    inv_direction: wp.vec3, t_best: float, far_scale: float, near_first: int,
                    stack: wp.array(dtype=wp.int32), depth: int, overflow: wp.array(dtype=wp.int32)):
@@ -271,18 +287,10 @@ def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
     t, u, v, slot, n_visited, n_tested = traverse_one(
         nodes, tris, 0, 0, origins[i], directions[i], t_max[i], det_epsilon, watertight, far_scale,
         near_first, any_hit, overflow)
-    hit = Hit()
+    prim = MISS
     if slot >= 0:
-        hit.t = t
-        hit.u = u
-        hit.v = v
-        hit.inst_prim = tri_index[slot]
-    else:
-        hit.t = NO_HIT
-        hit.u = 0.0
-        hit.v = 0.0
-        hit.inst_prim = MISS
-    hits[i] = hit
+        prim = tri_index[slot]
+    hits[i] = hit_record(slot >= 0, t, u, v, prim)
     if count != 0:
         visited[i] = n_visited
         tested[i] = n_tested
@@ -354,15 +362,4 @@ def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype
                                               overflow)
         if pop:
             node, depth = pop_node(stack, depth)
-    hit = Hit()
-    if found != 0:
-        hit.t = t_best
-        hit.u = hit_u
-        hit.v = hit_v
-        hit.inst_prim = hit_id
-    else:
-        hit.t = NO_HIT
-        hit.u = 0.0
-        hit.v = 0.0
-        hit.inst_prim = MISS
-    hits[i] = hit
+    hits[i] = hit_record(found != 0, t_best, hit_u, hit_v, hit_id)
