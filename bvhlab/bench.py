@@ -339,6 +339,33 @@ def bench_animate(args) -> int:
     return 0
 
 
+def bench_detform(args) -> int:
+    """The series' parallel test written as one branch (``abs(det) < eps``) or two
+    (``det > -eps and det < eps``), warp-cpu on one thread, alternating runs, best of each."""
+    from .traverse import SERIES_DET_EPSILON
+    from .warp_trace import Launch
+
+    folder = data_dir(args.data)
+    mesh = load(args.mesh or (str(folder / "armadillo.tri") if folder else "spiky:30000"))
+    tree = build_bvh(mesh, "binned")
+    rays = Rays.looking_at(mesh.bounds, args.size, args.size)
+    launches = {form: Launch(tree, rays, "warp-cpu", det_epsilon=SERIES_DET_EPSILON,
+                             two_sided=form == "two-sided") for form in ("abs", "two-sided")}
+    best = {form: np.inf for form in launches}
+    for launch in launches.values():
+        launch(1)  # warm-up
+    for _ in range(args.repeat):  # alternate, so drift hits both forms alike
+        for form, launch in launches.items():
+            start = time.perf_counter()
+            launch(1)
+            best[form] = min(best[form], time.perf_counter() - start)
+    for form, seconds in best.items():
+        print(f"{form:10s} {len(rays) / seconds / 1e6:.3f} Mrays/s")
+    print(f"single-branch time / two-sided time: {best['abs'] / best['two-sided']:.3f} "
+          f"({mesh.name}, {args.size}x{args.size} primary rays, best of {args.repeat})")
+    return 0
+
+
 def main(args) -> int:
     return {"build": bench_build, "trace": bench_trace, "numpy": bench_numpy,
-            "animate": bench_animate}[args.what](args)
+            "animate": bench_animate, "detform": bench_detform}[args.what](args)

@@ -23,6 +23,7 @@ from .traverse import SERIES_DET_EPSILON
 VARIANTS = {
     "mt (det == 0)": {},
     "mt series (|det| < 1e-4)": {"det_epsilon": SERIES_DET_EPSILON},
+    "mt series, two-sided test": {"det_epsilon": SERIES_DET_EPSILON, "two_sided": True},
     "mt + conservative slab": {"conservative": True},
     "watertight": {"watertight": True},
     "watertight + conservative": {"watertight": True, "conservative": True},
@@ -33,6 +34,7 @@ def _trace(tree, rays, backend, options):
     if backend == "numpy":
         from .traverse import intersect
 
+        options = {k: v for k, v in options.items() if k != "two_sided"}  # same math in numpy
         return lambda: intersect(tree, rays, threads=None, **options)
     from .warp_trace import Launch
 

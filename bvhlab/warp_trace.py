@@ -92,7 +92,7 @@ class Launch:
 
     def __init__(self, bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "near",
                  any_hit: bool = False, counters: bool = False, det_epsilon: float = DET_EPSILON,
-                 watertight: bool = False, conservative: bool = False):
+                 watertight: bool = False, conservative: bool = False, two_sided: bool = False):
         if order not in ORDERS:
             raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
         if not isinstance(rays, Rays):
@@ -114,7 +114,7 @@ class Launch:
         self.visited = wp.array(self.visited_np, dtype=wp.int32, device=device, copy=copy)
         self.tested = wp.array(self.tested_np, dtype=wp.int32, device=device, copy=copy)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
-        self.flags = [float(det_epsilon), int(watertight),
+        self.flags = [float(det_epsilon), int(two_sided), int(watertight),
                       float(CONSERVATIVE_FAR) if conservative else 1.0, int(order == "near"),
                       int(any_hit), int(counters)]
 
@@ -157,7 +157,7 @@ class Launch:
 def intersect(bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "near",
               any_hit: bool = False, counters: bool = False, threads: int | None = None,
               det_epsilon: float = DET_EPSILON, watertight: bool = False,
-              conservative: bool = False):
+              conservative: bool = False, two_sided: bool = False):
     """Closest (or any) hits on a warp device; the same results as :func:`bvhlab.traverse.intersect`.
 
     Parameters
@@ -165,6 +165,9 @@ def intersect(bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "nea
     backend : {"warp-cpu", "warp-cuda"}
     threads : int or None
         CPU threads (``None``: one per core); ignored on CUDA.
+    two_sided : bool
+        The series' two-sided form of the parallel test (same predicate, other branches; see
+        ``kernels.traverse.intersect_triangle``); numpy has no branches to differ in.
     Other parameters as in :func:`bvhlab.traverse.intersect`.
 
     Raises
@@ -175,7 +178,7 @@ def intersect(bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "nea
         If a traversal stack overflowed (cannot happen for trees from bvhlab's builders).
     """
     launch = Launch(bvh, rays, backend, order, any_hit, counters, det_epsilon, watertight,
-                    conservative)
+                    conservative, two_sided)
     return launch(threads).result()
 
 
@@ -231,7 +234,7 @@ class InstancedLaunch:
         self.record = np.empty(self.n, HIT_DTYPE)
         self.hits = wp.array(self.record, dtype=k.Hit, device=device, copy=copy)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
-        self.flags = [float(det_epsilon), int(watertight),
+        self.flags = [float(det_epsilon), 0, int(watertight),
                       float(CONSERVATIVE_FAR) if conservative else 1.0, int(any_hit)]
 
     def _launch(self, lo: int, hi: int) -> None:

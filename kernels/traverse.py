@@ -93,13 +93,18 @@ def intersect_box(origin: wp.vec3, inv_direction: wp.vec3, t_best: float,
 
 @wp.func
 def intersect_triangle(origin: wp.vec3, direction: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3,
-                       det_epsilon: float):
-    """(t, u, v); t = NO_HIT on a miss."""
+                       det_epsilon: float, two_sided: int):
+    """(t, u, v); t = NO_HIT on a miss. ``two_sided`` writes the parallel test as article 1 does,
+    ``det > -eps and det < eps``, instead of the single branch ``abs(det) < eps``: the same
+    predicate, a different branch structure (a reader of article 7 found the latter faster)."""
     edge1 = b - a
     edge2 = c - a
     h = wp.cross(direction, edge2)
     det = wp.dot(edge1, h)
-    if wp.abs(det) < det_epsilon or det == 0.0:
+    if two_sided != 0:
+        if (det > -det_epsilon and det < det_epsilon) or det == 0.0:
+            return wp.vec3(NO_HIT, 0.0, 0.0)
+    elif wp.abs(det) < det_epsilon or det == 0.0:
         return wp.vec3(NO_HIT, 0.0, 0.0)
     f = 1.0 / det
     s = origin - a
@@ -198,8 +203,8 @@ def pop_node(stack: wp.array(dtype=wp.int32), depth: int):
 @wp.func
 def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_base: int,
                  tri_base: int, origin: wp.vec3, direction: wp.vec3, t_max: float,
-                 det_epsilon: float, watertight: int, far_scale: float, near_first: int,
-                 any_hit: int, overflow: wp.array(dtype=wp.int32)):
+                 det_epsilon: float, two_sided: int, watertight: int, far_scale: float,
+                 near_first: int, any_hit: int, overflow: wp.array(dtype=wp.int32)):
     """Walk one ray through the tree whose root is ``nodes[node_base]`` (its indices are
     relative to ``node_base`` and ``tri_base``: several BLAS share one array);
     returns (t, u, v, slot, nodes visited, triangles tested), slot relative to ``tri_base``."""
@@ -251,7 +256,7 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_ba
                                                         tri.vertex0, tri.vertex1, tri.vertex2)
                 else:
                     tuv = intersect_triangle(origin, direction, tri.vertex0, tri.vertex1,
-                                             tri.vertex2, det_epsilon)
+                                             tri.vertex2, det_epsilon, two_sided)
                 if tuv[0] < t_best:
                     t_best = tuv[0]
                     hit_u = tuv[1]
@@ -274,8 +279,8 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_ba
 def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
                 tri_index: wp.array(dtype=wp.uint32), origins: wp.array(dtype=wp.vec3),
                 directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
-                det_epsilon: float, watertight: int, far_scale: float, near_first: int,
-                any_hit: int, count: int, hits: wp.array(dtype=Hit), visited: wp.array(dtype=wp.int32),
+                det_epsilon: float, two_sided: int, watertight: int, far_scale: float,
+                near_first: int, any_hit: int, count: int, hits: wp.array(dtype=Hit), visited: wp.array(dtype=wp.int32),
                 tested: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32)):
     """One thread per ray; writes the 16-byte hit record (inst_prim = triangle id, or MISS).
 
@@ -285,8 +290,8 @@ def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
     """
     i = wp.tid()
     t, u, v, slot, n_visited, n_tested = traverse_one(
-        nodes, tris, 0, 0, origins[i], directions[i], t_max[i], det_epsilon, watertight, far_scale,
-        near_first, any_hit, overflow)
+        nodes, tris, 0, 0, origins[i], directions[i], t_max[i], det_epsilon, two_sided, watertight,
+        far_scale, near_first, any_hit, overflow)
     prim = MISS
     if slot >= 0:
         prim = tri_index[slot]
@@ -304,8 +309,8 @@ def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype
                           node_base: wp.array(dtype=wp.int32), tri_base: wp.array(dtype=wp.int32),
                           prim_bits: int, origins: wp.array(dtype=wp.vec3),
                           directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
-                          det_epsilon: float, watertight: int, far_scale: float, any_hit: int,
-                          hits: wp.array(dtype=Hit),
+                          det_epsilon: float, two_sided: int, watertight: int, far_scale: float,
+                          any_hit: int, hits: wp.array(dtype=Hit),
                           overflow: wp.array(dtype=wp.int32)):
     """TLAS + BLAS (stage 6), one thread per ray: the TLAS is walked nearest box first; at a
     leaf every instance gets the ray in its object space (direction not renormalised, so ``t``
@@ -345,7 +350,7 @@ def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype
                 b = inst_blas[inst]
                 t, u, v, hit_slot, n_visited, n_tested = traverse_one(
                     blas_nodes, blas_tris, node_base[b], tri_base[b], o, d, t_best, det_epsilon,
-                    watertight, far_scale, 1, any_hit, overflow)
+                    two_sided, watertight, far_scale, 1, any_hit, overflow)
                 if hit_slot >= 0 and t < t_best:
                     t_best = t
                     hit_u = u

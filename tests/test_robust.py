@@ -83,3 +83,13 @@ def test_robustness_report_runs_and_targets_hold(tmp_path):
     assert robust_rows and all(r["leak_rate"] == 0 for r in robust_rows)
     series = [r for r in rows if r["variant"].startswith("mt series") and "x0.001" in r["case"]]
     assert series[0]["leak_rate"] == 1.0  # the absolute epsilon rejects every tiny triangle
+
+
+def test_two_sided_parallel_test_is_the_same_predicate():
+    warp_trace = pytest.importorskip("bvhlab.warp_trace", reason="warp-lang is not installed")
+    mesh = load("spiky:2000")
+    tree = binned.build(mesh)
+    rays = Rays.random(mesh.bounds, 2000, seed=5)
+    a = warp_trace.intersect(tree, rays, det_epsilon=traverse.SERIES_DET_EPSILON)
+    b = warp_trace.intersect(tree, rays, det_epsilon=traverse.SERIES_DET_EPSILON, two_sided=True)
+    np.testing.assert_array_equal(a.record, b.record)
