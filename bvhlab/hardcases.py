@@ -104,3 +104,18 @@ def cases(quick: bool = False) -> list[Case]:
     out.append(axis_parallel_case(1000 if quick else 4000))
     out.append(degenerate_case(500 if quick else 2000))
     return out
+
+
+def builder_cases(n: int = 1_000_000) -> dict[str, Mesh]:
+    """Adversarial inputs for the builders: ``n`` identical triangles in one spot, and one
+    huge triangle over ``n // 10`` tiny ones at geometrically shrinking positions (each midpoint
+    split peels off a few, which would go far deeper than the stack without the depth cap)."""
+    spot = np.tile(np.array([[[0, 0, 0], [1e-3, 0, 0], [0, 1e-3, 0]]]), (n, 1, 1))
+    k = n // 10
+    scale = 2.0 ** -np.linspace(0, 60, k)
+    tiny = scale[:, None, None] * np.array([[0, 0, 0], [1e-3, 0, 0], [0, 1e-3, 0]])[None]
+    tiny = tiny + scale[:, None, None] * np.array([1.0, 1.0, 0.0])
+    huge = np.array([[[-10, -10, 0.5], [10, -10, 0.5], [0, 10, 0.5]]])
+    return {"one spot": Mesh.from_triangles(spot, name=f"{n} triangles in one spot"),
+            "huge over tiny": Mesh.from_triangles(np.concatenate([huge, tiny]),
+                                                  name="one huge triangle over tiny ones")}

@@ -93,3 +93,15 @@ def test_two_sided_parallel_test_is_the_same_predicate():
     a = warp_trace.intersect(tree, rays, det_epsilon=traverse.SERIES_DET_EPSILON)
     b = warp_trace.intersect(tree, rays, det_epsilon=traverse.SERIES_DET_EPSILON, two_sided=True)
     np.testing.assert_array_equal(a.record, b.record)
+
+
+@pytest.mark.parametrize("case", ["one spot", "huge over tiny"])
+def test_adversarial_builder_inputs_give_valid_shallow_trees(case):
+    from bvhlab import bvh as bvh_module, hardcases, naive, sah
+    from bvhlab.bvh import MAX_DEPTH
+
+    mesh = hardcases.builder_cases()[case]
+    for build in (naive.build, binned.build, sah.build):
+        tree = build(mesh)
+        bvh_module.check(tree)  # every triangle in one leaf, boxes nested
+        assert tree.depths().max() < MAX_DEPTH
