@@ -98,7 +98,9 @@ def geodesic_sphere(n: int = 20_480, noise: float = 0.0, rng=None, name: str = "
     a = np.repeat(rows, f + 1 - rows)
     offset = rows * (f + 1) - rows * (rows - 1) // 2
     b = np.arange(len(a)) - offset[a]
-    idx = lambda x, y: offset[x] + y  # noqa: E731
+
+    def idx(x, y):  # grid point (x, y) -> its index in one face's list of points
+        return offset[x] + y
     ua, ub = np.nonzero(np.add.outer(np.arange(f), np.arange(f)) < f)
     da, db = np.nonzero(np.add.outer(np.arange(f), np.arange(f)) < f - 1)
     local = np.concatenate([

@@ -11,7 +11,6 @@ from conftest import mesh_named
 
 def fresh_boxes(tree, mesh):
     """Boxes recomputed from scratch for the same topology, node by node from the triangles."""
-    from bvhlab.build import _emit_leaves  # noqa: F401  (just to import the package)
     corners = mesh.corners[tree.tri_index]
     lo = np.full((len(tree.nodes), 3), np.inf, np.float32)
     hi = np.full((len(tree.nodes), 3), -np.inf, np.float32)
