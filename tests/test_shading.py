@@ -1,0 +1,74 @@
+import numpy as np
+import pytest
+
+from bvhlab import binned, shading, traverse
+from bvhlab.mesh import Mesh
+from bvhlab.rays import Rays
+
+from conftest import mesh_named
+
+
+def hits_on(mesh, n=400, seed=0):
+    tree = binned.build(mesh)
+    rays = Rays.looking_at(mesh.bounds, 32, 32)
+    return rays, traverse.intersect(tree, rays)
+
+
+def test_interpolation_matches_trimesh():
+    import trimesh
+
+    teapot = mesh_named("teapot.obj")
+    rays, hits = hits_on(teapot)
+    s = shading.surface(teapot, hits, rays)
+    assert len(s.ray) > 100
+    prim = hits.prim[s.ray]
+    corners = teapot.corners[prim].astype(np.float64)
+    bary = trimesh.triangles.points_to_barycentric(corners, s.point.astype(np.float64))
+    ok = np.isfinite(bary).all(axis=1) & (np.abs(bary.sum(axis=1) - 1) < 1e-6)
+    np.testing.assert_allclose(s.barycentric[ok], bary[ok], atol=2e-3)
+    uv = np.einsum("nk,nkc->nc", bary[ok], teapot.uv[teapot.faces[prim[ok]]])
+    np.testing.assert_allclose(s.uv[ok], uv, atol=2e-3)
+    n = np.einsum("nk,nkc->nc", bary[ok], teapot.normals[teapot.faces[prim[ok]]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    cos = np.abs(np.einsum("ij,ij->i", n, s.normal[ok]))
+    assert np.all(cos > 0.999)
+
+
+def test_texture_lookup_at_known_uv_and_trimesh_convention():
+    import trimesh
+    from PIL import Image
+
+    pixels = np.zeros((4, 8, 3), np.uint8)
+    pixels[0, 0] = (255, 0, 0)      # top left
+    pixels[3, 0] = (0, 255, 0)      # bottom left
+    pixels[3, 7] = (0, 0, 255)      # bottom right
+    tex = shading.Texture(pixels)
+    uv = np.array([[0.01, 0.99], [0.01, 0.01], [0.99, 0.01]])
+    np.testing.assert_allclose(tex.sample(uv, nearest=True), np.eye(3), atol=1e-6)
+    theirs = trimesh.visual.color.uv_to_color(uv, Image.fromarray(pixels))[:, :3] / 255
+    np.testing.assert_allclose(tex.sample(uv, nearest=True), theirs, atol=1e-6)
+    # bilinear at a texel centre is the texel
+    np.testing.assert_allclose(tex.sample(np.array([[0.5 / 8, 1 - 0.5 / 4]])), [[1, 0, 0]], atol=1e-6)
+
+
+def test_barycentric_mode_colours_sum_to_one(tmp_path):
+    m = Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    rays = Rays([[0.2, 0.3, 1]], [[0, 0, -1]])
+    hits = traverse.intersect(binned.build(m), rays)
+    rgb = shading.shade(m, hits, rays, "barycentric")
+    np.testing.assert_allclose(rgb[0], [0.5, 0.2, 0.3], atol=1e-6)
+    with pytest.raises(ValueError, match="no uv"):
+        shading.shade(m, hits, rays, "uv")
+    exr, png = shading.write_images(np.tile(rgb, (4, 1)).reshape(2, 2, 3), str(tmp_path / "x"))
+    from bvhlab.image import read_image
+    np.testing.assert_allclose(read_image(exr)[0, 0], [0.5, 0.2, 0.3], atol=1e-6)
+
+
+def test_textured_teapot_with_the_shared_bricks(tmp_path):
+    from conftest import shared
+
+    tex = shading.Texture.read(shared("bricks.png"))
+    teapot = mesh_named("teapot.obj")
+    rays, hits = hits_on(teapot)
+    rgb = shading.shade(teapot, hits, rays, "textured", texture=tex)
+    assert rgb[hits.hit].std() > 0.02 and np.all(rgb[~hits.hit] == 0)
