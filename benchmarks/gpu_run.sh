@@ -28,5 +28,6 @@ for frame in range(11):  # article 6: TLAS rebuild + 1024x1024 primary rays a fr
     times.append(time.perf_counter() - start)
 print(f"article 6 on warp-cuda: frame {1e3 * np.median(times[1:]):.1f} ms (median of 10, TLAS build included)")
 PY
-python3 -m bvhlab.cli bench trace --gpu --meshes "$armadillo" sphere:1300000 spiky:1300000 \
-    --repeat 10 --sample 512 --json "$out/gpu_trace.json" 2>&1 | tee "$out/gpu_trace.txt"
+# MESHES overrides the list (for a short run: MESHES="$armadillo spiky:1300000")
+python3 -m bvhlab.cli bench trace --gpu --meshes ${MESHES:-"$armadillo" sphere:1300000 spiky:1300000} \
+    --repeat ${REPEAT:-10} --sample ${SAMPLE:-512} --json "$out/gpu_trace.json" 2>&1 | tee "$out/gpu_trace.txt"
