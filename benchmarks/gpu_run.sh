@@ -3,10 +3,12 @@
 # Usage: benchmarks/gpu_run.sh OUTDIR [ARMADILLO.tri]
 # Writes OUTDIR/card.txt, OUTDIR/gpu_world.txt, OUTDIR/gpu_trace.txt (+ .json); set PNG=path to
 # also write the article 10 render (needs OpenImageIO).
+# bvhlab must be importable as installed (bvhlab.kernels maps to kernels/): the script runs from
+# the output folder, so a checkout's bvhlab/ in the working directory cannot shadow it.
 set -uo pipefail
-out=${1:?output folder}
-armadillo=${2:-../shared/data/armadillo.tri}
-mkdir -p "$out"
+out=$(mkdir -p "${1:?output folder}" && cd "$1" && pwd)
+armadillo=$(realpath "${2:-../shared/data/armadillo.tri}")
+cd "$out"
 export PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$out/card.txt"
 python3 -c "import warp; print('warp', warp.__version__)" | tee -a "$out/card.txt"
