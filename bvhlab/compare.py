@@ -139,7 +139,7 @@ def run(meshes, size: int = 128, refit_frames: int = 5, backends=("numpy", "warp
             if pictures and html_path and label in ("naive", "binned 8"):
                 img, _ = viz.traversal_heatmap(tree, 160, 160, "nodes", vmax=120)
                 pics.append((f"{label}: nodes visited per ray", _png_base64(img)))
-        rows += _warp_reference(mesh)
+        rows += _warp_reference(mesh, rays, sample, t_ref)
         if html_path:
             sections.append(_section(mesh, [r for r in rows if r["mesh"] == mesh.name], pics,
                                      pictures, backends))
@@ -156,24 +156,30 @@ def run(meshes, size: int = 128, refit_frames: int = 5, backends=("numpy", "warp
     return rows
 
 
-def _warp_reference(mesh) -> list[dict]:
-    """warp's own ``wp.Mesh`` builders: build time only (their trees are not bvhlab arrays)."""
-    try:
-        from .warp_trace import _warp
+def _warp_reference(mesh, rays, sample, t_ref) -> list[dict]:
+    """warp's own ``wp.Mesh`` builders, for reference: build time, its CPU query's Mrays/s (one
+    thread) and agreement on the same rays (its trees are not bvhlab arrays: no SAH cost)."""
+    from . import peers
+    from .oracle import agreement
 
-        wp = _warp()
-    except ValueError:
-        return []
     out = []
-    points = wp.array(mesh.vertices, dtype=wp.vec3, device="cpu")
-    indices = wp.array(mesh.faces.reshape(-1), dtype=wp.int32, device="cpu")
     for constructor in ("sah", "median"):
-        start = time.perf_counter()
-        wp.Mesh(points, indices, bvh_constructor=constructor)
+        try:
+            start = time.perf_counter()
+            prepare = peers.warp_mesh(mesh, "cpu", constructor)
+            build_ms = 1e3 * (time.perf_counter() - start)
+            run, fetch = prepare(rays)
+            run()  # warm-up (compiles the query kernel once)
+            start = time.perf_counter()
+            run()
+            mrays = len(rays) / (time.perf_counter() - start) / 1e6
+        except peers.Unavailable:
+            return out
+        agree = float(agreement(fetch()[sample], t_ref).mean())
         out.append({"mesh": mesh.name, "setting": f"wp.Mesh {constructor} (reference)",
-                    "build_ms": 1e3 * (time.perf_counter() - start)})
+                    "build_ms": build_ms, "wp_mesh_cpu_mrays_per_s": mrays, "agreement": agree})
         print(f"{mesh.name[:16]:16s} {'wp.Mesh ' + constructor + ' (reference)':34s} "
-              f"{out[-1]['build_ms']:9.1f}")
+              f"{build_ms:9.1f}   (wp.Mesh query, 1 thread: {mrays:.3f} Mrays/s, agree {agree:.3f})")
     return out
 
 
@@ -184,7 +190,10 @@ def _section(mesh, rows, pics, pictures, backends) -> str:
         + (f"<td>{r['sah_cost']:.2f}</td><td>{r['nodes_per_ray']:.1f}</td><td>{r['tris_per_ray']:.2f}</td>"
            + "".join(f"<td>{r['mrays_per_s'][b]:.3f}</td>" for b in backends)
            + f"<td>{r['bytes_per_triangle']:.1f}</td><td>{r['agreement']:.3f}</td>"
-           if "sah_cost" in r else "<td colspan='99'></td>") + "</tr>" for r in rows)
+           if "sah_cost" in r else
+           f"<td colspan='99' style='text-align:left'>wp.Mesh CPU query, one thread: "
+           f"{r.get('wp_mesh_cpu_mrays_per_s', float('nan')):.3f} Mrays/s</td>") + "</tr>"
+        for r in rows)
     head = ("<tr><th>setting</th><th>build ms</th><th>SAH cost</th><th>nodes/ray</th><th>tris/ray</th>"
             + "".join(f"<th>{b} Mrays/s</th>" for b in backends) + "<th>bytes/tri</th><th>agree</th></tr>")
     plot1 = _scatter_svg([(r["build_ms"], r["sah_cost"], r["setting"].split(",")[0]) for r in ours],
