@@ -154,7 +154,7 @@ def main(argv=None) -> int:
     b.add_argument("--repeat", type=int, default=3)
     b.set_defaults(func=cmd_bench)
     t = bsub.add_parser("trace", help="Mrays/s of bvhlab and its peers on three ray sets")
-    t.add_argument("--meshes", nargs="*", default=None, help="default: ../shared/data and icosphere:1000000")
+    t.add_argument("--meshes", nargs="*", default=None, help="default: ../shared/data and icosphere:1300000")
     t.add_argument("--data", default=None, help="folder of the shared meshes")
     t.add_argument("--size", type=int, default=1024, help="primary rays: size x size (CPU)")
     t.add_argument("--incoherent", type=int, default=None, help="default 1M (CPU), 4M (GPU)")

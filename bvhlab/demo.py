@@ -16,15 +16,12 @@ LIGHT = np.array([0.5, 0.8, 0.6]) / np.linalg.norm([0.5, 0.8, 0.6])
 
 
 def shade_normals(mesh, hits, rays) -> np.ndarray:
-    """(N, 3) float32 diffuse grey: face normal against :data:`LIGHT`, black background."""
-    prim = hits.prim
-    found = prim >= 0
-    c = mesh.corners[prim[found]]
-    n = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
-    n *= -np.sign(np.einsum("ij,ij->i", n, rays.directions[found]))[:, None]  # face the eye
+    """(N, 3) float32 diffuse grey: the surface normal against :data:`LIGHT`, black background."""
+    from .shading import surface
+
+    s = surface(mesh, hits, rays)
     rgb = np.zeros((len(rays), 3), np.float32)
-    rgb[found] = (0.1 + 0.85 * np.maximum(n @ LIGHT, 0))[:, None] * np.array([0.9, 0.8, 0.7])
+    rgb[s.ray] = (0.1 + 0.85 * np.maximum(s.normal @ LIGHT, 0))[:, None] * np.array([0.9, 0.8, 0.7])
     return rgb
 
 

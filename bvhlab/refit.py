@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .bvh import BVH, ROOT, sah_cost
+from .bvh import BVH, sah_cost
 from .mesh import Mesh
 
 

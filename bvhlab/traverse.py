@@ -21,7 +21,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from .bvh import BVH, MAX_DEPTH, ROOT
-from .rays import HIT_DTYPE, MISS, Hits, Rays
+from .rays import MISS, Hits, Rays
 
 #: The series' Möller–Trumbore rejects a triangle when ``|det| < 0.0001`` (ray nearly parallel to
 #: its plane). ``det`` is ``-dot(direction, e1 x e2)``: twice the triangle's area times the cosine

@@ -8,7 +8,6 @@ the real meshes, and test_robust the leaks.)
 """
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

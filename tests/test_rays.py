@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from bvhlab.rays import HIT_DTYPE, MISS, Hits, Rays
+from bvhlab.rays import HIT_DTYPE, Hits, Rays
 
 
 def test_hit_record_is_16_bytes():

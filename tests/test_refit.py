@@ -2,7 +2,6 @@ import numpy as np
 import pytest
 
 from bvhlab import binned, bvh as bvh_module, oracle, refit, traverse
-from bvhlab.bvh import sah_cost
 from bvhlab.mesh import load
 from bvhlab.rays import Rays
 

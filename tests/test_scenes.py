@@ -19,15 +19,9 @@ def test_article1_has_64_triangles_in_its_cube():
 
 
 @pytest.mark.parametrize("name, n", [("soup:1234", 1234), ("sphere:20000", 20000),
-                                     ("terrain:5000", 5000), ("icosphere:1300000", 1300000)])
+                                     ("terrain:5000", 5000), ("icosphere:80000", 80000)])
 def test_sizes_are_close_to_asked(name, n):
-    base = name.split(":")[0]
-    m = scenes.make(name) if base != "icosphere" else None
-    if m is None:  # size rule only, without building 1.3M triangles here
-        f = round((n / 20) ** 0.5)
-        assert abs(20 * f * f - n) / n < 0.01
-        return
-    assert abs(len(m) - n) / n < 0.05
+    assert abs(len(scenes.make(name)) - n) / n < 0.05
 
 
 def test_sphere_is_closed():

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from bvhlab import binned, bvh as bvh_module, oracle, tlas
+from bvhlab import binned, oracle, tlas
 from bvhlab.instances import Instances, rotation, scaling, translation
 from bvhlab.rays import Rays
 
