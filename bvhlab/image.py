@@ -34,11 +34,18 @@ def write_png(path, rgb: np.ndarray, srgb: bool = True) -> None:
     out.close()
 
 
-def read_image(path) -> np.ndarray:
-    """Read any image OpenImageIO reads as an (H, W, C) float32 array."""
+def read_image(path, with_bits: bool = False):
+    """Read any image OpenImageIO reads as an (H, W, C) float32 array (integer formats scaled to
+    [0, 1]); with ``with_bits``, also the bits per channel of the file."""
     import OpenImageIO as oiio
 
-    buf = oiio.ImageBuf(os.fspath(path))
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ValueError(f"{path}: no such image file")
+    buf = oiio.ImageBuf(path)
     if buf.has_error:
         raise ValueError(f"{path}: {buf.geterror()}")
-    return buf.get_pixels(oiio.FLOAT)
+    pixels = buf.get_pixels(oiio.FLOAT)
+    if with_bits:
+        return pixels, int(buf.spec().format.size()) * 8
+    return pixels

@@ -68,8 +68,9 @@ class Rays:
 
     @classmethod
     def camera(cls, eye, target, width: int, height: int, fov: float = 45.0,
-               up=(0.0, 1.0, 0.0)) -> "Rays":
-        """Pinhole camera rays through pixel centres, row by row from the top left.
+               up=(0.0, 1.0, 0.0), jitter=None) -> "Rays":
+        """Pinhole camera rays through pixel centres (or jittered points), row by row from the
+        top left.
 
         Parameters
         ----------
@@ -81,6 +82,8 @@ class Rays:
             Vertical field of view in degrees.
         up : (3,) float
             Approximate up direction.
+        jitter : (height * width, 2) float array in [0, 1), optional
+            Where in its pixel each ray passes (x right, y down); 0.5, 0.5 (the centre) if None.
 
         Returns
         -------
@@ -101,9 +104,15 @@ class Rays:
         true_up = np.cross(right, forward)
         half_h = np.tan(np.radians(fov) / 2)
         half_w = half_h * width / height
-        x = ((np.arange(width) + 0.5) / width * 2 - 1) * half_w
-        y = (1 - (np.arange(height) + 0.5) / height * 2) * half_h
-        d = forward + x[None, :, None] * right + y[:, None, None] * true_up
+        jx = jy = np.full((height, width), 0.5)
+        if jitter is not None:
+            jitter = np.asarray(jitter, np.float64)
+            if jitter.shape != (height * width, 2) or not ((jitter >= 0) & (jitter < 1)).all():
+                raise ValueError(f"jitter must be ({height * width}, 2) in [0, 1), got {jitter.shape}")
+            jx, jy = jitter[:, 0].reshape(height, width), jitter[:, 1].reshape(height, width)
+        x = ((np.arange(width)[None, :] + jx) / width * 2 - 1) * half_w
+        y = (1 - (np.arange(height)[:, None] + jy) / height * 2) * half_h
+        d = forward + x[..., None] * right + y[..., None] * true_up
         d = d.reshape(-1, 3)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         return cls(np.broadcast_to(eye, d.shape), d)

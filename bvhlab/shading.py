@@ -1,17 +1,25 @@
-"""Stage 7 (article 7): what a shader needs, rebuilt from the 16-byte hit record.
+"""Stage 7 (article 7): textured, shaded meshes; what a shader needs, rebuilt from the hit record.
 
-From ``t``, ``u``, ``v`` and the primitive id of a hit, and the mesh's ``TriEx`` data: the hit
-point, the barycentrics ``(w, u, v)`` with ``w = 1 - u - v`` (the weights of vertex 0, 1, 2),
-the interpolated normal (the face normal where the mesh has none) and the interpolated uv.
-Textures are read with OpenImageIO (any format it reads) and sampled bilinearly with wrapping.
+From ``t``, ``u``, ``v`` and the (instance, primitive) ids of article 7's 16-byte hit record, and
+the mesh's ``TriEx`` data (64 bytes a triangle, kept apart from the 48-byte ``Tri`` that
+intersection reads): the hit point ``origin + t * direction``, the barycentrics ``(w, u, v)`` with
+``w = 1 - u - v`` (the weights of vertex 0, 1, 2), the interpolated normal (the face normal where
+the mesh has none) taken to the world by the instance's inverse transpose, the interpolated uv and
+the texel. Textures are read with OpenImageIO (any format it reads) and sampled bilinearly with
+wrapping.
 
 uv convention (the OBJ and trimesh one): ``u`` runs left to right, ``v`` bottom to top, so
 uv (0, 0) is the bottom-left corner of the image: pixel row ``(1 - v) * height``.
+
+A :class:`Scene` is instances (stage 5) under a TLAS (stage 6) with a material per instance: an
+albedo, optionally times a texture, and an environment (a procedural sky, or an equirectangular
+image) for rays that leave the scene. Built-in scenes that need no download: :func:`globe`
+(pyvista's textured globe) and :func:`article7` (16 textured instances in a grid).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -21,6 +29,12 @@ from .rays import Hits, Rays
 MODES = ("barycentric", "normal", "uv", "textured")
 #: Direction towards the light of the "textured" mode's diffuse shading.
 SUN = np.array([0.4, 0.8, 0.45]) / np.linalg.norm([0.4, 0.8, 0.45])
+#: The procedural sky: colour straight up, at the horizon, and straight down (linear RGB).
+SKY_ZENITH = (0.22, 0.42, 0.85)
+SKY_HORIZON = (0.85, 0.9, 1.0)
+SKY_GROUND = (0.3, 0.27, 0.24)
+#: ``Scene.environment`` of the procedural sky.
+PROCEDURAL_SKY = -1
 
 
 @dataclass
@@ -31,12 +45,24 @@ class Surface:
     ----------
     ray : (K,) int64
         Which ray each row belongs to.
-    point : (K, 3) float32
-    barycentric : (K, 3) float32
+    point : (K, 3) float
+    barycentric : (K, 3) float
         Weights of vertex 0, 1, 2: ``(1 - u - v, u, v)``.
-    normal : (K, 3) float32
-        Unit, interpolated from the vertex normals (face normal without them), facing the ray.
-    uv : (K, 2) float32 or None
+    normal : (K, 3) float
+        Unit shading normal, interpolated from the vertex normals (the face normal without
+        them), in world space, turned to face the ray.
+    uv : (K, 2) float or None
+        Interpolated uv; None when no hit mesh has uv.
+    inst : (K,) int64
+        Instance of each hit (0 for a single mesh).
+    outward : (K, 3) float
+        Unit geometric normal in world space, on the side the triangle's winding makes
+        outside (counter-clockwise seen from outside), not turned to the ray: dielectrics
+        tell entering from leaving by it.
+    has_uv : (K,) bool
+        Rows whose mesh has uv (their ``uv`` is meaningful).
+
+    Floats are float32 or float64, as asked of :func:`surface_at`.
     """
 
     ray: np.ndarray
@@ -44,30 +70,9 @@ class Surface:
     barycentric: np.ndarray
     normal: np.ndarray
     uv: np.ndarray | None
-
-
-def surface(mesh: Mesh, hits: Hits, rays: Rays) -> Surface:
-    """Rebuild :class:`Surface` from ``hits`` of ``rays`` against ``mesh``."""
-    ray = np.flatnonzero(hits.hit)
-    prim = hits.prim[ray]
-    u, v = hits.u[ray].astype(np.float64), hits.v[ray].astype(np.float64)
-    bary = np.stack([1 - u - v, u, v], axis=1)
-    point = rays.origins[ray] + hits.t[ray, None] * rays.directions[ray]
-    corners = mesh.corners[prim].astype(np.float64)
-    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    ex = mesh.tri_ex
-    if mesh.normals is not None:
-        n = sum(bary[:, k, None] * ex[f"N{k}"][prim] for k in range(3))
-    else:
-        n = face
-    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
-    facing = np.sign(np.einsum("ij,ij->i", n, rays.directions[ray]))
-    n *= np.where(facing > 0, -1.0, 1.0)[:, None]  # towards the viewer
-    uv = None
-    if mesh.uv is not None:
-        uv = sum(bary[:, k, None] * ex[f"uv{k}"][prim] for k in range(3)).astype(np.float32)
-    return Surface(ray, point.astype(np.float32), bary.astype(np.float32),
-                   n.astype(np.float32), uv)
+    inst: np.ndarray | None = None
+    outward: np.ndarray | None = None
+    has_uv: np.ndarray | None = None
 
 
 class Texture:
@@ -77,9 +82,11 @@ class Texture:
     ----------
     pixels : (H, W) or (H, W, C) array
         Integer images are scaled by their maximum value; only the first three channels count.
+    srgb : bool
+        The pixels are sRGB-encoded (8-bit photographs are): decode them to linear.
     """
 
-    def __init__(self, pixels: np.ndarray):
+    def __init__(self, pixels: np.ndarray, srgb: bool = False):
         p = np.asarray(pixels)
         if p.ndim == 2:
             p = p[..., None]
@@ -87,25 +94,37 @@ class Texture:
             raise ValueError(f"a texture is (H, W) or (H, W, C), got {p.shape}")
         if p.dtype.kind in "ui":
             p = p / np.iinfo(p.dtype).max
+        elif p.dtype.kind != "f":
+            raise ValueError(f"texture pixels must be numeric, got dtype {p.dtype}")
         p = np.asarray(p, np.float32)
-        self.pixels = np.repeat(p, 3, axis=2) if p.shape[2] == 1 else p[..., :3]
+        if not np.isfinite(p).all():
+            raise ValueError("texture pixels hold NaN or inf")
+        if srgb:
+            p = np.where(p <= 0.04045, p / 12.92, ((p + 0.055) / 1.055) ** 2.4).astype(np.float32)
+        self.pixels = np.ascontiguousarray(np.repeat(p, 3, axis=2) if p.shape[2] == 1 else p[..., :3])
 
     @classmethod
-    def read(cls, path) -> "Texture":
-        """Any image file OpenImageIO reads."""
+    def read(cls, path, srgb: bool | None = None) -> "Texture":
+        """Any image file OpenImageIO reads. ``srgb`` defaults to True for 8-bit files."""
         from .image import read_image
 
-        return cls(read_image(path))
+        pixels, bits = read_image(path, with_bits=True)
+        return cls(pixels, srgb=bits <= 8 if srgb is None else srgb)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W)."""
+        return self.pixels.shape[:2]
 
     def sample(self, uv: np.ndarray, nearest: bool = False) -> np.ndarray:
-        """(K, 3) colours at uv (K, 2) (see the module text for the convention)."""
+        """(K, 3) float32 colours at uv (K, 2) (see the module text for the convention)."""
         h, w, _ = self.pixels.shape
         uv = np.asarray(uv, np.float64)
         x = uv[:, 0] * w - 0.5
         y = (1 - uv[:, 1]) * h - 0.5
         if nearest:
             return self.pixels[np.round(y).astype(int) % h, np.round(x).astype(int) % w]
-        x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+        x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
         fx, fy = (x - x0)[:, None], (y - y0)[:, None]
         p = self.pixels
         c00, c10 = p[y0 % h, x0 % w], p[y0 % h, (x0 + 1) % w]
@@ -113,28 +132,228 @@ class Texture:
         return ((1 - fy) * ((1 - fx) * c00 + fx * c10) + fy * ((1 - fx) * c01 + fx * c11)).astype(np.float32)
 
 
+def sky(directions: np.ndarray) -> np.ndarray:
+    """(N, 3) float32 procedural sky colour for (N, 3) directions (any length): ground below the
+    horizon, blending to the zenith colour with the square root of the height."""
+    d = np.asarray(directions, np.float64)
+    y = d[:, 1] / np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+    top = np.where(y >= 0, np.sqrt(np.abs(y)), 0.0)[:, None]
+    bottom = np.where(y < 0, np.sqrt(np.abs(y)), 0.0)[:, None]
+    horizon, zenith, ground = (np.array(c) for c in (SKY_HORIZON, SKY_ZENITH, SKY_GROUND))
+    c = horizon + (zenith - horizon) * top + (ground - horizon) * bottom
+    return c.astype(np.float32)
+
+
+def equirect_uv(directions: np.ndarray) -> np.ndarray:
+    """(N, 2) uv of (N, 3) directions in an equirectangular (latitude-longitude) map: u = 0.5
+    looks down -z, u grows towards +x; v = 1 straight up (+y), 0 straight down."""
+    d = np.asarray(directions, np.float64)
+    d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+    u = 0.5 + np.arctan2(d[:, 0], -d[:, 2]) / (2 * np.pi)
+    v = 0.5 + np.arcsin(np.clip(d[:, 1], -1, 1)) / np.pi
+    return np.stack([u, v], axis=1)
+
+
+@dataclass(eq=False)
+class Scene:
+    """Instances under a TLAS with a material per instance (stage 7).
+
+    Parameters
+    ----------
+    tlas : bvhlab.tlas.TLAS
+    albedo : (I, 3) float array
+        Linear RGB reflectance per instance (multiplied by the texel where there is a texture).
+    texture : (I,) int array
+        Index into ``textures`` per instance, -1 for none.
+    textures : list of Texture
+    environment : int
+        Index into ``textures`` of an equirectangular environment map, or
+        :data:`PROCEDURAL_SKY`.
+    camera : dict
+        A default view: ``eye``, ``target`` (3,) and ``fov`` (degrees).
+    name : str
+
+    Attributes
+    ----------
+    tri_base : (B,) int64
+        Where each BLAS's triangles start in the concatenated shading arrays below.
+    corners : (P, 3, 3) float32
+        Object-space corners of all BLAS triangles, BLAS after BLAS (by triangle id).
+    corner_normals : (P, 3, 3) float32
+        ``TriEx`` normals per corner (zeros for a BLAS without normals).
+    corner_uv : (P, 3, 2) float32
+        ``TriEx`` uv per corner (zeros for a BLAS without uv).
+    has_normals, has_uv : (B,) bool
+    """
+
+    tlas: object
+    albedo: np.ndarray
+    texture: np.ndarray
+    textures: list = field(default_factory=list)
+    environment: int = PROCEDURAL_SKY
+    camera: dict = field(default_factory=dict)
+    name: str = "scene"
+
+    def __post_init__(self):
+        n = len(self.tlas.instances)
+        self.albedo = np.ascontiguousarray(np.broadcast_to(np.asarray(self.albedo, np.float32), (n, 3)))
+        self.texture = np.ascontiguousarray(np.broadcast_to(np.asarray(self.texture), (n,)), np.int32)
+        if not np.isfinite(self.albedo).all() or (self.albedo < 0).any():
+            raise ValueError("albedo must be finite and non-negative")
+        if not all(isinstance(t, Texture) for t in self.textures):
+            raise ValueError("textures must be a list of bvhlab.shading.Texture")
+        if (self.texture < -1).any() or (self.texture >= len(self.textures)).any():
+            raise ValueError(f"texture ids must be -1 or index the {len(self.textures)} textures")
+        if not -1 <= self.environment < len(self.textures):
+            raise ValueError(f"environment must be -1 (procedural sky) or index the textures")
+        meshes = [b.mesh for b in self.tlas.instances.blas]
+        counts = np.array([len(m) for m in meshes])
+        self.tri_base = np.cumsum(counts) - counts
+        self.corners = np.concatenate([m.corners for m in meshes])
+        self.has_normals = np.array([m.normals is not None for m in meshes])
+        self.has_uv = np.array([m.uv is not None for m in meshes])
+        zeros = [np.zeros((len(m), 3, 3), np.float32) for m in meshes]
+        self.corner_normals = np.concatenate([
+            np.stack([m.tri_ex[f"N{k}"] for k in range(3)], 1) if m.normals is not None else z
+            for m, z in zip(meshes, zeros)])
+        self.corner_uv = np.concatenate([
+            np.stack([m.tri_ex[f"uv{k}"] for k in range(3)], 1) if m.uv is not None else z[..., :2]
+            for m, z in zip(meshes, zeros)])
+
+    @classmethod
+    def of_mesh(cls, mesh: Mesh, albedo=(0.8, 0.8, 0.8), texture: "Texture | None" = None,
+                transform=None, **options) -> "Scene":
+        """One mesh as a scene of one instance (``transform``: (4, 4), identity by default)."""
+        from . import tlas as _tlas
+        from .binned import build
+        from .instances import Instances
+
+        top = _tlas.build(Instances.of(build(mesh), np.eye(4) if transform is None else transform))
+        textures = [texture] if texture is not None else []
+        return cls(top, albedo, 0 if texture is not None else -1, textures, **options)
+
+    @property
+    def instances(self):
+        return self.tlas.instances
+
+    def background(self, directions: np.ndarray) -> np.ndarray:
+        """(N, 3) float32 environment colour for (N, 3) directions."""
+        if self.environment == PROCEDURAL_SKY:
+            return sky(directions)
+        return self.textures[self.environment].sample(equirect_uv(directions))
+
+    def default_rays(self, width: int, height: int) -> Rays:
+        """Primary rays of the scene's default camera (or looking at its box)."""
+        if self.camera:
+            return Rays.camera(self.camera["eye"], self.camera["target"], width, height,
+                               self.camera.get("fov", 45.0))
+        b = self.instances.world_bounds
+        return Rays.looking_at(np.stack([b[:, 0].min(0), b[:, 1].max(0)]), width, height)
+
+
+def surface_at(scene: Scene, hits: Hits, origins: np.ndarray, directions: np.ndarray,
+               dtype=np.float32) -> Surface:
+    """:class:`Surface` of the hits of rays ``origins + t * directions`` ((N, 3) each, any float
+    type; the hit point is computed in ``dtype``) against ``scene``."""
+    ray = np.flatnonzero(hits.hit)
+    inst, prim = hits.inst[ray], hits.prim[ray]
+    inverses = scene.instances.inverses[inst].astype(dtype)
+    blas = scene.instances.blas_id[inst]
+    g = scene.tri_base[blas] + prim  # the triangle in the concatenated arrays
+    u, v = hits.u[ray].astype(dtype), hits.v[ray].astype(dtype)
+    bary = np.stack([1 - u - v, u, v], axis=1)
+    point = (np.asarray(origins[ray], dtype) + hits.t[ray, None].astype(dtype)
+             * np.asarray(directions[ray], dtype))
+    corners = scene.corners[g].astype(dtype)
+    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    smooth = scene.has_normals[blas]
+    n = np.where(smooth[:, None], np.einsum("nk,nkc->nc", bary, scene.corner_normals[g].astype(dtype)),
+                 face)
+    # normals go to the world by the inverse transpose: n_world[a] = sum_b inverse[b, a] n[b]
+    n = np.einsum("nba,nb->na", inverses[:, :3, :3], n)
+    outward = np.einsum("nba,nb->na", inverses[:, :3, :3], face)
+    n = _unit(n)
+    outward = _unit(outward)
+    d = np.asarray(directions[ray], dtype)
+    n *= np.where(np.einsum("ij,ij->i", n, d) > 0, -1, 1).astype(dtype)[:, None]  # towards the ray
+    has_uv = scene.has_uv[blas]
+    uv = None
+    if has_uv.any():
+        uv = np.einsum("nk,nkc->nc", bary, scene.corner_uv[g].astype(dtype))
+    return Surface(ray, point, bary, n, uv, inst, outward, has_uv)
+
+
+def _unit(x):
+    return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), x.dtype.type(1e-30))
+
+
+def albedo_at(scene: Scene, s: Surface) -> np.ndarray:
+    """(K, 3) float32: each hit's albedo times its texel (where it has a texture and uv)."""
+    out = scene.albedo[s.inst].copy()
+    tex = scene.texture[s.inst]
+    for k, texture in enumerate(scene.textures):  # a loop over distinct textures
+        sel = (tex == k) & s.has_uv
+        if sel.any():
+            out[sel] *= texture.sample(s.uv[sel])
+    return out
+
+
+def surface(mesh: Mesh, hits: Hits, rays: Rays) -> Surface:
+    """:class:`Surface` (float32) of ``hits`` of ``rays`` against a single ``mesh``."""
+    ray = np.flatnonzero(hits.hit)
+    prim = hits.prim[ray]
+    u, v = hits.u[ray].astype(np.float64), hits.v[ray].astype(np.float64)
+    bary = np.stack([1 - u - v, u, v], axis=1)
+    point = rays.origins[ray] + hits.t[ray, None] * rays.directions[ray]
+    corners = mesh.corners[prim].astype(np.float64)
+    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    ex = mesh.tri_ex
+    n = sum(bary[:, k, None] * ex[f"N{k}"][prim] for k in range(3)) if mesh.normals is not None else face
+    n = _unit(n)
+    n *= np.where(np.einsum("ij,ij->i", n, rays.directions[ray]) > 0, -1.0, 1.0)[:, None]
+    uv = None
+    if mesh.uv is not None:
+        uv = sum(bary[:, k, None] * ex[f"uv{k}"][prim] for k in range(3)).astype(np.float32)
+    return Surface(ray, point.astype(np.float32), bary.astype(np.float32), n.astype(np.float32),
+                   uv, np.zeros(len(ray), np.int64), _unit(face).astype(np.float32),
+                   np.full(len(ray), mesh.uv is not None))
+
+
 def shade(mesh: Mesh, hits: Hits, rays: Rays, mode: str = "barycentric",
           texture: Texture | None = None, background=(0.0, 0.0, 0.0)) -> np.ndarray:
     """(N, 3) float32 linear RGB per ray in one of :data:`MODES`: ``"barycentric"`` (article
     7's picture: w, u, v as red, green, blue), ``"normal"``, ``"uv"``, ``"textured"`` (texture
     times a diffuse sun; white without a texture or uv)."""
+    return _shade_modes(surface(mesh, hits, rays), len(rays), mode, background, mesh.name,
+                        lambda s: (texture.sample(s.uv) if texture is not None and s.uv is not None
+                                   else np.ones((len(s.ray), 3), np.float32)))
+
+
+def shade_scene(scene: Scene, hits: Hits, rays: Rays, mode: str = "textured") -> np.ndarray:
+    """(N, 3) float32 linear RGB per ray of a :class:`Scene` in one of :data:`MODES`; rays that
+    miss show the environment."""
+    s = surface_at(scene, hits, rays.origins, rays.directions)
+    rgb = _shade_modes(s, len(rays), mode, (0.0, 0.0, 0.0), scene.name, lambda s: albedo_at(scene, s))
+    miss = ~hits.hit
+    rgb[miss] = scene.background(rays.directions[miss])
+    return rgb
+
+
+def _shade_modes(s: Surface, n: int, mode: str, background, name: str, albedo) -> np.ndarray:
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    rgb = np.empty((len(rays), 3), np.float32)
+    rgb = np.empty((n, 3), np.float32)
     rgb[:] = background
-    s = surface(mesh, hits, rays)
     if mode == "barycentric":
         rgb[s.ray] = s.barycentric
     elif mode == "normal":
         rgb[s.ray] = 0.5 * (s.normal + 1)
     elif mode == "uv":
         if s.uv is None:
-            raise ValueError(f"{mesh.name} has no uv coordinates")
+            raise ValueError(f"{name} has no uv coordinates")
         rgb[s.ray, :2], rgb[s.ray, 2] = np.mod(s.uv, 1), 0
     else:
-        albedo = (texture.sample(s.uv) if texture is not None and s.uv is not None
-                  else np.ones((len(s.ray), 3), np.float32))
-        rgb[s.ray] = albedo * (0.15 + 0.85 * np.maximum(s.normal @ SUN, 0))[:, None]
+        rgb[s.ray] = albedo(s) * (0.15 + 0.85 * np.maximum(s.normal @ SUN, 0))[:, None]
     return rgb
 
 
@@ -156,3 +375,89 @@ def write_images(rgb: np.ndarray, path_stem: str) -> tuple[str, str]:
     png = f"{path_stem}.png"
     write_png(png, rgb)
     return exr, png
+
+
+# --------------------------------------------------------------------------------------------
+# built-in scenes (no download: pyvista's wheel ships the globe, scikit-image's the textures)
+
+
+def globe_mesh() -> tuple[Mesh, Texture]:
+    """pyvista's textured globe (980 triangles) scaled to unit radius, with smooth normals, and
+    its 2k earth texture (sRGB JPEG, read with OpenImageIO). Needs pyvista."""
+    import os
+
+    try:
+        import pyvista as pv
+        from pyvista import examples
+    except ImportError:
+        raise ValueError("the globe scene needs pyvista: pip install 'bvhlab[viz]'") from None
+    folder = os.path.dirname(examples.__file__)
+    data = pv.read(os.path.join(folder, "globe.vtk")).triangulate()
+    points = np.asarray(data.points, np.float64)
+    points /= np.linalg.norm(points, axis=1).max()  # the file is in metres (6.4e9: sic)
+    faces = np.asarray(data.faces).reshape(-1, 4)[:, 1:]
+    uv = np.asarray(data.active_texture_coordinates, np.float64)
+    mesh = Mesh(points, faces, uv=uv, normals=points / np.linalg.norm(points, axis=1, keepdims=True),
+                name="globe")
+    return mesh, Texture.read(os.path.join(folder, "2k_earth_daymap.jpg"))
+
+
+def globe() -> Scene:
+    """pyvista's textured globe on the procedural sky, turned so its north (+z in the file)
+    points up (+y)."""
+    from .instances import rotation
+
+    mesh, texture = globe_mesh()
+    return Scene.of_mesh(mesh, (1.0, 1.0, 1.0), texture, rotation([1.0, 0.0, 0.0], -np.pi / 2),
+                         name="globe",
+                         camera={"eye": (0.0, 1.2, 3.2), "target": (0.0, 0.0, 0.0), "fov": 40.0})
+
+
+def skimage_texture(name: str) -> Texture:
+    """One of scikit-image's bundled images (``"brick"``, ``"grass"``, ...) as a texture."""
+    try:
+        from skimage import data
+    except ImportError:
+        raise ValueError("the built-in textures need scikit-image: pip install 'bvhlab[images]'") from None
+    return Texture(getattr(data, name)(), srgb=True)
+
+
+def torus(major: float = 1.0, minor: float = 0.4, n_major: int = 48, n_minor: int = 24,
+          repeat=(4, 1)) -> Mesh:
+    """A torus about the y axis with uv (``repeat`` tiles of the texture around each circle) and
+    smooth normals; the seam vertices are doubled so uv does not jump."""
+    a = np.linspace(0, 2 * np.pi, n_major + 1)
+    b = np.linspace(0, 2 * np.pi, n_minor + 1)
+    A, B = np.meshgrid(a, b, indexing="ij")
+    ring = major + minor * np.cos(B)
+    points = np.stack([ring * np.cos(A), minor * np.sin(B), ring * np.sin(A)], -1).reshape(-1, 3)
+    normals = np.stack([np.cos(B) * np.cos(A), np.sin(B), np.cos(B) * np.sin(A)], -1).reshape(-1, 3)
+    uv = np.stack([A / (2 * np.pi) * repeat[0], B / (2 * np.pi) * repeat[1]], -1).reshape(-1, 2)
+    i, j = np.meshgrid(np.arange(n_major), np.arange(n_minor), indexing="ij")
+    v00 = (i * (n_minor + 1) + j).reshape(-1)
+    v10, v01, v11 = v00 + n_minor + 1, v00 + 1, v00 + n_minor + 2
+    faces = np.concatenate([np.stack([v00, v01, v10], 1), np.stack([v10, v01, v11], 1)])
+    return Mesh(points, faces, uv=uv, normals=normals, name="torus")
+
+
+def article7(side: int = 4) -> Scene:
+    """Article 7's grid: ``side`` x ``side`` textured instances (16 by default) of one mesh, each
+    turned its own way, alternating scikit-image's brick and grass textures."""
+    from . import tlas as _tlas
+    from .binned import build
+    from .instances import Instances, rotation
+
+    blas = build(torus())
+    k = np.arange(side * side)
+    x, z = (k % side - (side - 1) / 2) * 3.0, (k // side - (side - 1) / 2) * 3.0
+    angle = 0.4 * k
+    c, s = np.cos(angle), np.sin(angle)
+    m = np.tile(np.eye(4), (len(k), 1, 1))
+    m[:, 0, 0], m[:, 0, 2], m[:, 2, 0], m[:, 2, 2] = c, s, -s, c  # turn about y ...
+    m = m @ rotation([1.0, 0.0, 0.0], 0.6)  # ... after a common tilt
+    m[:, :3, 3] = np.stack([x, np.zeros_like(x), z], axis=1)
+    top = _tlas.build(Instances.of(blas, m))
+    hue = np.stack([0.6 + 0.4 * np.sin(k), 0.6 + 0.4 * np.sin(k + 2), 0.6 + 0.4 * np.sin(k + 4)], 1)
+    return Scene(top, hue, k % 2, [skimage_texture("brick"), skimage_texture("grass")],
+                 name="article7", camera={"eye": (0.0, 9.0, 13.0), "target": (0.0, 0.0, 0.0),
+                                          "fov": 45.0})

@@ -301,31 +301,27 @@ def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
         tested[i] = n_tested
 
 
-@wp.kernel
-def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype=wp.uint32),
-                          inst_blas: wp.array(dtype=wp.int32), inverses: wp.array(dtype=wp.mat44),
-                          blas_nodes: wp.array(dtype=Node), blas_tris: wp.array(dtype=Tri),
-                          blas_tri_index: wp.array(dtype=wp.uint32),
-                          node_base: wp.array(dtype=wp.int32), tri_base: wp.array(dtype=wp.int32),
-                          prim_bits: int, origins: wp.array(dtype=wp.vec3),
-                          directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
-                          det_epsilon: float, two_sided: int, watertight: int, far_scale: float,
-                          any_hit: int, hits: wp.array(dtype=Hit),
-                          overflow: wp.array(dtype=wp.int32)):
-    """TLAS + BLAS (stage 6), one thread per ray: the TLAS is walked nearest box first; at a
-    leaf every instance gets the ray in its object space (direction not renormalised, so ``t``
-    stays in world units) and its BLAS is walked with ``t_max`` = the closest hit so far. The
-    BLAS of all instances sit in ``blas_nodes``/``blas_tris`` at offsets ``node_base[b]``,
-    ``tri_base[b]``. Mirrors ``bvhlab.tlas.intersect``."""
-    i = wp.tid()
-    origin = origins[i]
-    direction = directions[i]
+@wp.func
+def trace_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype=wp.uint32),
+                    inst_blas: wp.array(dtype=wp.int32), inverses: wp.array(dtype=wp.mat44),
+                    blas_nodes: wp.array(dtype=Node), blas_tris: wp.array(dtype=Tri),
+                    node_base: wp.array(dtype=wp.int32), tri_base: wp.array(dtype=wp.int32),
+                    origin: wp.vec3, direction: wp.vec3, t_max: float, det_epsilon: float,
+                    two_sided: int, watertight: int, far_scale: float, any_hit: int,
+                    overflow: wp.array(dtype=wp.int32)):
+    """TLAS + BLAS (stage 6) for one ray: the TLAS is walked nearest box first; at a leaf every
+    instance gets the ray in its object space (direction not renormalised, so ``t`` stays in
+    world units) and its BLAS is walked with ``t_max`` = the closest hit so far. The BLAS of
+    all instances sit in ``blas_nodes``/``blas_tris`` at offsets ``node_base[b]``,
+    ``tri_base[b]``. Mirrors ``bvhlab.tlas.intersect``.
+    Returns (t, u, v, instance, slot, found); slot is relative to the BLAS's ``tri_base``."""
     inv_direction = wp.vec3(safe_inverse(direction[0]), safe_inverse(direction[1]),
                             safe_inverse(direction[2]))
-    t_best = t_max[i]
+    t_best = t_max
     hit_u = float(0.0)
     hit_v = float(0.0)
-    hit_id = wp.uint32(0)
+    hit_inst = int(-1)
+    hit_slot = int(-1)
     found = int(0)
     stack = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
     depth = int(0)
@@ -348,14 +344,15 @@ def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype
                             m[1, 0] * direction[0] + m[1, 1] * direction[1] + m[1, 2] * direction[2],
                             m[2, 0] * direction[0] + m[2, 1] * direction[1] + m[2, 2] * direction[2])
                 b = inst_blas[inst]
-                t, u, v, hit_slot, n_visited, n_tested = traverse_one(
+                t, u, v, blas_slot, n_visited, n_tested = traverse_one(
                     blas_nodes, blas_tris, node_base[b], tri_base[b], o, d, t_best, det_epsilon,
                     two_sided, watertight, far_scale, 1, any_hit, overflow)
-                if hit_slot >= 0 and t < t_best:
+                if blas_slot >= 0 and t < t_best:
                     t_best = t
                     hit_u = u
                     hit_v = v
-                    hit_id = (wp.uint32(inst) << wp.uint32(prim_bits)) | blas_tri_index[tri_base[b] + hit_slot]
+                    hit_inst = inst
+                    hit_slot = blas_slot
                     found = 1
             pop = True
             if any_hit != 0 and found != 0:
@@ -367,4 +364,29 @@ def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype
                                               overflow)
         if pop:
             node, depth = pop_node(stack, depth)
-    hits[i] = hit_record(found != 0, t_best, hit_u, hit_v, hit_id)
+    return t_best, hit_u, hit_v, hit_inst, hit_slot, found
+
+
+@wp.kernel
+def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype=wp.uint32),
+                          inst_blas: wp.array(dtype=wp.int32), inverses: wp.array(dtype=wp.mat44),
+                          blas_nodes: wp.array(dtype=Node), blas_tris: wp.array(dtype=Tri),
+                          blas_tri_index: wp.array(dtype=wp.uint32),
+                          node_base: wp.array(dtype=wp.int32), tri_base: wp.array(dtype=wp.int32),
+                          prim_bits: int, origins: wp.array(dtype=wp.vec3),
+                          directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
+                          det_epsilon: float, two_sided: int, watertight: int, far_scale: float,
+                          any_hit: int, hits: wp.array(dtype=Hit),
+                          overflow: wp.array(dtype=wp.int32)):
+    """One thread per ray through :func:`trace_instanced`; ``inst_prim`` packs the instance id
+    above ``prim_bits`` bits of triangle id."""
+    i = wp.tid()
+    t, u, v, inst, slot, found = trace_instanced(
+        tlas, inst_index, inst_blas, inverses, blas_nodes, blas_tris, node_base, tri_base,
+        origins[i], directions[i], t_max[i], det_epsilon, two_sided, watertight, far_scale,
+        any_hit, overflow)
+    hit_id = wp.uint32(0)
+    if found != 0:
+        b = inst_blas[inst]
+        hit_id = (wp.uint32(inst) << wp.uint32(prim_bits)) | blas_tri_index[tri_base[b] + slot]
+    hits[i] = hit_record(found != 0, t, u, v, hit_id)

@@ -1,0 +1,85 @@
+"""The warp backends of stage 8: move a :class:`bvhlab.whitted.Scene` to the device once (cached
+per scene and device) and launch :func:`bvhlab.kernels.whitted.whitted` over primary rays."""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+
+from .rays import Rays
+from .warp_trace import _warp, device_name, tlas_arrays
+
+_scene_structs: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def scene_struct(scene, device: str):
+    """The kernel's ``Shaded`` struct of ``scene`` on ``device``."""
+    per_device = _scene_structs.setdefault(scene, {})
+    if device not in per_device:
+        wp = _warp()
+        from .kernels import whitted as kw
+
+        sh = scene.shaded
+        a = tlas_arrays(sh.tlas, device)
+        s = kw.Shaded()
+        for key in ("tlas", "inst_index", "inst_blas", "inverses", "blas_nodes", "blas_tris",
+                    "blas_tri_index", "node_base", "tri_base"):
+            setattr(s, key, a[key])
+
+        def arr(x, dtype):
+            return wp.array(np.ascontiguousarray(x), dtype=dtype, device=device)
+
+        s.corner_normals = arr(sh.corner_normals.reshape(-1, 3), wp.vec3)
+        s.corner_uv = arr(sh.corner_uv.reshape(-1, 2), wp.vec2)
+        s.has_normals = arr(sh.has_normals.astype(np.int32), wp.int32)
+        s.has_uv = arr(sh.has_uv.astype(np.int32), wp.int32)
+        s.albedo = arr(sh.albedo, wp.vec3)
+        s.texture = arr(sh.texture, wp.int32)
+        s.mirror = arr(scene.mirror, wp.float32)
+        s.ior = arr(scene.ior, wp.float32)
+        texels = [t.pixels.reshape(-1, 3) for t in sh.textures] or [np.zeros((1, 3), np.float32)]
+        sizes = np.array([len(t) for t in texels])
+        s.texels = arr(np.concatenate(texels), wp.vec3)
+        s.tex_offset = arr((np.cumsum(sizes) - sizes).astype(np.int32), wp.int32)
+        s.tex_width = arr(np.array([t.shape[1] for t in sh.textures] or [1], np.int32), wp.int32)
+        s.tex_height = arr(np.array([t.shape[0] for t in sh.textures] or [1], np.int32), wp.int32)
+        s.environment = int(sh.environment)
+        lights = len(scene.light_position)
+        s.light_position = arr(scene.light_position if lights else np.zeros((1, 3), np.float32), wp.vec3)
+        s.light_color = arr(scene.light_color if lights else np.zeros((1, 3), np.float32), wp.vec3)
+        s.n_lights = lights
+        per_device[device] = s
+    return per_device[device]
+
+
+def trace_paths_warp(scene, rays: Rays, depth: int = 4, offset="scaled", backend: str = "warp-cpu"):
+    """:func:`bvhlab.whitted.trace_paths` on a warp device (one launch, float32).
+
+    Returns ``(colour (N, 3) float32, rays_cast int)``.
+    """
+    from .whitted import MAX_DEPTH, offset_parameters
+
+    if not 0 <= depth <= MAX_DEPTH:
+        raise ValueError(f"depth must be 0..{MAX_DEPTH}, got {depth}")
+    relative, absolute = offset_parameters(offset)
+    device = device_name(backend)
+    wp = _warp()
+    from .kernels import whitted as kw
+
+    assert kw.MAX_DEPTH == MAX_DEPTH
+    s = scene_struct(scene, device)
+    n = len(rays)
+    copy = device != "cpu"
+    origins = wp.array(rays.origins, dtype=wp.vec3, device=device, copy=copy)
+    directions = wp.array(rays.directions, dtype=wp.vec3, device=device, copy=copy)
+    colours = wp.zeros(n, dtype=wp.vec3, device=device)
+    cast = wp.zeros(n, dtype=wp.int32, device=device)
+    overflow = wp.zeros(1, dtype=wp.int32, device=device)
+    wp.launch(kw.whitted, dim=n, device=device,
+              inputs=[s, origins, directions, int(depth), float(relative), float(absolute),
+                      colours, cast, overflow])
+    wp.synchronize_device(device)
+    if int(overflow.numpy()[0]):
+        raise RuntimeError("traversal stack overflow in the Whitted kernel")
+    return colours.numpy().astype(np.float32), int(cast.numpy().astype(np.int64).sum())
