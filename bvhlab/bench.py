@@ -366,6 +366,112 @@ def bench_detform(args) -> int:
     return 0
 
 
+
+
+def bench_whitted(args) -> int:
+    """Stage 8 frame times: the Whitted scene at ``width x height``, one ray per pixel, depth
+    ``depth``, on each backend; the numpy reference in the same run gives the ratios."""
+    from . import whitted
+
+    scene = whitted.load_scene(args.scene)
+    backends = args.backends or (["numpy", "warp-cpu"] + (["warp-cuda"] if _has_cuda() else []))
+    print(f"{scene.name}: {scene.shaded.instances.triangle_count} instanced triangles, "
+          f"{args.width}x{args.height}, spp {args.spp}, depth {args.depth}")
+    base = None
+    for backend in backends:
+        if backend != "numpy":  # compile and upload outside the timing
+            whitted.render(scene, 16, 16, depth=args.depth, backend=backend, progress=False)
+        best = None
+        for _ in range(1 if backend == "numpy" else args.repeat):
+            r = whitted.render(scene, args.width, args.height, args.spp, args.depth, backend,
+                               progress=False)
+            best = r if best is None or r.seconds < best.seconds else best
+        base = base or best.seconds
+        print(f"  {backend:10s} frame {1e3 * best.seconds:9.1f} ms  {best.rays_cast:>9d} rays "
+              f"{best.mrays_per_s:8.2f} Mrays/s  numpy time / this: {base / best.seconds:7.1f}",
+              flush=True)
+    return 0
+
+
+def _has_cuda() -> bool:
+    from .warp_trace import cuda_available
+
+    return cuda_available()
+
+
+#: The offsets of the speed-against-error study: label -> ``offset`` argument of whitted.render.
+ERROR_OFFSETS = {"none (T_MIN only)": 0.0, "fixed 1e-4": 1e-4, "fixed 1e-2": 1e-2,
+                 "scaled 2^-22": (2.0 ** -22, 0.0), "scaled 2^-20": (2.0 ** -20, 0.0),
+                 "scaled 2^-18 (default)": "scaled", "scaled 2^-16": (2.0 ** -16, 0.0),
+                 "scaled 2^-13": (2.0 ** -13, 0.0)}
+
+
+def bench_whitted_error(args) -> int:
+    """Speed against error of the shading paths: float32 and float64, with every offset of
+    :data:`ERROR_OFFSETS`, on the Whitted scene at the origin and moved ``--far`` units away;
+    error against the float64 render with the default offset (PSNR and SSIM through
+    scikit-image, RMS through OpenImageIO), and the self-hits each choice leaves."""
+    import json
+
+    from skimage.metrics import peak_signal_noise_ratio, structural_similarity
+
+    from . import whitted
+
+    rows = []
+    print(f"{'scene':14s} {'precision':9s} {'offset':24s} {'seconds':>8s} {'PSNR dB':>8s} "
+          f"{'SSIM':>7s} {'RMS':>9s} {'self-hits':>9s}")
+    for far in args.far:
+        scene = whitted.whitted_scene(far)
+        reference = whitted.render(scene, args.width, args.height, depth=args.depth,
+                                   dtype=np.float64, progress=False).image
+        for dtype in (np.float32, np.float64):
+            for label, offset in ERROR_OFFSETS.items():
+                stats = {}
+                r = whitted.render(scene, args.width, args.height, depth=args.depth, dtype=dtype,
+                                   offset=offset, progress=False, stats=stats)
+                same = bool(np.array_equal(r.image, reference))
+                row = {"scene": scene.name, "far": far, "precision": np.dtype(dtype).name,
+                       "offset": label, "seconds": r.seconds, "rays": r.rays_cast,
+                       "psnr_db": None if same else float(peak_signal_noise_ratio(
+                           reference, r.image, data_range=1.0)),
+                       "ssim": float(structural_similarity(reference, r.image, channel_axis=2,
+                                                           data_range=1.0)),
+                       "rms": _oiio_rms(reference, r.image), "self_hits": stats["self_hits"],
+                       "reference": same and dtype == np.float64 and offset == "scaled"}
+                rows.append(row)
+                psnr = "ref" if row["reference"] else ("same" if same else f"{row['psnr_db']:.1f}")
+                print(f"{scene.name:14s} {row['precision']:9s} {label:24s} {r.seconds:8.2f} "
+                      f"{psnr:>8s} {row['ssim']:7.4f} {row['rms']:9.2e} {row['self_hits']:9d}",
+                      flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1)
+    if args.svg:
+        from .plots import scatter_svg
+
+        points = [(r["seconds"], r["psnr_db"] if r["psnr_db"] is not None else 120.0,
+                   f"{r['precision'][-2:]} {r['offset'].split(' (')[0]}", f"+{r['far']:g}")
+                  for r in rows if not r["reference"]]
+        scatter_svg(points, args.svg, "seconds per frame (numpy, 2 cores)",
+                    "PSNR against the float64 reference (dB)",
+                    f"Whitted scene {args.width}x{args.height}, depth {args.depth}")
+        print(f"plot -> {args.svg}")
+    return 0
+
+
+def _oiio_rms(a: np.ndarray, b: np.ndarray) -> float:
+    """RMS difference by OpenImageIO's ImageBufAlgo.compare (a cross-check of scikit-image)."""
+    import OpenImageIO as oiio
+
+    bufs = []
+    for img in (a, b):
+        buf = oiio.ImageBuf(oiio.ImageSpec(img.shape[1], img.shape[0], 3, "float"))
+        buf.set_pixels(oiio.ROI(), np.ascontiguousarray(img, np.float32))
+        bufs.append(buf)
+    return float(oiio.ImageBufAlgo.compare(bufs[0], bufs[1], 1e-6, 1e-6).rms_error)
+
+
 def main(args) -> int:
     return {"build": bench_build, "trace": bench_trace, "numpy": bench_numpy,
-            "animate": bench_animate, "detform": bench_detform}[args.what](args)
+            "animate": bench_animate, "detform": bench_detform, "whitted": bench_whitted,
+            "whitted-error": bench_whitted_error}[args.what](args)

@@ -114,6 +114,43 @@ def cmd_robustness(args) -> int:
     return 0
 
 
+def cmd_render(args) -> int:
+    import os
+
+    from . import shading, whitted
+
+    if os.path.isfile(args.scene):
+        from .mesh import load
+
+        texture = shading.Texture.read(args.texture) if args.texture else None
+        mesh = load(args.scene)
+        scene = whitted.Scene.lit(shading.Scene.of_mesh(mesh, texture=texture, name=mesh.name))
+    else:
+        if args.texture:
+            raise ValueError("--texture applies to a mesh file, not to a built-in scene")
+        scene = whitted.load_scene(args.scene)
+    stem, ext = os.path.splitext(args.out)
+    if ext.lower() != ".png":
+        raise ValueError(f"--out must end in .png (an .exr is written beside it), got {args.out!r}")
+    if args.mode == "whitted":
+        r = whitted.render(scene, args.width, args.height, args.spp, args.depth, args.backend,
+                           dtype=np.dtype(args.precision).type, seed=args.seed)
+        image, note = r.image, (f"{r.seconds:.2f} s, {r.rays_cast} rays, "
+                                f"{r.mrays_per_s:.2f} Mrays/s on {args.backend}")
+    else:
+        from .tlas import intersect
+
+        rays = scene.shaded.default_rays(args.width, args.height)
+        start = time.perf_counter()
+        hits = intersect(scene.shaded.tlas, rays, threads=None)
+        image = shading.shade_scene(scene.shaded, hits, rays, args.mode).reshape(
+            args.height, args.width, 3)
+        note = f"{time.perf_counter() - start:.2f} s (numpy, {args.mode})"
+    exr, png = shading.write_images(image, stem)
+    print(f"{scene.name} {args.width}x{args.height}: {note} -> {png}, {exr}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from . import bench
 
@@ -184,6 +221,46 @@ def main(argv=None) -> int:
     a.add_argument("--size", type=int, default=1024)
     a.add_argument("--repeat", type=int, default=5)
     a.set_defaults(func=cmd_bench)
+
+    w = bsub.add_parser("whitted", help="stage 8 frame time and Mrays/s per backend")
+    w.add_argument("--scene", default="whitted")
+    w.add_argument("--width", type=int, default=1280)
+    w.add_argument("--height", type=int, default=720)
+    w.add_argument("--spp", type=int, default=1)
+    w.add_argument("--depth", type=int, default=4)
+    w.add_argument("--repeat", type=int, default=3, help="best of, for the warp backends")
+    w.add_argument("--backends", nargs="*", default=None, choices=BACKENDS,
+                   help="default: numpy, warp-cpu, and warp-cuda where there is a GPU")
+    w.set_defaults(func=cmd_bench)
+    e = bsub.add_parser("whitted-error", help="float32/float64 and offsets: time against error")
+    e.add_argument("--width", type=int, default=320)
+    e.add_argument("--height", type=int, default=180)
+    e.add_argument("--depth", type=int, default=4)
+    e.add_argument("--far", type=float, nargs="*", default=[0.0, 1000.0, 10000.0],
+                   help="distances to move the scene from the origin")
+    e.add_argument("--json", default=None)
+    e.add_argument("--svg", default="whitted-error.svg")
+    e.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("render", help="render a built-in scene or a mesh (stages 7 and 8)")
+    p.add_argument("scene", help="whitted, globe, article7 (or whitted+D: moved D units), or a "
+                                 "mesh file")
+    p.add_argument("-o", "--out", default="render.png", help="PNG (sRGB); an EXR of the float "
+                                                             "buffer is written beside it")
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=360)
+    p.add_argument("--spp", type=int, default=1, help="jittered samples per pixel")
+    p.add_argument("--depth", type=int, default=4, help="reflections + refractions per path")
+    p.add_argument("--backend", choices=BACKENDS, default="warp-cpu")
+    p.add_argument("--mode", default="whitted",
+                   choices=("whitted", "barycentric", "normal", "uv", "textured"),
+                   help="whitted ray tracing, or one of stage 7's shading modes")
+    p.add_argument("--texture", default=None, help="image for a mesh file's uv (any format "
+                                                   "OpenImageIO reads)")
+    p.add_argument("--precision", choices=("float32", "float64"), default="float32",
+                   help="shading precision (float64: numpy backend only)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("viz", help="pictures of a BVH: traversal heat map or level boxes")
     _add_build_args(p)

@@ -76,18 +76,12 @@ def run_world(name: str = "article10", out: str = "world.png", size: int = 512,
     seconds = time.perf_counter() - start
     print(f"{name}: {len(scene)} instances, {scene.triangle_count} instanced triangles; TLAS "
           f"{1e3 * top.build_seconds:.1f} ms; {len(rays)} rays in {seconds:.2f} s on {backend}")
+    from .shading import Scene, surface_at
+
     found = hits.hit
-    inst, prim = hits.inst[found], hits.prim[found]
-    normal = np.zeros((int(found.sum()), 3))
-    for b, tree in enumerate(scene.blas):  # a loop over distinct BLAS
-        sel = scene.blas_id[inst] == b
-        c = tree.mesh.corners[prim[sel]].astype(np.float64)
-        n = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
-        normal[sel] = np.einsum("nba,nb->na", scene.inverses[inst[sel], :3, :3], n)  # inverse^T n
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
-    normal *= -np.sign(np.einsum("ij,ij->i", normal, rays.directions[found]))[:, None]
+    s = surface_at(Scene(top, (0.8, 0.85, 0.9), -1), hits, rays.origins, rays.directions)
     rgb = np.zeros((len(rays), 3), np.float32)
-    rgb[found] = (0.1 + 0.85 * np.maximum(normal @ LIGHT, 0))[:, None] * np.array([0.8, 0.85, 0.9])
+    rgb[s.ray] = (0.1 + 0.85 * np.maximum(s.normal @ LIGHT, 0))[:, None] * np.array([0.8, 0.85, 0.9])
     if out:
         from .image import write_png
 

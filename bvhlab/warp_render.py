@@ -53,6 +53,17 @@ def scene_struct(scene, device: str):
     return per_device[device]
 
 
+def prepare(scene, backend: str = "warp-cpu") -> None:
+    """Load the kernel module on the device (compiling it on a machine's first use) and upload
+    ``scene``: what the first render would otherwise spend inside its timing."""
+    device = device_name(backend)
+    wp = _warp()
+    from .kernels import whitted as kw
+
+    wp.load_module(kw, device=device)
+    scene_struct(scene, device)
+
+
 def trace_paths_warp(scene, rays: Rays, depth: int = 4, offset="scaled", backend: str = "warp-cpu"):
     """:func:`bvhlab.whitted.trace_paths` on a warp device (one launch, float32).
 

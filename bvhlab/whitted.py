@@ -47,15 +47,17 @@ from .rays import Hits, Rays
 MAX_DEPTH = 8
 #: Ambient light added to every diffuse hit (linear RGB), so unlit sides are not black.
 AMBIENT = np.float32(0.08)
-#: Self-intersection offset relative to the hit point's largest coordinate (2^-13 = 1024 ulps
-#: of float32 at that magnitude): see the module text.
-OFFSET_RELATIVE = 2.0 ** -13
+#: Self-intersection offset relative to the hit point's largest coordinate (2^-18: 32 to 64 ulps
+#: of float32 at that magnitude; the smallest power of two without self-hits in
+#: ``bvhlab bench whitted-error``): see the module text.
+OFFSET_RELATIVE = 2.0 ** -18
 #: Magnitudes below this count as this, so points near the origin still move off the surface.
 OFFSET_FLOOR = 1.0
 #: Shadow rays stop this fraction short of the light.
 SHADOW_SHORTEN = 1e-4
-#: Pixels per side of a render tile.
-TILE = 64
+#: Pixels per side of a render tile: small for warp-cpu (tiles spread over the cores), larger for
+#: numpy (each tile is one wavefront; bigger ones amortise numpy's per-call cost).
+TILE = {"warp-cpu": 64, "numpy": 256}
 BACKENDS = ("numpy", "warp-cpu", "warp-cuda")
 
 
@@ -206,7 +208,12 @@ def primary_rays(scene: Scene, width: int, height: int, spp: int = 1, seed: int 
 
 def offset_parameters(offset) -> tuple[float, float]:
     """``(relative, absolute)`` of an ``offset`` argument: ``"scaled"`` (the default rule of the
-    module text), a number (a fixed world distance), or ``0`` (none: ``T_MIN`` alone)."""
+    module text), a number (a fixed world distance), ``0`` (none: ``T_MIN`` alone), or a
+    ``(relative, absolute)`` pair (offset ``relative * max(|p|_inf, OFFSET_FLOOR) + absolute``)."""
+    if isinstance(offset, tuple):
+        if len(offset) != 2 or not all(np.isfinite(x) and x >= 0 for x in offset):
+            raise ValueError(f"an offset pair is (relative, absolute) >= 0, got {offset!r}")
+        return float(offset[0]), float(offset[1])
     if isinstance(offset, str):
         if offset != "scaled":
             raise ValueError(f"offset must be 'scaled' or a distance, got {offset!r}")
@@ -265,7 +272,8 @@ class _Hits64:
         self.hit, self.inst, self.prim = hits.hit, hits.inst, hits.prim
 
 
-def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offset="scaled"):
+def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offset="scaled",
+                stats: dict | None = None):
     """The numpy reference: the colour of every ray's Whitted path.
 
     Parameters
@@ -279,6 +287,9 @@ def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offs
         Precision of hit points and shading (see the module text).
     offset : "scaled" or float
         Self-intersection offset (:func:`offset_parameters`).
+    stats : dict, optional
+        Adds ``"self_hits"``: secondary and shadow rays whose hit is the triangle they start on
+        (a ray leaving a flat triangle cannot meet it again, so each is self-intersection).
 
     Returns
     -------
@@ -300,6 +311,8 @@ def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offs
     o, d = rays.origins.astype(dtype), rays.directions.astype(dtype)
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
     weight = np.ones((n, 3), dtype)
+    source = np.full(n, -1, np.int64)  # the (instance, triangle) a ray leaves, as one key
+    self_hits = 0
     cast = 0
     for level in range(depth + 1):  # a loop over bounces
         if not len(pixel):
@@ -309,6 +322,8 @@ def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offs
         if dtype == np.float64:
             hits = _refine(scene, hits, o, d)
         miss = ~hits.hit
+        key = _key(scene, hits)
+        self_hits += int(((key == source) & (source >= 0)).sum())
         _add(colour, pixel[miss], weight[miss] * sh.background(d[miss]))
         s = shading.surface_at(sh, hits, o, d, dtype)
         k = s.ray
@@ -334,8 +349,10 @@ def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offs
             lit = np.flatnonzero(cos > 0)
             if len(lit):
                 pr = pair_hit[lit]
-                blocked = _closest(scene, above[pr], to_light[lit],
-                                   np.float32(1 - SHADOW_SHORTEN), any_hit=True).hit
+                shadow = _closest(scene, above[pr], to_light[lit],
+                                  np.float32(1 - SHADOW_SHORTEN), any_hit=True)
+                blocked = shadow.hit
+                self_hits += int((_key(scene, shadow) == key[k[pr]]).sum())
                 cast += len(lit)
                 free = lit[~blocked]
                 contrib = (scene.light_color[pair_light[free]].astype(dtype)
@@ -366,7 +383,17 @@ def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offs
         d = np.concatenate([reflected[go_r], refracted[go_t]])
         d = d / np.linalg.norm(d, axis=1, keepdims=True)
         weight = np.concatenate([reflect_w[go_r], refract_w[go_t]])
+        source = np.concatenate([key[k[go_r]], key[k[go_t]]])
+    if stats is not None:
+        stats["self_hits"] = stats.get("self_hits", 0) + self_hits
     return colour.astype(np.float32), cast
+
+
+def _key(scene: Scene, hits) -> np.ndarray:
+    """(N,) int64 one number per (instance, triangle) hit, -2 on a miss."""
+    total = len(scene.shaded.corners)
+    g = scene.shaded.tri_base[scene.shaded.instances.blas_id[np.maximum(hits.inst, 0)]] + hits.prim
+    return np.where(hits.hit, hits.inst * total + g, -2)
 
 
 def _add(colour, pixel, values) -> None:
@@ -374,7 +401,7 @@ def _add(colour, pixel, values) -> None:
         colour[:, c] += np.bincount(pixel, weights=values[:, c], minlength=len(colour))
 
 
-def tiles(width: int, height: int, tile: int = TILE):
+def tiles(width: int, height: int, tile: int = 64):
     """(row0, row1, col0, col1) of the tiles covering the image, row by row."""
     return [(r, min(r + tile, height), c, min(c + tile, width))
             for r in range(0, height, tile) for c in range(0, width, tile)]  # a loop over tiles
@@ -407,12 +434,14 @@ class Render:
 
 def render(scene: Scene | str, width: int = 320, height: int = 240, spp: int = 1, depth: int = 4,
            backend: str = "numpy", dtype=np.float32, offset="scaled", seed: int = 0,
-           progress: bool = True, tile: int = TILE) -> Render:
+           progress: bool = True, tile: int | None = None, stats: dict | None = None) -> Render:
     """Render ``scene`` (a :class:`Scene` or a built-in name) with Whitted ray tracing.
 
-    The image is cut into ``tile`` x ``tile`` tiles: the numpy backend renders them one after
-    another, warp-cpu on a thread per core, warp-cuda the whole frame in one launch. ``dtype``
-    applies to the numpy backend only (the kernels are float32). See :func:`trace_paths`.
+    The image is cut into ``tile`` x ``tile`` tiles (default :data:`TILE`): the numpy backend
+    renders them one after another, warp-cpu on a thread per core, warp-cuda the whole frame in
+    one launch. ``dtype``
+    applies to the numpy backend only (the kernels are float32), as does ``stats``. See
+    :func:`trace_paths`.
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
@@ -423,7 +452,10 @@ def render(scene: Scene | str, width: int = 320, height: int = 240, spp: int = 1
     if isinstance(scene, str):
         scene = load_scene(scene)
     rays = primary_rays(scene, width, height, spp, seed)
-    pixels = width * height
+    if backend != "numpy":
+        from .warp_render import prepare
+
+        prepare(scene, backend)  # compile (or load from the cache) and upload, outside the timing
     start = time.perf_counter()
     if backend == "warp-cuda":
         from .warp_render import trace_paths_warp
@@ -432,14 +464,14 @@ def render(scene: Scene | str, width: int = 320, height: int = 240, spp: int = 1
     else:
         colour = np.zeros((len(rays), 3), np.float32)
         sample_index = np.arange(len(rays)).reshape(spp, height, width)
-        parts = tiles(width, height, tile)
+        parts = tiles(width, height, tile or TILE[backend])
         bar = _progress(len(parts), progress, f"{scene.name} {width}x{height} {backend}")
 
         def run(part):
             r0, r1, c0, c1 = part
             index = sample_index[:, r0:r1, c0:c1].reshape(-1)
             if backend == "numpy":
-                colour[index], n = trace_paths(scene, rays[index], depth, dtype, offset)
+                colour[index], n = trace_paths(scene, rays[index], depth, dtype, offset, stats)
             else:
                 from .warp_render import trace_paths_warp
 

@@ -72,3 +72,62 @@ def test_textured_teapot_with_the_shared_bricks(tmp_path):
     rays, hits = hits_on(teapot)
     rgb = shading.shade(teapot, hits, rays, "textured", texture=tex)
     assert rgb[hits.hit].std() > 0.02 and np.all(rgb[~hits.hit] == 0)
+
+
+def test_instanced_normals_follow_the_inverse_transpose_like_trimesh():
+    import trimesh
+
+    from bvhlab import tlas
+    from bvhlab.instances import Instances, rotation, scaling, translation
+
+    mesh = shading.torus(n_major=24, n_minor=12)
+    m = translation([0.3, -0.2, 0.5]) @ rotation([1, 2, 0.5], 0.7) @ scaling([2.0, 0.5, 1.0])
+    scene = shading.Scene(tlas.build(Instances.of(binned.build(mesh), m)), (1, 1, 1), -1)
+    rays = Rays.looking_at(scene.instances.world_bounds[0], 40, 40)
+    hits = tlas.intersect(scene.tlas, rays)
+    s = shading.surface_at(scene, hits, rays.origins, rays.directions, np.float64)
+    assert len(s.ray) > 200
+    theirs = trimesh.Trimesh(mesh.vertices, mesh.faces, vertex_normals=mesh.normals, process=False)
+    theirs.apply_transform(m)  # trimesh moves vertex normals by the inverse transpose too
+    world = theirs.vertices[theirs.faces[hits.prim[s.ray]]]
+    bary = trimesh.triangles.points_to_barycentric(world, s.point)
+    np.testing.assert_allclose(s.barycentric, bary, atol=1e-4)
+    # trimesh's own rule for the vertex normals is the inverse transpose
+    inv_t = np.linalg.inv(m)[:3, :3].T
+    ours = mesh.normals @ inv_t.T
+    np.testing.assert_allclose(theirs.vertex_normals,
+                               ours / np.linalg.norm(ours, axis=1, keepdims=True), atol=1e-5)
+    # a hit's normal: the object-space interpolation, moved by it (then normalised)
+    n = np.einsum("nk,nkc->nc", bary, mesh.normals[mesh.faces[hits.prim[s.ray]]]) @ inv_t.T
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    assert np.all(np.abs(np.einsum("ij,ij->i", n, s.normal)) > 1 - 1e-6)
+    uv = np.einsum("nk,nkc->nc", bary, mesh.uv[mesh.faces[hits.prim[s.ray]]])
+    np.testing.assert_allclose(s.uv, uv, atol=1e-4)
+    # the geometric normal points out of the torus (its winding is outward)
+    face = theirs.face_normals[hits.prim[s.ray]]
+    assert np.all(np.einsum("ij,ij->i", face, s.outward) > 0.999)
+
+
+def test_srgb_textures_decode_to_linear_and_equirect_directions():
+    tex = shading.Texture(np.full((2, 2, 3), 188, np.uint8), srgb=True)  # sRGB 188 ~ linear 0.5
+    np.testing.assert_allclose(tex.pixels, 0.5029, atol=1e-3)
+    uv = shading.equirect_uv(np.array([[0, 0, -1.0], [0, 1.0, 0], [1.0, 0, 0], [0, -2.0, 0]]))
+    np.testing.assert_allclose(uv[[0, 2]], [[0.5, 0.5], [0.75, 0.5]], atol=1e-12)
+    np.testing.assert_allclose(uv[[1, 3], 1], [1, 0], atol=1e-12)
+    np.testing.assert_allclose(shading.sky(np.array([[0, 1.0, 0], [1.0, 0, 0], [0, -1.0, 0]])),
+                               [shading.SKY_ZENITH, shading.SKY_HORIZON, shading.SKY_GROUND],
+                               atol=1e-6)
+    with pytest.raises(ValueError, match="NaN"):
+        shading.Texture(np.full((2, 2), np.nan))
+
+
+def test_built_in_shaded_scenes_render_their_textures():
+    for scene in (shading.globe(), shading.article7()):
+        rays = scene.default_rays(48, 32)
+        from bvhlab import tlas
+
+        hits = tlas.intersect(scene.tlas, rays)
+        rgb = shading.shade_scene(scene, hits, rays, "textured")
+        assert 0.1 < hits.hit.mean() < 0.95
+        assert rgb[hits.hit].std() > 0.03  # texture detail, not flat albedo
+        np.testing.assert_allclose(rgb[~hits.hit], scene.background(rays.directions[~hits.hit]))
