@@ -8,7 +8,10 @@ from bvhlab.rays import Rays
 from bvhlab.scenes import geodesic_sphere
 from bvhlab.tlas import build as build_tlas
 
-BACKENDS = ["numpy", "warp-cpu"]
+from bvhlab.warp_trace import cuda_available
+
+CUDA = pytest.mark.skipif(not cuda_available(), reason="no CUDA GPU")
+BACKENDS = ["numpy", "warp-cpu", pytest.param("warp-cuda", marks=CUDA)]
 
 
 def scene_of(meshes, transforms, albedo=(0.5, 0.5, 0.5), mirror=0.0, ior=0.0, lights=(),
@@ -81,15 +84,18 @@ def test_shadow_rays_darken_what_a_blocker_hides(backend):
     assert cast == 4
 
 
-def test_numpy_and_warp_renders_agree_on_the_built_in_scenes():
-    for name in ("whitted", "globe", "article7"):
-        scene = whitted.load_scene(name)
-        a = whitted.render(scene, 48, 32, backend="numpy", progress=False)
-        b = whitted.render(scene, 48, 32, backend="warp-cpu", progress=False)
-        diff = np.abs(a.image - b.image)
-        assert diff.max() < 0.02 and diff.mean() < 1e-3, name
-        assert abs(a.rays_cast - b.rays_cast) <= 0.002 * a.rays_cast, name
-        assert a.image.std() > 0.05  # a picture, not a flat colour
+@pytest.mark.parametrize("backend", ["warp-cpu", pytest.param("warp-cuda", marks=CUDA)])
+@pytest.mark.parametrize("name", ["whitted", "globe", "article7"])
+def test_numpy_and_warp_renders_agree_on_the_built_in_scenes(name, backend):
+    if name == "globe":
+        pytest.importorskip("pyvista")
+    scene = whitted.load_scene(name)
+    a = whitted.render(scene, 48, 32, backend="numpy", progress=False)
+    b = whitted.render(scene, 48, 32, backend=backend, progress=False)
+    diff = np.abs(a.image - b.image)
+    assert diff.max() < 0.02 and diff.mean() < 1e-3, name
+    assert abs(a.rays_cast - b.rays_cast) <= 0.002 * a.rays_cast, name
+    assert a.image.std() > 0.05  # a picture, not a flat colour
 
 
 def test_float32_path_is_close_to_the_float64_reference():
