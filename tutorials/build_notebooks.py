@@ -168,6 +168,96 @@ neighbours in Morton order and merges all mutual pairs of a round at once."""),
                  'show(np.repeat(img[..., None], 3, axis=2), "tlas")'),
         ("md", "## Exercise\n\nTime 30 frames of `worlds.article6(t)`: which share of a frame is the TLAS build?"),
     ],
+    "07_shading": [
+        ("md", """# Stage 7: textured, shaded meshes (article 7)
+
+Intersection needs only the three vertices of a triangle; shading needs more: normals and
+texture coordinates per corner. Article 7 splits the two, and so does `bvhlab.Mesh`:
+
+| record | bytes | read by |
+| --- | --- | --- |
+| `Tri`: `vertex0..2`, `centroid` (float32) | 48 | the builders and traversal |
+| `TriEx`: `uv0..2`, `N0..2`, padding (float32) | 64 | the shader, once per hit |
+
+Traversal returns the 16-byte hit record `(t, u, v, inst_prim)`, and everything else is
+rebuilt from it: the point $p = o + t\\,d$, the barycentrics $(w, u, v) = (1-u-v, u, v)$, the
+interpolated normal $n = w N_0 + u N_1 + v N_2$, moved to the world by the instance's inverse
+transpose $M^{-T}$ (a plain $M$ would tilt normals under non-uniform scale), and the uv
+$w\\,uv_0 + u\\,uv_1 + v\\,uv_2$ that picks the texel (v runs bottom to top, as in OBJ files)."""),
+        ("code", "import numpy as np\nimport bvhlab\nfrom bvhlab import shading, tlas\n" + SHOW),
+        ("code", 'globe = shading.globe()       # pyvista\'s textured globe: ships in its wheel\n'
+                 'rays = globe.default_rays(256, 192)\n'
+                 'hits = tlas.intersect(globe.tlas, rays, threads=None)\n'
+                 'pictures = [shading.shade_scene(globe, hits, rays, mode).reshape(192, 256, 3)\n'
+                 '            for mode in ("barycentric", "normal", "uv", "textured")]\n'
+                 'show(np.concatenate([np.concatenate(pictures[:2], 1), np.concatenate(pictures[2:], 1)]), "globe_modes")'),
+        ("md", """Top left is article 7's barycentric picture: red, green and blue are the weights
+$w, u, v$, so every triangle shows its three corners. Top right: the interpolated normal.
+Bottom: uv as red and green, and the texture with a diffuse sun.
+
+## The article 7 grid
+
+Sixteen instances of one BLAS, each with its own transform, tint and texture (scikit-image's
+brick and grass), under one TLAS."""),
+        ("code", 'grid = shading.article7()\nrays = grid.default_rays(320, 200)\n'
+                 'hits = tlas.intersect(grid.tlas, rays, threads=None)\n'
+                 'show(shading.shade_scene(grid, hits, rays, "textured").reshape(200, 320, 3), "article7")'),
+        ("code", 's = shading.surface_at(grid, hits, rays.origins, rays.directions)\n'
+                 'print("hits", len(s.ray), "| instances seen", np.unique(s.inst).size,\n'
+                 '      "| |n| = 1:", np.allclose(np.linalg.norm(s.normal, axis=1), 1, atol=1e-5))'),
+        ("md", """## Exercise
+
+Give one instance of the grid a non-uniform scale (`bvhlab.instances.scaling([3, 0.3, 1])`)
+and shade it with normals transformed by $M$ instead of $M^{-T}$. Where does the lighting go
+wrong?"""),
+    ],
+    "08_whitted": [
+        ("md", """# Stage 8: Whitted-style ray tracing (article 8)
+
+At each hit a Whitted ray tracer adds direct light from point lights (a *shadow ray* per
+light, any-hit traversal, stops short of the light), then follows a mirror's reflection
+$r = d - 2(d\\cdot n)\\,n$, or a dielectric's reflection and refraction (Snell's law,
+$\\eta = n_1/n_2$, $\\cos\\theta_t = \\sqrt{1-\\eta^2(1-\\cos^2\\theta_i)}$) weighted by
+Schlick's Fresnel term $F = R_0 + (1-R_0)(1-\\cos\\theta)^5$. Where the square root's argument
+is negative, all light is reflected: total internal reflection. Paths stop after `depth`
+bounces; rays that leave the scene see the sky.
+
+New rays must start off the surface, or float32 rounding lets them hit the surface they
+leave (*acne*). bvhlab moves the origin along the normal by $2^{-18}\\max(\\max_i|p_i|, 1)$:
+the rounding error of a point grows with its magnitude, so the offset must too."""),
+        ("code", "import time\nimport numpy as np\nimport bvhlab\nfrom bvhlab import whitted\n"
+                 "from bvhlab.warp_trace import cuda_available\n" + SHOW),
+        ("code", 'scene = whitted.load_scene("whitted")\n'
+                 'backend = "warp-cuda" if cuda_available() else "warp-cpu"\n'
+                 'r = whitted.render(scene, 480, 270, depth=4, backend=backend, progress=False)\n'
+                 'print(f"{r.rays_cast} rays in {r.seconds:.2f} s on {backend}: {r.mrays_per_s:.2f} Mrays/s")\n'
+                 'show(r.image, "whitted")'),
+        ("md", "Depth by depth: 0 is direct light only, 1 adds the mirror and the glass surface, and so on."),
+        ("code", 'rows = [whitted.render(scene, 240, 135, depth=d, backend=backend, progress=False).image\n'
+                 '        for d in (0, 1, 2, 4)]\n'
+                 'show(np.concatenate([np.concatenate(rows[:2], 1), np.concatenate(rows[2:], 1)]), "depths")'),
+        ("md", """## Same image, two backends
+
+The numpy wavefront (all paths one bounce at a time) is the reference; the warp kernel walks
+each path depth first. They agree to float rounding:"""),
+        ("code", 'a = whitted.render(scene, 160, 90, backend="numpy", progress=False)\n'
+                 'b = whitted.render(scene, 160, 90, backend=backend, progress=False)\n'
+                 'print("max |numpy - warp|", np.abs(a.image - b.image).max(), "| rays", a.rays_cast, b.rays_cast)'),
+        ("md", """## Self-intersection far from the origin
+
+The same scene moved 10,000 units along x. With no offset (traversal's `T_MIN` only) or a
+fixed one, secondary and shadow rays hit the triangle they start on; the scaled offset does not."""),
+        ("code", 'far = whitted.whitted_scene(far=10_000.0)\nimages = []\n'
+                 'for offset in (0.0, 1e-4, "scaled"):\n'
+                 '    stats = {}\n'
+                 '    images.append(whitted.render(far, 200, 112, offset=offset, progress=False, stats=stats).image)\n'
+                 '    print(f"offset {offset!s:7s}: {stats[\'self_hits\']} self-hits")\n'
+                 'show(np.concatenate(images, 1), "offsets")'),
+        ("md", """## Exercise
+
+Render with `spp=4` (jittered primary rays) and compare the mirror's edge with `spp=1`. Then
+set the glass sphere's `ior` to 1.0: what should the picture show, and does it?"""),
+    ],
     "09_gpu": [
         ("md", """# Stage 9: traversal in warp kernels (CPU threads and CUDA)
 
