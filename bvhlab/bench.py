@@ -407,54 +407,58 @@ ERROR_OFFSETS = {"none (T_MIN only)": 0.0, "fixed 1e-4": 1e-4, "fixed 1e-2": 1e-
 
 
 def bench_whitted_error(args) -> int:
-    """Speed against error of the shading paths: float32 and float64, with every offset of
-    :data:`ERROR_OFFSETS`, on the Whitted scene at the origin and moved ``--far`` units away;
-    error against the float64 render with the default offset (PSNR and SSIM through
-    scikit-image, RMS through OpenImageIO), and the self-hits each choice leaves."""
+    """Speed against error of the shading paths: numpy in float64 and float32 and the warp-cpu
+    kernel (float32), each with every offset of :data:`ERROR_OFFSETS`, on the Whitted scene at
+    the origin and moved ``--far`` units away. Error is against the numpy float64 render with
+    the default offset of the same placement (PSNR and SSIM through scikit-image, RMS through
+    OpenImageIO); self-hits (numpy only) count the rays that hit the triangle they leave."""
     import json
 
     from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
     from . import whitted
 
+    paths = [("numpy", np.float64), ("numpy", np.float32), ("warp-cpu", np.float32)]
     rows = []
-    print(f"{'scene':14s} {'precision':9s} {'offset':24s} {'seconds':>8s} {'PSNR dB':>8s} "
+    print(f"{'scene':14s} {'path':16s} {'offset':24s} {'seconds':>8s} {'PSNR dB':>8s} "
           f"{'SSIM':>7s} {'RMS':>9s} {'self-hits':>9s}")
     for far in args.far:
         scene = whitted.whitted_scene(far)
         reference = whitted.render(scene, args.width, args.height, depth=args.depth,
                                    dtype=np.float64, progress=False).image
-        for dtype in (np.float32, np.float64):
+        for backend, dtype in paths:
             for label, offset in ERROR_OFFSETS.items():
-                stats = {}
+                stats = {} if backend == "numpy" else None
                 r = whitted.render(scene, args.width, args.height, depth=args.depth, dtype=dtype,
-                                   offset=offset, progress=False, stats=stats)
-                same = bool(np.array_equal(r.image, reference))
-                row = {"scene": scene.name, "far": far, "precision": np.dtype(dtype).name,
-                       "offset": label, "seconds": r.seconds, "rays": r.rays_cast,
-                       "psnr_db": None if same else float(peak_signal_noise_ratio(
+                                   offset=offset, backend=backend, progress=False, stats=stats)
+                is_reference = backend == "numpy" and dtype == np.float64 and offset == "scaled"
+                path = f"{backend} {np.dtype(dtype).name}"
+                row = {"scene": scene.name, "far": far, "path": path, "offset": label,
+                       "seconds": r.seconds, "rays": r.rays_cast,
+                       "psnr_db": None if is_reference else float(peak_signal_noise_ratio(
                            reference, r.image, data_range=1.0)),
                        "ssim": float(structural_similarity(reference, r.image, channel_axis=2,
                                                            data_range=1.0)),
-                       "rms": _oiio_rms(reference, r.image), "self_hits": stats["self_hits"],
-                       "reference": same and dtype == np.float64 and offset == "scaled"}
+                       "rms": _oiio_rms(reference, r.image),
+                       "self_hits": None if stats is None else stats["self_hits"],
+                       "reference": is_reference}
                 rows.append(row)
-                psnr = "ref" if row["reference"] else ("same" if same else f"{row['psnr_db']:.1f}")
-                print(f"{scene.name:14s} {row['precision']:9s} {label:24s} {r.seconds:8.2f} "
-                      f"{psnr:>8s} {row['ssim']:7.4f} {row['rms']:9.2e} {row['self_hits']:9d}",
-                      flush=True)
+                psnr = "ref" if is_reference else f"{row['psnr_db']:.1f}"
+                hits = "-" if stats is None else str(stats["self_hits"])
+                print(f"{scene.name:14s} {path:16s} {label:24s} {r.seconds:8.3f} {psnr:>8s} "
+                      f"{row['ssim']:7.4f} {row['rms']:9.2e} {hits:>9s}", flush=True)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)
     if args.svg:
         from .plots import scatter_svg
 
-        points = [(r["seconds"], r["psnr_db"] if r["psnr_db"] is not None else 120.0,
-                   f"{r['precision'][-2:]} {r['offset'].split(' (')[0]}", f"+{r['far']:g}")
-                  for r in rows if not r["reference"]]
-        scatter_svg(points, args.svg, "seconds per frame (numpy, 2 cores)",
-                    "PSNR against the float64 reference (dB)",
-                    f"Whitted scene {args.width}x{args.height}, depth {args.depth}")
+        panels = [(f"scene moved {far:g}", [
+            (r["seconds"], min(r["psnr_db"], 99.0), r["offset"].split(" (")[0], r["path"])
+            for r in rows if r["far"] == far and not r["reference"]]) for far in args.far]
+        scatter_svg(panels, args.svg, "seconds per frame (log)", "PSNR (dB, capped at 99)",
+                    f"Whitted scene {args.width}x{args.height}, depth {args.depth}: error against "
+                    f"numpy float64 with the default offset", log_x=True)
         print(f"plot -> {args.svg}")
     return 0
 
