@@ -179,10 +179,11 @@ class Scene:
         Where each BLAS's triangles start in the concatenated shading arrays below.
     corners : (P, 3, 3) float32
         Object-space corners of all BLAS triangles, BLAS after BLAS (by triangle id).
-    corner_normals : (P, 3, 3) float32
-        ``TriEx`` normals per corner (zeros for a BLAS without normals).
-    corner_uv : (P, 3, 2) float32
-        ``TriEx`` uv per corner (zeros for a BLAS without uv).
+    corner_normals : (P, 3, 3) float32 or None
+        ``TriEx`` normals per corner (zeros for a BLAS without normals; None when no BLAS
+        has normals).
+    corner_uv : (P, 3, 2) float32 or None
+        ``TriEx`` uv per corner (likewise).
     has_normals, has_uv : (B,) bool
     """
 
@@ -212,13 +213,16 @@ class Scene:
         self.corners = np.concatenate([m.corners for m in meshes])
         self.has_normals = np.array([m.normals is not None for m in meshes])
         self.has_uv = np.array([m.uv is not None for m in meshes])
-        zeros = [np.zeros((len(m), 3, 3), np.float32) for m in meshes]
-        self.corner_normals = np.concatenate([
-            np.stack([m.tri_ex[f"N{k}"] for k in range(3)], 1) if m.normals is not None else z
-            for m, z in zip(meshes, zeros)])
-        self.corner_uv = np.concatenate([
-            np.stack([m.tri_ex[f"uv{k}"] for k in range(3)], 1) if m.uv is not None else z[..., :2]
-            for m, z in zip(meshes, zeros)])
+        # per-corner shading data only where some BLAS has it (zeros for the others)
+        self.corner_normals = self.corner_uv = None
+        if self.has_normals.any():
+            self.corner_normals = np.concatenate([
+                np.stack([m.tri_ex[f"N{k}"] for k in range(3)], 1) if m.normals is not None
+                else np.zeros((len(m), 3, 3), np.float32) for m in meshes])
+        if self.has_uv.any():
+            self.corner_uv = np.concatenate([
+                np.stack([m.tri_ex[f"uv{k}"] for k in range(3)], 1) if m.uv is not None
+                else np.zeros((len(m), 3, 2), np.float32) for m in meshes])
 
     @classmethod
     def of_mesh(cls, mesh: Mesh, albedo=(0.8, 0.8, 0.8), texture: "Texture | None" = None,
@@ -266,9 +270,11 @@ def surface_at(scene: Scene, hits: Hits, origins: np.ndarray, directions: np.nda
              * np.asarray(directions[ray], dtype))
     corners = scene.corners[g].astype(dtype)
     face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    smooth = scene.has_normals[blas]
-    n = np.where(smooth[:, None], np.einsum("nk,nkc->nc", bary, scene.corner_normals[g].astype(dtype)),
-                 face)
+    n = face
+    if scene.corner_normals is not None:
+        smooth = scene.has_normals[blas]
+        n = np.where(smooth[:, None],
+                     np.einsum("nk,nkc->nc", bary, scene.corner_normals[g].astype(dtype)), face)
     # normals go to the world by the inverse transpose: n_world[a] = sum_b inverse[b, a] n[b]
     n = np.einsum("nba,nb->na", inverses[:, :3, :3], n)
     outward = np.einsum("nba,nb->na", inverses[:, :3, :3], face)
@@ -278,7 +284,7 @@ def surface_at(scene: Scene, hits: Hits, origins: np.ndarray, directions: np.nda
     n *= np.where(np.einsum("ij,ij->i", n, d) > 0, -1, 1).astype(dtype)[:, None]  # towards the ray
     has_uv = scene.has_uv[blas]
     uv = None
-    if has_uv.any():
+    if scene.corner_uv is not None:
         uv = np.einsum("nk,nkc->nc", bary, scene.corner_uv[g].astype(dtype))
     return Surface(ray, point, bary, n, uv, inst, outward, has_uv)
 

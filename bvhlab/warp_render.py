@@ -30,8 +30,11 @@ def scene_struct(scene, device: str):
         def arr(x, dtype):
             return wp.array(np.ascontiguousarray(x), dtype=dtype, device=device)
 
-        s.corner_normals = arr(sh.corner_normals.reshape(-1, 3), wp.vec3)
-        s.corner_uv = arr(sh.corner_uv.reshape(-1, 2), wp.vec2)
+        # has_normals / has_uv keep the kernel off the one-entry stand-ins
+        normals = sh.corner_normals if sh.corner_normals is not None else np.zeros((1, 3), np.float32)
+        uv = sh.corner_uv if sh.corner_uv is not None else np.zeros((1, 2), np.float32)
+        s.corner_normals = arr(normals.reshape(-1, 3), wp.vec3)
+        s.corner_uv = arr(uv.reshape(-1, 2), wp.vec2)
         s.has_normals = arr(sh.has_normals.astype(np.int32), wp.int32)
         s.has_uv = arr(sh.has_uv.astype(np.int32), wp.int32)
         s.albedo = arr(sh.albedo, wp.vec3)
