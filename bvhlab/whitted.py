@@ -306,7 +306,7 @@ def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offs
     sh = scene.shaded
     one = dtype(1)
     n = len(rays)
-    colour = np.zeros((n, 3), np.float64)
+    colour = np.zeros((n, 3), dtype)
     pixel = np.arange(n)
     o, d = rays.origins.astype(dtype), rays.directions.astype(dtype)
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
@@ -398,7 +398,8 @@ def _key(scene: Scene, hits) -> np.ndarray:
 
 def _add(colour, pixel, values) -> None:
     for c in range(3):  # a loop over colour channels
-        colour[:, c] += np.bincount(pixel, weights=values[:, c], minlength=len(colour))
+        colour[:, c] += np.bincount(pixel, weights=values[:, c],
+                                    minlength=len(colour)).astype(colour.dtype)
 
 
 def tiles(width: int, height: int, tile: int = 64):
@@ -488,9 +489,13 @@ def render(scene: Scene | str, width: int = 320, height: int = 240, spp: int = 1
         else:
             cast = sum(run(part) for part in parts)  # a loop over tiles
         bar.close()
+    # the frame buffer: a float32 RGB accumulator over the samples of each pixel
+    image = np.zeros((height, width, 3), np.float32)
+    for sample in colour.reshape(spp, height, width, 3):  # a loop over samples per pixel
+        image += sample
+    image /= np.float32(spp)
     seconds = time.perf_counter() - start
-    image = colour.reshape(spp, height, width, 3).mean(axis=0)
-    return Render(image.astype(np.float32), seconds, int(cast), backend)
+    return Render(image, seconds, int(cast), backend)
 
 
 def _progress(total: int, enabled: bool, label: str):

@@ -160,3 +160,23 @@ def test_render_command_writes_png_and_exr(tmp_path):
                  "--width", "16", "--height", "12"]) == 0
     assert main(["render", "whitted", "-o", str(tmp_path / "x.jpg")]) == 2
     assert main(["render", "whitted", "-o", str(out), "--precision", "float64"]) == 2
+
+
+def test_error_benchmark_reports_every_path_and_offset(tmp_path):
+    import argparse
+    import json
+
+    from bvhlab import bench
+
+    out = tmp_path / "e.json"
+    args = argparse.Namespace(width=24, height=14, depth=2, far=[0.0], json=str(out),
+                              svg=str(tmp_path / "e.svg"))
+    assert bench.bench_whitted_error(args) == 0
+    rows = json.loads(out.read_text())
+    assert len(rows) == 3 * len(bench.ERROR_OFFSETS)
+    assert sum(r["reference"] for r in rows) == 1
+    keys = {"scene", "far", "path", "offset", "seconds", "rays", "psnr_db", "ssim", "rms",
+            "self_hits", "reference"}
+    assert all(keys <= set(r) for r in rows)
+    assert all(r["psnr_db"] > 20 for r in rows if not r["reference"])
+    assert (tmp_path / "e.svg").read_text().count("<circle") >= len(bench.ERROR_OFFSETS)
