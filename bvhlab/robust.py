@@ -79,9 +79,11 @@ def run(quick: bool = False, backends=("numpy", "warp-cpu"), json_path=None, svg
     return rows
 
 
-def write_svg(rows, path, width: int = 640, height: int = 420) -> None:
+def write_svg(rows, path) -> None:
     """Speed (Mrays/s, all cases together) against error rate (leaks + false hits), one point
     per variant and backend, as a plain SVG file."""
+    from .plots import scatter_svg
+
     points = {}
     for r in rows:
         key = (r["variant"], r["backend"])
@@ -89,46 +91,8 @@ def write_svg(rows, path, width: int = 640, height: int = 420) -> None:
         p["rays"] += r["rays"]
         p["seconds"] += r["rays"] / (r["mrays_per_s"] * 1e6)
         p["bad"] += (r["leak_rate"] + r["false_hit_rate"]) * r["rays"]
-    xs = {k: p["rays"] / p["seconds"] / 1e6 for k, p in points.items()}
-    ys = {k: p["bad"] / p["rays"] for k, p in points.items()}
-    x0, x1 = min(xs.values()) * 0.8, max(xs.values()) * 1.25
-    y1 = max(max(ys.values()) * 1.2, 1e-6)
-    left, right, top, bottom = 70, 220, 20, 50
-    pw, ph = width - left - right, height - top - bottom
-
-    def sx(x):
-        return left + pw * (np.log(x) - np.log(x0)) / (np.log(x1) - np.log(x0))
-
-    def sy(y):
-        return top + ph * (1 - y / y1)
-
-    colours = ["#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02"]
-    variants = list(dict.fromkeys(k[0] for k in points))
-    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
-             f'font-family="sans-serif" font-size="11">',
-             f'<rect x="{left}" y="{top}" width="{pw}" height="{ph}" fill="none" stroke="#444"/>',
-             f'<text x="{left + pw / 2}" y="{height - 12}" text-anchor="middle">'
-             f'Mrays/s over all hard cases (log)</text>',
-             f'<text x="16" y="{top + ph / 2}" transform="rotate(-90 16 {top + ph / 2})" '
-             f'text-anchor="middle">leaks + false hits (fraction of rays)</text>']
-    for frac in (0, 0.5, 1):
-        parts.append(f'<text x="{left - 6}" y="{sy(frac * y1) + 4}" text-anchor="end">'
-                     f'{frac * y1:.2%}</text>')
-    for x in (x0, np.sqrt(x0 * x1), x1):
-        parts.append(f'<text x="{sx(x)}" y="{top + ph + 16}" text-anchor="middle">{x:.2f}</text>')
-    for (variant, backend), x in xs.items():
-        c = colours[variants.index(variant) % len(colours)]
-        shape = (f'<circle cx="{sx(x)}" cy="{sy(ys[(variant, backend)])}" r="5" fill="{c}"/>'
-                 if backend == "numpy" else
-                 f'<rect x="{sx(x) - 5}" y="{sy(ys[(variant, backend)]) - 5}" width="10" '
-                 f'height="10" fill="{c}"/>')
-        parts.append(shape)
-    for i, variant in enumerate(variants):
-        c = colours[i % len(colours)]
-        parts.append(f'<rect x="{width - right + 14}" y="{top + 16 * i}" width="10" height="10" '
-                     f'fill="{c}"/><text x="{width - right + 30}" y="{top + 16 * i + 9}">'
-                     f'{variant}</text>')
-    parts.append(f'<text x="{width - right + 14}" y="{top + 16 * len(variants) + 14}">'
-                 f'circle: numpy, square: warp-cpu</text></svg>')
-    with open(path, "w") as f:
-        f.write("\n".join(parts))
+    scatter_svg([("all hard cases", [(p["rays"] / p["seconds"] / 1e6, p["bad"] / p["rays"],
+                                      variant, backend)
+                                     for (variant, backend), p in points.items()])],
+                path, "Mrays/s (log)", "leaks + false hits (fraction of rays)",
+                "Intersection variants: speed against error", log_x=True, panel_width=420)
