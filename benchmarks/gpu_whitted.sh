@@ -11,7 +11,7 @@ cd "$out"
 export PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$out/card.txt"
 python3 -c "import warp; print('warp', warp.__version__)" | tee -a "$out/card.txt"
-timeout 240 python3 -m bvhlab.cli bench whitted --backends numpy warp-cuda --repeat 5 2>&1 | tee "$out/gpu_whitted.txt"
+timeout 200 python3 -m bvhlab.cli bench whitted --backends numpy warp-cuda --repeat 5 2>&1 | tee "$out/gpu_whitted.txt"
 timeout 60 python3 - <<'PY' 2>&1 | tee -a "$out/gpu_whitted.txt"
 import numpy as np
 from bvhlab import whitted
@@ -19,9 +19,9 @@ r = whitted.render("whitted", 320, 180, backend="warp-cuda", progress=False)
 np.save("whitted_cuda.npy", r.image)
 print(f"320x180 warp-cuda render: {r.rays_cast} rays")
 PY
-cp -r "$src/tests" "$out/tests" && timeout 150 python3 -m pytest -q -p no:cacheprovider tests/test_whitted.py tests/test_kernels.py -k "cuda" 2>&1 | tee "$out/gpu_pytest.txt"; rm -rf "$out/tests"
-timeout ${ROBUST_S:-120} python3 -m bvhlab.cli robustness --backends warp-cuda --json "$out/robust_cuda.json" \
+cp -r "$src/tests" "$out/tests" && timeout 120 python3 -m pytest -q -p no:cacheprovider tests/test_whitted.py tests/test_kernels.py -k "cuda" 2>&1 | tee "$out/gpu_pytest.txt"; rm -rf "$out/tests"
+timeout ${ROBUST_S:-90} python3 -m bvhlab.cli robustness --backends warp-cuda --json "$out/robust_cuda.json" \
     --svg "$out/robust_cuda.svg" 2>&1 | tee "$out/robust_cuda.txt"
 # the smooth 1.3M sphere row of the trace benchmark (not measured before)
-timeout ${SPHERE_S:-150} python3 -m bvhlab.cli bench trace --gpu --meshes sphere:1300000 --repeat 5 --sample 256 \
+timeout ${SPHERE_S:-110} python3 -m bvhlab.cli bench trace --gpu --meshes sphere:1300000 --repeat 5 --sample 256 \
     --json "$out/gpu_trace_sphere.json" 2>&1 | tee "$out/gpu_trace_sphere.txt"
