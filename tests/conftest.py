@@ -83,3 +83,5 @@ def pytest_sessionstart(session):
         warp_trace.intersect(binned.build(tiny), Rays([[0.2, 0.2, 1]], [[0, 0, -1]]))
     except ValueError:
         pass  # no warp: the kernel tests skip
+    except Exception as err:  # e.g. a GPU machine without warp's CPU compiler: CUDA tests still run
+        print(f"warp-cpu warm-up failed ({type(err).__name__}: {err}); warp-cpu tests will fail")
