@@ -123,15 +123,10 @@ class Rays:
         """Camera rays at the box ``bounds`` ((2, 3): min, max), seen from ``direction``.
 
         The eye sits at 0.6 times the distance at which the box's bounding sphere would fill the
-        view, so a compact mesh covers about 40% of the pixels.
+        view, so a compact mesh covers about 40% of the pixels (see :func:`view_of`).
         """
-        bounds = np.asarray(bounds, np.float64)
-        centre = bounds.mean(axis=0)
-        radius = 0.5 * np.linalg.norm(bounds[1] - bounds[0])
-        direction = np.asarray(direction, np.float64)
-        direction /= np.linalg.norm(direction)
-        distance = 0.6 * radius / np.sin(np.radians(fov) / 2)
-        return cls.camera(centre + direction * distance, centre, width, height, fov)
+        eye, target = view_of(bounds, fov, direction)
+        return cls.camera(eye, target, width, height, fov)
 
     @classmethod
     def random(cls, bounds, n: int, seed: int = 0, margin: float = 0.25) -> "Rays":
@@ -153,6 +148,17 @@ class Rays:
         """
         start, end = np.asarray(start, np.float64), np.asarray(end, np.float64)
         return cls(start, end - start, np.float32(1.0 - shorten))
+
+
+def view_of(bounds, fov: float = 45.0, direction=(0.4, 0.35, 1.0)):
+    """``(eye, target)`` (3,) float64 of :meth:`Rays.looking_at`'s camera for ``bounds``."""
+    bounds = np.asarray(bounds, np.float64)
+    centre = bounds.mean(axis=0)
+    radius = 0.5 * np.linalg.norm(bounds[1] - bounds[0])
+    direction = np.asarray(direction, np.float64)
+    direction /= np.linalg.norm(direction)
+    distance = 0.6 * radius / np.sin(np.radians(fov) / 2)
+    return centre + direction * distance, centre
 
 
 def random_directions(rng, n: int) -> np.ndarray:

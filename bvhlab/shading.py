@@ -246,13 +246,20 @@ class Scene:
             return sky(directions)
         return self.textures[self.environment].sample(equirect_uv(directions))
 
-    def default_rays(self, width: int, height: int) -> Rays:
-        """Primary rays of the scene's default camera (or looking at its box)."""
+    def view(self) -> dict:
+        """The scene's camera, or one looking at its box (as :meth:`Rays.looking_at`)."""
         if self.camera:
-            return Rays.camera(self.camera["eye"], self.camera["target"], width, height,
-                               self.camera.get("fov", 45.0))
+            return {"fov": 45.0, **self.camera}
+        from .rays import view_of
+
         b = self.instances.world_bounds
-        return Rays.looking_at(np.stack([b[:, 0].min(0), b[:, 1].max(0)]), width, height)
+        eye, target = view_of(np.stack([b[:, 0].min(0), b[:, 1].max(0)]))
+        return {"eye": eye, "target": target, "fov": 45.0}
+
+    def default_rays(self, width: int, height: int) -> Rays:
+        """Primary rays through the pixel centres of :meth:`view`."""
+        v = self.view()
+        return Rays.camera(v["eye"], v["target"], width, height, v["fov"])
 
 
 def surface_at(scene: Scene, hits: Hits, origins: np.ndarray, directions: np.ndarray,

@@ -104,8 +104,19 @@ class Scene:
         return self.shaded.name
 
     @classmethod
-    def lit(cls, shaded: shading.Scene, light_position=(4.0, 8.0, 6.0), light_color=(90.0,) * 3):
-        """A shading scene with opaque diffuse materials and one light."""
+    def lit(cls, shaded: shading.Scene, light_position=None, light_color=None):
+        """A shading scene with opaque diffuse materials and one white light; by default above
+        and in front of the scene's box, three radii from its centre, bright enough to give
+        about 0.9 irradiance at the centre."""
+        if light_position is None:
+            b = shaded.instances.world_bounds
+            lo, hi = b[:, 0].min(0), b[:, 1].max(0)
+            radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-6)
+            direction = np.array([0.5, 1.0, 0.7]) / np.linalg.norm([0.5, 1.0, 0.7])
+            light_position = (lo + hi) / 2 + 3 * radius * direction
+            light_color = (0.9 * (3 * radius) ** 2,) * 3
+        elif light_color is None:
+            raise ValueError("give light_color with light_position")
         return cls(shaded, 0.0, 0.0, light_position, light_color)
 
 
@@ -192,14 +203,9 @@ def primary_rays(scene: Scene, width: int, height: int, spp: int = 1, seed: int 
     jittered uniformly within the pixel (one seeded generator: every backend gets these rays)."""
     if spp < 1:
         raise ValueError(f"spp must be at least 1, got {spp}")
-    cam = scene.shaded.camera
-    if not cam:
-        base = scene.shaded.default_rays(width, height)
-        if spp == 1:
-            return base
-        raise ValueError("jittered samples need a scene camera (Scene.camera)")
+    cam = scene.shaded.view()
     rng = np.random.default_rng(seed)
-    batches = [Rays.camera(cam["eye"], cam["target"], width, height, cam.get("fov", 45.0),
+    batches = [Rays.camera(cam["eye"], cam["target"], width, height, cam["fov"],
                            jitter=None if spp == 1 else rng.random((width * height, 2)))
                for _ in range(spp)]  # a loop over samples per pixel
     return Rays(np.concatenate([r.origins for r in batches]),
