@@ -180,3 +180,20 @@ def test_error_benchmark_reports_every_path_and_offset(tmp_path):
     assert all(keys <= set(r) for r in rows)
     assert all(r["psnr_db"] > 20 for r in rows if not r["reference"])
     assert (tmp_path / "e.svg").read_text().count("<circle") >= len(bench.ERROR_OFFSETS)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_an_hdr_environment_map_read_from_exr(tmp_path, backend):
+    # an equirectangular map with values above 1 (HDR), through OpenImageIO's EXR writer/reader
+    env = np.zeros((8, 16, 3), np.float32)
+    env[:, :8] = (4.0, 2.0, 1.0)     # u < 0.5: directions with x < 0
+    env[:, 8:] = (0.5, 0.25, 0.125)
+    shading.write_images(env, str(tmp_path / "env"))
+    texture = shading.Texture.read(tmp_path / "env.exr")
+    assert texture.pixels.max() == 4.0  # a float file is not sRGB-decoded
+    scene = scene_of([whitted.box((1, 1, 1))], translation([0, -50, 0])[None])
+    scene.shaded.textures.append(texture)
+    scene.shaded.environment = 0
+    rays = Rays(np.zeros((2, 3)), [[-1.0, 0.2, -0.3], [1.0, 0.2, -0.3]])
+    rgb, _ = colours(scene, rays, 0, backend)
+    np.testing.assert_allclose(rgb, [[4.0, 2.0, 1.0], [0.5, 0.25, 0.125]], rtol=1e-5)
