@@ -3,6 +3,7 @@
 # reference in the same run, a 320x180 warp-cuda render saved for comparison with the CPU
 # backends (OUTDIR/whitted_cuda.npy), and the CUDA cases of the test suite.
 # Usage: benchmarks/gpu_whitted.sh OUTDIR  (bvhlab importable as installed; runs from OUTDIR)
+# The robustness step needs trimesh there (carry its wheel, see the device README).
 # Each step has a time limit (the device allows 10 minutes a call); ROBUST_S and SPHERE_S set two.
 set -uo pipefail
 src=$(pwd)
@@ -19,7 +20,7 @@ r = whitted.render("whitted", 320, 180, backend="warp-cuda", progress=False)
 np.save("whitted_cuda.npy", r.image)
 print(f"320x180 warp-cuda render: {r.rays_cast} rays")
 PY
-cp -r "$src/tests" "$out/tests" && timeout 120 python3 -m pytest -q -p no:cacheprovider tests/test_whitted.py tests/test_kernels.py -k "cuda" 2>&1 | tee "$out/gpu_pytest.txt"; rm -rf "$out/tests"
+cp -r "$src/tests" "$out/tests" && timeout 120 python3 -m pytest -q -p no:cacheprovider tests/test_whitted.py tests/test_kernels.py -k "cuda" -rs 2>&1 | tee "$out/gpu_pytest.txt"; rm -rf "$out/tests"
 timeout ${ROBUST_S:-90} python3 -m bvhlab.cli robustness --backends warp-cuda --json "$out/robust_cuda.json" \
     --svg "$out/robust_cuda.svg" 2>&1 | tee "$out/robust_cuda.txt"
 # the smooth 1.3M sphere row of the trace benchmark (not measured before)

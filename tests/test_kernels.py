@@ -96,4 +96,8 @@ def test_warp_cuda_equals_numpy():
             ref = traverse.intersect(t, rays)
             got = warp_trace.intersect(t, rays, backend="warp-cuda")
             assert oracle.agreement(got, t_ref).all(), f"{name}/{key}"
-            assert np.mean(got.record == ref.record) > 0.999, f"{name}/{key}"
+            # CUDA contracts a * b + c into FMAs, so records are not bit-equal to numpy's (as
+            # warp-cpu's are): the same rays hit, at the same distance to float32 rounding
+            assert np.array_equal(got.hit, ref.hit), f"{name}/{key}"
+            np.testing.assert_allclose(got.t[ref.hit], ref.t[ref.hit], rtol=1e-5, atol=1e-6,
+                                       err_msg=f"{name}/{key}")

@@ -184,6 +184,7 @@ def test_error_benchmark_reports_every_path_and_offset(tmp_path):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_an_hdr_environment_map_read_from_exr(tmp_path, backend):
+    pytest.importorskip("OpenImageIO")
     # an equirectangular map with values above 1 (HDR), through OpenImageIO's EXR writer/reader
     env = np.zeros((8, 16, 3), np.float32)
     env[:, :8] = (4.0, 2.0, 1.0)     # u < 0.5: directions with x < 0
