@@ -407,7 +407,7 @@ def globe_mesh() -> tuple[Mesh, Texture]:
     folder = os.path.dirname(examples.__file__)
     data = pv.read(os.path.join(folder, "globe.vtk")).triangulate()
     points = np.asarray(data.points, np.float64)
-    points /= np.linalg.norm(points, axis=1).max()  # the file is in metres (6.4e9: sic)
+    points /= np.linalg.norm(points, axis=1).max()  # the file holds 6.4e9: millimetres
     faces = np.asarray(data.faces).reshape(-1, 4)[:, 1:]
     uv = np.asarray(data.active_texture_coordinates, np.float64)
     mesh = Mesh(points, faces, uv=uv, normals=points / np.linalg.norm(points, axis=1, keepdims=True),
