@@ -379,8 +379,6 @@ def bench_whitted(args) -> int:
           f"{args.width}x{args.height}, spp {args.spp}, depth {args.depth}")
     base = None
     for backend in backends:
-        if backend != "numpy":  # compile and upload outside the timing
-            whitted.render(scene, 16, 16, depth=args.depth, backend=backend, progress=False)
         best = None
         for _ in range(1 if backend == "numpy" else args.repeat):
             r = whitted.render(scene, args.width, args.height, args.spp, args.depth, backend,

@@ -52,35 +52,12 @@ def _png_base64(rgb) -> str:
             return base64.b64encode(f.read()).decode()
 
 
-def _scatter_svg(points, xlabel, ylabel, logx=False, width=460, height=300) -> str:
-    """A small SVG scatter of labelled points [(x, y, label)]."""
-    xs = np.array([p[0] for p in points], float)
-    ys = np.array([p[1] for p in points], float)
-    fx = np.log if logx else (lambda v: v)
-    x0, x1 = fx(xs.min() * (0.8 if logx else 1)) , fx(xs.max() * (1.25 if logx else 1))
-    if x1 == x0:
-        x1 = x0 + 1
-    y0, y1 = ys.min(), ys.max()
-    y0, y1 = y0 - 0.1 * (y1 - y0 + 1e-9), y1 + 0.1 * (y1 - y0 + 1e-9)
-    L, R, T, B = 60, 20, 15, 40
-    pw, ph = width - L - R, height - T - B
-    sx = lambda v: L + pw * (fx(v) - x0) / (x1 - x0)  # noqa: E731
-    sy = lambda v: T + ph * (1 - (v - y0) / (y1 - y0))  # noqa: E731
-    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
-             f'font-family="sans-serif" font-size="10">',
-             f'<rect x="{L}" y="{T}" width="{pw}" height="{ph}" fill="none" stroke="#555"/>',
-             f'<text x="{L + pw / 2}" y="{height - 8}" text-anchor="middle">{html.escape(xlabel)}</text>',
-             f'<text x="12" y="{T + ph / 2}" transform="rotate(-90 12 {T + ph / 2})" '
-             f'text-anchor="middle">{html.escape(ylabel)}</text>',
-             f'<text x="{L}" y="{T + ph + 14}">{xs.min():.3g}</text>',
-             f'<text x="{L + pw}" y="{T + ph + 14}" text-anchor="end">{xs.max():.3g}</text>',
-             f'<text x="{L - 4}" y="{T + ph}" text-anchor="end">{ys.min():.3g}</text>',
-             f'<text x="{L - 4}" y="{T + 8}" text-anchor="end">{ys.max():.3g}</text>']
-    for x, y, label in points:
-        parts.append(f'<circle cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="4" fill="#c0392b"/>'
-                     f'<text x="{sx(x) + 6:.1f}" y="{sy(y) + 3:.1f}">{html.escape(label)}</text>')
-    parts.append("</svg>")
-    return "\n".join(parts)
+def _scatter_svg(points, xlabel, ylabel, logx=False) -> str:
+    """An SVG scatter of labelled points [(x, y, label)], one colour per label."""
+    from .plots import scatter_svg
+
+    return scatter_svg([("", [(x, y, label, "") for x, y, label in points])], None, xlabel,
+                       ylabel, log_x=logx, panel_width=300, height=300)
 
 
 def run(meshes, size: int = 128, refit_frames: int = 5, backends=("numpy", "warp-cpu"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 import math
 
 COLOURS = ["#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#a6761d",
@@ -18,10 +19,15 @@ def _marker(x, y, colour, shape) -> str:
 
 
 def scatter_svg(panels, path, xlabel: str, ylabel: str, title: str = "", log_x: bool = False,
-                panel_width: int = 300, height: int = 420) -> None:
+                panel_width: int = 300, height: int = 420) -> str:
     """Scatter plots side by side with shared axes. ``panels`` is a list of ``(title, points)``,
     ``points`` a list of ``(x, y, series, group)``: the series picks the colour, the group the
-    marker (circle, square, triangle); one legend for all panels."""
+    marker (circle, square, triangle); one legend for all panels. Returns the SVG text and
+    writes it to ``path`` unless that is None."""
+    esc = html.escape
+    xlabel, ylabel, title = esc(xlabel), esc(ylabel), esc(title)
+    panels = [(esc(name), [(x, y, esc(str(s)), esc(str(g))) for x, y, s, g in pts])
+              for name, pts in panels]
     points = [p for _, pts in panels for p in pts]
     fx = (lambda x: math.log10(x)) if log_x else (lambda x: x)
     xs, ys = [fx(p[0]) for p in points], [p[1] for p in points]
@@ -71,9 +77,12 @@ def scatter_svg(panels, path, xlabel: str, ylabel: str, title: str = "", log_x: 
                      f'fill="{COLOURS[i % len(COLOURS)]}"/><text x="{lx + 16}" '
                      f'y="{top + 16 * i + 9}">{s}</text>')
     y = top + 16 * len(series) + 12
-    for i, g in enumerate(groups):
+    for i, g in enumerate(groups if len(groups) > 1 else []):  # a single group needs no key
         parts.append(_marker(lx + 5, y + 16 * i + 4, "#444", i % 3))
         parts.append(f'<text x="{lx + 16}" y="{y + 16 * i + 8}">{g}</text>')
     parts.append("</svg>")
-    with open(path, "w") as f:
-        f.write("\n".join(parts))
+    text = "\n".join(parts)
+    if path is not None:
+        with open(path, "w") as f:
+            f.write(text)
+    return text

@@ -206,7 +206,7 @@ class Scene:
         if (self.texture < -1).any() or (self.texture >= len(self.textures)).any():
             raise ValueError(f"texture ids must be -1 or index the {len(self.textures)} textures")
         if not -1 <= self.environment < len(self.textures):
-            raise ValueError(f"environment must be -1 (procedural sky) or index the textures")
+            raise ValueError("environment must be -1 (procedural sky) or index the textures")
         meshes = [b.mesh for b in self.tlas.instances.blas]
         counts = np.array([len(m) for m in meshes])
         self.tri_base = np.cumsum(counts) - counts
@@ -240,6 +240,11 @@ class Scene:
     def instances(self):
         return self.tlas.instances
 
+    def triangle(self, inst: np.ndarray, prim: np.ndarray) -> np.ndarray:
+        """Row in the concatenated shading arrays (``corners``, ...) of triangle ``prim`` of
+        instance ``inst`` ((K,) int arrays each)."""
+        return self.tri_base[self.instances.blas_id[inst]] + prim
+
     def background(self, directions: np.ndarray) -> np.ndarray:
         """(N, 3) float32 environment colour for (N, 3) directions."""
         if self.environment == PROCEDURAL_SKY:
@@ -268,32 +273,38 @@ def surface_at(scene: Scene, hits: Hits, origins: np.ndarray, directions: np.nda
     type; the hit point is computed in ``dtype``) against ``scene``."""
     ray = np.flatnonzero(hits.hit)
     inst, prim = hits.inst[ray], hits.prim[ray]
-    inverses = scene.instances.inverses[inst].astype(dtype)
     blas = scene.instances.blas_id[inst]
-    g = scene.tri_base[blas] + prim  # the triangle in the concatenated arrays
+    g = scene.triangle(inst, prim)
     u, v = hits.u[ray].astype(dtype), hits.v[ray].astype(dtype)
     bary = np.stack([1 - u - v, u, v], axis=1)
-    point = (np.asarray(origins[ray], dtype) + hits.t[ray, None].astype(dtype)
-             * np.asarray(directions[ray], dtype))
-    corners = scene.corners[g].astype(dtype)
+    d = np.asarray(directions[ray], dtype)
+    point = np.asarray(origins[ray], dtype) + hits.t[ray, None].astype(dtype) * d
+    normal, outward, uv = _interpolate(
+        bary, scene.corners[g].astype(dtype),
+        None if scene.corner_normals is None else scene.corner_normals[g].astype(dtype),
+        scene.has_normals[blas], None if scene.corner_uv is None else scene.corner_uv[g].astype(dtype),
+        scene.instances.inverses[inst, :3, :3].astype(dtype), d)
+    return Surface(ray, point, bary, normal, uv, inst, outward, scene.has_uv[blas])
+
+
+def _interpolate(bary, corners, corner_normals, smooth, corner_uv, inverse, directions):
+    """What :func:`surface_at` and :func:`surface` share, per hit: the unit shading normal
+    (``corner_normals`` interpolated where ``smooth``, else the face normal) turned to face
+    ``directions``, the unit outward face normal, and the interpolated uv (None without
+    ``corner_uv``). ``inverse`` (K, 3, 3) moves normals to the world (None: object = world)."""
     face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     n = face
-    if scene.corner_normals is not None:
-        smooth = scene.has_normals[blas]
-        n = np.where(smooth[:, None],
-                     np.einsum("nk,nkc->nc", bary, scene.corner_normals[g].astype(dtype)), face)
-    # normals go to the world by the inverse transpose: n_world[a] = sum_b inverse[b, a] n[b]
-    n = np.einsum("nba,nb->na", inverses[:, :3, :3], n)
-    outward = np.einsum("nba,nb->na", inverses[:, :3, :3], face)
-    n = _unit(n)
-    outward = _unit(outward)
-    d = np.asarray(directions[ray], dtype)
-    n *= np.where(np.einsum("ij,ij->i", n, d) > 0, -1, 1).astype(dtype)[:, None]  # towards the ray
-    has_uv = scene.has_uv[blas]
-    uv = None
-    if scene.corner_uv is not None:
-        uv = np.einsum("nk,nkc->nc", bary, scene.corner_uv[g].astype(dtype))
-    return Surface(ray, point, bary, n, uv, inst, outward, has_uv)
+    if corner_normals is not None:
+        n = np.where(smooth[:, None], np.einsum("nk,nkc->nc", bary, corner_normals), face)
+    outward = face
+    if inverse is not None:
+        # normals go to the world by the inverse transpose: n_world[a] = sum_b inverse[b, a] n[b]
+        n = np.einsum("nba,nb->na", inverse, n)
+        outward = np.einsum("nba,nb->na", inverse, face)
+    n, outward = _unit(n), _unit(outward)
+    n *= np.where(np.einsum("ij,ij->i", n, directions) > 0, -1, 1).astype(n.dtype)[:, None]
+    uv = None if corner_uv is None else np.einsum("nk,nkc->nc", bary, corner_uv)
+    return n, outward, uv
 
 
 def _unit(x):
@@ -312,24 +323,25 @@ def albedo_at(scene: Scene, s: Surface) -> np.ndarray:
 
 
 def surface(mesh: Mesh, hits: Hits, rays: Rays) -> Surface:
-    """:class:`Surface` (float32) of ``hits`` of ``rays`` against a single ``mesh``."""
+    """:class:`Surface` (float32; computed in float64) of ``hits`` of ``rays`` against a single
+    ``mesh``."""
     ray = np.flatnonzero(hits.hit)
     prim = hits.prim[ray]
     u, v = hits.u[ray].astype(np.float64), hits.v[ray].astype(np.float64)
     bary = np.stack([1 - u - v, u, v], axis=1)
     point = rays.origins[ray] + hits.t[ray, None] * rays.directions[ray]
-    corners = mesh.corners[prim].astype(np.float64)
-    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     ex = mesh.tri_ex
-    n = sum(bary[:, k, None] * ex[f"N{k}"][prim] for k in range(3)) if mesh.normals is not None else face
-    n = _unit(n)
-    n *= np.where(np.einsum("ij,ij->i", n, rays.directions[ray]) > 0, -1.0, 1.0)[:, None]
-    uv = None
-    if mesh.uv is not None:
-        uv = sum(bary[:, k, None] * ex[f"uv{k}"][prim] for k in range(3)).astype(np.float32)
+
+    def corner_data(field):
+        return np.stack([ex[f"{field}{k}"][prim] for k in range(3)], axis=1)
+
+    n, outward, uv = _interpolate(
+        bary, mesh.corners[prim].astype(np.float64),
+        corner_data("N") if mesh.normals is not None else None, np.ones(len(ray), bool),
+        corner_data("uv") if mesh.uv is not None else None, None, rays.directions[ray])
     return Surface(ray, point.astype(np.float32), bary.astype(np.float32), n.astype(np.float32),
-                   uv, np.zeros(len(ray), np.int64), _unit(face).astype(np.float32),
-                   np.full(len(ray), mesh.uv is not None))
+                   None if uv is None else uv.astype(np.float32), np.zeros(len(ray), np.int64),
+                   outward.astype(np.float32), np.full(len(ray), mesh.uv is not None))
 
 
 def shade(mesh: Mesh, hits: Hits, rays: Rays, mode: str = "barycentric",

@@ -144,6 +144,15 @@ def box(size) -> "object":
     return Mesh(corners, faces, name="box")
 
 
+def smooth_sphere(n: int = 1280):
+    """A closed unit geodesic sphere of about ``n`` triangles with smooth (radial) normals."""
+    from .mesh import Mesh
+    from .scenes import geodesic_sphere
+
+    s = geodesic_sphere(n)
+    return Mesh(s.vertices, s.faces, normals=s.vertices, name="sphere")
+
+
 def whitted_scene(far: float = 0.0) -> Scene:
     """The built-in Whitted scene: a brick floor, a mirror, a glass sphere, the textured torus
     and two lights under the procedural sky. ``far`` moves all of it (camera and lights too)
@@ -151,19 +160,16 @@ def whitted_scene(far: float = 0.0) -> Scene:
     from . import tlas as _tlas
     from .binned import build
     from .instances import Instances, rotation, scaling, translation
-    from .scenes import geodesic_sphere
 
-    sphere = geodesic_sphere(1280)
-    sphere = type(sphere)(sphere.vertices, sphere.faces, normals=sphere.vertices, name="sphere")
     blas = [build(quad((-6, 0, 6), (12, 0, 0), (0, 0, -12), repeat=(6, 6))),  # floor, normal +y
-            build(box((3.2, 2.4, 0.12))), build(sphere), build(shading.torus())]
+            build(box((3.2, 2.4, 0.12))), build(smooth_sphere()), build(shading.torus())]
     move = translation([far, 0, 0])
     transforms = np.stack([
         move, move @ translation([0.4, 1.25, -2.2]) @ rotation([0, 1, 0], -0.35),
         move @ translation([0.5, 0.9, 0.9]) @ scaling(0.9),
         move @ translation([-1.6, 0.55, 0.1]) @ rotation([1, 0, 0], 1.1) @ scaling(0.75),
         move @ translation([2.4, 0.7, 0.3]) @ scaling(0.7)])
-    top = _tlas.build(Instances([*blas], np.array([0, 1, 2, 3, 2]), transforms))
+    top = _tlas.build(Instances(blas, np.array([0, 1, 2, 3, 2]), transforms))
     albedo = [(0.95, 0.8, 0.65), (0.95, 0.95, 0.95), (0.95, 0.97, 1.0), (0.55, 0.9, 0.45),
               (0.9, 0.25, 0.2)]
     shaded = shading.Scene(top, albedo, [0, -1, -1, 1, -1],
@@ -259,8 +265,7 @@ def _refine(scene: Scene, hits: Hits, origins, directions) -> Hits:
     inv = scene.shaded.instances.inverses[inst]
     o = np.einsum("nab,nb->na", inv[:, :3, :3], origins[ray]) + inv[:, :3, 3]
     d = np.einsum("nab,nb->na", inv[:, :3, :3], directions[ray])
-    g = scene.shaded.tri_base[scene.shaded.instances.blas_id[inst]] + prim
-    c = scene.shaded.corners[g].astype(np.float64)
+    c = scene.shaded.corners[scene.shaded.triangle(inst, prim)].astype(np.float64)
     t, u, v = intersect_triangles(o, d, c[:, 0], c[:, 1], c[:, 2], dtype=np.float64)
     ok = np.isfinite(t)
     out = _Hits64(hits)
@@ -397,9 +402,8 @@ def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offs
 
 def _key(scene: Scene, hits) -> np.ndarray:
     """(N,) int64 one number per (instance, triangle) hit, -2 on a miss."""
-    total = len(scene.shaded.corners)
-    g = scene.shaded.tri_base[scene.shaded.instances.blas_id[np.maximum(hits.inst, 0)]] + hits.prim
-    return np.where(hits.hit, hits.inst * total + g, -2)
+    g = scene.shaded.triangle(np.maximum(hits.inst, 0), hits.prim)
+    return np.where(hits.hit, hits.inst * len(scene.shaded.corners) + g, -2)
 
 
 def _add(colour, pixel, values) -> None:
@@ -446,9 +450,8 @@ def render(scene: Scene | str, width: int = 320, height: int = 240, spp: int = 1
 
     The image is cut into ``tile`` x ``tile`` tiles (default :data:`TILE`): the numpy backend
     renders them one after another, warp-cpu on a thread per core, warp-cuda the whole frame in
-    one launch. ``dtype``
-    applies to the numpy backend only (the kernels are float32), as does ``stats``. See
-    :func:`trace_paths`.
+    one launch. ``dtype`` and ``stats`` apply to the numpy backend only (the kernels are
+    float32). See :func:`trace_paths`.
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")

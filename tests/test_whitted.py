@@ -3,9 +3,8 @@ import pytest
 
 from bvhlab import shading, whitted
 from bvhlab.binned import build
-from bvhlab.instances import Instances, scaling, translation
+from bvhlab.instances import Instances, translation
 from bvhlab.rays import Rays
-from bvhlab.scenes import geodesic_sphere
 from bvhlab.tlas import build as build_tlas
 
 from bvhlab.warp_trace import cuda_available
@@ -32,11 +31,6 @@ def colours(scene, rays, depth, backend):
     return trace_paths_warp(scene, rays, depth, backend=backend)
 
 
-def smooth_sphere():
-    s = geodesic_sphere(1280)
-    return type(s)(s.vertices, s.faces, normals=s.vertices)
-
-
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_a_mirror_reflects_a_known_colour(backend):
     env = np.tile(np.array([0.2, 0.5, 0.7], np.float32), (8, 16, 1))
@@ -53,7 +47,7 @@ def test_a_mirror_reflects_a_known_colour(backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_total_internal_reflection_at_the_critical_angle(backend):
-    scene = scene_of([smooth_sphere()], np.eye(4)[None], albedo=(1, 1, 1), ior=1.5)
+    scene = scene_of([whitted.smooth_sphere()], np.eye(4)[None], albedo=(1, 1, 1), ior=1.5)
     # from inside, travelling along z at distance x from the axis: sin(incidence) = x
     critical = 1 / 1.5
     x = np.array([0.0, critical - 0.05, critical + 0.05, 0.9])
