@@ -16,9 +16,10 @@ python3 -m bvhlab.cli demo --world article10 --size 1024 --backend warp-cuda \
     --out "${PNG:-}" 2>&1 | tee "$out/gpu_world.txt"
 python3 - <<'PY' 2>&1 | tee -a "$out/gpu_world.txt"
 import time, numpy as np
-from bvhlab import worlds, tlas, binned, load
-from bvhlab.rays import Rays
-from bvhlab.warp_trace import InstancedLaunch
+from bvhlab.scenes import worlds
+from bvhlab import tlas, binned, load
+from bvhlab.core.rays import Rays
+from bvhlab.backends.warp_trace import InstancedLaunch
 blas = binned.build(load("icosphere:2000"))
 times = []
 for frame in range(11):  # article 6: TLAS rebuild + 1024x1024 primary rays a frame

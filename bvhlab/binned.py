@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import build as _build
-from .bvh import BVH, box_area
-from .mesh import Mesh, load
+from bvhlab import build as _build
+from bvhlab.core.bvh import BVH, box_area
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.loaders import load
 
 #: Article 3's bin count.
 BINS = 8
@@ -28,7 +29,7 @@ def build(mesh: Mesh | str, bins: int = BINS, traversal_cost: float = 0.0) -> BV
     Parameters
     ----------
     mesh : Mesh or str
-        The mesh, or anything :func:`bvhlab.mesh.load` takes.
+        The mesh, or anything :func:`bvhlab.core.loaders.load` takes.
     bins : int
         Bins per axis, at least 2.
     traversal_cost : float

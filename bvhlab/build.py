@@ -16,7 +16,7 @@ level at a time, with no Python loop over nodes or triangles:
 4. Leaves leave the working arrays (their triangles go to ``tri_index``), so the next level's
    arrays hold only the triangles still to split, in order: the policies read plain slices.
 
-Depth is limited by :data:`bvhlab.bvh.MAX_DEPTH`: a node at depth ``MAX_DEPTH - 1`` becomes a
+Depth is limited by :data:`bvhlab.core.bvh.MAX_DEPTH`: a node at depth ``MAX_DEPTH - 1`` becomes a
 leaf whatever its size, so the traversal stack never overflows. Splits always leave both children
 non-empty, so the build also ends on degenerate input (all centroids equal, duplicates, slivers);
 there, the policies make leaves of the triangles they cannot separate.
@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bvh import BVH, MAX_DEPTH, NODE_DTYPE, ROOT
-from .mesh import Mesh
+from bvhlab.core.bvh import BVH, MAX_DEPTH, NODE_DTYPE, ROOT
+from bvhlab.core.mesh import Mesh
 
 #: Rows of the per-axis payload that travels with each order: the centroid along that axis,
 #: then the triangle's box (min x, y, z, max x, y, z).
@@ -76,7 +76,7 @@ def run_boxes(payload: np.ndarray, run: np.ndarray):
 
 def area32(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Surface areas of boxes (..., 3) in float32, 0 for an empty box: the split policies'
-    working precision (the tree's reported cost uses :func:`bvhlab.bvh.box_area`)."""
+    working precision (the tree's reported cost uses :func:`bvhlab.core.bvh.box_area`)."""
     e = np.maximum(hi - lo, np.float32(0))
     x, y, z = e[..., 0], e[..., 1], e[..., 2]
     return np.float32(2) * (x * y + y * z + z * x)

@@ -7,7 +7,7 @@ BUILDERS = ("naive", "sah", "binned")
 
 def build_bvh(mesh, method: str = "binned", bins: int | None = None):
     """Build with the builder named ``method`` (``bins`` only for ``"binned"``, default 8)."""
-    from . import binned, naive, sah
+    from bvhlab import binned, naive, sah
 
     if method == "naive":
         return naive.build(mesh)

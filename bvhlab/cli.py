@@ -9,8 +9,8 @@ import time
 
 import numpy as np
 
-from .builders import BUILDERS, build_bvh
-from .trace import BACKENDS
+from bvhlab.builders import BUILDERS, build_bvh
+from bvhlab.trace import BACKENDS
 
 
 def _add_build_args(p):
@@ -20,7 +20,7 @@ def _add_build_args(p):
 
 
 def cmd_build(args) -> int:
-    from .mesh import load
+    from bvhlab.core.loaders import load
 
     bvh = build_bvh(load(args.mesh), args.method, args.bins)
     stats = bvh.stats()
@@ -40,9 +40,9 @@ def cmd_build(args) -> int:
 
 
 def cmd_trace(args) -> int:
-    from .mesh import load
-    from .rays import Rays
-    from .trace import trace
+    from bvhlab.core.loaders import load
+    from bvhlab.core.rays import Rays
+    from bvhlab.trace import trace
 
     try:
         with np.load(args.rays) as data:
@@ -63,7 +63,7 @@ def cmd_trace(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from .demo import run, run_world
+    from bvhlab.lab.demo import run, run_world
 
     if args.world:
         run_world(args.world, out=args.out, size=args.size, backend=args.backend,
@@ -74,8 +74,8 @@ def cmd_demo(args) -> int:
 
 
 def cmd_viz(args) -> int:
-    from . import viz
-    from .mesh import load
+    from bvhlab.lab import viz
+    from bvhlab.core.loaders import load
 
     bvh = build_bvh(load(args.mesh), args.method, args.bins)
     if args.what == "levels":
@@ -86,7 +86,7 @@ def cmd_viz(args) -> int:
             raise ValueError(f"--depths must be first:last, got {args.depths!r}") from None
         viz.plot_levels(bvh, depths, out=args.out, size=args.size)
     else:
-        from .image import write_png
+        from bvhlab.core.image import write_png
 
         img, counts = viz.traversal_heatmap(bvh, args.size, args.size, args.what, vmax=args.vmax)
         write_png(args.out, img, srgb=False)
@@ -96,7 +96,7 @@ def cmd_viz(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .compare import run
+    from bvhlab.lab.compare import run
 
     run(args.meshes, size=args.size, refit_frames=args.frames, backends=tuple(args.backends),
         json_path=args.json, html_path=args.html)
@@ -106,7 +106,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_robustness(args) -> int:
-    from .robust import run
+    from bvhlab.lab.robust import run
 
     run(quick=args.quick, backends=args.backends, json_path=args.json, svg_path=args.svg)
     if args.svg:
@@ -117,10 +117,10 @@ def cmd_robustness(args) -> int:
 def cmd_render(args) -> int:
     import os
 
-    from . import shading, whitted
+    from bvhlab import shading, whitted
 
     if os.path.isfile(args.scene):
-        from .mesh import load
+        from bvhlab.core.loaders import load
 
         texture = shading.Texture.read(args.texture) if args.texture else None
         mesh = load(args.scene)
@@ -138,7 +138,7 @@ def cmd_render(args) -> int:
         image, note = r.image, (f"{r.seconds:.2f} s, {r.rays_cast} rays, "
                                 f"{r.mrays_per_s:.2f} Mrays/s on {args.backend}")
     else:
-        from .tlas import intersect
+        from bvhlab.tlas import intersect
 
         rays = scene.shaded.default_rays(args.width, args.height)
         start = time.perf_counter()
@@ -152,7 +152,7 @@ def cmd_render(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from . import bench
+    from bvhlab.lab import bench
 
     return bench.main(args)
 

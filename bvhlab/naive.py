@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import build as _build
-from .bvh import BVH
-from .mesh import Mesh, load
+from bvhlab import build as _build
+from bvhlab.core.bvh import BVH
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.loaders import load
 
 #: Article 1 stops splitting at two triangles.
 LEAF_SIZE = 2
@@ -22,7 +23,7 @@ def build(mesh: Mesh | str) -> BVH:
     Parameters
     ----------
     mesh : Mesh or str
-        The mesh, or anything :func:`bvhlab.mesh.load` takes.
+        The mesh, or anything :func:`bvhlab.core.loaders.load` takes.
 
     Returns
     -------

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import Mesh, load
-from .rays import MISS, Hits, Rays
-from .traverse import DET_EPSILON, intersect_triangles, intersect_triangles_watertight
+from bvhlab.core.mesh import Mesh
+
+from bvhlab.core.loaders import load
+from bvhlab.core.rays import MISS, Hits, Rays
+from bvhlab.traverse import DET_EPSILON, intersect_triangles, intersect_triangles_watertight
 
 #: Ray-triangle pairs per chunk (small enough that the float64 temporaries stay in cache).
 PAIRS_PER_CHUNK = 1 << 16

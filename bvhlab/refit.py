@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .bvh import BVH, sah_cost
-from .mesh import Mesh
+from bvhlab.core.bvh import BVH, sah_cost
+from bvhlab.core.mesh import Mesh
 
 
 def refit(bvh: BVH, mesh: Mesh) -> BVH:

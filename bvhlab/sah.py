@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import build as _build
-from .bvh import BVH, box_area
-from .mesh import Mesh, load
+from bvhlab import build as _build
+from bvhlab.core.bvh import BVH, box_area
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.loaders import load
 
 _LOW = np.int64(0xFFFFFFFF)
 
@@ -31,7 +32,7 @@ def build(mesh: Mesh | str, traversal_cost: float = 0.0) -> BVH:
     Parameters
     ----------
     mesh : Mesh or str
-        The mesh, or anything :func:`bvhlab.mesh.load` takes.
+        The mesh, or anything :func:`bvhlab.core.loaders.load` takes.
     traversal_cost : float
         As in :func:`bvhlab.binned.build`: 0 is the article's rule, 1 tinybvh's.
     """

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .mesh import Mesh
-from .rays import Hits, Rays
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.rays import Hits, Rays
 
 MODES = ("barycentric", "normal", "uv", "textured")
 #: Direction towards the light of the "textured" mode's diffuse shading.
@@ -106,7 +106,7 @@ class Texture:
     @classmethod
     def read(cls, path, srgb: bool | None = None) -> "Texture":
         """Any image file OpenImageIO reads. ``srgb`` defaults to True for 8-bit files."""
-        from .image import read_image
+        from bvhlab.core.image import read_image
 
         pixels, bits = read_image(path, with_bits=True)
         return cls(pixels, srgb=bits <= 8 if srgb is None else srgb)
@@ -228,9 +228,9 @@ class Scene:
     def of_mesh(cls, mesh: Mesh, albedo=(0.8, 0.8, 0.8), texture: "Texture | None" = None,
                 transform=None, **options) -> "Scene":
         """One mesh as a scene of one instance (``transform``: (4, 4), identity by default)."""
-        from . import tlas as _tlas
-        from .binned import build
-        from .instances import Instances
+        from bvhlab import tlas as _tlas
+        from bvhlab.binned import build
+        from bvhlab.core.instances import Instances
 
         top = _tlas.build(Instances.of(build(mesh), np.eye(4) if transform is None else transform))
         textures = [texture] if texture is not None else []
@@ -255,7 +255,7 @@ class Scene:
         """The scene's camera, or one looking at its box (as :meth:`Rays.looking_at`)."""
         if self.camera:
             return {"fov": 45.0, **self.camera}
-        from .rays import view_of
+        from bvhlab.core.rays import view_of
 
         b = self.instances.world_bounds
         eye, target = view_of(np.stack([b[:, 0].min(0), b[:, 1].max(0)]))
@@ -387,7 +387,7 @@ def write_images(rgb: np.ndarray, path_stem: str) -> tuple[str, str]:
     (8-bit sRGB) with OpenImageIO; returns both paths."""
     import OpenImageIO as oiio
 
-    from .image import write_png
+    from bvhlab.core.image import write_png
 
     rgb = np.ascontiguousarray(rgb, np.float32)
     exr = f"{path_stem}.exr"
@@ -430,7 +430,7 @@ def globe_mesh() -> tuple[Mesh, Texture]:
 def globe() -> Scene:
     """pyvista's textured globe on the procedural sky, turned so its north (+z in the file)
     points up (+y)."""
-    from .instances import rotation
+    from bvhlab.core.instances import rotation
 
     mesh, texture = globe_mesh()
     return Scene.of_mesh(mesh, (1.0, 1.0, 1.0), texture, rotation([1.0, 0.0, 0.0], -np.pi / 2),
@@ -468,9 +468,9 @@ def torus(major: float = 1.0, minor: float = 0.4, n_major: int = 48, n_minor: in
 def article7(side: int = 4) -> Scene:
     """Article 7's grid: ``side`` x ``side`` textured instances (16 by default) of one mesh, each
     turned its own way, alternating scikit-image's brick and grass textures."""
-    from . import tlas as _tlas
-    from .binned import build
-    from .instances import Instances, rotation
+    from bvhlab import tlas as _tlas
+    from bvhlab.binned import build
+    from bvhlab.core.instances import Instances, rotation
 
     blas = build(torus())
     k = np.arange(side * side)

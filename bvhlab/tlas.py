@@ -24,10 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import build as _build
-from .bvh import MAX_DEPTH, NODE_DTYPE, ROOT, box_area
-from .instances import Instances, to_object_space
-from .rays import MISS, Hits, Rays
+from bvhlab import build as _build
+from bvhlab.core.bvh import MAX_DEPTH, NODE_DTYPE, ROOT, box_area
+from bvhlab.core.instances import Instances, to_object_space
+from bvhlab.core.rays import MISS, Hits, Rays
 
 #: Neighbours on either side in Morton order that a cluster considers as its best match.
 WINDOW = 8
@@ -84,8 +84,8 @@ class TLAS:
     build_seconds: float
 
     def sah_cost(self) -> float:
-        """The tree's SAH cost over the instance boxes (as :func:`bvhlab.bvh.sah_cost`)."""
-        from .bvh import sah_cost
+        """The tree's SAH cost over the instance boxes (as :func:`bvhlab.core.bvh.sah_cost`)."""
+        from bvhlab.core.bvh import sah_cost
 
         return sah_cost(self)
 
@@ -99,7 +99,7 @@ def build(instances: Instances, method: str = "agglomerative") -> TLAS:
     lo = instances.world_bounds[:, 0].astype(np.float32)
     hi = instances.world_bounds[:, 1].astype(np.float32)
     if method == "binned":
-        from .binned import choose_split
+        from bvhlab.binned import choose_split
 
         nodes, index = _build.build_boxes(lo, hi, (lo + hi) / 2, lambda level: choose_split(level))
     else:
@@ -207,7 +207,7 @@ def flatten(left, right, box_lo, box_hi):
 def _candidates(tlas: TLAS, rays: Rays, conservative: bool = False):
     """All (ray, instance, entry distance) whose instance box the ray enters before t_max,
     found level by level through the TLAS."""
-    from .traverse import NO_HIT, intersect_boxes, safe_inverse
+    from bvhlab.traverse import NO_HIT, intersect_boxes, safe_inverse
 
     nodes = tlas.nodes
     inv = safe_inverse(rays.directions)
@@ -253,7 +253,7 @@ def intersect(tlas: TLAS, rays: Rays, any_hit: bool = False, threads: int | None
         world units. ``watertight`` and ``conservative`` choose the robust tests (see
     :func:`bvhlab.traverse.intersect`).
     """
-    from .traverse import intersect as blas_intersect
+    from bvhlab.traverse import intersect as blas_intersect
 
     inst = tlas.instances
     n = len(rays)

@@ -10,7 +10,7 @@ every step each ray is at one node:
   with no child hit, pop.
 
 A ray is done when it pops from an empty stack. Each ray has its own stack of
-:data:`bvhlab.bvh.MAX_DEPTH` entries, which the builders' depth limit guarantees is enough.
+:data:`bvhlab.core.bvh.MAX_DEPTH` entries, which the builders' depth limit guarantees is enough.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from .bvh import BVH, MAX_DEPTH, ROOT
-from .rays import MISS, Hits, Rays
+from bvhlab.core.bvh import BVH, MAX_DEPTH, ROOT
+from bvhlab.core.rays import MISS, Hits, Rays
 
 #: The series' Möller–Trumbore rejects a triangle when ``|det| < 0.0001`` (ray nearly parallel to
 #: its plane). ``det`` is ``-dot(direction, e1 x e2)``: twice the triangle's area times the cosine

@@ -40,8 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import shading
-from .rays import Hits, Rays
+from bvhlab import shading
+from bvhlab.core.rays import Hits, Rays
 
 #: Largest path depth (reflections + refractions); the kernel's pending-ray stack holds this.
 MAX_DEPTH = 8
@@ -123,7 +123,7 @@ class Scene:
 def quad(corner, edge1, edge2, repeat=(1.0, 1.0)):
     """Two triangles spanning ``corner + a * edge1 + b * edge2`` (a, b in [0, 1]), with uv
     ``(a * repeat[0], b * repeat[1])`` and the normal ``edge1 x edge2``."""
-    from .mesh import Mesh
+    from bvhlab.core.mesh import Mesh
 
     c, e1, e2 = (np.asarray(x, np.float64) for x in (corner, edge1, edge2))
     points = np.stack([c, c + e1, c + e1 + e2, c + e2])
@@ -135,7 +135,7 @@ def quad(corner, edge1, edge2, repeat=(1.0, 1.0)):
 
 def box(size) -> "object":
     """An axis-aligned box centred on the origin, ``size`` (3,), outward winding, flat."""
-    from .mesh import Mesh
+    from bvhlab.core.mesh import Mesh
 
     h = np.asarray(size, np.float64) / 2
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
@@ -146,8 +146,8 @@ def box(size) -> "object":
 
 def smooth_sphere(n: int = 1280):
     """A closed unit geodesic sphere of about ``n`` triangles with smooth (radial) normals."""
-    from .mesh import Mesh
-    from .scenes import geodesic_sphere
+    from bvhlab.core.mesh import Mesh
+    from bvhlab.core.shapes import geodesic_sphere
 
     s = geodesic_sphere(n)
     return Mesh(s.vertices, s.faces, normals=s.vertices, name="sphere")
@@ -157,9 +157,9 @@ def whitted_scene(far: float = 0.0) -> Scene:
     """The built-in Whitted scene: a brick floor, a mirror, a glass sphere, the textured torus
     and two lights under the procedural sky. ``far`` moves all of it (camera and lights too)
     along x, for the self-intersection study."""
-    from . import tlas as _tlas
-    from .binned import build
-    from .instances import Instances, rotation, scaling, translation
+    from bvhlab import tlas as _tlas
+    from bvhlab.binned import build
+    from bvhlab.core.instances import Instances, rotation, scaling, translation
 
     blas = [build(quad((-6, 0, 6), (12, 0, 0), (0, 0, -12), repeat=(6, 6))),  # floor, normal +y
             build(box((3.2, 2.4, 0.12))), build(smooth_sphere()), build(shading.torus())]
@@ -244,7 +244,7 @@ def offset_distance(points: np.ndarray, relative: float, absolute: float) -> np.
 
 
 def _closest(scene: Scene, origins, directions, t_max=None, any_hit=False) -> Hits:
-    from .tlas import intersect
+    from bvhlab.tlas import intersect
 
     return intersect(scene.shaded.tlas, Rays(origins, directions, t_max), any_hit=any_hit,
                      threads=None)
@@ -258,7 +258,7 @@ def _refine(scene: Scene, hits: Hits, origins, directions) -> Hits:
     """The hits with t, u, v recomputed in float64 for the triangle traversal found; where the
     float64 test misses (a grazing or edge hit) the float32 values stay. The record's float32
     fields cannot hold the result, so it is returned as float64 arrays in a Hits-like view."""
-    from .traverse import intersect_triangles
+    from bvhlab.traverse import intersect_triangles
 
     ray = np.flatnonzero(hits.hit)
     inst, prim = hits.inst[ray], hits.prim[ray]
@@ -463,12 +463,12 @@ def render(scene: Scene | str, width: int = 320, height: int = 240, spp: int = 1
         scene = load_scene(scene)
     rays = primary_rays(scene, width, height, spp, seed)
     if backend != "numpy":
-        from .warp_render import prepare
+        from bvhlab.backends.warp_render import prepare
 
         prepare(scene, backend)  # compile (or load from the cache) and upload, outside the timing
     start = time.perf_counter()
     if backend == "warp-cuda":
-        from .warp_render import trace_paths_warp
+        from bvhlab.backends.warp_render import trace_paths_warp
 
         colour, cast = trace_paths_warp(scene, rays, depth, offset, backend)
     else:
@@ -483,7 +483,7 @@ def render(scene: Scene | str, width: int = 320, height: int = 240, spp: int = 1
             if backend == "numpy":
                 colour[index], n = trace_paths(scene, rays[index], depth, dtype, offset, stats)
             else:
-                from .warp_render import trace_paths_warp
+                from bvhlab.backends.warp_render import trace_paths_warp
 
                 colour[index], n = trace_paths_warp(scene, rays[index], depth, offset, backend)
             bar.update(1)

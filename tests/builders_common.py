@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from bvhlab import bvh as bvh_module
+from bvhlab.core import bvh as bvh_module
 from bvhlab import oracle, traverse
-from bvhlab.bvh import MAX_DEPTH
-from bvhlab.mesh import Mesh
+from bvhlab.core.bvh import MAX_DEPTH
+from bvhlab.core.mesh import Mesh
 
 from conftest import mesh_named, oracle_answers
 

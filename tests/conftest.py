@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from bvhlab import oracle
-from bvhlab.mesh import load
-from bvhlab.rays import Rays, random_directions
+from bvhlab.core.loaders import load
+from bvhlab.core.rays import Rays, random_directions
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(os.environ.get("BVHLAB_DATA", ROOT.parent / "shared" / "data"))
@@ -71,11 +71,11 @@ def oracle_answers(name: str):
 def pytest_sessionstart(session):
     """Compile (or load from warp's disk cache) the kernels once per run, before any test."""
     try:
-        from bvhlab import warp_trace
+        from bvhlab.backends import warp_trace
     except ImportError:
         return
     try:
-        from bvhlab.mesh import Mesh
+        from bvhlab.core.mesh import Mesh
 
         tiny = Mesh.from_triangles([[[0, 0, 0], [1, 0, 0], [0, 1, 0]]])
         from bvhlab import binned

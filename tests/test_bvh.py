@@ -1,8 +1,10 @@
 import numpy as np
 import pytest
 
-from bvhlab import binned, bvh
-from bvhlab.bvh import NODE_DTYPE, box_area, sah_cost
+from bvhlab import binned
+
+from bvhlab.core import bvh
+from bvhlab.core.bvh import NODE_DTYPE, box_area, sah_cost
 
 from conftest import mesh_named
 

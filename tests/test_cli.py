@@ -3,9 +3,9 @@ import json
 import numpy as np
 
 from bvhlab.cli import main
-from bvhlab.mesh import load
+from bvhlab.core.loaders import load
 from bvhlab.oracle import agreement, intersect_brute
-from bvhlab.rays import Rays
+from bvhlab.core.rays import Rays
 
 from conftest import shared
 
@@ -48,7 +48,7 @@ def test_errors_exit_2(tmp_path, capsys):
 
 
 def test_demo_writes_a_picture(tmp_path, capsys):
-    from bvhlab.image import read_image
+    from bvhlab.core.image import read_image
 
     out = tmp_path / "demo.png"
     assert main(["demo", "--scene", "icosphere:2000", "--size", "32", "--out", str(out)]) == 0
@@ -75,7 +75,7 @@ def test_trace_backends_agree(tmp_path):
 
 
 def test_demo_renders_an_instanced_world(tmp_path):
-    from bvhlab.image import read_image
+    from bvhlab.core.image import read_image
 
     out = tmp_path / "world.png"
     assert main(["demo", "--world", "article6", "--count", "16", "--size", "48",

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from bvhlab import binned, naive, oracle, sah, traverse
-from bvhlab.rays import Rays
+from bvhlab.core.rays import Rays
 from bvhlab.trace import trace
 
 from conftest import SCENES, SHARED_MESHES, mesh_named, oracle_answers
 
-warp_trace = pytest.importorskip("bvhlab.warp_trace", reason="warp-lang is not installed")
+warp_trace = pytest.importorskip("bvhlab.backends.warp_trace", reason="warp-lang is not installed")
 BUILDERS = {"naive": naive.build, "sah": sah.build, "binned": binned.build}
 _trees = {}
 
@@ -68,8 +68,8 @@ def test_backend_dispatch_and_errors():
 
 def test_overflow_is_reported_not_silent():
     # a hand-made chain deeper than the stack: node 2k's far child is always hit
-    from bvhlab.bvh import BVH, NODE_DTYPE
-    from bvhlab.mesh import Mesh
+    from bvhlab.core.bvh import BVH, NODE_DTYPE
+    from bvhlab.core.mesh import Mesh
 
     depth = 80
     mesh = Mesh.from_triangles(np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0]]] * (depth + 1)))
@@ -87,7 +87,7 @@ def test_overflow_is_reported_not_silent():
         warp_trace.intersect(bad, Rays([[0.2, 0.2, 1]], [[0, 0, -1]]), order="unordered")
 
 
-@pytest.mark.skipif("not __import__('bvhlab.warp_trace').warp_trace.cuda_available()",
+@pytest.mark.skipif("not __import__('bvhlab.backends.warp_trace').backends.warp_trace.cuda_available()",
                     reason="no CUDA GPU on this machine (the CUDA path runs where one is present)")
 def test_warp_cuda_equals_numpy():
     for name in ("armadillo.tri", "spiky:2000"):

@@ -1,7 +1,9 @@
 import numpy as np
 import pytest
 
-from bvhlab.mesh import TRI_DTYPE, TRI_EX_DTYPE, Mesh, load, read_tri
+from bvhlab.core.mesh import TRI_DTYPE, TRI_EX_DTYPE, Mesh
+
+from bvhlab.core.loaders import load, read_tri
 
 from conftest import shared
 

@@ -1,8 +1,8 @@
 import numpy as np
 
 from bvhlab import oracle, traverse
-from bvhlab.mesh import Mesh
-from bvhlab.rays import Rays
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.rays import Rays
 
 from conftest import mesh_named
 

@@ -11,9 +11,11 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from bvhlab import binned, bvh as bvh_module, naive, oracle, sah, traverse
-from bvhlab.mesh import Mesh
-from bvhlab.rays import Rays
+from bvhlab import binned, naive, oracle, sah, traverse
+
+from bvhlab.core import bvh as bvh_module
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.rays import Rays
 
 BUILDS = {"naive": naive.build, "sah": sah.build, "binned": binned.build}
 VARIANTS = [{"conservative": True}, {"watertight": True, "conservative": True}]
@@ -48,7 +50,7 @@ def test_traversal_equals_oracle_and_invariants_hold(scene, method, variant):
     hits = traverse.intersect(tree, rays, **options)
     np.testing.assert_array_equal(hits.t, t_ref.astype(np.float32))
     try:
-        from bvhlab import warp_trace
+        from bvhlab.backends import warp_trace
     except ImportError:
         return
     np.testing.assert_array_equal(warp_trace.intersect(tree, rays, **options).record,

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from bvhlab.rays import HIT_DTYPE, Hits, Rays
+from bvhlab.core.rays import HIT_DTYPE, Hits, Rays
 
 
 def test_hit_record_is_16_bytes():

@@ -1,9 +1,11 @@
 import numpy as np
 import pytest
 
-from bvhlab import binned, bvh as bvh_module, oracle, refit, traverse
-from bvhlab.mesh import load
-from bvhlab.rays import Rays
+from bvhlab import binned, oracle, refit, traverse
+
+from bvhlab.core import bvh as bvh_module
+from bvhlab.core.loaders import load
+from bvhlab.core.rays import Rays
 
 from conftest import mesh_named
 

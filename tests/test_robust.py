@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from bvhlab import binned, oracle, traverse
-from bvhlab.mesh import Mesh, load
-from bvhlab.rays import Rays
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.loaders import load
+from bvhlab.core.rays import Rays
 
 BACKENDS = ["numpy", "warp-cpu"]
 
@@ -26,7 +27,7 @@ def aimed_rays(mesh, at="vertices"):
 def trace(tree, rays, backend, **kw):
     if backend == "numpy":
         return traverse.intersect(tree, rays, **kw)
-    warp_trace = pytest.importorskip("bvhlab.warp_trace", reason="warp-lang is not installed")
+    warp_trace = pytest.importorskip("bvhlab.backends.warp_trace", reason="warp-lang is not installed")
     return warp_trace.intersect(tree, rays, **kw)
 
 
@@ -70,7 +71,7 @@ def test_watertight_barycentrics_match_moller_trumbore():
 
 
 def test_robustness_report_runs_and_targets_hold(tmp_path):
-    from bvhlab import robust
+    from bvhlab.lab import robust
 
     rows = robust.run(quick=True, backends=("numpy",), json_path=tmp_path / "r.json",
                       svg_path=tmp_path / "r.svg")
@@ -86,7 +87,7 @@ def test_robustness_report_runs_and_targets_hold(tmp_path):
 
 
 def test_two_sided_parallel_test_is_the_same_predicate():
-    warp_trace = pytest.importorskip("bvhlab.warp_trace", reason="warp-lang is not installed")
+    warp_trace = pytest.importorskip("bvhlab.backends.warp_trace", reason="warp-lang is not installed")
     mesh = load("spiky:2000")
     tree = binned.build(mesh)
     rays = Rays.random(mesh.bounds, 2000, seed=5)
@@ -97,8 +98,10 @@ def test_two_sided_parallel_test_is_the_same_predicate():
 
 @pytest.mark.parametrize("case", ["one spot", "huge over tiny"])
 def test_adversarial_builder_inputs_give_valid_shallow_trees(case):
-    from bvhlab import bvh as bvh_module, hardcases, naive, sah
-    from bvhlab.bvh import MAX_DEPTH
+    from bvhlab.core import bvh as bvh_module
+    from bvhlab.scenes import hardcases
+    from bvhlab import naive, sah
+    from bvhlab.core.bvh import MAX_DEPTH
 
     mesh = hardcases.builder_cases()[case]
     for build in (naive.build, binned.build, sah.build):

@@ -33,7 +33,7 @@ def test_float_keys_keep_order_and_round_trip():
 def test_sweep_finds_the_obvious_split():
     import numpy as np
 
-    from bvhlab.mesh import Mesh
+    from bvhlab.core.mesh import Mesh
 
     tri = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]])
     m = Mesh.from_triangles(np.stack([tri, tri + [0.2, 0, 0], tri + [10, 0, 0], tri + [10.2, 0, 0]]))

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from bvhlab import scenes
-from bvhlab.mesh import load
+from bvhlab.core import shapes as scenes
+from bvhlab.core.loaders import load
 
 
 @pytest.mark.parametrize("name", list(scenes.SCENES))

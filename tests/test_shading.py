@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from bvhlab import binned, shading, traverse
-from bvhlab.mesh import Mesh
-from bvhlab.rays import Rays
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.rays import Rays
 
 from conftest import mesh_named
 
@@ -60,7 +60,7 @@ def test_barycentric_mode_colours_sum_to_one(tmp_path):
     with pytest.raises(ValueError, match="no uv"):
         shading.shade(m, hits, rays, "uv")
     exr, png = shading.write_images(np.tile(rgb, (4, 1)).reshape(2, 2, 3), str(tmp_path / "x"))
-    from bvhlab.image import read_image
+    from bvhlab.core.image import read_image
     np.testing.assert_allclose(read_image(exr)[0, 0], [0.5, 0.2, 0.3], atol=1e-6)
 
 
@@ -78,7 +78,7 @@ def test_instanced_normals_follow_the_inverse_transpose_like_trimesh():
     import trimesh
 
     from bvhlab import tlas
-    from bvhlab.instances import Instances, rotation, scaling, translation
+    from bvhlab.core.instances import Instances, rotation, scaling, translation
 
     mesh = shading.torus(n_major=24, n_minor=12)
     m = translation([0.3, -0.2, 0.5]) @ rotation([1, 2, 0.5], 0.7) @ scaling([2.0, 0.5, 1.0])

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from bvhlab import binned, oracle, tlas
-from bvhlab.instances import Instances, rotation, scaling, translation
-from bvhlab.rays import Rays
+from bvhlab.core.instances import Instances, rotation, scaling, translation
+from bvhlab.core.rays import Rays
 
 from conftest import mesh_named
 
@@ -97,7 +97,7 @@ def test_bad_transforms():
 
 def test_warp_instanced_matches_numpy_and_oracle():
     pytest.importorskip("warp", reason="warp-lang is not installed")
-    from bvhlab import warp_trace
+    from bvhlab.backends import warp_trace
 
     inst = random_scene(25)
     t = tlas.build(inst)

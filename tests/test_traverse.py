@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from bvhlab import binned, naive, oracle, traverse
-from bvhlab.mesh import Mesh
-from bvhlab.rays import Rays
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.rays import Rays
 
 from conftest import mesh_named
 
@@ -78,5 +78,5 @@ def test_oracle_agreement_helper_compares_distance_not_id():
     assert oracle.agreement(mine, t).all()
     rec = mine.record.copy()
     rec["t"] *= 1.01
-    from bvhlab.rays import Hits
+    from bvhlab.core.rays import Hits
     assert not oracle.agreement(Hits(rec), t).any()

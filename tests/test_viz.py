@@ -1,7 +1,9 @@
 import numpy as np
 import pytest
 
-from bvhlab import binned, naive, viz
+from bvhlab import binned, naive
+
+from bvhlab.lab import viz
 from bvhlab.cli import main
 
 from conftest import mesh_named
@@ -37,7 +39,7 @@ def test_level_lines_have_twelve_edges_per_box():
 
 def test_level_view_writes_a_picture_headless(tmp_path):
     pytest.importorskip("pyvista", reason="pyvista is not installed")
-    from bvhlab.image import read_image
+    from bvhlab.core.image import read_image
 
     out = tmp_path / "levels.png"
     assert main(["viz", "icosphere:2000", "levels", "--depths", "0:4", "--size", "160",
@@ -48,8 +50,9 @@ def test_level_view_writes_a_picture_headless(tmp_path):
 
 def test_single_ray_visits_and_views_of_leaves_and_tlas(tmp_path):
     pytest.importorskip("pyvista", reason="pyvista is not installed")
-    from bvhlab import tlas, traverse, worlds
-    from bvhlab.rays import Rays
+    from bvhlab import tlas, traverse
+    from bvhlab.scenes import worlds
+    from bvhlab.core.rays import Rays
 
     tree = binned.build(mesh_named("bunny.obj"))
     rays = Rays.looking_at(tree.mesh.bounds, 8, 8)

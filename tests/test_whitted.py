@@ -3,11 +3,11 @@ import pytest
 
 from bvhlab import shading, whitted
 from bvhlab.binned import build
-from bvhlab.instances import Instances, translation
-from bvhlab.rays import Rays
+from bvhlab.core.instances import Instances, translation
+from bvhlab.core.rays import Rays
 from bvhlab.tlas import build as build_tlas
 
-from bvhlab.warp_trace import cuda_available
+from bvhlab.backends.warp_trace import cuda_available
 
 CUDA = pytest.mark.skipif(not cuda_available(), reason="no CUDA GPU")
 BACKENDS = ["numpy", "warp-cpu", pytest.param("warp-cuda", marks=CUDA)]
@@ -26,7 +26,7 @@ def scene_of(meshes, transforms, albedo=(0.5, 0.5, 0.5), mirror=0.0, ior=0.0, li
 def colours(scene, rays, depth, backend):
     if backend == "numpy":
         return whitted.trace_paths(scene, rays, depth)
-    from bvhlab.warp_render import trace_paths_warp
+    from bvhlab.backends.warp_render import trace_paths_warp
 
     return trace_paths_warp(scene, rays, depth, backend=backend)
 
@@ -143,7 +143,7 @@ def test_bad_arguments_are_clear():
 
 def test_render_command_writes_png_and_exr(tmp_path):
     from bvhlab.cli import main
-    from bvhlab.image import read_image
+    from bvhlab.core.image import read_image
 
     out = tmp_path / "w.png"
     assert main(["render", "whitted", "-o", str(out), "--width", "32", "--height", "18",
@@ -160,7 +160,7 @@ def test_error_benchmark_reports_every_path_and_offset(tmp_path):
     import argparse
     import json
 
-    from bvhlab import bench
+    from bvhlab.lab import bench
 
     out = tmp_path / "e.json"
     args = argparse.Namespace(width=24, height=14, depth=2, far=[0.0], json=str(out),

@@ -11,7 +11,7 @@ from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
 HERE = Path(__file__).parent
 SHOW = '''from IPython.display import Image, display
-from bvhlab.image import write_png
+from bvhlab.core.image import write_png
 
 def show(rgb, name):
     """Write an (H, W, 3) float image to out/NAME.png and display it."""
@@ -70,7 +70,7 @@ and a split is worth it when it beats $n A_{node}$, the cost of keeping a leaf. 
 tries every split in centroid order on every axis. The tree's cost is
 
 $$C_{tree} = c_t \sum_{interior} \frac{A}{A_{root}} + c_i \sum_{leaves} n \frac{A}{A_{root}}.$$"""),
-        ("code", "import numpy as np\nimport bvhlab\nfrom bvhlab import naive, sah, traverse, viz\n" + SHOW),
+        ("code", "import numpy as np\nimport bvhlab\nfrom bvhlab import naive, sah, traverse\nfrom bvhlab.lab import viz\n" + SHOW),
         ("code", 'mesh = bvhlab.load("spiky:20000")\n'
                  'trees = {"naive": naive.build(mesh), "sah": sah.build(mesh)}\n'
                  'for name, t in trees.items():\n'
@@ -110,7 +110,7 @@ node's triangles sorted per axis, so a bin's triangles are one run of the sorted
 When vertices move but the triangles stay the same, a *refit* keeps the tree and recomputes
 the boxes bottom-up: leaves from their triangles, interior nodes as the union of their
 children. It is fast, but the tree was chosen for the old positions, so its SAH cost grows."""),
-        ("code", "import numpy as np\nimport bvhlab\nfrom bvhlab import binned, refit\nfrom bvhlab.bvh import sah_cost"),
+        ("code", "import numpy as np\nimport bvhlab\nfrom bvhlab import binned, refit\nfrom bvhlab.core.bvh import sah_cost"),
         ("code", 'mesh = bvhlab.load("terrain:40000")\ntree = binned.build(mesh)\n'
                  'for frame in range(1, 6):\n'
                  '    moved = refit.twist(mesh, 0.4 * frame)\n'
@@ -132,8 +132,8 @@ An instance shows a BLAS (a BVH over one mesh) through a 4x4 transform $M$. A wo
 $o + t d$ meets it in object space as $M^{-1} o + t\, M^{-1} d$. The direction is *not*
 renormalised, so $t$ means the same in both spaces and hits of different instances compare
 directly, also with non-uniform scale or mirroring."""),
-        ("code", "import numpy as np\nimport bvhlab\nfrom bvhlab import binned, tlas, oracle, worlds\n"
-                 "from bvhlab.instances import Instances, rotation, scaling, translation\n" + SHOW),
+        ("code", "import numpy as np\nimport bvhlab\nfrom bvhlab import binned, tlas, oracle\nfrom bvhlab.scenes import worlds\n"
+                 "from bvhlab.core.instances import Instances, rotation, scaling, translation\n" + SHOW),
         ("code", 'blas = binned.build(bvhlab.load("spiky:5000"))\n'
                  'scene = Instances.of(blas, np.stack([translation([-1.2, 0, 0]),\n'
                  '                                     translation([1.2, 0, 0]) @ scaling([1, -1.5, 0.7])]))\n'
@@ -154,12 +154,12 @@ A top-level tree over the instances' world boxes is rebuilt every frame when ins
 Article 6 builds it by agglomerative clustering: repeatedly merge the two clusters that are
 each other's best match (the smallest box around both). bvhlab looks for matches among
 neighbours in Morton order and merges all mutual pairs of a round at once."""),
-        ("code", "import time\nimport numpy as np\nimport bvhlab\nfrom bvhlab import binned, tlas, worlds\n" + SHOW),
+        ("code", "import time\nimport numpy as np\nimport bvhlab\nfrom bvhlab import binned, tlas\nfrom bvhlab.scenes import worlds\n" + SHOW),
         ("code", 'blas = binned.build(bvhlab.load("icosphere:2000"))\n'
                  'for method in tlas.METHODS:\n'
                  '    top = tlas.build(worlds.article6(0.0, blas=blas), method)\n'
                  '    print(f"{method:14s} {top.build_seconds * 1e3:.1f} ms, SAH cost {top.sah_cost():.2f}")'),
-        ("code", 'from bvhlab.warp_trace import intersect_instanced\n'
+        ("code", 'from bvhlab.backends.warp_trace import intersect_instanced\n'
                  'scene = worlds.article6(0.5, blas=blas)\ntop = tlas.build(scene)\n'
                  'bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])\n'
                  'rays = bvhlab.Rays.looking_at(bounds, 256, 256, direction=(0.3, 1.0, 0.8))\n'
@@ -207,7 +207,7 @@ brick and grass), under one TLAS."""),
                  '      "| |n| = 1:", np.allclose(np.linalg.norm(s.normal, axis=1), 1, atol=1e-5))'),
         ("md", """## Exercise
 
-Give one instance of the grid a non-uniform scale (`bvhlab.instances.scaling([3, 0.3, 1])`)
+Give one instance of the grid a non-uniform scale (`bvhlab.core.instances.scaling([3, 0.3, 1])`)
 and shade it with normals transformed by $M$ instead of $M^{-T}$. Where does the lighting go
 wrong?"""),
     ],
@@ -226,7 +226,7 @@ New rays must start off the surface, or float32 rounding lets them hit the surfa
 leave (*acne*). bvhlab moves the origin along the normal by $2^{-18}\\max(\\max_i|p_i|, 1)$:
 the rounding error of a point grows with its magnitude, so the offset must too."""),
         ("code", "import time\nimport numpy as np\nimport bvhlab\nfrom bvhlab import whitted\n"
-                 "from bvhlab.warp_trace import cuda_available\n" + SHOW),
+                 "from bvhlab.backends.warp_trace import cuda_available\n" + SHOW),
         ("code", 'scene = whitted.load_scene("whitted")\n'
                  'backend = "warp-cuda" if cuda_available() else "warp-cpu"\n'
                  'r = whitted.render(scene, 480, 270, depth=4, backend=backend, progress=False)\n'
@@ -265,7 +265,7 @@ set the glass sphere's `ior` to 1.0: what should the picture show, and does it?"
 step for step. `backend="warp-cuda"` runs them on an NVIDIA GPU; this notebook falls back to
 `warp-cpu` (all cores) where there is none."""),
         ("code", "import time\nimport numpy as np\nimport bvhlab\nfrom bvhlab import binned\n"
-                 "from bvhlab.trace import trace\nfrom bvhlab.warp_trace import cuda_available"),
+                 "from bvhlab.trace import trace\nfrom bvhlab.backends.warp_trace import cuda_available"),
         ("code", 'backend = "warp-cuda" if cuda_available() else "warp-cpu"\n'
                  'mesh = bvhlab.load("spiky:100000")\nbvh = binned.build(mesh)\n'
                  'rays = bvhlab.Rays.looking_at(mesh.bounds, 512, 512)\n'

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import Mesh
+from bvhlab.core.mesh import Mesh
 
 SCENES = {
     "article1": 64,

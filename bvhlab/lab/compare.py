@@ -16,15 +16,15 @@ import time
 
 import numpy as np
 
-from .builders import build_bvh
-from .mesh import load
-from .rays import Rays
+from bvhlab.builders import build_bvh
+from bvhlab.core.loaders import load
+from bvhlab.core.rays import Rays
 
 BIN_COUNTS = (4, 8, 16, 32, 64)
 
 
 def _settings(refit_frames: int):
-    from . import refit
+    from bvhlab import refit
 
     out = [("naive", lambda m: build_bvh(m, "naive")), ("sah (full sweep)", lambda m: build_bvh(m, "sah"))]
     out += [(f"binned {b}", lambda m, b=b: build_bvh(m, "binned", b)) for b in BIN_COUNTS]
@@ -41,7 +41,7 @@ def _settings(refit_frames: int):
 
 
 def _png_base64(rgb) -> str:
-    from .image import write_png
+    from bvhlab.core.image import write_png
     import os
     import tempfile
 
@@ -54,7 +54,7 @@ def _png_base64(rgb) -> str:
 
 def _scatter_svg(points, xlabel, ylabel, logx=False) -> str:
     """An SVG scatter of labelled points [(x, y, label)], one colour per label."""
-    from .plots import scatter_svg
+    from bvhlab.lab.plots import scatter_svg
 
     return scatter_svg([("", [(x, y, label, "") for x, y, label in points])], None, xlabel,
                        ylabel, log_x=logx, panel_width=300, height=300)
@@ -63,9 +63,9 @@ def _scatter_svg(points, xlabel, ylabel, logx=False) -> str:
 def run(meshes, size: int = 128, refit_frames: int = 5, backends=("numpy", "warp-cpu"),
         json_path=None, html_path=None, pictures: bool = True) -> list[dict]:
     """Measure every setting on every mesh; returns the rows (and writes JSON / HTML)."""
-    from . import viz
-    from .oracle import agreement, intersect_brute
-    from .trace import trace
+    from bvhlab.lab import viz
+    from bvhlab.oracle import agreement, intersect_brute
+    from bvhlab.trace import trace
 
     rows, sections = [], []
     header = (f"{'mesh':16s} {'setting':34s} {'build ms':>9s} {'SAH cost':>9s} {'nodes/ray':>9s} "
@@ -83,7 +83,7 @@ def run(meshes, size: int = 128, refit_frames: int = 5, backends=("numpy", "warp
             moved = tree.mesh is not mesh
             stats = tree.stats()
             rr = Rays.looking_at(tree.mesh.bounds, size, size) if moved else rays
-            from .traverse import intersect
+            from bvhlab.traverse import intersect
 
             hits, visited, tested = intersect(tree, rr, counters=True, threads=None)
             speeds = {}
@@ -135,8 +135,8 @@ def run(meshes, size: int = 128, refit_frames: int = 5, backends=("numpy", "warp
 def _warp_reference(mesh, rays, sample, t_ref) -> list[dict]:
     """warp's own ``wp.Mesh`` builders, for reference: build time, its CPU query's Mrays/s (one
     thread) and agreement on the same rays (its trees are not bvhlab arrays: no SAH cost)."""
-    from . import peers
-    from .oracle import agreement
+    from bvhlab.lab import peers
+    from bvhlab.oracle import agreement
 
     out = []
     for constructor in ("sah", "median"):
@@ -184,7 +184,7 @@ def _section(mesh, rows, pics, pictures, backends) -> str:
                    f"</figcaption></figure>" for c, b64 in pics)
     if pictures:
         try:
-            from . import viz
+            from bvhlab.lab import viz
             import os
             import tempfile
 

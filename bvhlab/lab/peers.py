@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import Mesh
-from .rays import HIT_DTYPE, Rays
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.rays import HIT_DTYPE, Rays
 
 
 class Unavailable(Exception):
@@ -84,9 +84,9 @@ def open3d(mesh: Mesh):
 def warp_mesh(mesh: Mesh, device: str = "cpu", constructor: str = "sah"):
     """warp's ``wp.Mesh`` with ``bvh_constructor=constructor`` and ``mesh_query_ray``."""
     try:
-        from .warp_trace import _warp
+        from bvhlab.backends.warp_trace import _warp
         wp = _warp()
-        from .kernels import peers
+        from bvhlab.kernels import peers
     except (ImportError, ValueError) as err:
         raise Unavailable(f"warp: {err}") from None
     if device != "cpu" and not wp.is_cuda_available():
@@ -99,7 +99,7 @@ def warp_mesh(mesh: Mesh, device: str = "cpu", constructor: str = "sah"):
         raise Unavailable(f"wp.Mesh({constructor}) on {device}: {err}") from None
 
     def prepare(rays: Rays, any_hit: bool = False):
-        from .kernels.traverse import Hit
+        from bvhlab.kernels.traverse import Hit
 
         o = wp.array(rays.origins, dtype=wp.vec3, device=device)
         d = wp.array(rays.directions, dtype=wp.vec3, device=device)

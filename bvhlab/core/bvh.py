@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .mesh import Mesh
+from bvhlab.core.mesh import Mesh
 
 NODE_DTYPE = np.dtype(
     [("aabb_min", "<f4", 3), ("left_first", "<u4"), ("aabb_max", "<f4", 3), ("tri_count", "<u4")]

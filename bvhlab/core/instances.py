@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .bvh import BVH
-from .mesh import Mesh
-from .rays import Rays
+from bvhlab.core.bvh import BVH
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.rays import Rays
 
 #: The eight corners of a box as (x, y, z) picks of min (0) or max (1).
 _CORNERS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)])

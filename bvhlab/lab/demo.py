@@ -6,10 +6,10 @@ import time
 
 import numpy as np
 
-from .builders import build_bvh
-from .mesh import load
-from .rays import Rays
-from .traverse import intersect
+from bvhlab.builders import build_bvh
+from bvhlab.core.loaders import load
+from bvhlab.core.rays import Rays
+from bvhlab.traverse import intersect
 
 #: Direction towards the light of the demo's diffuse shading.
 LIGHT = np.array([0.5, 0.8, 0.6]) / np.linalg.norm([0.5, 0.8, 0.6])
@@ -17,7 +17,7 @@ LIGHT = np.array([0.5, 0.8, 0.6]) / np.linalg.norm([0.5, 0.8, 0.6])
 
 def shade_normals(mesh, hits, rays) -> np.ndarray:
     """(N, 3) float32 diffuse grey: the surface normal against :data:`LIGHT`, black background."""
-    from .shading import surface
+    from bvhlab.shading import surface
 
     s = surface(mesh, hits, rays)
     rgb = np.zeros((len(rays), 3), np.float32)
@@ -49,7 +49,7 @@ def run(scene: str = "spiky:100000", out: str = "demo.png", size: int = 512) -> 
               f"{row['nodes']:8d} {row['mrays_per_s']:8.3f} {row['nodes_per_ray']:10.1f} "
               f"{row['tris_per_ray']:9.2f}")
     if out:
-        from .image import write_png
+        from bvhlab.core.image import write_png
 
         write_png(out, shade_normals(mesh, hits, rays).reshape(size, size, 3))
         print(f"render -> {out}")
@@ -58,8 +58,9 @@ def run(scene: str = "spiky:100000", out: str = "demo.png", size: int = 512) -> 
 
 def run_world(name: str = "article10", out: str = "world.png", size: int = 512,
               backend: str = "warp-cpu", count: int | None = None) -> dict:
-    """Render one of :mod:`bvhlab.worlds` (TLAS + BLAS) with diffuse grey shading."""
-    from . import tlas, worlds
+    """Render one of :mod:`bvhlab.scenes.worlds` (TLAS + BLAS) with diffuse grey shading."""
+    from bvhlab import tlas
+    from bvhlab.scenes import worlds
 
     kwargs = {} if count is None else {"count": count}
     scene = getattr(worlds, name)(**kwargs) if name != "article6" else worlds.article6(0.5, **kwargs)
@@ -70,20 +71,20 @@ def run_world(name: str = "article10", out: str = "world.png", size: int = 512,
     if backend == "numpy":
         hits = tlas.intersect(top, rays, threads=None)
     else:
-        from .warp_trace import intersect_instanced
+        from bvhlab.backends.warp_trace import intersect_instanced
 
         hits = intersect_instanced(top, rays, backend=backend)
     seconds = time.perf_counter() - start
     print(f"{name}: {len(scene)} instances, {scene.triangle_count} instanced triangles; TLAS "
           f"{1e3 * top.build_seconds:.1f} ms; {len(rays)} rays in {seconds:.2f} s on {backend}")
-    from .shading import Scene, surface_at
+    from bvhlab.shading import Scene, surface_at
 
     found = hits.hit
     s = surface_at(Scene(top, (0.8, 0.85, 0.9), -1), hits, rays.origins, rays.directions)
     rgb = np.zeros((len(rays), 3), np.float32)
     rgb[s.ray] = (0.1 + 0.85 * np.maximum(s.normal @ LIGHT, 0))[:, None] * np.array([0.8, 0.85, 0.9])
     if out:
-        from .image import write_png
+        from bvhlab.core.image import write_png
 
         write_png(out, rgb.reshape(size, size, 3))
         print(f"render -> {out}")

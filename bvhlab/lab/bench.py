@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .builders import build_bvh
-from .mesh import load
-from .rays import Rays
+from bvhlab.builders import build_bvh
+from bvhlab.core.loaders import load
+from bvhlab.core.rays import Rays
 
 SHARED_MESHES = ("armadillo.tri", "bigben.tri", "unity.tri", "dragon.obj", "teapot.obj", "bunny.obj")
 BIG_SCENE = "icosphere:1300000"
@@ -53,7 +53,7 @@ def _mesh_list(args):
 
 
 def bench_build(args) -> int:
-    from . import peers
+    from bvhlab.lab import peers
 
     rows = []
     header = (f"{'mesh':18s} {'tris':>8s} {'embree ms':>9s} {'binned8 ms':>10s} {'x embree':>8s} "
@@ -120,9 +120,9 @@ def shadow_rays(mesh, primary: Rays, hits) -> Rays:
 def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
     """(name, prepare) pairs; prepare(rays, any_hit) -> run() -> t. Unavailable peers are
     reported and skipped."""
-    from . import peers
-    from .warp_trace import Launch
-    from .traverse import intersect
+    from bvhlab.lab import peers
+    from bvhlab.backends.warp_trace import Launch
+    from bvhlab.traverse import intersect
 
     trees = {"binned": binned_tree or build_bvh(mesh, "binned")}
 
@@ -174,8 +174,8 @@ def bench_trace(args) -> int:
     """Mrays/s of bvhlab and its peers on three ray sets, with agreement against the oracle."""
     import json
 
-    from .oracle import agreement, intersect_brute
-    from .traverse import intersect
+    from bvhlab.oracle import agreement, intersect_brute
+    from bvhlab.traverse import intersect
 
     gpu = args.gpu
     threads = args.threads or os.cpu_count()
@@ -200,7 +200,7 @@ def bench_trace(args) -> int:
               f"{len(sets['incoherent'])} incoherent, {len(sets['shadow'])} shadow rays (any hit); "
               f"agreement with the float64 oracle on {n_check} rays a set")
         if gpu:
-            from .warp_trace import _warp
+            from bvhlab.backends.warp_trace import _warp
             wp = _warp()
             print(f"GPU: {wp.get_device('cuda:0').name}, warp {wp.__version__}; best of {args.repeat}")
         engines = _engines(mesh, gpu, threads, binned_tree)
@@ -248,8 +248,8 @@ def bench_trace(args) -> int:
 
 def bench_numpy(args) -> int:
     """The numpy reference on primary rays: builders x orders, with nodes and triangles per ray."""
-    from .oracle import agreement, intersect_brute
-    from .traverse import intersect
+    from bvhlab.oracle import agreement, intersect_brute
+    from bvhlab.traverse import intersect
 
     name = args.mesh
     if name is None:
@@ -279,8 +279,9 @@ def bench_numpy(args) -> int:
 
 def bench_animate(args) -> int:
     """Stages 4-6: refit against rebuild per frame, TLAS builds, article 6 frame times."""
-    from . import refit, tlas, worlds
-    from .bvh import sah_cost
+    from bvhlab import refit, tlas
+    from bvhlab.scenes import worlds
+    from bvhlab.core.bvh import sah_cost
 
     mesh = load(args.mesh)
     if args.frames < 1:
@@ -312,7 +313,7 @@ def bench_animate(args) -> int:
         print(f"  {method:14s} {1e3 * seconds:8.1f} ms   SAH cost {costs[method]:.3f}")
     print(f"  agglomerative / binned SAH cost: {costs['agglomerative'] / costs['binned']:.3f}")
 
-    from .warp_trace import InstancedLaunch, cuda_available
+    from bvhlab.backends.warp_trace import InstancedLaunch, cuda_available
 
     backends = ["warp-cpu"] + (["warp-cuda"] if cuda_available() else [])
     print(f"\narticle 6: 256 moving instances, TLAS rebuild + {args.size}x{args.size} primary rays a frame")
@@ -342,8 +343,8 @@ def bench_animate(args) -> int:
 def bench_detform(args) -> int:
     """The series' parallel test written as one branch (``abs(det) < eps``) or two
     (``det > -eps and det < eps``), warp-cpu on one thread, alternating runs, best of each."""
-    from .traverse import SERIES_DET_EPSILON
-    from .warp_trace import Launch
+    from bvhlab.traverse import SERIES_DET_EPSILON
+    from bvhlab.backends.warp_trace import Launch
 
     folder = data_dir(args.data)
     mesh = load(args.mesh or (str(folder / "armadillo.tri") if folder else "spiky:30000"))
@@ -371,7 +372,7 @@ def bench_detform(args) -> int:
 def bench_whitted(args) -> int:
     """Stage 8 frame times: the Whitted scene at ``width x height``, one ray per pixel, depth
     ``depth``, on each backend; the numpy reference in the same run gives the ratios."""
-    from . import whitted
+    from bvhlab import whitted
 
     scene = whitted.load_scene(args.scene)
     backends = args.backends or (["numpy", "warp-cpu"] + (["warp-cuda"] if _has_cuda() else []))
@@ -392,7 +393,7 @@ def bench_whitted(args) -> int:
 
 
 def _has_cuda() -> bool:
-    from .warp_trace import cuda_available
+    from bvhlab.backends.warp_trace import cuda_available
 
     return cuda_available()
 
@@ -414,7 +415,7 @@ def bench_whitted_error(args) -> int:
 
     from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
-    from . import whitted
+    from bvhlab import whitted
 
     paths = [("numpy", np.float64), ("numpy", np.float32), ("warp-cpu", np.float32)]
     rows = []
@@ -449,7 +450,7 @@ def bench_whitted_error(args) -> int:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)
     if args.svg:
-        from .plots import scatter_svg
+        from bvhlab.lab.plots import scatter_svg
 
         panels = [(f"scene moved {far:g}", [
             (r["seconds"], min(r["psnr_db"], 99.0), r["offset"].split(" (")[0], r["path"])

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh import Mesh
-from .rays import Rays
-from .scenes import geodesic_sphere
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.rays import Rays
+from bvhlab.core.shapes import geodesic_sphere
 
 
 @dataclass

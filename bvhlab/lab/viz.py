@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .bvh import BVH
-from .rays import Rays
+from bvhlab.core.bvh import BVH
+from bvhlab.core.rays import Rays
 
 #: Anchor colours of the heat map ramp (dark blue, purple, orange, pale yellow), linear RGB.
 RAMP = np.array([[0.02, 0.02, 0.12], [0.35, 0.05, 0.45], [0.85, 0.25, 0.15], [1.0, 0.95, 0.6]])
@@ -65,7 +65,7 @@ def traversal_heatmap(bvh: BVH, width: int = 256, height: int = 256, what: str =
                       rays: Rays | None = None, vmax: float | None = None, **options):
     """Heat map of nodes visited (``what="nodes"``) or triangles tested (``"tris"``) per primary
     ray; returns ``(image, counts)``. ``options`` go to :func:`bvhlab.traverse.intersect`."""
-    from .traverse import intersect
+    from bvhlab.traverse import intersect
 
     if what not in ("nodes", "tris"):
         raise ValueError(f"what must be 'nodes' or 'tris', got {what!r}")
@@ -81,7 +81,7 @@ def level_lines(bvh, depths=None, leaves_only: bool = False, nodes=None):
     ``nodes`` (an index array) picks the nodes instead. ``bvh`` may be a BVH or a TLAS."""
     import pyvista as pv
 
-    from .bvh import node_depths
+    from bvhlab.core.bvh import node_depths
 
     depth = node_depths(bvh.nodes)
     if nodes is not None:

@@ -19,9 +19,9 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from .bvh import BVH, MAX_DEPTH
-from .rays import HIT_DTYPE, Hits, Rays
-from .traverse import CONSERVATIVE_FAR, DET_EPSILON, ORDERS
+from bvhlab.core.bvh import BVH, MAX_DEPTH
+from bvhlab.core.rays import HIT_DTYPE, Hits, Rays
+from bvhlab.traverse import CONSERVATIVE_FAR, DET_EPSILON, ORDERS
 
 #: Rays per CPU launch when several threads share the work.
 CPU_CHUNK = 1 << 14
@@ -34,14 +34,14 @@ def _warp():
         import warp as wp
     except ImportError:
         raise ValueError("the warp backends need warp-lang: pip install 'bvhlab[warp]'") from None
-    from . import kernels  # noqa: F401  (sets warp's log level before it starts)
+    from bvhlab import kernels  # noqa: F401  (sets warp's log level before it starts)
 
     wp.init()
     return wp
 
 
 def _kernels():
-    from .kernels import traverse as kernels
+    from bvhlab.kernels import traverse as kernels
 
     assert kernels.STACK_SIZE >= MAX_DEPTH
     return kernels

@@ -1,6 +1,6 @@
 """Built-in instanced scenes of articles 5, 6 and 10 (procedural meshes, no download).
 
-Each returns :class:`bvhlab.instances.Instances`; build a TLAS over it with
+Each returns :class:`bvhlab.core.instances.Instances`; build a TLAS over it with
 :func:`bvhlab.tlas.build`.
 """
 
@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .instances import Instances, rotation, translation
-from .mesh import load
+from bvhlab.core.instances import Instances, rotation, translation
+from bvhlab.core.loaders import load
 
 
 def _blas(mesh):
-    from .binned import build
+    from bvhlab.binned import build
 
     return build(load(mesh))
 

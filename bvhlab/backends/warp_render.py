@@ -7,8 +7,8 @@ import weakref
 
 import numpy as np
 
-from .rays import Rays
-from .warp_trace import _warp, device_name, tlas_arrays
+from bvhlab.core.rays import Rays
+from bvhlab.backends.warp_trace import _warp, device_name, tlas_arrays
 
 _scene_structs: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
@@ -18,7 +18,7 @@ def scene_struct(scene, device: str):
     per_device = _scene_structs.setdefault(scene, {})
     if device not in per_device:
         wp = _warp()
-        from .kernels import whitted as kw
+        from bvhlab.kernels import whitted as kw
 
         sh = scene.shaded
         a = tlas_arrays(sh.tlas, device)
@@ -61,7 +61,7 @@ def prepare(scene, backend: str = "warp-cpu") -> None:
     ``scene``: what the first render would otherwise spend inside its timing."""
     device = device_name(backend)
     wp = _warp()
-    from .kernels import whitted as kw
+    from bvhlab.kernels import whitted as kw
 
     wp.load_module(kw, device=device)
     scene_struct(scene, device)
@@ -72,14 +72,14 @@ def trace_paths_warp(scene, rays: Rays, depth: int = 4, offset="scaled", backend
 
     Returns ``(colour (N, 3) float32, rays_cast int)``.
     """
-    from .whitted import MAX_DEPTH, offset_parameters
+    from bvhlab.whitted import MAX_DEPTH, offset_parameters
 
     if not 0 <= depth <= MAX_DEPTH:
         raise ValueError(f"depth must be 0..{MAX_DEPTH}, got {depth}")
     relative, absolute = offset_parameters(offset)
     device = device_name(backend)
     wp = _warp()
-    from .kernels import whitted as kw
+    from bvhlab.kernels import whitted as kw
 
     assert kw.MAX_DEPTH == MAX_DEPTH
     s = scene_struct(scene, device)

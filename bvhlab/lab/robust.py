@@ -1,6 +1,6 @@
 """``bvhlab robustness``: speed against error for every intersection and slab variant.
 
-For each hard case of :mod:`bvhlab.hardcases`, each variant and each CPU backend: Mrays/s, the
+For each hard case of :mod:`bvhlab.scenes.hardcases`, each variant and each CPU backend: Mrays/s, the
 leak rate (rays that must hit but miss), the false-hit rate (hits where the reference finds
 none) and the largest relative ``t`` error against the reference. The reference is the float64
 brute force with the *watertight* test: float64 Möller–Trumbore itself slips through shared
@@ -15,9 +15,9 @@ import time
 
 import numpy as np
 
-from .builders import build_bvh
-from .oracle import intersect_brute
-from .traverse import SERIES_DET_EPSILON
+from bvhlab.builders import build_bvh
+from bvhlab.oracle import intersect_brute
+from bvhlab.traverse import SERIES_DET_EPSILON
 
 #: name -> options for the traversal call.
 VARIANTS = {
@@ -32,18 +32,18 @@ VARIANTS = {
 
 def _trace(tree, rays, backend, options):
     if backend == "numpy":
-        from .traverse import intersect
+        from bvhlab.traverse import intersect
 
         options = {k: v for k, v in options.items() if k != "two_sided"}  # same math in numpy
         return lambda: intersect(tree, rays, threads=None, **options)
-    from .warp_trace import Launch
+    from bvhlab.backends.warp_trace import Launch
 
     launch = Launch(tree, rays, backend, **options)
     return lambda: launch(None).result()
 
 
 def run(quick: bool = False, backends=("numpy", "warp-cpu"), json_path=None, svg_path=None):
-    from .hardcases import cases
+    from bvhlab.scenes.hardcases import cases
 
     rows = []
     print(f"{'case':52s} {'variant':26s} {'backend':9s} {'Mrays/s':>8s} {'leaks':>8s} "
@@ -82,7 +82,7 @@ def run(quick: bool = False, backends=("numpy", "warp-cpu"), json_path=None, svg
 def write_svg(rows, path) -> None:
     """Speed (Mrays/s, all cases together) against error rate (leaks + false hits), one point
     per variant and backend, as a plain SVG file."""
-    from .plots import scatter_svg
+    from bvhlab.lab.plots import scatter_svg
 
     points = {}
     for r in rows:

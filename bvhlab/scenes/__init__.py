@@ -1,0 +1,1 @@
+"""Named scenes: procedural meshes, instanced worlds, shaded scenes and hard cases."""
