@@ -6,7 +6,11 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 EXTRAS ?= test,bench
 
-.PHONY: demo test bench clean
+.PHONY: demo test lint bench clean
+
+lint: $(VENV)/.installed
+	$(BIN)/ruff check --fix .
+	$(BIN)/ruff format .
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +22,8 @@ demo: $(VENV)/.installed
 	$(BIN)/bvhlab demo --out out/demo.png
 
 test: $(VENV)/.installed
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
 
 bench: $(VENV)/.installed

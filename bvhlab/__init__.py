@@ -6,8 +6,8 @@ Data flows one way: :class:`~bvhlab.core.mesh.Mesh` -> :class:`~bvhlab.core.bvh.
 """
 
 from bvhlab.core.bvh import BVH, NODE_DTYPE
-from bvhlab.core.mesh import Mesh
 from bvhlab.core.loaders import load
+from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import HIT_DTYPE, Hits, Rays
 
 __version__ = "0.1.0"

@@ -16,8 +16,8 @@ import numpy as np
 
 from bvhlab import build as _build
 from bvhlab.core.bvh import BVH, box_area
-from bvhlab.core.mesh import Mesh
 from bvhlab.core.loaders import load
+from bvhlab.core.mesh import Mesh
 
 #: Article 3's bin count.
 BINS = 8
@@ -42,8 +42,12 @@ def build(mesh: Mesh | str, bins: int = BINS, traversal_cost: float = 0.0) -> BV
         raise ValueError(f"bins must be >= 2, got {bins}")
     if not traversal_cost >= 0:
         raise ValueError(f"traversal_cost must be >= 0, got {traversal_cost}")
-    return _build.build(load(mesh), lambda level: choose_split(level, bins, traversal_cost),
-                        "binned", {"bins": bins, "traversal_cost": float(traversal_cost)})
+    return _build.build(
+        load(mesh),
+        lambda level: choose_split(level, bins, traversal_cost),
+        "binned",
+        {"bins": bins, "traversal_cost": float(traversal_cost)},
+    )
 
 
 def choose_split(level: _build.Level, bins: int = BINS, traversal_cost: float = 0.0):

@@ -46,12 +46,12 @@ class Level:
     """
 
     depth: int
-    first: np.ndarray    # (S,) int64: first working slot of each node
-    count: np.ndarray    # (S,) int64: triangles per node, >= 2
+    first: np.ndarray  # (S,) int64: first working slot of each node
+    count: np.ndarray  # (S,) int64: triangles per node, >= 2
     segment: np.ndarray  # (m,) int64: which node (0..S-1) owns each slot
     box_min: np.ndarray  # (S, 3) float32: node boxes
     box_max: np.ndarray  # (S, 3) float32
-    order: np.ndarray    # (3, m) int32: triangle per slot, sorted by centroid per axis
+    order: np.ndarray  # (3, m) int32: triangle per slot, sorted by centroid per axis
     payload: np.ndarray  # (3, 7, m) float32: per axis, CENTROID/BOX_MIN/BOX_MAX rows in that order
 
     @property
@@ -70,8 +70,10 @@ class Level:
 
 def run_boxes(payload: np.ndarray, run: np.ndarray):
     """Boxes ((R, 3) min, (R, 3) max) of the runs of ``payload`` (7, m) starting at ``run``."""
-    return (np.minimum.reduceat(payload[BOX_MIN], run, axis=1).T,
-            np.maximum.reduceat(payload[BOX_MAX], run, axis=1).T)
+    return (
+        np.minimum.reduceat(payload[BOX_MIN], run, axis=1).T,
+        np.maximum.reduceat(payload[BOX_MAX], run, axis=1).T,
+    )
 
 
 def area32(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -90,8 +92,9 @@ def build(mesh: Mesh, choose_split, method: str, params: dict) -> BVH:
     """
     start_time = time.perf_counter()
     corners = mesh.corners
-    nodes, index = build_boxes(corners.min(axis=1), corners.max(axis=1), mesh.tri["centroid"],
-                               choose_split)
+    nodes, index = build_boxes(
+        corners.min(axis=1), corners.max(axis=1), mesh.tri["centroid"], choose_split
+    )
     return BVH(mesh, nodes, index, method, dict(params), time.perf_counter() - start_time)
 
 
@@ -101,7 +104,9 @@ def build_boxes(box_min, box_max, centroids, choose_split):
     Returns ``(nodes, index)``: the node array and the primitive index per leaf slot.
     """
     n = len(centroids)
-    order = np.stack([np.argsort(centroids[:, k], kind="stable") for k in range(3)]).astype(np.int32)
+    order = np.stack([np.argsort(centroids[:, k], kind="stable") for k in range(3)]).astype(
+        np.int32
+    )
     rows = np.concatenate([centroids.T, box_min.T, box_max.T]).astype(np.float32)  # (9, P)
     payload = np.stack([rows[[k, 3, 4, 5, 6, 7, 8]][:, order[k]] for k in range(3)])
     nodes = np.zeros(max(2 * n, 1), NODE_DTYPE)
@@ -113,7 +118,7 @@ def build_boxes(box_min, box_max, centroids, choose_split):
         nodes["tri_count"][0] = 1
         return nodes[:1], tri_index
     node_id = np.array([ROOT])
-    first = np.array([0], np.int64)      # in the working arrays
+    first = np.array([0], np.int64)  # in the working arrays
     out_first = np.array([0], np.int64)  # in tri_index
     count = np.array([n], np.int64)
     next_free = ROOT + 2  # node 1 stays unused: sibling pairs then share a 64-byte line
@@ -130,8 +135,9 @@ def build_boxes(box_min, box_max, centroids, choose_split):
             split = np.zeros(len(count), bool)
 
         leaf = ~split
-        _emit_leaves(nodes, tri_index, node_id[leaf], first[leaf], out_first[leaf], count[leaf],
-                     order[0])
+        _emit_leaves(
+            nodes, tri_index, node_id[leaf], first[leaf], out_first[leaf], count[leaf], order[0]
+        )
         if not split.any():
             break
         children = next_free + 2 * np.arange(split.sum())
@@ -141,9 +147,18 @@ def build_boxes(box_min, box_max, centroids, choose_split):
         child_id = np.stack([children, children + 1], axis=1).reshape(-1)
         child_count = np.stack([nl, c - nl], axis=1).reshape(-1)
         child_out = np.stack([of, of + nl], axis=1).reshape(-1)
-        order, payload, child_first = _partition(level, split, axis, n_left, goes_left,
-                                                 child_count, child_id, child_out, nodes,
-                                                 tri_index)
+        order, payload, child_first = _partition(
+            level,
+            split,
+            axis,
+            n_left,
+            goes_left,
+            child_count,
+            child_id,
+            child_out,
+            nodes,
+            tri_index,
+        )
         keep = child_count > 1  # single triangles became leaves in the partition
         node_id, first = child_id[keep], child_first[keep]
         out_first, count = child_out[keep], child_count[keep]
@@ -161,8 +176,9 @@ def _emit_leaves(nodes, tri_index, ids, first, out_first, count, order0) -> None
     tri_index[np.repeat(out_first, count) + local] = order0[np.repeat(first, count) + local]
 
 
-def _partition(level: Level, split, axis, n_left, goes_left, child_count, child_id, child_out,
-               nodes, tri_index):
+def _partition(
+    level: Level, split, axis, n_left, goes_left, child_count, child_id, child_out, nodes, tri_index
+):
     """Stable partition of the splitting nodes' triangles into next level's working arrays.
 
     Returns the new ``order``, ``payload`` and each child's first slot there. Children of one
@@ -176,7 +192,9 @@ def _partition(level: Level, split, axis, n_left, goes_left, child_count, child_
     goes_left[along_axis] = slot - level.first[seg] < n_left[seg]
 
     keep_child = child_count > 1
-    child_first = np.cumsum(np.where(keep_child, child_count, 0)) - np.where(keep_child, child_count, 0)
+    child_first = np.cumsum(np.where(keep_child, child_count, 0)) - np.where(
+        keep_child, child_count, 0
+    )
     m_next = int(child_count[keep_child].sum())
     # per splitting node (index into the split nodes): its children are 2j and 2j + 1
     split_rank = np.cumsum(split) - 1

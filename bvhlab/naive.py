@@ -10,8 +10,8 @@ import numpy as np
 
 from bvhlab import build as _build
 from bvhlab.core.bvh import BVH
-from bvhlab.core.mesh import Mesh
 from bvhlab.core.loaders import load
+from bvhlab.core.mesh import Mesh
 
 #: Article 1 stops splitting at two triangles.
 LEAF_SIZE = 2

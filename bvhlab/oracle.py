@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bvhlab.core.mesh import Mesh
-
 from bvhlab.core.loaders import load
+from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import MISS, Hits, Rays
 from bvhlab.traverse import DET_EPSILON, intersect_triangles, intersect_triangles_watertight
 
@@ -19,9 +18,13 @@ from bvhlab.traverse import DET_EPSILON, intersect_triangles, intersect_triangle
 PAIRS_PER_CHUNK = 1 << 16
 
 
-def intersect_brute(mesh: Mesh | str, rays: Rays, dtype=np.float64,
-                    det_epsilon: float = DET_EPSILON,
-                    watertight: bool = False) -> tuple[Hits, np.ndarray]:
+def intersect_brute(
+    mesh: Mesh | str,
+    rays: Rays,
+    dtype=np.float64,
+    det_epsilon: float = DET_EPSILON,
+    watertight: bool = False,
+) -> tuple[Hits, np.ndarray]:
     """Closest hit of every ray, testing every triangle (same ``det_epsilon`` as the traversal).
 
     ``watertight`` uses the watertight test in ``dtype`` instead of Möller–Trumbore: the

@@ -62,8 +62,14 @@ def refit(bvh: BVH, mesh: Mesh) -> BVH:
         left = nodes["left_first"][ids].astype(np.int64)
         nodes["aabb_min"][ids] = np.minimum(nodes["aabb_min"][left], nodes["aabb_min"][left + 1])
         nodes["aabb_max"][ids] = np.maximum(nodes["aabb_max"][left], nodes["aabb_max"][left + 1])
-    return BVH(mesh, nodes, bvh.tri_index, f"refit({bvh.method})", dict(bvh.params),
-               time.perf_counter() - start)
+    return BVH(
+        mesh,
+        nodes,
+        bvh.tri_index,
+        f"refit({bvh.method})",
+        dict(bvh.params),
+        time.perf_counter() - start,
+    )
 
 
 @dataclass
@@ -94,19 +100,20 @@ class RefitPolicy:
         if self.bvh is None:
             self.bvh = self.build(mesh)
             self.base_cost = sah_cost(self.bvh)
-            self.log.append({"action": "build", "seconds": self.bvh.build_seconds,
-                             "cost_ratio": 1.0})
+            self.log.append(
+                {"action": "build", "seconds": self.bvh.build_seconds, "cost_ratio": 1.0}
+            )
             return self.bvh
         tree = refit(self.bvh, mesh)
         ratio = sah_cost(tree) / self.base_cost
         if ratio > self.threshold:
             tree = self.build(mesh)
             self.base_cost = sah_cost(tree)
-            self.log.append({"action": "rebuild", "seconds": tree.build_seconds,
-                             "cost_ratio": ratio})
+            self.log.append(
+                {"action": "rebuild", "seconds": tree.build_seconds, "cost_ratio": ratio}
+            )
         else:
-            self.log.append({"action": "refit", "seconds": tree.build_seconds,
-                             "cost_ratio": ratio})
+            self.log.append({"action": "refit", "seconds": tree.build_seconds, "cost_ratio": ratio})
         self.bvh = tree
         return tree
 

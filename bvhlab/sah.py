@@ -20,8 +20,8 @@ import numpy as np
 
 from bvhlab import build as _build
 from bvhlab.core.bvh import BVH, box_area
-from bvhlab.core.mesh import Mesh
 from bvhlab.core.loaders import load
+from bvhlab.core.mesh import Mesh
 
 _LOW = np.int64(0xFFFFFFFF)
 
@@ -38,8 +38,12 @@ def build(mesh: Mesh | str, traversal_cost: float = 0.0) -> BVH:
     """
     if not traversal_cost >= 0:
         raise ValueError(f"traversal_cost must be >= 0, got {traversal_cost}")
-    return _build.build(load(mesh), lambda level: choose_split(level, traversal_cost), "sah",
-                        {"traversal_cost": float(traversal_cost)})
+    return _build.build(
+        load(mesh),
+        lambda level: choose_split(level, traversal_cost),
+        "sah",
+        {"traversal_cost": float(traversal_cost)},
+    )
 
 
 _SIGN = np.int32(-0x80000000)

@@ -101,10 +101,12 @@ class Texture:
             raise ValueError("texture pixels hold NaN or inf")
         if srgb:
             p = np.where(p <= 0.04045, p / 12.92, ((p + 0.055) / 1.055) ** 2.4).astype(np.float32)
-        self.pixels = np.ascontiguousarray(np.repeat(p, 3, axis=2) if p.shape[2] == 1 else p[..., :3])
+        self.pixels = np.ascontiguousarray(
+            np.repeat(p, 3, axis=2) if p.shape[2] == 1 else p[..., :3]
+        )
 
     @classmethod
-    def read(cls, path, srgb: bool | None = None) -> "Texture":
+    def read(cls, path, srgb: bool | None = None) -> Texture:
         """Any image file OpenImageIO reads. ``srgb`` defaults to True for 8-bit files."""
         from bvhlab.core.image import read_image
 
@@ -129,7 +131,9 @@ class Texture:
         p = self.pixels
         c00, c10 = p[y0 % h, x0 % w], p[y0 % h, (x0 + 1) % w]
         c01, c11 = p[(y0 + 1) % h, x0 % w], p[(y0 + 1) % h, (x0 + 1) % w]
-        return ((1 - fy) * ((1 - fx) * c00 + fx * c10) + fy * ((1 - fx) * c01 + fx * c11)).astype(np.float32)
+        return ((1 - fy) * ((1 - fx) * c00 + fx * c10) + fy * ((1 - fx) * c01 + fx * c11)).astype(
+            np.float32
+        )
 
 
 def sky(directions: np.ndarray) -> np.ndarray:
@@ -197,8 +201,12 @@ class Scene:
 
     def __post_init__(self):
         n = len(self.tlas.instances)
-        self.albedo = np.ascontiguousarray(np.broadcast_to(np.asarray(self.albedo, np.float32), (n, 3)))
-        self.texture = np.ascontiguousarray(np.broadcast_to(np.asarray(self.texture), (n,)), np.int32)
+        self.albedo = np.ascontiguousarray(
+            np.broadcast_to(np.asarray(self.albedo, np.float32), (n, 3))
+        )
+        self.texture = np.ascontiguousarray(
+            np.broadcast_to(np.asarray(self.texture), (n,)), np.int32
+        )
         if not np.isfinite(self.albedo).all() or (self.albedo < 0).any():
             raise ValueError("albedo must be finite and non-negative")
         if not all(isinstance(t, Texture) for t in self.textures):
@@ -216,17 +224,33 @@ class Scene:
         # per-corner shading data only where some BLAS has it (zeros for the others)
         self.corner_normals = self.corner_uv = None
         if self.has_normals.any():
-            self.corner_normals = np.concatenate([
-                np.stack([m.tri_ex[f"N{k}"] for k in range(3)], 1) if m.normals is not None
-                else np.zeros((len(m), 3, 3), np.float32) for m in meshes])
+            self.corner_normals = np.concatenate(
+                [
+                    np.stack([m.tri_ex[f"N{k}"] for k in range(3)], 1)
+                    if m.normals is not None
+                    else np.zeros((len(m), 3, 3), np.float32)
+                    for m in meshes
+                ]
+            )
         if self.has_uv.any():
-            self.corner_uv = np.concatenate([
-                np.stack([m.tri_ex[f"uv{k}"] for k in range(3)], 1) if m.uv is not None
-                else np.zeros((len(m), 3, 2), np.float32) for m in meshes])
+            self.corner_uv = np.concatenate(
+                [
+                    np.stack([m.tri_ex[f"uv{k}"] for k in range(3)], 1)
+                    if m.uv is not None
+                    else np.zeros((len(m), 3, 2), np.float32)
+                    for m in meshes
+                ]
+            )
 
     @classmethod
-    def of_mesh(cls, mesh: Mesh, albedo=(0.8, 0.8, 0.8), texture: "Texture | None" = None,
-                transform=None, **options) -> "Scene":
+    def of_mesh(
+        cls,
+        mesh: Mesh,
+        albedo=(0.8, 0.8, 0.8),
+        texture: Texture | None = None,
+        transform=None,
+        **options,
+    ) -> Scene:
         """One mesh as a scene of one instance (``transform``: (4, 4), identity by default)."""
         from bvhlab import tlas as _tlas
         from bvhlab.binned import build
@@ -267,8 +291,9 @@ class Scene:
         return Rays.camera(v["eye"], v["target"], width, height, v["fov"])
 
 
-def surface_at(scene: Scene, hits: Hits, origins: np.ndarray, directions: np.ndarray,
-               dtype=np.float32) -> Surface:
+def surface_at(
+    scene: Scene, hits: Hits, origins: np.ndarray, directions: np.ndarray, dtype=np.float32
+) -> Surface:
     """:class:`Surface` of the hits of rays ``origins + t * directions`` ((N, 3) each, any float
     type; the hit point is computed in ``dtype``) against ``scene``."""
     ray = np.flatnonzero(hits.hit)
@@ -280,10 +305,14 @@ def surface_at(scene: Scene, hits: Hits, origins: np.ndarray, directions: np.nda
     d = np.asarray(directions[ray], dtype)
     point = np.asarray(origins[ray], dtype) + hits.t[ray, None].astype(dtype) * d
     normal, outward, uv = _interpolate(
-        bary, scene.corners[g].astype(dtype),
+        bary,
+        scene.corners[g].astype(dtype),
         None if scene.corner_normals is None else scene.corner_normals[g].astype(dtype),
-        scene.has_normals[blas], None if scene.corner_uv is None else scene.corner_uv[g].astype(dtype),
-        scene.instances.inverses[inst, :3, :3].astype(dtype), d)
+        scene.has_normals[blas],
+        None if scene.corner_uv is None else scene.corner_uv[g].astype(dtype),
+        scene.instances.inverses[inst, :3, :3].astype(dtype),
+        d,
+    )
     return Surface(ray, point, bary, normal, uv, inst, outward, scene.has_uv[blas])
 
 
@@ -336,29 +365,58 @@ def surface(mesh: Mesh, hits: Hits, rays: Rays) -> Surface:
         return np.stack([ex[f"{field}{k}"][prim] for k in range(3)], axis=1)
 
     n, outward, uv = _interpolate(
-        bary, mesh.corners[prim].astype(np.float64),
-        corner_data("N") if mesh.normals is not None else None, np.ones(len(ray), bool),
-        corner_data("uv") if mesh.uv is not None else None, None, rays.directions[ray])
-    return Surface(ray, point.astype(np.float32), bary.astype(np.float32), n.astype(np.float32),
-                   None if uv is None else uv.astype(np.float32), np.zeros(len(ray), np.int64),
-                   outward.astype(np.float32), np.full(len(ray), mesh.uv is not None))
+        bary,
+        mesh.corners[prim].astype(np.float64),
+        corner_data("N") if mesh.normals is not None else None,
+        np.ones(len(ray), bool),
+        corner_data("uv") if mesh.uv is not None else None,
+        None,
+        rays.directions[ray],
+    )
+    return Surface(
+        ray,
+        point.astype(np.float32),
+        bary.astype(np.float32),
+        n.astype(np.float32),
+        None if uv is None else uv.astype(np.float32),
+        np.zeros(len(ray), np.int64),
+        outward.astype(np.float32),
+        np.full(len(ray), mesh.uv is not None),
+    )
 
 
-def shade(mesh: Mesh, hits: Hits, rays: Rays, mode: str = "barycentric",
-          texture: Texture | None = None, background=(0.0, 0.0, 0.0)) -> np.ndarray:
+def shade(
+    mesh: Mesh,
+    hits: Hits,
+    rays: Rays,
+    mode: str = "barycentric",
+    texture: Texture | None = None,
+    background=(0.0, 0.0, 0.0),
+) -> np.ndarray:
     """(N, 3) float32 linear RGB per ray in one of :data:`MODES`: ``"barycentric"`` (article
     7's picture: w, u, v as red, green, blue), ``"normal"``, ``"uv"``, ``"textured"`` (texture
     times a diffuse sun; white without a texture or uv)."""
-    return _shade_modes(surface(mesh, hits, rays), len(rays), mode, background, mesh.name,
-                        lambda s: (texture.sample(s.uv) if texture is not None and s.uv is not None
-                                   else np.ones((len(s.ray), 3), np.float32)))
+    return _shade_modes(
+        surface(mesh, hits, rays),
+        len(rays),
+        mode,
+        background,
+        mesh.name,
+        lambda s: (
+            texture.sample(s.uv)
+            if texture is not None and s.uv is not None
+            else np.ones((len(s.ray), 3), np.float32)
+        ),
+    )
 
 
 def shade_scene(scene: Scene, hits: Hits, rays: Rays, mode: str = "textured") -> np.ndarray:
     """(N, 3) float32 linear RGB per ray of a :class:`Scene` in one of :data:`MODES`; rays that
     miss show the environment."""
     s = surface_at(scene, hits, rays.origins, rays.directions)
-    rgb = _shade_modes(s, len(rays), mode, (0.0, 0.0, 0.0), scene.name, lambda s: albedo_at(scene, s))
+    rgb = _shade_modes(
+        s, len(rays), mode, (0.0, 0.0, 0.0), scene.name, lambda s: albedo_at(scene, s)
+    )
     miss = ~hits.hit
     rgb[miss] = scene.background(rays.directions[miss])
     return rgb
@@ -422,8 +480,13 @@ def globe_mesh() -> tuple[Mesh, Texture]:
     points /= np.linalg.norm(points, axis=1).max()  # the file holds 6.4e9: millimetres
     faces = np.asarray(data.faces).reshape(-1, 4)[:, 1:]
     uv = np.asarray(data.active_texture_coordinates, np.float64)
-    mesh = Mesh(points, faces, uv=uv, normals=points / np.linalg.norm(points, axis=1, keepdims=True),
-                name="globe")
+    mesh = Mesh(
+        points,
+        faces,
+        uv=uv,
+        normals=points / np.linalg.norm(points, axis=1, keepdims=True),
+        name="globe",
+    )
     return mesh, Texture.read(os.path.join(folder, "2k_earth_daymap.jpg"))
 
 
@@ -433,9 +496,14 @@ def globe() -> Scene:
     from bvhlab.core.instances import rotation
 
     mesh, texture = globe_mesh()
-    return Scene.of_mesh(mesh, (1.0, 1.0, 1.0), texture, rotation([1.0, 0.0, 0.0], -np.pi / 2),
-                         name="globe",
-                         camera={"eye": (0.0, 1.2, 3.2), "target": (0.0, 0.0, 0.0), "fov": 40.0})
+    return Scene.of_mesh(
+        mesh,
+        (1.0, 1.0, 1.0),
+        texture,
+        rotation([1.0, 0.0, 0.0], -np.pi / 2),
+        name="globe",
+        camera={"eye": (0.0, 1.2, 3.2), "target": (0.0, 0.0, 0.0), "fov": 40.0},
+    )
 
 
 def skimage_texture(name: str) -> Texture:
@@ -443,12 +511,15 @@ def skimage_texture(name: str) -> Texture:
     try:
         from skimage import data
     except ImportError:
-        raise ValueError("the built-in textures need scikit-image: pip install 'bvhlab[images]'") from None
+        raise ValueError(
+            "the built-in textures need scikit-image: pip install 'bvhlab[images]'"
+        ) from None
     return Texture(getattr(data, name)(), srgb=True)
 
 
-def torus(major: float = 1.0, minor: float = 0.4, n_major: int = 48, n_minor: int = 24,
-          repeat=(4, 1)) -> Mesh:
+def torus(
+    major: float = 1.0, minor: float = 0.4, n_major: int = 48, n_minor: int = 24, repeat=(4, 1)
+) -> Mesh:
     """A torus about the y axis with uv (``repeat`` tiles of the texture around each circle) and
     smooth normals; the seam vertices are doubled so uv does not jump."""
     a = np.linspace(0, 2 * np.pi, n_major + 1)
@@ -483,6 +554,11 @@ def article7(side: int = 4) -> Scene:
     m[:, :3, 3] = np.stack([x, np.zeros_like(x), z], axis=1)
     top = _tlas.build(Instances.of(blas, m))
     hue = np.stack([0.6 + 0.4 * np.sin(k), 0.6 + 0.4 * np.sin(k + 2), 0.6 + 0.4 * np.sin(k + 4)], 1)
-    return Scene(top, hue, k % 2, [skimage_texture("brick"), skimage_texture("grass")],
-                 name="article7", camera={"eye": (0.0, 9.0, 13.0), "target": (0.0, 0.0, 0.0),
-                                          "fov": 45.0})
+    return Scene(
+        top,
+        hue,
+        k % 2,
+        [skimage_texture("brick"), skimage_texture("grass")],
+        name="article7",
+        camera={"eye": (0.0, 9.0, 13.0), "target": (0.0, 0.0, 0.0), "fov": 45.0},
+    )

@@ -55,7 +55,8 @@ def split_bits(n_instances: int, max_prims: int) -> int:
         raise ValueError(
             f"{n_instances} instances of up to {max_prims} triangles do not fit the 32-bit "
             f"inst_prim: the triangles need {bits} bits, leaving {inst_bits} for at most "
-            f"{(1 << max(inst_bits, 0)) - (1 if bits + inst_bits == 32 else 0)} instances")
+            f"{(1 << max(inst_bits, 0)) - (1 if bits + inst_bits == 32 else 0)} instances"
+        )
     return bits
 
 
@@ -145,7 +146,9 @@ def agglomerate(lo: np.ndarray, hi: np.ndarray, window: int = WINDOW):
         valid = (cand >= 0) & (cand < k)
         cand = np.clip(cand, 0, k - 1)
         a_lo, a_hi = box_lo[active], box_hi[active]
-        area = box_area(np.minimum(a_lo[:, None], a_lo[cand]), np.maximum(a_hi[:, None], a_hi[cand]))
+        area = box_area(
+            np.minimum(a_lo[:, None], a_lo[cand]), np.maximum(a_hi[:, None], a_hi[cand])
+        )
         area[~valid] = np.inf
         best = cand[np.arange(k), np.argmin(area, axis=1)]
         i = np.flatnonzero((best[best] == np.arange(k)) & (np.arange(k) < best))
@@ -219,8 +222,9 @@ def _candidates(tlas: TLAS, rays: Rays, conservative: bool = False):
         if not len(ray):
             break
         b = box[node]
-        t = intersect_boxes(rays.origins[ray], inv[ray], rays.t_max[ray], b[:, :3], b[:, 3:],
-                            conservative)
+        t = intersect_boxes(
+            rays.origins[ray], inv[ray], rays.t_max[ray], b[:, :3], b[:, 3:], conservative
+        )
         hit = t < NO_HIT
         ray, node, t = ray[hit], node[hit], t[hit]
         count = nodes["tri_count"][node].astype(np.int64)
@@ -237,8 +241,14 @@ def _candidates(tlas: TLAS, rays: Rays, conservative: bool = False):
     return np.concatenate(out_ray), np.concatenate(out_inst), np.concatenate(out_t)
 
 
-def intersect(tlas: TLAS, rays: Rays, any_hit: bool = False, threads: int | None = 1,
-              watertight: bool = False, conservative: bool = False) -> Hits:
+def intersect(
+    tlas: TLAS,
+    rays: Rays,
+    any_hit: bool = False,
+    threads: int | None = 1,
+    watertight: bool = False,
+    conservative: bool = False,
+) -> Hits:
     """Closest (or any) hits of world-space ``rays`` against the instanced scene.
 
     The TLAS gives every ray its candidate instances, nearest box first; candidates are then
@@ -277,15 +287,23 @@ def intersect(tlas: TLAS, rays: Rays, any_hit: bool = False, threads: int | None
             if not sel.any():
                 continue
             r_sel, i_sel = rr[sel], ii[sel]
-            local = to_object_space(Rays(rays.origins[r_sel], rays.directions[r_sel], best[r_sel]),
-                                    inst.inverses[i_sel])
-            hits = blas_intersect(tree, local, any_hit=any_hit, threads=threads,
-                                  watertight=watertight, conservative=conservative)
+            local = to_object_space(
+                Rays(rays.origins[r_sel], rays.directions[r_sel], best[r_sel]), inst.inverses[i_sel]
+            )
+            hits = blas_intersect(
+                tree,
+                local,
+                any_hit=any_hit,
+                threads=threads,
+                watertight=watertight,
+                conservative=conservative,
+            )
             got = hits.hit & (hits.t < best[r_sel])
             g = r_sel[got]
             best[g] = hits.t[got]
             found[g] = True
             record["t"][g], record["u"][g], record["v"][g] = hits.t[got], hits.u[got], hits.v[got]
-            record["inst_prim"][g] = ((i_sel[got].astype(np.uint64) << tlas.prim_bits)
-                                      | hits.record["inst_prim"][got]).astype(np.uint32)
+            record["inst_prim"][g] = (
+                (i_sel[got].astype(np.uint64) << tlas.prim_bits) | hits.record["inst_prim"][got]
+            ).astype(np.uint32)
     return Hits(record, tlas.prim_bits)

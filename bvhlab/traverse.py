@@ -50,8 +50,9 @@ CHUNK = 1 << 16
 ORDERS = ("near", "unordered")
 
 
-def intersect_triangles(origins, directions, v0, v1, v2, dtype=np.float32,
-                        det_epsilon: float = DET_EPSILON):
+def intersect_triangles(
+    origins, directions, v0, v1, v2, dtype=np.float32, det_epsilon: float = DET_EPSILON
+):
     """Möller–Trumbore for pairs of rays and triangles, elementwise.
 
     Parameters
@@ -110,8 +111,12 @@ def intersect_triangles_watertight(origins, directions, v0, v1, v2, dtype=np.flo
     sx, sy = pick(d, kx) / dz, pick(d, ky) / dz
     rel = [v - o for v in (a, b, c)]
     (ax, ay), (bx, by), (cx, cy) = (
-        ((pick(r, kx) - sx * pick(r, kz)).astype(np.float64),
-         (pick(r, ky) - sy * pick(r, kz)).astype(np.float64)) for r in rel)
+        (
+            (pick(r, kx) - sx * pick(r, kz)).astype(np.float64),
+            (pick(r, ky) - sy * pick(r, kz)).astype(np.float64),
+        )
+        for r in rel
+    )
     # products of float32 values are exact in float64, so each edge function has its exact
     # sign, the same for both triangles of an edge
     U, V, W = cx * by - cy * bx, ax * cy - ay * cx, bx * ay - by * ax
@@ -165,9 +170,17 @@ def safe_inverse(directions: np.ndarray) -> np.ndarray:
     return np.where(big, np.copysign(BIG_INVERSE, inv), inv).astype(np.float32)
 
 
-def intersect(bvh: BVH, rays: Rays, order: str = "near", counters: bool = False,
-              threads: int | None = 1, det_epsilon: float = DET_EPSILON, any_hit: bool = False,
-              watertight: bool = False, conservative: bool = False):
+def intersect(
+    bvh: BVH,
+    rays: Rays,
+    order: str = "near",
+    counters: bool = False,
+    threads: int | None = 1,
+    det_epsilon: float = DET_EPSILON,
+    any_hit: bool = False,
+    watertight: bool = False,
+    conservative: bool = False,
+):
     """Closest hits of ``rays`` against ``bvh``.
 
     Parameters
@@ -213,8 +226,18 @@ def intersect(bvh: BVH, rays: Rays, order: str = "near", counters: bool = False,
 
     def run(chunk):
         lo, hi = chunk
-        _traverse(bvh, rays[lo:hi], order, det_epsilon, any_hit, watertight, conservative,
-                  record[lo:hi], visited[lo:hi], tested[lo:hi])
+        _traverse(
+            bvh,
+            rays[lo:hi],
+            order,
+            det_epsilon,
+            any_hit,
+            watertight,
+            conservative,
+            record[lo:hi],
+            visited[lo:hi],
+            tested[lo:hi],
+        )
 
     if threads > 1 and len(chunks) > 1:
         with ThreadPoolExecutor(threads) as pool:
@@ -231,10 +254,19 @@ def visited_nodes(bvh: BVH, rays: Rays, **options) -> list[np.ndarray]:
     pictures and teaching; ``options`` as in :func:`intersect`)."""
     log = []
     record = Hits.empty(len(rays)).record
-    _traverse(bvh, rays, options.get("order", "near"), options.get("det_epsilon", DET_EPSILON),
-              options.get("any_hit", False), options.get("watertight", False),
-              options.get("conservative", False), record, np.zeros(len(rays), np.int32),
-              np.zeros(len(rays), np.int32), log)
+    _traverse(
+        bvh,
+        rays,
+        options.get("order", "near"),
+        options.get("det_epsilon", DET_EPSILON),
+        options.get("any_hit", False),
+        options.get("watertight", False),
+        options.get("conservative", False),
+        record,
+        np.zeros(len(rays), np.int32),
+        np.zeros(len(rays), np.int32),
+        log,
+    )
     if not log:
         return [np.zeros(0, np.int64) for _ in range(len(rays))]
     ray = np.concatenate([r for r, _ in log])
@@ -244,8 +276,19 @@ def visited_nodes(bvh: BVH, rays: Rays, **options) -> list[np.ndarray]:
     return np.split(node, np.searchsorted(ray, np.arange(1, len(rays))))
 
 
-def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, watertight, conservative,
-              record, visited, tested, log=None) -> None:
+def _traverse(
+    bvh: BVH,
+    rays: Rays,
+    order: str,
+    det_epsilon,
+    any_hit,
+    watertight,
+    conservative,
+    record,
+    visited,
+    tested,
+    log=None,
+) -> None:
     nodes, tri_index = bvh.nodes, bvh.tri_index
     # plain arrays of what the loop reads; sibling boxes side by side, fetched as one pair
     count_of = nodes["tri_count"].astype(np.int64)
@@ -256,7 +299,9 @@ def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, watertight
         box = np.concatenate([box, box[:1]])
     pair_box = box.reshape(-1, 2, 6)  # children start at even indices
     tri = bvh.mesh.tri
-    v0, v1, v2 = (np.ascontiguousarray(tri[k][tri_index]) for k in ("vertex0", "vertex1", "vertex2"))
+    v0, v1, v2 = (
+        np.ascontiguousarray(tri[k][tri_index]) for k in ("vertex0", "vertex1", "vertex2")
+    )
     origins, directions = rays.origins, rays.directions
     inv_directions = safe_inverse(directions)
     t_best = rays.t_max.copy()
@@ -267,8 +312,9 @@ def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, watertight
     depth = np.zeros(len(rays), np.int64)
 
     # start at the root, for the rays that hit its box
-    entry = intersect_boxes(origins, inv_directions, t_best, box[ROOT, :3], box[ROOT, 3:],
-                            conservative)
+    entry = intersect_boxes(
+        origins, inv_directions, t_best, box[ROOT, :3], box[ROOT, 3:], conservative
+    )
     ray = np.flatnonzero(entry < NO_HIT)
     node = np.full(len(ray), ROOT, np.int64)
     while len(ray):
@@ -287,18 +333,25 @@ def _traverse(bvh: BVH, rays: Rays, order: str, det_epsilon, any_hit, watertight
             starts = np.cumsum(count) - count
             slot = np.repeat(first - starts, count) + np.arange(count.sum())
             if watertight:
-                t, u, v = intersect_triangles_watertight(origins[pair_ray], directions[pair_ray],
-                                                         v0[slot], v1[slot], v2[slot])
+                t, u, v = intersect_triangles_watertight(
+                    origins[pair_ray], directions[pair_ray], v0[slot], v1[slot], v2[slot]
+                )
             else:
-                t, u, v = intersect_triangles(origins[pair_ray], directions[pair_ray],
-                                              v0[slot], v1[slot], v2[slot],
-                                              det_epsilon=det_epsilon)
+                t, u, v = intersect_triangles(
+                    origins[pair_ray],
+                    directions[pair_ray],
+                    v0[slot],
+                    v1[slot],
+                    v2[slot],
+                    det_epsilon=det_epsilon,
+                )
             t_leaf = np.minimum.reduceat(t, starts)
             closer = t_leaf < t_best[lr]
             if closer.any():
                 # the first pair of each ray that reaches the minimum
-                at = np.minimum.reduceat(np.where(t == np.repeat(t_leaf, count),
-                                                  np.arange(len(t)), len(t)), starts)[closer]
+                at = np.minimum.reduceat(
+                    np.where(t == np.repeat(t_leaf, count), np.arange(len(t)), len(t)), starts
+                )[closer]
                 cr = lr[closer]
                 t_best[cr], hit_u[cr], hit_v[cr], hit_slot[cr] = t[at], u[at], v[at], slot[at]
             pop[leaf] = True

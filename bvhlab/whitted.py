@@ -50,7 +50,7 @@ AMBIENT = np.float32(0.08)
 #: Self-intersection offset relative to the hit point's largest coordinate (2^-18: 32 to 64 ulps
 #: of float32 at that magnitude; the smallest power of two without self-hits in
 #: ``bvhlab bench whitted-error``): see the module text.
-OFFSET_RELATIVE = 2.0 ** -18
+OFFSET_RELATIVE = 2.0**-18
 #: Magnitudes below this count as this, so points near the origin still move off the surface.
 OFFSET_FLOOR = 1.0
 #: Shadow rays stop this fraction short of the light.
@@ -85,7 +85,9 @@ class Scene:
 
     def __post_init__(self):
         n = len(self.shaded.instances)
-        self.mirror = np.ascontiguousarray(np.broadcast_to(np.asarray(self.mirror, np.float32), (n,)))
+        self.mirror = np.ascontiguousarray(
+            np.broadcast_to(np.asarray(self.mirror, np.float32), (n,))
+        )
         self.ior = np.ascontiguousarray(np.broadcast_to(np.asarray(self.ior, np.float32), (n,)))
         if not ((self.mirror >= 0) & (self.mirror <= 1)).all():
             raise ValueError("mirror must be in [0, 1]")
@@ -94,8 +96,10 @@ class Scene:
         self.light_position = np.asarray(self.light_position, np.float32).reshape(-1, 3)
         self.light_color = np.asarray(self.light_color, np.float32).reshape(-1, 3)
         if len(self.light_position) != len(self.light_color):
-            raise ValueError(f"{len(self.light_position)} light positions but "
-                             f"{len(self.light_color)} light colours")
+            raise ValueError(
+                f"{len(self.light_position)} light positions but "
+                f"{len(self.light_color)} light colours"
+            )
         if not (np.isfinite(self.light_position).all() and np.isfinite(self.light_color).all()):
             raise ValueError("lights hold NaN or inf")
 
@@ -129,18 +133,35 @@ def quad(corner, edge1, edge2, repeat=(1.0, 1.0)):
     points = np.stack([c, c + e1, c + e1 + e2, c + e2])
     uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float64) * repeat
     n = np.cross(e1, e2)
-    return Mesh(points, [[0, 1, 2], [0, 2, 3]], uv=uv, normals=np.tile(n / np.linalg.norm(n), (4, 1)),
-                name="quad")
+    return Mesh(
+        points,
+        [[0, 1, 2], [0, 2, 3]],
+        uv=uv,
+        normals=np.tile(n / np.linalg.norm(n), (4, 1)),
+        name="quad",
+    )
 
 
-def box(size) -> "object":
+def box(size) -> object:
     """An axis-aligned box centred on the origin, ``size`` (3,), outward winding, flat."""
     from bvhlab.core.mesh import Mesh
 
     h = np.asarray(size, np.float64) / 2
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
-    faces = [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-             [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
+    faces = [
+        [0, 1, 3],
+        [0, 3, 2],
+        [4, 6, 7],
+        [4, 7, 5],
+        [0, 4, 5],
+        [0, 5, 1],
+        [2, 3, 7],
+        [2, 7, 6],
+        [0, 2, 6],
+        [0, 6, 4],
+        [1, 5, 7],
+        [1, 7, 3],
+    ]
     return Mesh(corners, faces, name="box")
 
 
@@ -161,25 +182,45 @@ def whitted_scene(far: float = 0.0) -> Scene:
     from bvhlab.binned import build
     from bvhlab.core.instances import Instances, rotation, scaling, translation
 
-    blas = [build(quad((-6, 0, 6), (12, 0, 0), (0, 0, -12), repeat=(6, 6))),  # floor, normal +y
-            build(box((3.2, 2.4, 0.12))), build(smooth_sphere()), build(shading.torus())]
+    blas = [
+        build(quad((-6, 0, 6), (12, 0, 0), (0, 0, -12), repeat=(6, 6))),  # floor, normal +y
+        build(box((3.2, 2.4, 0.12))),
+        build(smooth_sphere()),
+        build(shading.torus()),
+    ]
     move = translation([far, 0, 0])
-    transforms = np.stack([
-        move, move @ translation([0.4, 1.25, -2.2]) @ rotation([0, 1, 0], -0.35),
-        move @ translation([0.5, 0.9, 0.9]) @ scaling(0.9),
-        move @ translation([-1.6, 0.55, 0.1]) @ rotation([1, 0, 0], 1.1) @ scaling(0.75),
-        move @ translation([2.4, 0.7, 0.3]) @ scaling(0.7)])
+    transforms = np.stack(
+        [
+            move,
+            move @ translation([0.4, 1.25, -2.2]) @ rotation([0, 1, 0], -0.35),
+            move @ translation([0.5, 0.9, 0.9]) @ scaling(0.9),
+            move @ translation([-1.6, 0.55, 0.1]) @ rotation([1, 0, 0], 1.1) @ scaling(0.75),
+            move @ translation([2.4, 0.7, 0.3]) @ scaling(0.7),
+        ]
+    )
     top = _tlas.build(Instances(blas, np.array([0, 1, 2, 3, 2]), transforms))
-    albedo = [(0.95, 0.8, 0.65), (0.95, 0.95, 0.95), (0.95, 0.97, 1.0), (0.55, 0.9, 0.45),
-              (0.9, 0.25, 0.2)]
-    shaded = shading.Scene(top, albedo, [0, -1, -1, 1, -1],
-                           [shading.skimage_texture("brick"), shading.skimage_texture("grass")],
-                           name="whitted" if not far else f"whitted+{far:g}",
-                           camera={"eye": (far + 0.8, 2.6, 6.2), "target": (far + 0.2, 0.9, -0.4),
-                                   "fov": 48.0})
-    return Scene(shaded, mirror=[0.0, 0.9, 0.0, 0.0, 0.35], ior=[0.0, 0.0, 1.5, 0.0, 0.0],
-                 light_position=[(far - 3.0, 6.0, 4.0), (far + 4.0, 5.0, 2.0)],
-                 light_color=[(30.0, 28.0, 25.0), (14.0, 16.0, 20.0)])
+    albedo = [
+        (0.95, 0.8, 0.65),
+        (0.95, 0.95, 0.95),
+        (0.95, 0.97, 1.0),
+        (0.55, 0.9, 0.45),
+        (0.9, 0.25, 0.2),
+    ]
+    shaded = shading.Scene(
+        top,
+        albedo,
+        [0, -1, -1, 1, -1],
+        [shading.skimage_texture("brick"), shading.skimage_texture("grass")],
+        name="whitted" if not far else f"whitted+{far:g}",
+        camera={"eye": (far + 0.8, 2.6, 6.2), "target": (far + 0.2, 0.9, -0.4), "fov": 48.0},
+    )
+    return Scene(
+        shaded,
+        mirror=[0.0, 0.9, 0.0, 0.0, 0.35],
+        ior=[0.0, 0.0, 1.5, 0.0, 0.0],
+        light_position=[(far - 3.0, 6.0, 4.0), (far + 4.0, 5.0, 2.0)],
+        light_color=[(30.0, 28.0, 25.0), (14.0, 16.0, 20.0)],
+    )
 
 
 SCENES = {
@@ -211,11 +252,21 @@ def primary_rays(scene: Scene, width: int, height: int, spp: int = 1, seed: int 
         raise ValueError(f"spp must be at least 1, got {spp}")
     cam = scene.shaded.view()
     rng = np.random.default_rng(seed)
-    batches = [Rays.camera(cam["eye"], cam["target"], width, height, cam["fov"],
-                           jitter=None if spp == 1 else rng.random((width * height, 2)))
-               for _ in range(spp)]  # a loop over samples per pixel
-    return Rays(np.concatenate([r.origins for r in batches]),
-                np.concatenate([r.directions for r in batches]))
+    batches = [
+        Rays.camera(
+            cam["eye"],
+            cam["target"],
+            width,
+            height,
+            cam["fov"],
+            jitter=None if spp == 1 else rng.random((width * height, 2)),
+        )
+        for _ in range(spp)
+    ]  # a loop over samples per pixel
+    return Rays(
+        np.concatenate([r.origins for r in batches]),
+        np.concatenate([r.directions for r in batches]),
+    )
 
 
 def offset_parameters(offset) -> tuple[float, float]:
@@ -246,8 +297,9 @@ def offset_distance(points: np.ndarray, relative: float, absolute: float) -> np.
 def _closest(scene: Scene, origins, directions, t_max=None, any_hit=False) -> Hits:
     from bvhlab.tlas import intersect
 
-    return intersect(scene.shaded.tlas, Rays(origins, directions, t_max), any_hit=any_hit,
-                     threads=None)
+    return intersect(
+        scene.shaded.tlas, Rays(origins, directions, t_max), any_hit=any_hit, threads=None
+    )
 
 
 def _dot(a, b):
@@ -283,8 +335,14 @@ class _Hits64:
         self.hit, self.inst, self.prim = hits.hit, hits.inst, hits.prim
 
 
-def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offset="scaled",
-                stats: dict | None = None):
+def trace_paths(
+    scene: Scene,
+    rays: Rays,
+    depth: int = 4,
+    dtype=np.float32,
+    offset="scaled",
+    stats: dict | None = None,
+):
     """The numpy reference: the colour of every ray's Whitted path.
 
     Parameters
@@ -340,7 +398,7 @@ def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offs
         k = s.ray
         albedo = shading.albedo_at(sh, s).astype(dtype)
         w, dk, p = weight[k], d[k], s.point
-        front = (_dot(s.outward, dk) < 0)
+        front = _dot(s.outward, dk) < 0
         facing = np.where(front[:, None], s.outward, -s.outward)  # geometric, towards the ray
         eps = offset_distance(p, relative, absolute)[:, None]
         above, below = p + eps * facing, p - eps * facing
@@ -360,14 +418,17 @@ def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offs
             lit = np.flatnonzero(cos > 0)
             if len(lit):
                 pr = pair_hit[lit]
-                shadow = _closest(scene, above[pr], to_light[lit],
-                                  np.float32(1 - SHADOW_SHORTEN), any_hit=True)
+                shadow = _closest(
+                    scene, above[pr], to_light[lit], np.float32(1 - SHADOW_SHORTEN), any_hit=True
+                )
                 blocked = shadow.hit
                 self_hits += int((_key(scene, shadow) == key[k[pr]]).sum())
                 cast += len(lit)
                 free = lit[~blocked]
-                contrib = (scene.light_color[pair_light[free]].astype(dtype)
-                           * (cos[free] / dist2[free])[:, None])
+                contrib = (
+                    scene.light_color[pair_light[free]].astype(dtype)
+                    * (cos[free] / dist2[free])[:, None]
+                )
                 np.add.at(light, pair_hit[free], contrib)
         _add(colour, pixel[k], w * ((one - mirror)[:, None] * albedo * light) * (~glass)[:, None])
         if level == depth:
@@ -387,7 +448,7 @@ def trace_paths(scene: Scene, rays: Rays, depth: int = 4, dtype=np.float32, offs
         fresnel = np.where(total, one, r0 + (one - r0) * (one - c) ** 5)
         reflect_w = np.where(glass[:, None], fresnel[:, None], mirror[:, None]) * w
         refract_w = ((one - fresnel)[:, None] * albedo) * w
-        go_r = np.flatnonzero((glass | (mirror > 0)))
+        go_r = np.flatnonzero(glass | (mirror > 0))
         go_t = np.flatnonzero(glass & ~total)
         pixel = np.concatenate([pixel[k[go_r]], pixel[k[go_t]]])
         o = np.concatenate([above[go_r], below[go_t]])
@@ -408,14 +469,18 @@ def _key(scene: Scene, hits) -> np.ndarray:
 
 def _add(colour, pixel, values) -> None:
     for c in range(3):  # a loop over colour channels
-        colour[:, c] += np.bincount(pixel, weights=values[:, c],
-                                    minlength=len(colour)).astype(colour.dtype)
+        colour[:, c] += np.bincount(pixel, weights=values[:, c], minlength=len(colour)).astype(
+            colour.dtype
+        )
 
 
 def tiles(width: int, height: int, tile: int = 64):
     """(row0, row1, col0, col1) of the tiles covering the image, row by row."""
-    return [(r, min(r + tile, height), c, min(c + tile, width))
-            for r in range(0, height, tile) for c in range(0, width, tile)]  # a loop over tiles
+    return [
+        (r, min(r + tile, height), c, min(c + tile, width))
+        for r in range(0, height, tile)
+        for c in range(0, width, tile)
+    ]  # a loop over tiles
 
 
 @dataclass
@@ -443,9 +508,20 @@ class Render:
         return self.rays_cast / max(self.seconds, 1e-12) / 1e6
 
 
-def render(scene: Scene | str, width: int = 320, height: int = 240, spp: int = 1, depth: int = 4,
-           backend: str = "numpy", dtype=np.float32, offset="scaled", seed: int = 0,
-           progress: bool = True, tile: int | None = None, stats: dict | None = None) -> Render:
+def render(
+    scene: Scene | str,
+    width: int = 320,
+    height: int = 240,
+    spp: int = 1,
+    depth: int = 4,
+    backend: str = "numpy",
+    dtype=np.float32,
+    offset="scaled",
+    seed: int = 0,
+    progress: bool = True,
+    tile: int | None = None,
+    stats: dict | None = None,
+) -> Render:
     """Render ``scene`` (a :class:`Scene` or a built-in name) with Whitted ray tracing.
 
     The image is cut into ``tile`` x ``tile`` tiles (default :data:`TILE`): the numpy backend
@@ -458,7 +534,9 @@ def render(scene: Scene | str, width: int = 320, height: int = 240, spp: int = 1
     if width < 1 or height < 1:
         raise ValueError(f"image size must be positive, got {width}x{height}")
     if backend != "numpy" and dtype != np.float32:
-        raise ValueError("the warp kernels shade in float32; dtype=np.float64 needs backend='numpy'")
+        raise ValueError(
+            "the warp kernels shade in float32; dtype=np.float64 needs backend='numpy'"
+        )
     if isinstance(scene, str):
         scene = load_scene(scene)
     rays = primary_rays(scene, width, height, spp, seed)

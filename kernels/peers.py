@@ -9,9 +9,14 @@ wp.set_module_options({"enable_backward": False})
 
 
 @wp.kernel
-def mesh_closest_hit(mesh: wp.uint64, origins: wp.array(dtype=wp.vec3),
-                     directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
-                     any_hit: int, hits: wp.array(dtype=Hit)):
+def mesh_closest_hit(
+    mesh: wp.uint64,
+    origins: wp.array(dtype=wp.vec3),
+    directions: wp.array(dtype=wp.vec3),
+    t_max: wp.array(dtype=float),
+    any_hit: int,
+    hits: wp.array(dtype=Hit),
+):
     i = wp.tid()
     hit = Hit()
     hit.t = NO_HIT

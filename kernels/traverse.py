@@ -74,8 +74,14 @@ def safe_inverse(d: float):
 
 
 @wp.func
-def intersect_box(origin: wp.vec3, inv_direction: wp.vec3, t_best: float,
-                  box_min: wp.vec3, box_max: wp.vec3, far_scale: float):
+def intersect_box(
+    origin: wp.vec3,
+    inv_direction: wp.vec3,
+    t_best: float,
+    box_min: wp.vec3,
+    box_max: wp.vec3,
+    far_scale: float,
+):
     # the three slabs, written out
     tx1 = (box_min[0] - origin[0]) * inv_direction[0]
     tx2 = (box_max[0] - origin[0]) * inv_direction[0]
@@ -92,8 +98,15 @@ def intersect_box(origin: wp.vec3, inv_direction: wp.vec3, t_best: float,
 
 
 @wp.func
-def intersect_triangle(origin: wp.vec3, direction: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3,
-                       det_epsilon: float, two_sided: int):
+def intersect_triangle(
+    origin: wp.vec3,
+    direction: wp.vec3,
+    a: wp.vec3,
+    b: wp.vec3,
+    c: wp.vec3,
+    det_epsilon: float,
+    two_sided: int,
+):
     """(t, u, v); t = NO_HIT on a miss. ``two_sided`` writes the parallel test as article 1 does,
     ``det > -eps and det < eps``, instead of the single branch ``abs(det) < eps``: the same
     predicate, a different branch structure (a reader of article 7 found the latter faster)."""
@@ -118,8 +131,18 @@ def intersect_triangle(origin: wp.vec3, direction: wp.vec3, a: wp.vec3, b: wp.ve
 
 
 @wp.func
-def intersect_triangle_watertight(origin: wp.vec3, kx: int, ky: int, kz: int, dz: float,
-                                  sx: float, sy: float, a: wp.vec3, b: wp.vec3, c: wp.vec3):
+def intersect_triangle_watertight(
+    origin: wp.vec3,
+    kx: int,
+    ky: int,
+    kz: int,
+    dz: float,
+    sx: float,
+    sy: float,
+    a: wp.vec3,
+    b: wp.vec3,
+    c: wp.vec3,
+):
     """``traverse.intersect_triangles_watertight``: shear into the ray's frame in float32, edge
     functions in float64 (exact products, exact signs). (t, u, v); t = NO_HIT on a miss."""
     ra = a - origin
@@ -166,9 +189,19 @@ def hit_record(found: bool, t: float, u: float, v: float, inst_prim: wp.uint32):
 
 
 @wp.func
-def visit_children(nodes: wp.array(dtype=Node), node_base: int, left: int, origin: wp.vec3,
-                   inv_direction: wp.vec3, t_best: float, far_scale: float, near_first: int,
-                   stack: wp.array(dtype=wp.int32), depth: int, overflow: wp.array(dtype=wp.int32)):
+def visit_children(
+    nodes: wp.array(dtype=Node),
+    node_base: int,
+    left: int,
+    origin: wp.vec3,
+    inv_direction: wp.vec3,
+    t_best: float,
+    far_scale: float,
+    near_first: int,
+    stack: wp.array(dtype=wp.int32),
+    depth: int,
+    overflow: wp.array(dtype=wp.int32),
+):
     """An interior node: test both children, go to the near (or left) one that is hit, push the
     other if it is hit too. Returns (next node, stack depth, pop?)."""
     child0 = nodes[node_base + left]
@@ -201,15 +234,28 @@ def pop_node(stack: wp.array(dtype=wp.int32), depth: int):
 
 
 @wp.func
-def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_base: int,
-                 tri_base: int, origin: wp.vec3, direction: wp.vec3, t_max: float,
-                 det_epsilon: float, two_sided: int, watertight: int, far_scale: float,
-                 near_first: int, any_hit: int, overflow: wp.array(dtype=wp.int32)):
+def traverse_one(
+    nodes: wp.array(dtype=Node),
+    tris: wp.array(dtype=Tri),
+    node_base: int,
+    tri_base: int,
+    origin: wp.vec3,
+    direction: wp.vec3,
+    t_max: float,
+    det_epsilon: float,
+    two_sided: int,
+    watertight: int,
+    far_scale: float,
+    near_first: int,
+    any_hit: int,
+    overflow: wp.array(dtype=wp.int32),
+):
     """Walk one ray through the tree whose root is ``nodes[node_base]`` (its indices are
     relative to ``node_base`` and ``tri_base``: several BLAS share one array);
     returns (t, u, v, slot, nodes visited, triangles tested), slot relative to ``tri_base``."""
-    inv_direction = wp.vec3(safe_inverse(direction[0]), safe_inverse(direction[1]),
-                            safe_inverse(direction[2]))
+    inv_direction = wp.vec3(
+        safe_inverse(direction[0]), safe_inverse(direction[1]), safe_inverse(direction[2])
+    )
     # the watertight test's ray frame: kz the dominant axis, kx and ky keeping the winding
     kz = int(0)
     if wp.abs(direction[1]) > wp.abs(direction[kz]):
@@ -236,8 +282,17 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_ba
 
     # start at the root, if the ray hits its box
     node = int(-1)
-    if intersect_box(origin, inv_direction, t_best, nodes[node_base].aabb_min,
-                     nodes[node_base].aabb_max, far_scale) < NO_HIT:
+    if (
+        intersect_box(
+            origin,
+            inv_direction,
+            t_best,
+            nodes[node_base].aabb_min,
+            nodes[node_base].aabb_max,
+            far_scale,
+        )
+        < NO_HIT
+    ):
         node = 0
     while node >= 0:
         visited += 1
@@ -252,11 +307,19 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_ba
                 tri = tris[tri_base + slot]
                 tuv = wp.vec3()
                 if watertight != 0:
-                    tuv = intersect_triangle_watertight(origin, kx, ky, kz, dz, sx, sy,
-                                                        tri.vertex0, tri.vertex1, tri.vertex2)
+                    tuv = intersect_triangle_watertight(
+                        origin, kx, ky, kz, dz, sx, sy, tri.vertex0, tri.vertex1, tri.vertex2
+                    )
                 else:
-                    tuv = intersect_triangle(origin, direction, tri.vertex0, tri.vertex1,
-                                             tri.vertex2, det_epsilon, two_sided)
+                    tuv = intersect_triangle(
+                        origin,
+                        direction,
+                        tri.vertex0,
+                        tri.vertex1,
+                        tri.vertex2,
+                        det_epsilon,
+                        two_sided,
+                    )
                 if tuv[0] < t_best:
                     t_best = tuv[0]
                     hit_u = tuv[1]
@@ -267,21 +330,44 @@ def traverse_one(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri), node_ba
                 node = -1
                 pop = False
         else:
-            node, depth, pop = visit_children(nodes, node_base, int(current.left_first), origin,
-                                              inv_direction, t_best, far_scale, near_first, stack,
-                                              depth, overflow)
+            node, depth, pop = visit_children(
+                nodes,
+                node_base,
+                int(current.left_first),
+                origin,
+                inv_direction,
+                t_best,
+                far_scale,
+                near_first,
+                stack,
+                depth,
+                overflow,
+            )
         if pop:
             node, depth = pop_node(stack, depth)
     return t_best, hit_u, hit_v, hit_slot, visited, tested
 
 
 @wp.kernel
-def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
-                tri_index: wp.array(dtype=wp.uint32), origins: wp.array(dtype=wp.vec3),
-                directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
-                det_epsilon: float, two_sided: int, watertight: int, far_scale: float,
-                near_first: int, any_hit: int, count: int, hits: wp.array(dtype=Hit), visited: wp.array(dtype=wp.int32),
-                tested: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32)):
+def closest_hit(
+    nodes: wp.array(dtype=Node),
+    tris: wp.array(dtype=Tri),
+    tri_index: wp.array(dtype=wp.uint32),
+    origins: wp.array(dtype=wp.vec3),
+    directions: wp.array(dtype=wp.vec3),
+    t_max: wp.array(dtype=float),
+    det_epsilon: float,
+    two_sided: int,
+    watertight: int,
+    far_scale: float,
+    near_first: int,
+    any_hit: int,
+    count: int,
+    hits: wp.array(dtype=Hit),
+    visited: wp.array(dtype=wp.int32),
+    tested: wp.array(dtype=wp.int32),
+    overflow: wp.array(dtype=wp.int32),
+):
     """One thread per ray; writes the 16-byte hit record (inst_prim = triangle id, or MISS).
 
     ``tris`` holds the 48-byte ``Tri`` records in leaf order (``mesh.tri[tri_index]``), so a
@@ -290,8 +376,21 @@ def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
     """
     i = wp.tid()
     t, u, v, slot, n_visited, n_tested = traverse_one(
-        nodes, tris, 0, 0, origins[i], directions[i], t_max[i], det_epsilon, two_sided, watertight,
-        far_scale, near_first, any_hit, overflow)
+        nodes,
+        tris,
+        0,
+        0,
+        origins[i],
+        directions[i],
+        t_max[i],
+        det_epsilon,
+        two_sided,
+        watertight,
+        far_scale,
+        near_first,
+        any_hit,
+        overflow,
+    )
     prim = MISS
     if slot >= 0:
         prim = tri_index[slot]
@@ -302,21 +401,34 @@ def closest_hit(nodes: wp.array(dtype=Node), tris: wp.array(dtype=Tri),
 
 
 @wp.func
-def trace_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype=wp.uint32),
-                    inst_blas: wp.array(dtype=wp.int32), inverses: wp.array(dtype=wp.mat44),
-                    blas_nodes: wp.array(dtype=Node), blas_tris: wp.array(dtype=Tri),
-                    node_base: wp.array(dtype=wp.int32), tri_base: wp.array(dtype=wp.int32),
-                    origin: wp.vec3, direction: wp.vec3, t_max: float, det_epsilon: float,
-                    two_sided: int, watertight: int, far_scale: float, any_hit: int,
-                    overflow: wp.array(dtype=wp.int32)):
+def trace_instanced(
+    tlas: wp.array(dtype=Node),
+    inst_index: wp.array(dtype=wp.uint32),
+    inst_blas: wp.array(dtype=wp.int32),
+    inverses: wp.array(dtype=wp.mat44),
+    blas_nodes: wp.array(dtype=Node),
+    blas_tris: wp.array(dtype=Tri),
+    node_base: wp.array(dtype=wp.int32),
+    tri_base: wp.array(dtype=wp.int32),
+    origin: wp.vec3,
+    direction: wp.vec3,
+    t_max: float,
+    det_epsilon: float,
+    two_sided: int,
+    watertight: int,
+    far_scale: float,
+    any_hit: int,
+    overflow: wp.array(dtype=wp.int32),
+):
     """TLAS + BLAS (stage 6) for one ray: the TLAS is walked nearest box first; at a leaf every
     instance gets the ray in its object space (direction not renormalised, so ``t`` stays in
     world units) and its BLAS is walked with ``t_max`` = the closest hit so far. The BLAS of
     all instances sit in ``blas_nodes``/``blas_tris`` at offsets ``node_base[b]``,
     ``tri_base[b]``. Mirrors ``bvhlab.tlas.intersect``.
     Returns (t, u, v, instance, slot, found); slot is relative to the BLAS's ``tri_base``."""
-    inv_direction = wp.vec3(safe_inverse(direction[0]), safe_inverse(direction[1]),
-                            safe_inverse(direction[2]))
+    inv_direction = wp.vec3(
+        safe_inverse(direction[0]), safe_inverse(direction[1]), safe_inverse(direction[2])
+    )
     t_best = t_max
     hit_u = float(0.0)
     hit_v = float(0.0)
@@ -326,8 +438,10 @@ def trace_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype=wp.ui
     stack = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
     depth = int(0)
     node = int(-1)
-    if intersect_box(origin, inv_direction, t_best, tlas[0].aabb_min, tlas[0].aabb_max,
-                     far_scale) < NO_HIT:
+    if (
+        intersect_box(origin, inv_direction, t_best, tlas[0].aabb_min, tlas[0].aabb_max, far_scale)
+        < NO_HIT
+    ):
         node = 0
     while node >= 0:
         current = tlas[node]
@@ -337,16 +451,33 @@ def trace_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype=wp.ui
             for slot in range(first, first + int(current.tri_count)):
                 inst = int(inst_index[slot])
                 m = inverses[inst]
-                o = wp.vec3(m[0, 0] * origin[0] + m[0, 1] * origin[1] + m[0, 2] * origin[2] + m[0, 3],
-                            m[1, 0] * origin[0] + m[1, 1] * origin[1] + m[1, 2] * origin[2] + m[1, 3],
-                            m[2, 0] * origin[0] + m[2, 1] * origin[1] + m[2, 2] * origin[2] + m[2, 3])
-                d = wp.vec3(m[0, 0] * direction[0] + m[0, 1] * direction[1] + m[0, 2] * direction[2],
-                            m[1, 0] * direction[0] + m[1, 1] * direction[1] + m[1, 2] * direction[2],
-                            m[2, 0] * direction[0] + m[2, 1] * direction[1] + m[2, 2] * direction[2])
+                o = wp.vec3(
+                    m[0, 0] * origin[0] + m[0, 1] * origin[1] + m[0, 2] * origin[2] + m[0, 3],
+                    m[1, 0] * origin[0] + m[1, 1] * origin[1] + m[1, 2] * origin[2] + m[1, 3],
+                    m[2, 0] * origin[0] + m[2, 1] * origin[1] + m[2, 2] * origin[2] + m[2, 3],
+                )
+                d = wp.vec3(
+                    m[0, 0] * direction[0] + m[0, 1] * direction[1] + m[0, 2] * direction[2],
+                    m[1, 0] * direction[0] + m[1, 1] * direction[1] + m[1, 2] * direction[2],
+                    m[2, 0] * direction[0] + m[2, 1] * direction[1] + m[2, 2] * direction[2],
+                )
                 b = inst_blas[inst]
                 t, u, v, blas_slot, n_visited, n_tested = traverse_one(
-                    blas_nodes, blas_tris, node_base[b], tri_base[b], o, d, t_best, det_epsilon,
-                    two_sided, watertight, far_scale, 1, any_hit, overflow)
+                    blas_nodes,
+                    blas_tris,
+                    node_base[b],
+                    tri_base[b],
+                    o,
+                    d,
+                    t_best,
+                    det_epsilon,
+                    two_sided,
+                    watertight,
+                    far_scale,
+                    1,
+                    any_hit,
+                    overflow,
+                )
                 if blas_slot >= 0 and t < t_best:
                     t_best = t
                     hit_u = u
@@ -359,32 +490,69 @@ def trace_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype=wp.ui
                 node = -1
                 pop = False
         else:
-            node, depth, pop = visit_children(tlas, 0, int(current.left_first), origin,
-                                              inv_direction, t_best, far_scale, 1, stack, depth,
-                                              overflow)
+            node, depth, pop = visit_children(
+                tlas,
+                0,
+                int(current.left_first),
+                origin,
+                inv_direction,
+                t_best,
+                far_scale,
+                1,
+                stack,
+                depth,
+                overflow,
+            )
         if pop:
             node, depth = pop_node(stack, depth)
     return t_best, hit_u, hit_v, hit_inst, hit_slot, found
 
 
 @wp.kernel
-def closest_hit_instanced(tlas: wp.array(dtype=Node), inst_index: wp.array(dtype=wp.uint32),
-                          inst_blas: wp.array(dtype=wp.int32), inverses: wp.array(dtype=wp.mat44),
-                          blas_nodes: wp.array(dtype=Node), blas_tris: wp.array(dtype=Tri),
-                          blas_tri_index: wp.array(dtype=wp.uint32),
-                          node_base: wp.array(dtype=wp.int32), tri_base: wp.array(dtype=wp.int32),
-                          prim_bits: int, origins: wp.array(dtype=wp.vec3),
-                          directions: wp.array(dtype=wp.vec3), t_max: wp.array(dtype=float),
-                          det_epsilon: float, two_sided: int, watertight: int, far_scale: float,
-                          any_hit: int, hits: wp.array(dtype=Hit),
-                          overflow: wp.array(dtype=wp.int32)):
+def closest_hit_instanced(
+    tlas: wp.array(dtype=Node),
+    inst_index: wp.array(dtype=wp.uint32),
+    inst_blas: wp.array(dtype=wp.int32),
+    inverses: wp.array(dtype=wp.mat44),
+    blas_nodes: wp.array(dtype=Node),
+    blas_tris: wp.array(dtype=Tri),
+    blas_tri_index: wp.array(dtype=wp.uint32),
+    node_base: wp.array(dtype=wp.int32),
+    tri_base: wp.array(dtype=wp.int32),
+    prim_bits: int,
+    origins: wp.array(dtype=wp.vec3),
+    directions: wp.array(dtype=wp.vec3),
+    t_max: wp.array(dtype=float),
+    det_epsilon: float,
+    two_sided: int,
+    watertight: int,
+    far_scale: float,
+    any_hit: int,
+    hits: wp.array(dtype=Hit),
+    overflow: wp.array(dtype=wp.int32),
+):
     """One thread per ray through :func:`trace_instanced`; ``inst_prim`` packs the instance id
     above ``prim_bits`` bits of triangle id."""
     i = wp.tid()
     t, u, v, inst, slot, found = trace_instanced(
-        tlas, inst_index, inst_blas, inverses, blas_nodes, blas_tris, node_base, tri_base,
-        origins[i], directions[i], t_max[i], det_epsilon, two_sided, watertight, far_scale,
-        any_hit, overflow)
+        tlas,
+        inst_index,
+        inst_blas,
+        inverses,
+        blas_nodes,
+        blas_tris,
+        node_base,
+        tri_base,
+        origins[i],
+        directions[i],
+        t_max[i],
+        det_epsilon,
+        two_sided,
+        watertight,
+        far_scale,
+        any_hit,
+        overflow,
+    )
     hit_id = wp.uint32(0)
     if found != 0:
         b = inst_blas[inst]

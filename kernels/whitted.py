@@ -107,9 +107,11 @@ def background(s: Shaded, d: wp.vec3):
 @wp.func
 def to_world_normal(m: wp.mat44, n: wp.vec3):
     """The inverse transpose at work: ``n_world[a] = sum_b inverse[b, a] n[b]``."""
-    return wp.vec3(m[0, 0] * n[0] + m[1, 0] * n[1] + m[2, 0] * n[2],
-                   m[0, 1] * n[0] + m[1, 1] * n[1] + m[2, 1] * n[2],
-                   m[0, 2] * n[0] + m[1, 2] * n[1] + m[2, 2] * n[2])
+    return wp.vec3(
+        m[0, 0] * n[0] + m[1, 0] * n[1] + m[2, 0] * n[2],
+        m[0, 1] * n[0] + m[1, 1] * n[1] + m[2, 1] * n[2],
+        m[0, 2] * n[0] + m[1, 2] * n[1] + m[2, 2] * n[2],
+    )
 
 
 @wp.func
@@ -118,17 +120,47 @@ def unit(x: wp.vec3):
 
 
 @wp.func
-def trace(s: Shaded, origin: wp.vec3, direction: wp.vec3, t_max: float, any_hit: int,
-          overflow: wp.array(dtype=wp.int32)):
-    return trace_instanced(s.tlas, s.inst_index, s.inst_blas, s.inverses, s.blas_nodes,
-                           s.blas_tris, s.node_base, s.tri_base, origin, direction, t_max, 0.0, 0,
-                           0, 1.0, any_hit, overflow)
+def trace(
+    s: Shaded,
+    origin: wp.vec3,
+    direction: wp.vec3,
+    t_max: float,
+    any_hit: int,
+    overflow: wp.array(dtype=wp.int32),
+):
+    return trace_instanced(
+        s.tlas,
+        s.inst_index,
+        s.inst_blas,
+        s.inverses,
+        s.blas_nodes,
+        s.blas_tris,
+        s.node_base,
+        s.tri_base,
+        origin,
+        direction,
+        t_max,
+        0.0,
+        0,
+        0,
+        1.0,
+        any_hit,
+        overflow,
+    )
 
 
 @wp.kernel
-def whitted(s: Shaded, origins: wp.array(dtype=wp.vec3), directions: wp.array(dtype=wp.vec3),
-            depth: int, relative: float, absolute: float, colours: wp.array(dtype=wp.vec3),
-            rays_cast: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32)):
+def whitted(
+    s: Shaded,
+    origins: wp.array(dtype=wp.vec3),
+    directions: wp.array(dtype=wp.vec3),
+    depth: int,
+    relative: float,
+    absolute: float,
+    colours: wp.array(dtype=wp.vec3),
+    rays_cast: wp.array(dtype=wp.int32),
+    overflow: wp.array(dtype=wp.int32),
+):
     """The colour of primary ray ``i``'s path, and how many rays it cast (shadow rays too)."""
     i = wp.tid()
     pend_o = wp.zeros(shape=PENDING, dtype=wp.vec3)
@@ -162,8 +194,11 @@ def whitted(s: Shaded, origins: wp.array(dtype=wp.vec3), directions: wp.array(dt
         face = wp.cross(tri.vertex1 - tri.vertex0, tri.vertex2 - tri.vertex0)
         n = face
         if s.has_normals[b] != 0:
-            n = (bw * s.corner_normals[3 * g] + u * s.corner_normals[3 * g + 1]
-                 + v * s.corner_normals[3 * g + 2])
+            n = (
+                bw * s.corner_normals[3 * g]
+                + u * s.corner_normals[3 * g + 1]
+                + v * s.corner_normals[3 * g + 2]
+            )
         m = s.inverses[inst]
         n = unit(to_world_normal(m, n))
         outward = unit(to_world_normal(m, face))
@@ -172,16 +207,18 @@ def whitted(s: Shaded, origins: wp.array(dtype=wp.vec3), directions: wp.array(dt
         albedo = s.albedo[inst]
         k = s.texture[inst]
         if k >= 0 and s.has_uv[b] != 0:
-            uv = (bw * s.corner_uv[3 * g] + u * s.corner_uv[3 * g + 1]
-                  + v * s.corner_uv[3 * g + 2])
+            uv = bw * s.corner_uv[3 * g] + u * s.corner_uv[3 * g + 1] + v * s.corner_uv[3 * g + 2]
             albedo = wp.cw_mul(albedo, sample_texture(s, k, uv))
 
         front = wp.dot(outward, d) < 0.0
         facing = outward
         if not front:
             facing = -outward
-        eps = relative * wp.max(wp.max(wp.max(wp.abs(p[0]), wp.abs(p[1])), wp.abs(p[2])),
-                                OFFSET_FLOOR) + absolute
+        eps = (
+            relative
+            * wp.max(wp.max(wp.max(wp.abs(p[0]), wp.abs(p[1])), wp.abs(p[2])), OFFSET_FLOOR)
+            + absolute
+        )
         above = p + eps * facing
         below = p - eps * facing
         ior = s.ior[inst]
@@ -197,8 +234,9 @@ def whitted(s: Shaded, origins: wp.array(dtype=wp.vec3), directions: wp.array(dt
                 dist2 = wp.dot(to_light, to_light)
                 cos = wp.dot(n, to_light) / wp.sqrt(dist2)
                 if cos > 0.0:
-                    st, su, sv, sinst, sslot, blocked = trace(s, above, to_light,
-                                                              1.0 - SHADOW_SHORTEN, 1, overflow)
+                    st, su, sv, sinst, sslot, blocked = trace(
+                        s, above, to_light, 1.0 - SHADOW_SHORTEN, 1, overflow
+                    )
                     cast += 1
                     if blocked == 0:
                         light += s.light_color[l] * (cos / dist2)

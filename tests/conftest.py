@@ -15,7 +15,14 @@ from bvhlab.core.rays import Rays, random_directions
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(os.environ.get("BVHLAB_DATA", ROOT.parent / "shared" / "data"))
-SHARED_MESHES = ["armadillo.tri", "bigben.tri", "unity.tri", "dragon.obj", "teapot.obj", "bunny.obj"]
+SHARED_MESHES = [
+    "armadillo.tri",
+    "bigben.tri",
+    "unity.tri",
+    "dragon.obj",
+    "teapot.obj",
+    "bunny.obj",
+]
 SCENES = ["article1", "soup:3000", "icosphere:2000", "spiky:2000", "terrain:2000"]
 
 
@@ -26,7 +33,7 @@ def shared(name: str) -> Path:
     return path
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def mesh_named(name: str):
     return load(shared(name) if name in SHARED_MESHES else name)
 
@@ -37,16 +44,19 @@ def ray_sets(mesh, n: int = 384, seed: int = 7) -> dict[str, Rays]:
     lo, hi = mesh.bounds.astype(np.float64)
     size = hi - lo
     centre = (lo + hi) / 2
-    sets = {"camera": Rays.looking_at(mesh.bounds, 24, 24),
-            "random": Rays.random(mesh.bounds, n, seed=seed)}
+    sets = {
+        "camera": Rays.looking_at(mesh.bounds, 24, 24),
+        "random": Rays.random(mesh.bounds, n, seed=seed),
+    }
     # axis-parallel, with +0.0 and -0.0 in the other components
     axes = np.repeat(np.eye(3), 2, axis=0) * np.array([1, -1] * 3)[:, None]
     d = axes[rng.integers(0, 6, n)]
     d[rng.random((n, 3)) < 0.5] *= -1  # flips zeros to -0.0 too
     sets["axis_parallel"] = Rays(lo - 0.1 * size + rng.random((n, 3)) * 1.2 * size, d)
     # starting inside the mesh's box, near its middle
-    sets["inside"] = Rays(centre + (rng.random((n, 3)) - 0.5) * 0.2 * size,
-                          random_directions(rng, n))
+    sets["inside"] = Rays(
+        centre + (rng.random((n, 3)) - 0.5) * 0.2 * size, random_directions(rng, n)
+    )
     # pointing away from the box: all misses
     out = random_directions(rng, n)
     sets["missing"] = Rays(centre + out * (2 * np.linalg.norm(size) + 1), out)
@@ -59,13 +69,15 @@ def ray_sets(mesh, n: int = 384, seed: int = 7) -> dict[str, Rays]:
     return sets
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def oracle_answers(name: str):
     """{ray set name: (rays, float64 t)} for mesh ``name``."""
     mesh = mesh_named(name)
     n = 384 if len(mesh) < 25_000 else 192
-    return {key: (rays, oracle.intersect_brute(mesh, rays)[1])
-            for key, rays in ray_sets(mesh, n=n).items()}
+    return {
+        key: (rays, oracle.intersect_brute(mesh, rays)[1])
+        for key, rays in ray_sets(mesh, n=n).items()
+    }
 
 
 def pytest_sessionstart(session):

@@ -1,9 +1,8 @@
 import pytest
-
-from bvhlab import binned
-
 from builders_common import DEGENERATE, check_against_oracle, check_degenerate, check_invariants
 from conftest import SCENES, SHARED_MESHES
+
+from bvhlab import binned
 
 
 @pytest.mark.parametrize("name", SHARED_MESHES + SCENES)
@@ -22,8 +21,9 @@ def test_traversal_matches_oracle(name):
 
 
 def test_more_bins_approach_the_full_sweep():
-    from bvhlab import sah
     from conftest import mesh_named
+
+    from bvhlab import sah
 
     m = mesh_named("bunny.obj")
     full = sah.build(m).stats()["sah_cost"]

@@ -1,25 +1,32 @@
 import numpy as np
 import pytest
+from conftest import mesh_named
 
 from bvhlab import binned
-
 from bvhlab.core import bvh
 from bvhlab.core.bvh import NODE_DTYPE, box_area, sah_cost
-
-from conftest import mesh_named
 
 
 def test_node_layout_is_the_series_32_bytes():
     assert NODE_DTYPE.itemsize == 32
-    assert [NODE_DTYPE.fields[k][1] for k in ("aabb_min", "left_first", "aabb_max", "tri_count")] \
-        == [0, 12, 16, 28]
+    assert [
+        NODE_DTYPE.fields[k][1] for k in ("aabb_min", "left_first", "aabb_max", "tri_count")
+    ] == [0, 12, 16, 28]
 
 
 def test_stats_fields_and_bytes():
     tree = binned.build(mesh_named("soup:3000"))
     s = tree.stats()
-    for key in ("triangles", "nodes", "leaves", "depth", "build_ms", "sah_cost", "bytes",
-                "leaf_size_histogram"):
+    for key in (
+        "triangles",
+        "nodes",
+        "leaves",
+        "depth",
+        "build_ms",
+        "sah_cost",
+        "bytes",
+        "leaf_size_histogram",
+    ):
         assert key in s
     assert s["nodes"] == 2 * s["leaves"] - 1
     assert s["bytes"]["nodes"] == 32 * len(tree.nodes)

@@ -1,13 +1,12 @@
 import json
 
 import numpy as np
+from conftest import shared
 
 from bvhlab.cli import main
 from bvhlab.core.loaders import load
-from bvhlab.oracle import agreement, intersect_brute
 from bvhlab.core.rays import Rays
-
-from conftest import shared
+from bvhlab.oracle import agreement, intersect_brute
 
 
 def test_build_json(capsys):
@@ -25,11 +24,28 @@ def test_build_text_for_a_scene(capsys):
 
 def test_trace_end_to_end(tmp_path):
     rays = Rays.random(load("icosphere:2000").bounds, 300, seed=5)
-    np.savez(tmp_path / "rays.npz", origins=rays.origins, directions=rays.directions,
-             tmax=np.full(len(rays), 2.0, np.float32))
+    np.savez(
+        tmp_path / "rays.npz",
+        origins=rays.origins,
+        directions=rays.directions,
+        tmax=np.full(len(rays), 2.0, np.float32),
+    )
     out = tmp_path / "hits.npz"
-    assert main(["trace", "icosphere:2000", "--rays", str(tmp_path / "rays.npz"),
-                 "--out", str(out), "--method", "naive"]) == 0
+    assert (
+        main(
+            [
+                "trace",
+                "icosphere:2000",
+                "--rays",
+                str(tmp_path / "rays.npz"),
+                "--out",
+                str(out),
+                "--method",
+                "naive",
+            ]
+        )
+        == 0
+    )
     hits = np.load(out)
     assert hits["t"].dtype == np.float32 and hits["prim"].dtype == np.int64
     assert np.all((hits["prim"] == -1) == np.isinf(hits["t"]))
@@ -41,10 +57,32 @@ def test_errors_exit_2(tmp_path, capsys):
     assert main(["build", "no-such-mesh"]) == 2
     assert "error" in capsys.readouterr().err
     np.savez(tmp_path / "r.npz", origins=np.zeros((2, 3)))
-    assert main(["trace", "article1", "--rays", str(tmp_path / "r.npz"),
-                 "--out", str(tmp_path / "h.npz")]) == 2
-    assert main(["trace", "article1", "--rays", str(tmp_path / "missing.npz"),
-                 "--out", str(tmp_path / "h.npz")]) == 2
+    assert (
+        main(
+            [
+                "trace",
+                "article1",
+                "--rays",
+                str(tmp_path / "r.npz"),
+                "--out",
+                str(tmp_path / "h.npz"),
+            ]
+        )
+        == 2
+    )
+    assert (
+        main(
+            [
+                "trace",
+                "article1",
+                "--rays",
+                str(tmp_path / "missing.npz"),
+                "--out",
+                str(tmp_path / "h.npz"),
+            ]
+        )
+        == 2
+    )
 
 
 def test_demo_writes_a_picture(tmp_path, capsys):
@@ -67,8 +105,21 @@ def test_trace_backends_agree(tmp_path):
     outs = {}
     for backend in ("numpy", "warp-cpu"):
         out = tmp_path / f"{backend}.npz"
-        assert main(["trace", "spiky:2000", "--rays", str(tmp_path / "rays.npz"),
-                     "--out", str(out), "--backend", backend]) == 0
+        assert (
+            main(
+                [
+                    "trace",
+                    "spiky:2000",
+                    "--rays",
+                    str(tmp_path / "rays.npz"),
+                    "--out",
+                    str(out),
+                    "--backend",
+                    backend,
+                ]
+            )
+            == 0
+        )
         outs[backend] = np.load(out)
     for key in ("t", "prim", "u", "v"):
         np.testing.assert_array_equal(outs["numpy"][key], outs["warp-cpu"][key])
@@ -78,7 +129,23 @@ def test_demo_renders_an_instanced_world(tmp_path):
     from bvhlab.core.image import read_image
 
     out = tmp_path / "world.png"
-    assert main(["demo", "--world", "article6", "--count", "16", "--size", "48",
-                 "--backend", "numpy", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "demo",
+                "--world",
+                "article6",
+                "--count",
+                "16",
+                "--size",
+                "48",
+                "--backend",
+                "numpy",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     img = read_image(out)
     assert img.shape == (48, 48, 3) and img.max() > 0.2

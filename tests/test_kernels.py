@@ -2,12 +2,11 @@
 
 import numpy as np
 import pytest
+from conftest import SCENES, SHARED_MESHES, mesh_named, oracle_answers
 
 from bvhlab import binned, naive, oracle, sah, traverse
 from bvhlab.core.rays import Rays
 from bvhlab.trace import trace
-
-from conftest import SCENES, SHARED_MESHES, mesh_named, oracle_answers
 
 warp_trace = pytest.importorskip("bvhlab.backends.warp_trace", reason="warp-lang is not installed")
 BUILDERS = {"naive": naive.build, "sah": sah.build, "binned": binned.build}
@@ -57,8 +56,9 @@ def test_threads_are_bit_identical_to_one_launch(monkeypatch):
 def test_backend_dispatch_and_errors():
     t = tree("article1")
     rays = Rays.random(t.mesh.bounds, 200, seed=1)
-    np.testing.assert_array_equal(trace(t, rays, backend="warp-cpu").record,
-                                  trace(t, rays, backend="numpy").record)
+    np.testing.assert_array_equal(
+        trace(t, rays, backend="warp-cpu").record, trace(t, rays, backend="numpy").record
+    )
     with pytest.raises(ValueError, match="backend"):
         trace(t, rays, backend="opencl")
     if not warp_trace.cuda_available():
@@ -87,8 +87,10 @@ def test_overflow_is_reported_not_silent():
         warp_trace.intersect(bad, Rays([[0.2, 0.2, 1]], [[0, 0, -1]]), order="unordered")
 
 
-@pytest.mark.skipif("not __import__('bvhlab.backends.warp_trace').backends.warp_trace.cuda_available()",
-                    reason="no CUDA GPU on this machine (the CUDA path runs where one is present)")
+@pytest.mark.skipif(
+    "not __import__('bvhlab.backends.warp_trace').backends.warp_trace.cuda_available()",
+    reason="no CUDA GPU on this machine (the CUDA path runs where one is present)",
+)
 def test_warp_cuda_equals_numpy():
     for name in ("armadillo.tri", "spiky:2000"):
         t = tree(name)
@@ -99,5 +101,6 @@ def test_warp_cuda_equals_numpy():
             # CUDA contracts a * b + c into FMAs, so records are not bit-equal to numpy's (as
             # warp-cpu's are): the same rays hit, at the same distance to float32 rounding
             assert np.array_equal(got.hit, ref.hit), f"{name}/{key}"
-            np.testing.assert_allclose(got.t[ref.hit], ref.t[ref.hit], rtol=1e-5, atol=1e-6,
-                                       err_msg=f"{name}/{key}")
+            np.testing.assert_allclose(
+                got.t[ref.hit], ref.t[ref.hit], rtol=1e-5, atol=1e-6, err_msg=f"{name}/{key}"
+            )

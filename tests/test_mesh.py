@@ -1,11 +1,9 @@
 import numpy as np
 import pytest
-
-from bvhlab.core.mesh import TRI_DTYPE, TRI_EX_DTYPE, Mesh
+from conftest import shared
 
 from bvhlab.core.loaders import load, read_tri
-
-from conftest import shared
+from bvhlab.core.mesh import TRI_DTYPE, TRI_EX_DTYPE, Mesh
 
 
 def test_tri_layout_and_centroid():
@@ -23,18 +21,21 @@ def test_tri_ex_only_with_uv_or_normals():
     np.testing.assert_array_equal(m.tri_ex["uv1"][0], [1, 0])
 
 
-@pytest.mark.parametrize("vertices, faces, message", [
-    ([[0, 0, np.nan], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], "NaN or inf"),
-    ([[0, 0, np.inf], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], "NaN or inf"),
-    ([[0, 0], [1, 0], [0, 1]], [[0, 1, 2]], r"shape \(N, 3\)"),
-    (np.eye(3), [[0, 1, 3]], "out of range"),
-    (np.eye(3), [[0, 1, -1]], "out of range"),
-    (np.eye(3), [[0, 1, 2, 0]], "must be triangles"),
-    (np.eye(3), np.zeros((0, 3), int), "empty"),
-    (np.zeros((0, 3)), [[0, 1, 2]], "empty"),
-    (np.eye(3), [[0.5, 1, 2]], "integer"),
-    (np.array([["a", "b", "c"]] * 3), [[0, 1, 2]], "numeric"),
-])
+@pytest.mark.parametrize(
+    "vertices, faces, message",
+    [
+        ([[0, 0, np.nan], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], "NaN or inf"),
+        ([[0, 0, np.inf], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], "NaN or inf"),
+        ([[0, 0], [1, 0], [0, 1]], [[0, 1, 2]], r"shape \(N, 3\)"),
+        (np.eye(3), [[0, 1, 3]], "out of range"),
+        (np.eye(3), [[0, 1, -1]], "out of range"),
+        (np.eye(3), [[0, 1, 2, 0]], "must be triangles"),
+        (np.eye(3), np.zeros((0, 3), int), "empty"),
+        (np.zeros((0, 3)), [[0, 1, 2]], "empty"),
+        (np.eye(3), [[0.5, 1, 2]], "integer"),
+        (np.array([["a", "b", "c"]] * 3), [[0, 1, 2]], "numeric"),
+    ],
+)
 def test_bad_arrays_raise(vertices, faces, message):
     with pytest.raises(ValueError, match=message):
         Mesh(vertices, faces)
@@ -52,13 +53,16 @@ def test_read_tri_drops_sentinel(tmp_path):
     assert len(m) == 2 and m.name == "two.tri"
 
 
-@pytest.mark.parametrize("text, message", [
-    ("0 0 0 1 0 0 0 1\n", "9 floats"),
-    ("0 0 0 1 0 0 0 1 x\n", "not a .tri file"),
-    ("", "no triangle"),
-    (" ".join(["999"] * 9) + "\n", "only the 999 sentinel"),
-    ("0 0 0 1 0 0 0 1 nan\n", "NaN or inf"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("0 0 0 1 0 0 0 1\n", "9 floats"),
+        ("0 0 0 1 0 0 0 1 x\n", "not a .tri file"),
+        ("", "no triangle"),
+        (" ".join(["999"] * 9) + "\n", "only the 999 sentinel"),
+        ("0 0 0 1 0 0 0 1 nan\n", "NaN or inf"),
+    ],
+)
 def test_bad_tri_files(tmp_path, text, message):
     p = tmp_path / "bad.tri"
     p.write_text(text)
@@ -87,8 +91,16 @@ def test_obj_with_uv_and_normals_keeps_them():
     teapot = load(shared("teapot.obj"))
     assert len(teapot) == 1024
     assert teapot.uv is not None and teapot.normals is not None and teapot.tri_ex is not None
-    zero_area = np.linalg.norm(np.cross(teapot.corners[:, 1] - teapot.corners[:, 0],
-                                        teapot.corners[:, 2] - teapot.corners[:, 0]), axis=1) == 0
+    zero_area = (
+        np.linalg.norm(
+            np.cross(
+                teapot.corners[:, 1] - teapot.corners[:, 0],
+                teapot.corners[:, 2] - teapot.corners[:, 0],
+            ),
+            axis=1,
+        )
+        == 0
+    )
     assert zero_area.sum() == 32  # degenerate faces are kept
 
 

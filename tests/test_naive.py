@@ -1,9 +1,8 @@
 import pytest
-
-from bvhlab import naive
-
 from builders_common import DEGENERATE, check_against_oracle, check_degenerate, check_invariants
 from conftest import SCENES, SHARED_MESHES
+
+from bvhlab import naive
 
 
 @pytest.mark.parametrize("name", SHARED_MESHES + SCENES)

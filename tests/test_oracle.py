@@ -1,10 +1,9 @@
 import numpy as np
+from conftest import mesh_named
 
 from bvhlab import oracle, traverse
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
-
-from conftest import mesh_named
 
 
 def test_chunking_does_not_change_the_answer():

@@ -12,7 +12,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bvhlab import binned, naive, oracle, sah, traverse
-
 from bvhlab.core import bvh as bvh_module
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
@@ -37,21 +36,22 @@ def scenes(draw):
     return mesh, rays
 
 
-@settings(max_examples=40, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(scenes(), st.sampled_from(list(BUILDS)), st.sampled_from(range(len(VARIANTS))))
 def test_traversal_equals_oracle_and_invariants_hold(scene, method, variant):
     mesh, rays = scene
     tree = BUILDS[method](mesh)
     bvh_module.check(tree)
     options = VARIANTS[variant]
-    _, t_ref = oracle.intersect_brute(mesh, rays, dtype=np.float32,
-                                      watertight=options.get("watertight", False))
+    _, t_ref = oracle.intersect_brute(
+        mesh, rays, dtype=np.float32, watertight=options.get("watertight", False)
+    )
     hits = traverse.intersect(tree, rays, **options)
     np.testing.assert_array_equal(hits.t, t_ref.astype(np.float32))
     try:
         from bvhlab.backends import warp_trace
     except ImportError:
         return
-    np.testing.assert_array_equal(warp_trace.intersect(tree, rays, **options).record,
-                                  hits.record)
+    np.testing.assert_array_equal(warp_trace.intersect(tree, rays, **options).record, hits.record)

@@ -27,14 +27,20 @@ def test_camera_rays_are_unit_and_centred():
     assert r.directions[0, 0] < 0 and r.directions[0, 1] > 0  # top left
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"origins": np.zeros((2, 3)), "directions": np.zeros((2, 3))}, "zero direction"),
-    ({"origins": [[np.nan, 0, 0]], "directions": [[1, 0, 0]]}, "NaN or inf"),
-    ({"origins": np.zeros((2, 2)), "directions": np.ones((2, 2))}, r"shape \(N, 3\)"),
-    ({"origins": np.zeros((2, 3)), "directions": np.ones((3, 3))}, "2 origins but 3"),
-    ({"origins": np.zeros((1, 3)), "directions": np.ones((1, 3)), "t_max": [-1.0]}, "positive"),
-    ({"origins": np.zeros((1, 3)), "directions": np.ones((1, 3)), "t_max": [np.nan]}, "positive"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"origins": np.zeros((2, 3)), "directions": np.zeros((2, 3))}, "zero direction"),
+        ({"origins": [[np.nan, 0, 0]], "directions": [[1, 0, 0]]}, "NaN or inf"),
+        ({"origins": np.zeros((2, 2)), "directions": np.ones((2, 2))}, r"shape \(N, 3\)"),
+        ({"origins": np.zeros((2, 3)), "directions": np.ones((3, 3))}, "2 origins but 3"),
+        ({"origins": np.zeros((1, 3)), "directions": np.ones((1, 3)), "t_max": [-1.0]}, "positive"),
+        (
+            {"origins": np.zeros((1, 3)), "directions": np.ones((1, 3)), "t_max": [np.nan]},
+            "positive",
+        ),
+    ],
+)
 def test_bad_rays_raise(kwargs, message):
     with pytest.raises(ValueError, match=message):
         Rays(**kwargs)

@@ -1,13 +1,11 @@
 import numpy as np
 import pytest
+from conftest import mesh_named
 
 from bvhlab import binned, oracle, refit, traverse
-
 from bvhlab.core import bvh as bvh_module
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
-
-from conftest import mesh_named
 
 
 def fresh_boxes(tree, mesh):
@@ -21,7 +19,10 @@ def fresh_boxes(tree, mesh):
     kids = tree.nodes["left_first"][inner].astype(int)
     parent[kids], parent[kids + 1] = inner, inner
     leaf = np.flatnonzero(tree.nodes["tri_count"] > 0)
-    first, count = tree.nodes["left_first"][leaf].astype(int), tree.nodes["tri_count"][leaf].astype(int)
+    first, count = (
+        tree.nodes["left_first"][leaf].astype(int),
+        tree.nodes["tri_count"][leaf].astype(int),
+    )
     owner = np.repeat(leaf, count)
     slots = np.repeat(first - (np.cumsum(count) - count), count) + np.arange(count.sum())
     node = owner.copy()
@@ -40,8 +41,11 @@ def test_refit_bounds_equal_fresh_and_traversal_matches_oracle(animation):
     if animation == "explode":
         base = refit.explode(base, 0.0)
     tree = binned.build(base)
-    moved = {"twist": lambda: refit.twist(base, 1.5), "wave": lambda: refit.wave(base, 0.7),
-             "explode": lambda: refit.explode(base, 0.3)}[animation]()
+    moved = {
+        "twist": lambda: refit.twist(base, 1.5),
+        "wave": lambda: refit.wave(base, 0.7),
+        "explode": lambda: refit.explode(base, 0.3),
+    }[animation]()
     fitted = refit.refit(tree, moved)
     bvh_module.check(fitted)
     lo, hi = fresh_boxes(fitted, moved)

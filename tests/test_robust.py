@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from bvhlab import binned, oracle, traverse
-from bvhlab.core.mesh import Mesh
 from bvhlab.core.loaders import load
+from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
 
 BACKENDS = ["numpy", "warp-cpu"]
@@ -27,7 +27,9 @@ def aimed_rays(mesh, at="vertices"):
 def trace(tree, rays, backend, **kw):
     if backend == "numpy":
         return traverse.intersect(tree, rays, **kw)
-    warp_trace = pytest.importorskip("bvhlab.backends.warp_trace", reason="warp-lang is not installed")
+    warp_trace = pytest.importorskip(
+        "bvhlab.backends.warp_trace", reason="warp-lang is not installed"
+    )
     return warp_trace.intersect(tree, rays, **kw)
 
 
@@ -73,21 +75,32 @@ def test_watertight_barycentrics_match_moller_trumbore():
 def test_robustness_report_runs_and_targets_hold(tmp_path):
     from bvhlab.lab import robust
 
-    rows = robust.run(quick=True, backends=("numpy",), json_path=tmp_path / "r.json",
-                      svg_path=tmp_path / "r.svg")
+    rows = robust.run(
+        quick=True, backends=("numpy",), json_path=tmp_path / "r.json", svg_path=tmp_path / "r.svg"
+    )
     assert (tmp_path / "r.svg").read_text().startswith("<svg")
     for r in rows:
-        assert set(r) >= {"case", "variant", "backend", "mrays_per_s", "leak_rate",
-                          "false_hit_rate", "max_rel_t_error"}
-    robust_rows = [r for r in rows if r["variant"] == "watertight + conservative"
-                   and "1e+07" not in r["case"]]
+        assert set(r) >= {
+            "case",
+            "variant",
+            "backend",
+            "mrays_per_s",
+            "leak_rate",
+            "false_hit_rate",
+            "max_rel_t_error",
+        }
+    robust_rows = [
+        r for r in rows if r["variant"] == "watertight + conservative" and "1e+07" not in r["case"]
+    ]
     assert robust_rows and all(r["leak_rate"] == 0 for r in robust_rows)
     series = [r for r in rows if r["variant"].startswith("mt series") and "x0.001" in r["case"]]
     assert series[0]["leak_rate"] == 1.0  # the absolute epsilon rejects every tiny triangle
 
 
 def test_two_sided_parallel_test_is_the_same_predicate():
-    warp_trace = pytest.importorskip("bvhlab.backends.warp_trace", reason="warp-lang is not installed")
+    warp_trace = pytest.importorskip(
+        "bvhlab.backends.warp_trace", reason="warp-lang is not installed"
+    )
     mesh = load("spiky:2000")
     tree = binned.build(mesh)
     rays = Rays.random(mesh.bounds, 2000, seed=5)
@@ -98,10 +111,10 @@ def test_two_sided_parallel_test_is_the_same_predicate():
 
 @pytest.mark.parametrize("case", ["one spot", "huge over tiny"])
 def test_adversarial_builder_inputs_give_valid_shallow_trees(case):
-    from bvhlab.core import bvh as bvh_module
-    from bvhlab.scenes import hardcases
     from bvhlab import naive, sah
+    from bvhlab.core import bvh as bvh_module
     from bvhlab.core.bvh import MAX_DEPTH
+    from bvhlab.scenes import hardcases
 
     mesh = hardcases.builder_cases()[case]
     for build in (naive.build, binned.build, sah.build):

@@ -1,9 +1,8 @@
 import pytest
-
-from bvhlab import sah
-
 from builders_common import DEGENERATE, check_against_oracle, check_degenerate, check_invariants
 from conftest import SCENES, SHARED_MESHES
+
+from bvhlab import sah
 
 
 @pytest.mark.parametrize("name", SHARED_MESHES + SCENES)
@@ -36,15 +35,20 @@ def test_sweep_finds_the_obvious_split():
     from bvhlab.core.mesh import Mesh
 
     tri = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]])
-    m = Mesh.from_triangles(np.stack([tri, tri + [0.2, 0, 0], tri + [10, 0, 0], tri + [10.2, 0, 0]]))
+    m = Mesh.from_triangles(
+        np.stack([tri, tri + [0.2, 0, 0], tri + [10, 0, 0], tri + [10.2, 0, 0]])
+    )
     tree = sah.build(m)
     left = tree.nodes[tree.nodes["left_first"][0]]
-    assert left["aabb_max"][0] < 1 and tree.nodes[tree.nodes["left_first"][0] + 1]["aabb_min"][0] > 9
+    assert (
+        left["aabb_max"][0] < 1 and tree.nodes[tree.nodes["left_first"][0] + 1]["aabb_min"][0] > 9
+    )
 
 
 def test_cost_is_no_worse_than_binned():
-    from bvhlab import binned
     from conftest import mesh_named
+
+    from bvhlab import binned
 
     for name in ("bunny.obj", "spiky:2000"):
         m = mesh_named(name)

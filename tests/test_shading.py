@@ -1,11 +1,10 @@
 import numpy as np
 import pytest
+from conftest import mesh_named
 
 from bvhlab import binned, shading, traverse
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
-
-from conftest import mesh_named
 
 
 def hits_on(mesh, n=400, seed=0):
@@ -39,16 +38,18 @@ def test_texture_lookup_at_known_uv_and_trimesh_convention():
     from PIL import Image
 
     pixels = np.zeros((4, 8, 3), np.uint8)
-    pixels[0, 0] = (255, 0, 0)      # top left
-    pixels[3, 0] = (0, 255, 0)      # bottom left
-    pixels[3, 7] = (0, 0, 255)      # bottom right
+    pixels[0, 0] = (255, 0, 0)  # top left
+    pixels[3, 0] = (0, 255, 0)  # bottom left
+    pixels[3, 7] = (0, 0, 255)  # bottom right
     tex = shading.Texture(pixels)
     uv = np.array([[0.01, 0.99], [0.01, 0.01], [0.99, 0.01]])
     np.testing.assert_allclose(tex.sample(uv, nearest=True), np.eye(3), atol=1e-6)
     theirs = trimesh.visual.color.uv_to_color(uv, Image.fromarray(pixels))[:, :3] / 255
     np.testing.assert_allclose(tex.sample(uv, nearest=True), theirs, atol=1e-6)
     # bilinear at a texel centre is the texel
-    np.testing.assert_allclose(tex.sample(np.array([[0.5 / 8, 1 - 0.5 / 4]])), [[1, 0, 0]], atol=1e-6)
+    np.testing.assert_allclose(
+        tex.sample(np.array([[0.5 / 8, 1 - 0.5 / 4]])), [[1, 0, 0]], atol=1e-6
+    )
 
 
 def test_barycentric_mode_colours_sum_to_one(tmp_path):
@@ -61,6 +62,7 @@ def test_barycentric_mode_colours_sum_to_one(tmp_path):
         shading.shade(m, hits, rays, "uv")
     exr, png = shading.write_images(np.tile(rgb, (4, 1)).reshape(2, 2, 3), str(tmp_path / "x"))
     from bvhlab.core.image import read_image
+
     np.testing.assert_allclose(read_image(exr)[0, 0], [0.5, 0.2, 0.3], atol=1e-6)
 
 
@@ -95,8 +97,9 @@ def test_instanced_normals_follow_the_inverse_transpose_like_trimesh():
     # trimesh's own rule for the vertex normals is the inverse transpose
     inv_t = np.linalg.inv(m)[:3, :3].T
     ours = mesh.normals @ inv_t.T
-    np.testing.assert_allclose(theirs.vertex_normals,
-                               ours / np.linalg.norm(ours, axis=1, keepdims=True), atol=1e-5)
+    np.testing.assert_allclose(
+        theirs.vertex_normals, ours / np.linalg.norm(ours, axis=1, keepdims=True), atol=1e-5
+    )
     # a hit's normal: the object-space interpolation, moved by it (then normalised)
     n = np.einsum("nk,nkc->nc", bary, mesh.normals[mesh.faces[hits.prim[s.ray]]]) @ inv_t.T
     n /= np.linalg.norm(n, axis=1, keepdims=True)
@@ -114,9 +117,11 @@ def test_srgb_textures_decode_to_linear_and_equirect_directions():
     uv = shading.equirect_uv(np.array([[0, 0, -1.0], [0, 1.0, 0], [1.0, 0, 0], [0, -2.0, 0]]))
     np.testing.assert_allclose(uv[[0, 2]], [[0.5, 0.5], [0.75, 0.5]], atol=1e-12)
     np.testing.assert_allclose(uv[[1, 3], 1], [1, 0], atol=1e-12)
-    np.testing.assert_allclose(shading.sky(np.array([[0, 1.0, 0], [1.0, 0, 0], [0, -1.0, 0]])),
-                               [shading.SKY_ZENITH, shading.SKY_HORIZON, shading.SKY_GROUND],
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        shading.sky(np.array([[0, 1.0, 0], [1.0, 0, 0], [0, -1.0, 0]])),
+        [shading.SKY_ZENITH, shading.SKY_HORIZON, shading.SKY_GROUND],
+        atol=1e-6,
+    )
     with pytest.raises(ValueError, match="NaN"):
         shading.Texture(np.full((2, 2), np.nan))
 

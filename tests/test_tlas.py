@@ -1,19 +1,21 @@
 import numpy as np
 import pytest
+from conftest import mesh_named
 
 from bvhlab import binned, oracle, tlas
 from bvhlab.core.instances import Instances, rotation, scaling, translation
 from bvhlab.core.rays import Rays
 
-from conftest import mesh_named
-
 
 def random_scene(n, seed=0, mesh="spiky:500", mirror=True):
     rng = np.random.default_rng(seed)
     tree = binned.build(mesh_named(mesh))
-    m = [translation(rng.uniform(-4, 4, 3)) @ rotation(rng.standard_normal(3), rng.uniform(0, 6))
-         @ scaling(rng.uniform(0.3, 1.6, 3) * (rng.choice([-1, 1], 3) if mirror else 1))
-         for _ in range(n)]  # building a test scene
+    m = [
+        translation(rng.uniform(-4, 4, 3))
+        @ rotation(rng.standard_normal(3), rng.uniform(0, 6))
+        @ scaling(rng.uniform(0.3, 1.6, 3) * (rng.choice([-1, 1], 3) if mirror else 1))
+        for _ in range(n)
+    ]  # building a test scene
     return Instances.of(tree, np.array(m))
 
 
@@ -54,7 +56,10 @@ def test_tlas_invariants():
         leaf = t.nodes["tri_count"] > 0
         assert np.array_equal(np.sort(t.inst_index), np.arange(len(inst)))
         # each leaf box holds its instances' world boxes; children inside parents
-        first, count = t.nodes["left_first"][leaf].astype(int), t.nodes["tri_count"][leaf].astype(int)
+        first, count = (
+            t.nodes["left_first"][leaf].astype(int),
+            t.nodes["tri_count"][leaf].astype(int),
+        )
         owner = np.repeat(np.flatnonzero(leaf), count)
         slots = np.repeat(first - (np.cumsum(count) - count), count) + np.arange(count.sum())
         wb = inst.world_bounds[t.inst_index[slots]]

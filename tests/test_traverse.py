@@ -1,11 +1,10 @@
 import numpy as np
 import pytest
+from conftest import mesh_named
 
 from bvhlab import binned, naive, oracle, traverse
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
-
-from conftest import mesh_named
 
 
 def test_single_triangle_hit_and_barycentrics():
@@ -23,8 +22,9 @@ def test_thresholds_are_the_series():
     small = Mesh([[0, 0, 0], [0.005, 0, 0], [0, 0.005, 0]], [[0, 1, 2]])
     ray = Rays([[0.001, 0.001, 1]], [[0, 0, -1]])
     assert traverse.intersect(binned.build(small), ray).hit[0]
-    assert not traverse.intersect(binned.build(small), ray,
-                                  det_epsilon=traverse.SERIES_DET_EPSILON).hit[0]
+    assert not traverse.intersect(
+        binned.build(small), ray, det_epsilon=traverse.SERIES_DET_EPSILON
+    ).hit[0]
     # a hit closer than T_MIN is ignored
     m = Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
     h = traverse.intersect(binned.build(m), Rays([[0.2, 0.2, 5e-5]], [[0, 0, -1]]))
@@ -79,4 +79,5 @@ def test_oracle_agreement_helper_compares_distance_not_id():
     rec = mine.record.copy()
     rec["t"] *= 1.01
     from bvhlab.core.rays import Hits
+
     assert not oracle.agreement(Hits(rec), t).any()

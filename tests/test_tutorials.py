@@ -15,6 +15,7 @@ def test_notebook_runs(path, tmp_path):
     nb = nbformat.read(path, as_version=4)
     (tmp_path / "out").mkdir()
     start = time.perf_counter()
-    nbclient.NotebookClient(nb, timeout=120, kernel_name="python3",
-                            resources={"metadata": {"path": str(tmp_path)}}).execute()
+    nbclient.NotebookClient(
+        nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    ).execute()
     assert time.perf_counter() - start < 90  # the budget is 60 s; margin for a busy machine

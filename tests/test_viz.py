@@ -1,12 +1,10 @@
 import numpy as np
 import pytest
+from conftest import mesh_named
 
 from bvhlab import binned, naive
-
-from bvhlab.lab import viz
 from bvhlab.cli import main
-
-from conftest import mesh_named
+from bvhlab.lab import viz
 
 
 def test_heatmap_has_the_counts_and_a_colour_bar():
@@ -14,7 +12,7 @@ def test_heatmap_has_the_counts_and_a_colour_bar():
     img, counts = viz.traversal_heatmap(tree, 64, 48, "nodes")
     assert img.shape == (48, 64 + 48, 3) and counts.shape == (64 * 48,)
     assert img[:, :64].std() > 0.05  # not blank
-    bar = img[:, 64 + 8: 64 + 20].mean(axis=(1, 2))
+    bar = img[:, 64 + 8 : 64 + 20].mean(axis=(1, 2))
     assert bar[0] > bar[-1]  # bright at the top, dark at the bottom
     with pytest.raises(ValueError, match="what"):
         viz.traversal_heatmap(tree, 8, 8, "leaves")
@@ -42,8 +40,22 @@ def test_level_view_writes_a_picture_headless(tmp_path):
     from bvhlab.core.image import read_image
 
     out = tmp_path / "levels.png"
-    assert main(["viz", "icosphere:2000", "levels", "--depths", "0:4", "--size", "160",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "viz",
+                "icosphere:2000",
+                "levels",
+                "--depths",
+                "0:4",
+                "--size",
+                "160",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     img = read_image(out)
     assert img.shape[:2] == (160, 160) and img.std() > 0.02
 
@@ -51,8 +63,8 @@ def test_level_view_writes_a_picture_headless(tmp_path):
 def test_single_ray_visits_and_views_of_leaves_and_tlas(tmp_path):
     pytest.importorskip("pyvista", reason="pyvista is not installed")
     from bvhlab import tlas, traverse
-    from bvhlab.scenes import worlds
     from bvhlab.core.rays import Rays
+    from bvhlab.scenes import worlds
 
     tree = binned.build(mesh_named("bunny.obj"))
     rays = Rays.looking_at(tree.mesh.bounds, 8, 8)

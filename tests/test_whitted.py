@@ -2,19 +2,19 @@ import numpy as np
 import pytest
 
 from bvhlab import shading, whitted
+from bvhlab.backends.warp_trace import cuda_available
 from bvhlab.binned import build
 from bvhlab.core.instances import Instances, translation
 from bvhlab.core.rays import Rays
 from bvhlab.tlas import build as build_tlas
 
-from bvhlab.backends.warp_trace import cuda_available
-
 CUDA = pytest.mark.skipif(not cuda_available(), reason="no CUDA GPU")
 BACKENDS = ["numpy", "warp-cpu", pytest.param("warp-cuda", marks=CUDA)]
 
 
-def scene_of(meshes, transforms, albedo=(0.5, 0.5, 0.5), mirror=0.0, ior=0.0, lights=(),
-             environment=None):
+def scene_of(
+    meshes, transforms, albedo=(0.5, 0.5, 0.5), mirror=0.0, ior=0.0, lights=(), environment=None
+):
     top = build_tlas(Instances([build(m) for m in meshes], np.arange(len(meshes)), transforms))
     textures = [] if environment is None else [shading.Texture(environment)]
     sh = shading.Scene(top, albedo, -1, textures, environment=-1 if environment is None else 0)
@@ -65,9 +65,12 @@ def test_total_internal_reflection_at_the_critical_angle(backend):
 def test_shadow_rays_darken_what_a_blocker_hides(backend):
     floor = whitted.quad((-5, 0, 5), (10, 0, 0), (0, 0, -10))
     blocker = whitted.box((1.0, 0.2, 1.0))
-    scene = scene_of([floor, blocker], np.stack([np.eye(4), translation([0, 2, 0])]),
-                     albedo=[(0.5, 0.5, 0.5), (0.5, 0.5, 0.5)],
-                     lights=[((0.0, 5.0, 0.0), (10.0, 10.0, 10.0))])
+    scene = scene_of(
+        [floor, blocker],
+        np.stack([np.eye(4), translation([0, 2, 0])]),
+        albedo=[(0.5, 0.5, 0.5), (0.5, 0.5, 0.5)],
+        lights=[((0.0, 5.0, 0.0), (10.0, 10.0, 10.0))],
+    )
     # straight down onto the floor: under the blocker, and 3 units to the side
     rays = Rays([[0.0, 1.0, 0.0], [3.0, 1.0, 0.0]], [[0, -1, 0], [0, -1, 0]])
     rgb, cast = colours(scene, rays, 0, backend)
@@ -146,12 +149,42 @@ def test_render_command_writes_png_and_exr(tmp_path):
     from bvhlab.core.image import read_image
 
     out = tmp_path / "w.png"
-    assert main(["render", "whitted", "-o", str(out), "--width", "32", "--height", "18",
-                 "--backend", "numpy"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                "whitted",
+                "-o",
+                str(out),
+                "--width",
+                "32",
+                "--height",
+                "18",
+                "--backend",
+                "numpy",
+            ]
+        )
+        == 0
+    )
     png, exr = read_image(out), read_image(tmp_path / "w.exr")
     assert png.shape == (18, 32, 3) and exr.shape == (18, 32, 3) and exr.std() > 0.01
-    assert main(["render", "globe", "-o", str(tmp_path / "b.png"), "--mode", "barycentric",
-                 "--width", "16", "--height", "12"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                "globe",
+                "-o",
+                str(tmp_path / "b.png"),
+                "--mode",
+                "barycentric",
+                "--width",
+                "16",
+                "--height",
+                "12",
+            ]
+        )
+        == 0
+    )
     assert main(["render", "whitted", "-o", str(tmp_path / "x.jpg")]) == 2
     assert main(["render", "whitted", "-o", str(out), "--precision", "float64"]) == 2
 
@@ -163,14 +196,26 @@ def test_error_benchmark_reports_every_path_and_offset(tmp_path):
     from bvhlab.lab import bench
 
     out = tmp_path / "e.json"
-    args = argparse.Namespace(width=24, height=14, depth=2, far=[0.0], json=str(out),
-                              svg=str(tmp_path / "e.svg"))
+    args = argparse.Namespace(
+        width=24, height=14, depth=2, far=[0.0], json=str(out), svg=str(tmp_path / "e.svg")
+    )
     assert bench.bench_whitted_error(args) == 0
     rows = json.loads(out.read_text())
     assert len(rows) == 3 * len(bench.ERROR_OFFSETS)
     assert sum(r["reference"] for r in rows) == 1
-    keys = {"scene", "far", "path", "offset", "seconds", "rays", "psnr_db", "ssim", "rms",
-            "self_hits", "reference"}
+    keys = {
+        "scene",
+        "far",
+        "path",
+        "offset",
+        "seconds",
+        "rays",
+        "psnr_db",
+        "ssim",
+        "rms",
+        "self_hits",
+        "reference",
+    }
     assert all(keys <= set(r) for r in rows)
     assert all(r["psnr_db"] > 20 for r in rows if not r["reference"])
     assert (tmp_path / "e.svg").read_text().count("<circle") >= len(bench.ERROR_OFFSETS)
@@ -181,7 +226,7 @@ def test_an_hdr_environment_map_read_from_exr(tmp_path, backend):
     pytest.importorskip("OpenImageIO")
     # an equirectangular map with values above 1 (HDR), through OpenImageIO's EXR writer/reader
     env = np.zeros((8, 16, 3), np.float32)
-    env[:, :8] = (4.0, 2.0, 1.0)     # u < 0.5: directions with x < 0
+    env[:, :8] = (4.0, 2.0, 1.0)  # u < 0.5: directions with x < 0
     env[:, 8:] = (0.5, 0.25, 0.125)
     shading.write_images(env, str(tmp_path / "env"))
     texture = shading.Texture.read(tmp_path / "env.exr")

@@ -7,10 +7,10 @@ import weakref
 
 import numpy as np
 
-from bvhlab.core.rays import Rays
 from bvhlab.backends.warp_trace import _warp, device_name, tlas_arrays
+from bvhlab.core.rays import Rays
 
-_scene_structs: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_scene_structs: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def scene_struct(scene, device: str):
@@ -23,15 +23,26 @@ def scene_struct(scene, device: str):
         sh = scene.shaded
         a = tlas_arrays(sh.tlas, device)
         s = kw.Shaded()
-        for key in ("tlas", "inst_index", "inst_blas", "inverses", "blas_nodes", "blas_tris",
-                    "blas_tri_index", "node_base", "tri_base"):
+        for key in (
+            "tlas",
+            "inst_index",
+            "inst_blas",
+            "inverses",
+            "blas_nodes",
+            "blas_tris",
+            "blas_tri_index",
+            "node_base",
+            "tri_base",
+        ):
             setattr(s, key, a[key])
 
         def arr(x, dtype):
             return wp.array(np.ascontiguousarray(x), dtype=dtype, device=device)
 
         # has_normals / has_uv keep the kernel off the one-entry stand-ins
-        normals = sh.corner_normals if sh.corner_normals is not None else np.zeros((1, 3), np.float32)
+        normals = (
+            sh.corner_normals if sh.corner_normals is not None else np.zeros((1, 3), np.float32)
+        )
         uv = sh.corner_uv if sh.corner_uv is not None else np.zeros((1, 2), np.float32)
         s.corner_normals = arr(normals.reshape(-1, 3), wp.vec3)
         s.corner_uv = arr(uv.reshape(-1, 2), wp.vec2)
@@ -49,7 +60,9 @@ def scene_struct(scene, device: str):
         s.tex_height = arr(np.array([t.shape[0] for t in sh.textures] or [1], np.int32), wp.int32)
         s.environment = int(sh.environment)
         lights = len(scene.light_position)
-        s.light_position = arr(scene.light_position if lights else np.zeros((1, 3), np.float32), wp.vec3)
+        s.light_position = arr(
+            scene.light_position if lights else np.zeros((1, 3), np.float32), wp.vec3
+        )
         s.light_color = arr(scene.light_color if lights else np.zeros((1, 3), np.float32), wp.vec3)
         s.n_lights = lights
         per_device[device] = s
@@ -90,9 +103,22 @@ def trace_paths_warp(scene, rays: Rays, depth: int = 4, offset="scaled", backend
     colours = wp.zeros(n, dtype=wp.vec3, device=device)
     cast = wp.zeros(n, dtype=wp.int32, device=device)
     overflow = wp.zeros(1, dtype=wp.int32, device=device)
-    wp.launch(kw.whitted, dim=n, device=device,
-              inputs=[s, origins, directions, int(depth), float(relative), float(absolute),
-                      colours, cast, overflow])
+    wp.launch(
+        kw.whitted,
+        dim=n,
+        device=device,
+        inputs=[
+            s,
+            origins,
+            directions,
+            int(depth),
+            float(relative),
+            float(absolute),
+            colours,
+            cast,
+            overflow,
+        ],
+    )
     wp.synchronize_device(device)
     if int(overflow.numpy()[0]):
         raise RuntimeError("traversal stack overflow in the Whitted kernel")

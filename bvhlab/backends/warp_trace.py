@@ -26,7 +26,7 @@ from bvhlab.traverse import CONSERVATIVE_FAR, DET_EPSILON, ORDERS
 #: Rays per CPU launch when several threads share the work.
 CPU_CHUNK = 1 << 14
 
-_device_arrays: "weakref.WeakKeyDictionary[BVH, dict]" = weakref.WeakKeyDictionary()
+_device_arrays: weakref.WeakKeyDictionary[BVH, dict] = weakref.WeakKeyDictionary()
 
 
 def _warp():
@@ -63,8 +63,10 @@ def device_name(backend: str) -> str:
     if backend == "warp-cuda":
         wp = _warp()
         if not wp.is_cuda_available():
-            raise ValueError("backend 'warp-cuda' needs a CUDA GPU, and warp finds none on this "
-                             "machine; use backend='warp-cpu'")
+            raise ValueError(
+                "backend 'warp-cuda' needs a CUDA GPU, and warp finds none on this "
+                "machine; use backend='warp-cpu'"
+            )
         return "cuda:0"
     raise ValueError(f"not a warp backend: {backend!r}")
 
@@ -90,9 +92,19 @@ class Launch:
     CPU the arrays alias the numpy buffers; on CUDA the rays are uploaded once, here.
     """
 
-    def __init__(self, bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "near",
-                 any_hit: bool = False, counters: bool = False, det_epsilon: float = DET_EPSILON,
-                 watertight: bool = False, conservative: bool = False, two_sided: bool = False):
+    def __init__(
+        self,
+        bvh: BVH,
+        rays: Rays,
+        backend: str = "warp-cpu",
+        order: str = "near",
+        any_hit: bool = False,
+        counters: bool = False,
+        det_epsilon: float = DET_EPSILON,
+        watertight: bool = False,
+        conservative: bool = False,
+        two_sided: bool = False,
+    ):
         if order not in ORDERS:
             raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
         if not isinstance(rays, Rays):
@@ -114,21 +126,40 @@ class Launch:
         self.visited = wp.array(self.visited_np, dtype=wp.int32, device=device, copy=copy)
         self.tested = wp.array(self.tested_np, dtype=wp.int32, device=device, copy=copy)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
-        self.flags = [float(det_epsilon), int(two_sided), int(watertight),
-                      float(CONSERVATIVE_FAR) if conservative else 1.0, int(order == "near"),
-                      int(any_hit), int(counters)]
+        self.flags = [
+            float(det_epsilon),
+            int(two_sided),
+            int(watertight),
+            float(CONSERVATIVE_FAR) if conservative else 1.0,
+            int(order == "near"),
+            int(any_hit),
+            int(counters),
+        ]
 
     def _launch(self, lo: int, hi: int) -> None:
         if hi <= lo:
             return
         a, c = self.arrays, self.counters
-        self._wp.launch(self._k.closest_hit, dim=hi - lo, device=self.device, inputs=[
-            a["nodes"], a["tris"], a["tri_index"],
-            self.origins[lo:hi], self.directions[lo:hi], self.t_max[lo:hi], *self.flags,
-            self.hits[lo:hi], self.visited[lo:hi] if c else self.visited,
-            self.tested[lo:hi] if c else self.tested, self.overflow])
+        self._wp.launch(
+            self._k.closest_hit,
+            dim=hi - lo,
+            device=self.device,
+            inputs=[
+                a["nodes"],
+                a["tris"],
+                a["tri_index"],
+                self.origins[lo:hi],
+                self.directions[lo:hi],
+                self.t_max[lo:hi],
+                *self.flags,
+                self.hits[lo:hi],
+                self.visited[lo:hi] if c else self.visited,
+                self.tested[lo:hi] if c else self.tested,
+                self.overflow,
+            ],
+        )
 
-    def __call__(self, threads: int | None = None) -> "Launch":
+    def __call__(self, threads: int | None = None) -> Launch:
         """Traverse all rays (CPU: on ``threads`` threads, None for one per core); waits."""
         threads = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
         if self.device == "cpu" and threads > 1 and self.n > CPU_CHUNK:
@@ -148,16 +179,27 @@ class Launch:
             visited, tested = self.visited.numpy(), self.tested.numpy()
         overflow = int(self.overflow.numpy()[0])
         if overflow:
-            raise RuntimeError(f"traversal stack overflow on {overflow} pushes: the tree is "
-                               f"deeper than the kernel's stack ({self._k.STACK_SIZE})")
+            raise RuntimeError(
+                f"traversal stack overflow on {overflow} pushes: the tree is "
+                f"deeper than the kernel's stack ({self._k.STACK_SIZE})"
+            )
         hits = Hits(record)
         return (hits, visited, tested) if self.counters else hits
 
 
-def intersect(bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "near",
-              any_hit: bool = False, counters: bool = False, threads: int | None = None,
-              det_epsilon: float = DET_EPSILON, watertight: bool = False,
-              conservative: bool = False, two_sided: bool = False):
+def intersect(
+    bvh: BVH,
+    rays: Rays,
+    backend: str = "warp-cpu",
+    order: str = "near",
+    any_hit: bool = False,
+    counters: bool = False,
+    threads: int | None = None,
+    det_epsilon: float = DET_EPSILON,
+    watertight: bool = False,
+    conservative: bool = False,
+    two_sided: bool = False,
+):
     """Closest (or any) hits on a warp device; the same results as :func:`bvhlab.traverse.intersect`.
 
     Parameters
@@ -177,12 +219,22 @@ def intersect(bvh: BVH, rays: Rays, backend: str = "warp-cpu", order: str = "nea
     RuntimeError
         If a traversal stack overflowed (cannot happen for trees from bvhlab's builders).
     """
-    launch = Launch(bvh, rays, backend, order, any_hit, counters, det_epsilon, watertight,
-                    conservative, two_sided)
+    launch = Launch(
+        bvh,
+        rays,
+        backend,
+        order,
+        any_hit,
+        counters,
+        det_epsilon,
+        watertight,
+        conservative,
+        two_sided,
+    )
     return launch(threads).result()
 
 
-_scene_arrays: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_scene_arrays: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def tlas_arrays(tlas, device: str) -> dict:
@@ -201,15 +253,20 @@ def tlas_arrays(tlas, device: str) -> dict:
             "tlas": wp.array(tlas.nodes, dtype=k.Node, device=device),
             "inst_index": wp.array(tlas.inst_index, dtype=wp.uint32, device=device),
             "inst_blas": wp.array(tlas.instances.blas_id, dtype=wp.int32, device=device),
-            "inverses": wp.array(tlas.instances.inverses.astype(np.float32), dtype=wp.mat44,
-                                 device=device),
+            "inverses": wp.array(
+                tlas.instances.inverses.astype(np.float32), dtype=wp.mat44, device=device
+            ),
             "blas_nodes": wp.array(nodes, dtype=k.Node, device=device),
             "blas_tris": wp.array(tris, dtype=k.Tri, device=device),
             "blas_tri_index": wp.array(ids, dtype=wp.uint32, device=device),
-            "node_base": wp.array((np.cumsum(node_counts) - node_counts).astype(np.int32),
-                                  dtype=wp.int32, device=device),
-            "tri_base": wp.array((np.cumsum(tri_counts) - tri_counts).astype(np.int32),
-                                 dtype=wp.int32, device=device),
+            "node_base": wp.array(
+                (np.cumsum(node_counts) - node_counts).astype(np.int32),
+                dtype=wp.int32,
+                device=device,
+            ),
+            "tri_base": wp.array(
+                (np.cumsum(tri_counts) - tri_counts).astype(np.int32), dtype=wp.int32, device=device
+            ),
         }
     return per_device[device]
 
@@ -217,9 +274,16 @@ def tlas_arrays(tlas, device: str) -> dict:
 class InstancedLaunch:
     """Like :class:`Launch`, for a TLAS over instances (``bvhlab.tlas.TLAS``)."""
 
-    def __init__(self, tlas, rays: Rays, backend: str = "warp-cpu", any_hit: bool = False,
-                 det_epsilon: float = DET_EPSILON, watertight: bool = False,
-                 conservative: bool = False):
+    def __init__(
+        self,
+        tlas,
+        rays: Rays,
+        backend: str = "warp-cpu",
+        any_hit: bool = False,
+        det_epsilon: float = DET_EPSILON,
+        watertight: bool = False,
+        conservative: bool = False,
+    ):
         if not isinstance(rays, Rays):
             raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
         self.device = device = device_name(backend)
@@ -234,18 +298,41 @@ class InstancedLaunch:
         self.record = np.empty(self.n, HIT_DTYPE)
         self.hits = wp.array(self.record, dtype=k.Hit, device=device, copy=copy)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
-        self.flags = [float(det_epsilon), 0, int(watertight),
-                      float(CONSERVATIVE_FAR) if conservative else 1.0, int(any_hit)]
+        self.flags = [
+            float(det_epsilon),
+            0,
+            int(watertight),
+            float(CONSERVATIVE_FAR) if conservative else 1.0,
+            int(any_hit),
+        ]
 
     def _launch(self, lo: int, hi: int) -> None:
         if hi <= lo:
             return
         a = self.arrays
-        self._wp.launch(self._k.closest_hit_instanced, dim=hi - lo, device=self.device, inputs=[
-            a["tlas"], a["inst_index"], a["inst_blas"], a["inverses"], a["blas_nodes"],
-            a["blas_tris"], a["blas_tri_index"], a["node_base"], a["tri_base"],
-            int(self.tlas.prim_bits), self.origins[lo:hi], self.directions[lo:hi],
-            self.t_max[lo:hi], *self.flags, self.hits[lo:hi], self.overflow])
+        self._wp.launch(
+            self._k.closest_hit_instanced,
+            dim=hi - lo,
+            device=self.device,
+            inputs=[
+                a["tlas"],
+                a["inst_index"],
+                a["inst_blas"],
+                a["inverses"],
+                a["blas_nodes"],
+                a["blas_tris"],
+                a["blas_tri_index"],
+                a["node_base"],
+                a["tri_base"],
+                int(self.tlas.prim_bits),
+                self.origins[lo:hi],
+                self.directions[lo:hi],
+                self.t_max[lo:hi],
+                *self.flags,
+                self.hits[lo:hi],
+                self.overflow,
+            ],
+        )
 
     __call__ = Launch.__call__
 
@@ -256,10 +343,18 @@ class InstancedLaunch:
         return Hits(record, self.tlas.prim_bits)
 
 
-def intersect_instanced(tlas, rays: Rays, backend: str = "warp-cpu", any_hit: bool = False,
-                        threads: int | None = None, det_epsilon: float = DET_EPSILON,
-                        watertight: bool = False, conservative: bool = False) -> Hits:
+def intersect_instanced(
+    tlas,
+    rays: Rays,
+    backend: str = "warp-cpu",
+    any_hit: bool = False,
+    threads: int | None = None,
+    det_epsilon: float = DET_EPSILON,
+    watertight: bool = False,
+    conservative: bool = False,
+) -> Hits:
     """Closest (or any) hits against an instanced scene on a warp device; the same hits as
     :func:`bvhlab.tlas.intersect` (``t`` to float32 rounding of the object-space rays)."""
-    return InstancedLaunch(tlas, rays, backend, any_hit, det_epsilon, watertight,
-                           conservative)(threads).result()
+    return InstancedLaunch(tlas, rays, backend, any_hit, det_epsilon, watertight, conservative)(
+        threads
+    ).result()

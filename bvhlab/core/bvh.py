@@ -94,8 +94,11 @@ class BVH:
             "mean_leaf_size": float(sizes.mean()),
             "sah_cost": sah_cost(self),
             "build_ms": 1e3 * self.build_seconds,
-            "bytes": {"nodes": self.nodes.nbytes, "tri_index": self.tri_index.nbytes,
-                      **{f"mesh.{k}": v for k, v in self.mesh.nbytes.items()}},
+            "bytes": {
+                "nodes": self.nodes.nbytes,
+                "tri_index": self.tri_index.nbytes,
+                **{f"mesh.{k}": v for k, v in self.mesh.nbytes.items()},
+            },
         }
 
 
@@ -156,7 +159,7 @@ def check(bvh: BVH) -> None:
     assert reached[ROOT], "root reachable"
     if len(nodes) > 1:
         assert not reached[ROOT + 1], "padding node 1 is unused"
-        assert reached[ROOT + 2:].all(), "every node but 1 reachable"
+        assert reached[ROOT + 2 :].all(), "every node but 1 reachable"
     assert depth.max() < MAX_DEPTH, f"depth {depth.max()} fits the traversal stack"
     leaf = bvh.leaf_mask
     interior = reached & ~leaf

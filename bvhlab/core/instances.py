@@ -79,8 +79,10 @@ class Instances:
         scale = np.abs(m[:, :3, :3]).max(axis=(1, 2)) ** 3
         singular = ~(np.abs(det) > 1e-12 * np.maximum(scale, 1e-300))
         if singular.any():
-            raise ValueError(f"{int(singular.sum())} instance transforms are singular "
-                             f"(first: instance {int(np.flatnonzero(singular)[0])})")
+            raise ValueError(
+                f"{int(singular.sum())} instance transforms are singular "
+                f"(first: instance {int(np.flatnonzero(singular)[0])})"
+            )
         self.transforms = m
         self.blas_id = np.ascontiguousarray(ids, np.int32)
         self.inverses = np.linalg.inv(m)
@@ -92,7 +94,7 @@ class Instances:
         self.world_bounds = np.stack([world.min(axis=1), world.max(axis=1)], axis=1)
 
     @classmethod
-    def of(cls, bvh: BVH, transforms) -> "Instances":
+    def of(cls, bvh: BVH, transforms) -> Instances:
         """Copies of one BLAS."""
         m = np.asarray(transforms, np.float64)
         m = m[None] if m.ndim == 2 else m
@@ -157,5 +159,8 @@ def to_object_space(rays: Rays, inverse: np.ndarray) -> Rays:
     o, d = rays.origins.astype(np.float64), rays.directions.astype(np.float64)
     if inv.ndim == 2:
         return Rays(o @ inv[:3, :3].T + inv[:3, 3], d @ inv[:3, :3].T, rays.t_max)
-    return Rays(np.einsum("nab,nb->na", inv[:, :3, :3], o) + inv[:, :3, 3],
-                np.einsum("nab,nb->na", inv[:, :3, :3], d), rays.t_max)
+    return Rays(
+        np.einsum("nab,nb->na", inv[:, :3, :3], o) + inv[:, :3, 3],
+        np.einsum("nab,nb->na", inv[:, :3, :3], d),
+        rays.t_max,
+    )

@@ -23,8 +23,12 @@ TRI_DTYPE = np.dtype(
 #: Article 7's ``TriEx``: uv and normal per corner, float32, padded to 64 bytes like the series.
 TRI_EX_DTYPE = np.dtype(
     [
-        ("uv0", "<f4", 2), ("uv1", "<f4", 2), ("uv2", "<f4", 2),
-        ("N0", "<f4", 3), ("N1", "<f4", 3), ("N2", "<f4", 3),
+        ("uv0", "<f4", 2),
+        ("uv1", "<f4", 2),
+        ("uv2", "<f4", 2),
+        ("N0", "<f4", 3),
+        ("N1", "<f4", 3),
+        ("N2", "<f4", 3),
         ("pad", "<f4"),
     ]
 )
@@ -112,13 +116,15 @@ class Mesh:
         return out
 
     @classmethod
-    def from_triangles(cls, corners, name: str = "triangles") -> "Mesh":
+    def from_triangles(cls, corners, name: str = "triangles") -> Mesh:
         """A triangle soup: ``corners`` is (F, 3, 3), every triangle with its own three vertices."""
         corners = np.asarray(corners)
         if corners.ndim != 3 or corners.shape[1:] != (3, 3):
             raise ValueError(f"triangle corners must have shape (F, 3, 3), got {corners.shape}")
         n = len(corners)
-        return cls(corners.reshape(-1, 3), np.arange(3 * n, dtype=np.int32).reshape(n, 3), name=name)
+        return cls(
+            corners.reshape(-1, 3), np.arange(3 * n, dtype=np.int32).reshape(n, 3), name=name
+        )
 
 
 def _check_float_array(a, width: int, what: str, rows: int | None = None) -> np.ndarray:
@@ -157,9 +163,7 @@ def _check_faces(faces, n_vertices: int) -> np.ndarray:
             raise ValueError(f"faces must be integer indices, got dtype {faces.dtype}")
     lo, hi = int(faces.min()), int(faces.max())
     if lo < 0 or hi >= n_vertices:
-        raise ValueError(
-            f"face indices out of range: found {lo}..{hi} for {n_vertices} vertices"
-        )
+        raise ValueError(f"face indices out of range: found {lo}..{hi} for {n_vertices} vertices")
     if n_vertices > np.iinfo(np.int32).max:
         raise ValueError("more than 2**31 - 1 vertices are not supported")
     return np.ascontiguousarray(faces, dtype=np.int32)

@@ -56,19 +56,29 @@ class Rays:
         if t_max.shape != (n,):
             raise ValueError(f"t_max must have shape ({n},), got {t_max.shape}")
         if np.isnan(t_max).any() or (t_max <= 0).any():
-            raise ValueError("t_max must be positive (inf for an unbounded ray), found "
-                             f"{int((np.isnan(t_max) | (t_max <= 0)).sum())} that are not")
+            raise ValueError(
+                "t_max must be positive (inf for an unbounded ray), found "
+                f"{int((np.isnan(t_max) | (t_max <= 0)).sum())} that are not"
+            )
         self.t_max = np.ascontiguousarray(t_max)
 
     def __len__(self) -> int:
         return len(self.origins)
 
-    def __getitem__(self, index) -> "Rays":
+    def __getitem__(self, index) -> Rays:
         return Rays(self.origins[index], self.directions[index], self.t_max[index])
 
     @classmethod
-    def camera(cls, eye, target, width: int, height: int, fov: float = 45.0,
-               up=(0.0, 1.0, 0.0), jitter=None) -> "Rays":
+    def camera(
+        cls,
+        eye,
+        target,
+        width: int,
+        height: int,
+        fov: float = 45.0,
+        up=(0.0, 1.0, 0.0),
+        jitter=None,
+    ) -> Rays:
         """Pinhole camera rays through pixel centres (or jittered points), row by row from the
         top left.
 
@@ -108,7 +118,9 @@ class Rays:
         if jitter is not None:
             jitter = np.asarray(jitter, np.float64)
             if jitter.shape != (height * width, 2) or not ((jitter >= 0) & (jitter < 1)).all():
-                raise ValueError(f"jitter must be ({height * width}, 2) in [0, 1), got {jitter.shape}")
+                raise ValueError(
+                    f"jitter must be ({height * width}, 2) in [0, 1), got {jitter.shape}"
+                )
             jx, jy = jitter[:, 0].reshape(height, width), jitter[:, 1].reshape(height, width)
         x = ((np.arange(width)[None, :] + jx) / width * 2 - 1) * half_w
         y = (1 - (np.arange(height)[:, None] + jy) / height * 2) * half_h
@@ -118,8 +130,9 @@ class Rays:
         return cls(np.broadcast_to(eye, d.shape), d)
 
     @classmethod
-    def looking_at(cls, bounds, width: int, height: int, fov: float = 45.0,
-                   direction=(0.4, 0.35, 1.0)) -> "Rays":
+    def looking_at(
+        cls, bounds, width: int, height: int, fov: float = 45.0, direction=(0.4, 0.35, 1.0)
+    ) -> Rays:
         """Camera rays at the box ``bounds`` ((2, 3): min, max), seen from ``direction``.
 
         The eye sits at 0.6 times the distance at which the box's bounding sphere would fill the
@@ -129,7 +142,7 @@ class Rays:
         return cls.camera(eye, target, width, height, fov)
 
     @classmethod
-    def random(cls, bounds, n: int, seed: int = 0, margin: float = 0.25) -> "Rays":
+    def random(cls, bounds, n: int, seed: int = 0, margin: float = 0.25) -> Rays:
         """``n`` rays with origins uniform in ``bounds`` grown by ``margin`` of its size on
         every side, and directions uniform on the unit sphere."""
         rng = np.random.default_rng(seed)
@@ -140,7 +153,7 @@ class Rays:
         return cls(origins, random_directions(rng, n))
 
     @classmethod
-    def between(cls, start, end, shorten: float = 1e-4) -> "Rays":
+    def between(cls, start, end, shorten: float = 1e-4) -> Rays:
         """Segments from ``start`` to ``end`` ((N, 3) each), as for shadow rays.
 
         The direction is ``end - start`` and ``t_max = 1 - shorten``, so ``t`` is the fraction
@@ -178,8 +191,10 @@ def _vectors(a, what: str) -> np.ndarray:
     a = np.ascontiguousarray(a, dtype=np.float32)
     finite = np.isfinite(a).all(axis=1)
     if not finite.all():
-        raise ValueError(f"{what} holds NaN or inf in {int((~finite).sum())} rays "
-                         f"(first: ray {int(np.flatnonzero(~finite)[0])})")
+        raise ValueError(
+            f"{what} holds NaN or inf in {int((~finite).sum())} rays "
+            f"(first: ray {int(np.flatnonzero(~finite)[0])})"
+        )
     return a
 
 
@@ -204,7 +219,7 @@ class Hits:
         self.prim_bits = int(prim_bits)
 
     @classmethod
-    def empty(cls, n: int, prim_bits: int = 32) -> "Hits":
+    def empty(cls, n: int, prim_bits: int = 32) -> Hits:
         """``n`` misses."""
         record = np.empty(n, HIT_DTYPE)
         record["t"] = np.inf

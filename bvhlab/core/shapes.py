@@ -73,16 +73,48 @@ def soup(n: int = 10_000, rng=None, size: float = 0.02) -> Mesh:
     return Mesh.from_triangles(np.concatenate([v0, v0 + offsets], axis=1), name=f"soup:{n}")
 
 
-_PHI = (1 + 5 ** 0.5) / 2
+_PHI = (1 + 5**0.5) / 2
 _ICO_VERTICES = np.array(
-    [[-1, _PHI, 0], [1, _PHI, 0], [-1, -_PHI, 0], [1, -_PHI, 0],
-     [0, -1, _PHI], [0, 1, _PHI], [0, -1, -_PHI], [0, 1, -_PHI],
-     [_PHI, 0, -1], [_PHI, 0, 1], [-_PHI, 0, -1], [-_PHI, 0, 1]], dtype=np.float64)
+    [
+        [-1, _PHI, 0],
+        [1, _PHI, 0],
+        [-1, -_PHI, 0],
+        [1, -_PHI, 0],
+        [0, -1, _PHI],
+        [0, 1, _PHI],
+        [0, -1, -_PHI],
+        [0, 1, -_PHI],
+        [_PHI, 0, -1],
+        [_PHI, 0, 1],
+        [-_PHI, 0, -1],
+        [-_PHI, 0, 1],
+    ],
+    dtype=np.float64,
+)
 _ICO_FACES = np.array(
-    [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11],
-     [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
-     [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9],
-     [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
+    [
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ]
+)
 
 
 def geodesic_sphere(n: int = 20_480, noise: float = 0.0, rng=None, name: str = "sphere") -> Mesh:
@@ -101,12 +133,15 @@ def geodesic_sphere(n: int = 20_480, noise: float = 0.0, rng=None, name: str = "
 
     def idx(x, y):  # grid point (x, y) -> its index in one face's list of points
         return offset[x] + y
+
     ua, ub = np.nonzero(np.add.outer(np.arange(f), np.arange(f)) < f)
     da, db = np.nonzero(np.add.outer(np.arange(f), np.arange(f)) < f - 1)
-    local = np.concatenate([
-        np.stack([idx(ua, ub), idx(ua + 1, ub), idx(ua, ub + 1)], axis=1),
-        np.stack([idx(da + 1, db), idx(da + 1, db + 1), idx(da, db + 1)], axis=1),
-    ])
+    local = np.concatenate(
+        [
+            np.stack([idx(ua, ub), idx(ua + 1, ub), idx(ua, ub + 1)], axis=1),
+            np.stack([idx(da + 1, db), idx(da + 1, db + 1), idx(da, db + 1)], axis=1),
+        ]
+    )
     wa, wb = a / f, b / f
     weights = np.stack([1 - wa - wb, wa, wb], axis=1)  # (P, 3) barycentric per grid point
     corners = _ICO_VERTICES[_ICO_FACES]  # (20, 3, 3)
@@ -129,9 +164,12 @@ def terrain(n: int = 20_000, rng=None) -> Mesh:
     k = max(1, int(round((n / 2) ** 0.5)))
     x, z = np.meshgrid(np.linspace(-1, 1, k + 1), np.linspace(-1, 1, k + 1), indexing="xy")
     phase = rng.uniform(0, 2 * np.pi, 4)
-    y = (0.10 * np.sin(3 * x + phase[0]) * np.cos(2 * z + phase[1])
-         + 0.05 * np.sin(7 * x + 5 * z + phase[2]) + 0.02 * np.cos(13 * z + phase[3])
-         + 0.005 * rng.standard_normal(x.shape))
+    y = (
+        0.10 * np.sin(3 * x + phase[0]) * np.cos(2 * z + phase[1])
+        + 0.05 * np.sin(7 * x + 5 * z + phase[2])
+        + 0.02 * np.cos(13 * z + phase[3])
+        + 0.005 * rng.standard_normal(x.shape)
+    )
     vertices = np.stack([x, y, z], axis=-1).reshape(-1, 3)
     row = np.arange(k)[:, None] * (k + 1)
     col = np.arange(k)[None, :]

@@ -26,7 +26,10 @@ BIN_COUNTS = (4, 8, 16, 32, 64)
 def _settings(refit_frames: int):
     from bvhlab import refit
 
-    out = [("naive", lambda m: build_bvh(m, "naive")), ("sah (full sweep)", lambda m: build_bvh(m, "sah"))]
+    out = [
+        ("naive", lambda m: build_bvh(m, "naive")),
+        ("sah (full sweep)", lambda m: build_bvh(m, "sah")),
+    ]
     out += [(f"binned {b}", lambda m, b=b: build_bvh(m, "binned", b)) for b in BIN_COUNTS]
 
     def refitted(m):
@@ -36,14 +39,16 @@ def _settings(refit_frames: int):
         fitted = refit.refit(tree, moved)
         fitted.build_seconds = time.perf_counter() - start
         return fitted
+
     out.append((f"binned 8, refit after {refit_frames} twist frames", refitted))
     return out
 
 
 def _png_base64(rgb) -> str:
-    from bvhlab.core.image import write_png
     import os
     import tempfile
+
+    from bvhlab.core.image import write_png
 
     with tempfile.TemporaryDirectory() as d:
         path = os.path.join(d, "x.png")
@@ -56,21 +61,38 @@ def _scatter_svg(points, xlabel, ylabel, logx=False) -> str:
     """An SVG scatter of labelled points [(x, y, label)], one colour per label."""
     from bvhlab.lab.plots import scatter_svg
 
-    return scatter_svg([("", [(x, y, label, "") for x, y, label in points])], None, xlabel,
-                       ylabel, log_x=logx, panel_width=300, height=300)
+    return scatter_svg(
+        [("", [(x, y, label, "") for x, y, label in points])],
+        None,
+        xlabel,
+        ylabel,
+        log_x=logx,
+        panel_width=300,
+        height=300,
+    )
 
 
-def run(meshes, size: int = 128, refit_frames: int = 5, backends=("numpy", "warp-cpu"),
-        json_path=None, html_path=None, pictures: bool = True) -> list[dict]:
+def run(
+    meshes,
+    size: int = 128,
+    refit_frames: int = 5,
+    backends=("numpy", "warp-cpu"),
+    json_path=None,
+    html_path=None,
+    pictures: bool = True,
+) -> list[dict]:
     """Measure every setting on every mesh; returns the rows (and writes JSON / HTML)."""
     from bvhlab.lab import viz
     from bvhlab.oracle import agreement, intersect_brute
     from bvhlab.trace import trace
 
     rows, sections = [], []
-    header = (f"{'mesh':16s} {'setting':34s} {'build ms':>9s} {'SAH cost':>9s} {'nodes/ray':>9s} "
-              f"{'tris/ray':>8s} " + " ".join(f"{b + ' Mr/s':>14s}" for b in backends)
-              + f" {'B/tri':>6s} {'agree':>6s}")
+    header = (
+        f"{'mesh':16s} {'setting':34s} {'build ms':>9s} {'SAH cost':>9s} {'nodes/ray':>9s} "
+        f"{'tris/ray':>8s} "
+        + " ".join(f"{b + ' Mr/s':>14s}" for b in backends)
+        + f" {'B/tri':>6s} {'agree':>6s}"
+    )
     print(header)
     for name in meshes:
         mesh = load(name)
@@ -102,33 +124,47 @@ def run(meshes, size: int = 128, refit_frames: int = 5, backends=("numpy", "warp
             else:
                 agree = float(agreement(hits.t[sample], t_ref).mean())
             nbytes = stats["bytes"]["nodes"] + stats["bytes"]["tri_index"]
-            row = {"mesh": mesh.name, "setting": label, "build_ms": stats["build_ms"],
-                   "sah_cost": stats["sah_cost"], "nodes_per_ray": float(visited.mean()),
-                   "tris_per_ray": float(tested.mean()),
-                   "mrays_per_s": speeds, "bytes_per_triangle": nbytes / len(mesh),
-                   "agreement": agree}
+            row = {
+                "mesh": mesh.name,
+                "setting": label,
+                "build_ms": stats["build_ms"],
+                "sah_cost": stats["sah_cost"],
+                "nodes_per_ray": float(visited.mean()),
+                "tris_per_ray": float(tested.mean()),
+                "mrays_per_s": speeds,
+                "bytes_per_triangle": nbytes / len(mesh),
+                "agreement": agree,
+            }
             rows.append(row)
-            print(f"{mesh.name[:16]:16s} {label[:34]:34s} {row['build_ms']:9.1f} {row['sah_cost']:9.2f} "
-                  f"{row['nodes_per_ray']:9.1f} {row['tris_per_ray']:8.2f} "
-                  + " ".join(f"{speeds[b]:14.3f}" for b in backends)
-                  + f" {row['bytes_per_triangle']:6.1f} {agree:6.3f}", flush=True)
+            print(
+                f"{mesh.name[:16]:16s} {label[:34]:34s} {row['build_ms']:9.1f} {row['sah_cost']:9.2f} "
+                f"{row['nodes_per_ray']:9.1f} {row['tris_per_ray']:8.2f} "
+                + " ".join(f"{speeds[b]:14.3f}" for b in backends)
+                + f" {row['bytes_per_triangle']:6.1f} {agree:6.3f}",
+                flush=True,
+            )
             if pictures and html_path and label in ("naive", "binned 8"):
                 img, _ = viz.traversal_heatmap(tree, 160, 160, "nodes", vmax=120)
                 pics.append((f"{label}: nodes visited per ray", _png_base64(img)))
         rows += _warp_reference(mesh, rays, sample, t_ref)
         if html_path:
-            sections.append(_section(mesh, [r for r in rows if r["mesh"] == mesh.name], pics,
-                                     pictures, backends))
+            sections.append(
+                _section(
+                    mesh, [r for r in rows if r["mesh"] == mesh.name], pics, pictures, backends
+                )
+            )
     if json_path:
         with open(json_path, "w") as f:
             json.dump(rows, f, indent=1)
     if html_path:
         with open(html_path, "w") as f:
-            f.write("<!doctype html><html><head><meta charset='utf-8'><title>bvhlab compare</title>"
-                    "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}"
-                    "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}"
-                    "figure{display:inline-block;margin:0 1em 1em 0}</style></head><body>"
-                    "<h1>bvhlab build heuristics</h1>" + "".join(sections) + "</body></html>")
+            f.write(
+                "<!doctype html><html><head><meta charset='utf-8'><title>bvhlab compare</title>"
+                "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}"
+                "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}"
+                "figure{display:inline-block;margin:0 1em 1em 0}</style></head><body>"
+                "<h1>bvhlab build heuristics</h1>" + "".join(sections) + "</body></html>"
+            )
     return rows
 
 
@@ -152,10 +188,19 @@ def _warp_reference(mesh, rays, sample, t_ref) -> list[dict]:
         except peers.Unavailable:
             return out
         agree = float(agreement(fetch()[sample], t_ref).mean())
-        out.append({"mesh": mesh.name, "setting": f"wp.Mesh {constructor} (reference)",
-                    "build_ms": build_ms, "wp_mesh_cpu_mrays_per_s": mrays, "agreement": agree})
-        print(f"{mesh.name[:16]:16s} {'wp.Mesh ' + constructor + ' (reference)':34s} "
-              f"{build_ms:9.1f}   (wp.Mesh query, 1 thread: {mrays:.3f} Mrays/s, agree {agree:.3f})")
+        out.append(
+            {
+                "mesh": mesh.name,
+                "setting": f"wp.Mesh {constructor} (reference)",
+                "build_ms": build_ms,
+                "wp_mesh_cpu_mrays_per_s": mrays,
+                "agreement": agree,
+            }
+        )
+        print(
+            f"{mesh.name[:16]:16s} {'wp.Mesh ' + constructor + ' (reference)':34s} "
+            f"{build_ms:9.1f}   (wp.Mesh query, 1 thread: {mrays:.3f} Mrays/s, agree {agree:.3f})"
+        )
     return out
 
 
@@ -163,40 +208,69 @@ def _section(mesh, rows, pics, pictures, backends) -> str:
     ours = [r for r in rows if "sah_cost" in r]
     cells = "".join(
         f"<tr><td style='text-align:left'>{html.escape(r['setting'])}</td><td>{r['build_ms']:.1f}</td>"
-        + (f"<td>{r['sah_cost']:.2f}</td><td>{r['nodes_per_ray']:.1f}</td><td>{r['tris_per_ray']:.2f}</td>"
-           + "".join(f"<td>{r['mrays_per_s'][b]:.3f}</td>" for b in backends)
-           + f"<td>{r['bytes_per_triangle']:.1f}</td><td>{r['agreement']:.3f}</td>"
-           if "sah_cost" in r else
-           f"<td colspan='99' style='text-align:left'>wp.Mesh CPU query, one thread: "
-           f"{r.get('wp_mesh_cpu_mrays_per_s', float('nan')):.3f} Mrays/s</td>") + "</tr>"
-        for r in rows)
-    head = ("<tr><th>setting</th><th>build ms</th><th>SAH cost</th><th>nodes/ray</th><th>tris/ray</th>"
-            + "".join(f"<th>{b} Mrays/s</th>" for b in backends) + "<th>bytes/tri</th><th>agree</th></tr>")
-    plot1 = _scatter_svg([(r["build_ms"], r["sah_cost"], r["setting"].split(",")[0]) for r in ours],
-                         "build time (ms, log)", "SAH cost", logx=True)
+        + (
+            f"<td>{r['sah_cost']:.2f}</td><td>{r['nodes_per_ray']:.1f}</td><td>{r['tris_per_ray']:.2f}</td>"
+            + "".join(f"<td>{r['mrays_per_s'][b]:.3f}</td>" for b in backends)
+            + f"<td>{r['bytes_per_triangle']:.1f}</td><td>{r['agreement']:.3f}</td>"
+            if "sah_cost" in r
+            else f"<td colspan='99' style='text-align:left'>wp.Mesh CPU query, one thread: "
+            f"{r.get('wp_mesh_cpu_mrays_per_s', float('nan')):.3f} Mrays/s</td>"
+        )
+        + "</tr>"
+        for r in rows
+    )
+    head = (
+        "<tr><th>setting</th><th>build ms</th><th>SAH cost</th><th>nodes/ray</th><th>tris/ray</th>"
+        + "".join(f"<th>{b} Mrays/s</th>" for b in backends)
+        + "<th>bytes/tri</th><th>agree</th></tr>"
+    )
+    plot1 = _scatter_svg(
+        [(r["build_ms"], r["sah_cost"], r["setting"].split(",")[0]) for r in ours],
+        "build time (ms, log)",
+        "SAH cost",
+        logx=True,
+    )
     main = backends[-1]
-    plot2 = _scatter_svg([(r["build_ms"], r["mrays_per_s"][main], r["setting"].split(",")[0])
-                          for r in ours if np.isfinite(r["mrays_per_s"][main])],
-                         "build time (ms, log)", f"{main} Mrays/s", logx=True)
-    plot3 = _scatter_svg([(r["mrays_per_s"]["numpy"], 1 - r["agreement"], r["setting"].split(",")[0])
-                          for r in ours], "numpy Mrays/s", "disagreement with the oracle")
-    figs = "".join(f"<figure><img src='data:image/png;base64,{b64}'><figcaption>{html.escape(c)}"
-                   f"</figcaption></figure>" for c, b64 in pics)
+    plot2 = _scatter_svg(
+        [
+            (r["build_ms"], r["mrays_per_s"][main], r["setting"].split(",")[0])
+            for r in ours
+            if np.isfinite(r["mrays_per_s"][main])
+        ],
+        "build time (ms, log)",
+        f"{main} Mrays/s",
+        logx=True,
+    )
+    plot3 = _scatter_svg(
+        [(r["mrays_per_s"]["numpy"], 1 - r["agreement"], r["setting"].split(",")[0]) for r in ours],
+        "numpy Mrays/s",
+        "disagreement with the oracle",
+    )
+    figs = "".join(
+        f"<figure><img src='data:image/png;base64,{b64}'><figcaption>{html.escape(c)}"
+        f"</figcaption></figure>"
+        for c, b64 in pics
+    )
     if pictures:
         try:
-            from bvhlab.lab import viz
             import os
             import tempfile
+
+            from bvhlab.lab import viz
 
             with tempfile.TemporaryDirectory() as d:
                 path = os.path.join(d, "levels.png")
                 viz.plot_levels(build_bvh(mesh, "binned"), range(0, 5), out=path, size=360)
                 with open(path, "rb") as f:
                     b64 = base64.b64encode(f.read()).decode()
-            figs += (f"<figure><img src='data:image/png;base64,{b64}'><figcaption>binned 8: "
-                     f"levels 0-4</figcaption></figure>")
+            figs += (
+                f"<figure><img src='data:image/png;base64,{b64}'><figcaption>binned 8: "
+                f"levels 0-4</figcaption></figure>"
+            )
         except ImportError:
             figs += "<p>(level view skipped: pyvista is not installed)</p>"
-    return (f"<h2>{html.escape(mesh.name)} ({len(mesh)} triangles)</h2><table>{head}{cells}</table>"
-            f"<h3>build time against SAH cost</h3>{plot1}<h3>trace speed against build time</h3>{plot2}"
-            f"<h3>speed against error</h3>{plot3}<h3>pictures</h3>{figs}")
+    return (
+        f"<h2>{html.escape(mesh.name)} ({len(mesh)} triangles)</h2><table>{head}{cells}</table>"
+        f"<h3>build time against SAH cost</h3>{plot1}<h3>trace speed against build time</h3>{plot2}"
+        f"<h3>speed against error</h3>{plot3}<h3>pictures</h3>{figs}"
+    )

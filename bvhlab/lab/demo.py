@@ -32,22 +32,32 @@ def run(scene: str = "spiky:100000", out: str = "demo.png", size: int = 512) -> 
     rays = Rays.looking_at(mesh.bounds, size, size)
     rows = []
     print(f"{mesh.name}: {len(mesh)} triangles, {len(rays)} primary rays (numpy traversal)")
-    print(f"{'method':8s} {'build ms':>9s} {'SAH cost':>9s} {'depth':>6s} {'nodes':>8s} "
-          f"{'Mrays/s':>8s} {'nodes/ray':>10s} {'tris/ray':>9s}")
+    print(
+        f"{'method':8s} {'build ms':>9s} {'SAH cost':>9s} {'depth':>6s} {'nodes':>8s} "
+        f"{'Mrays/s':>8s} {'nodes/ray':>10s} {'tris/ray':>9s}"
+    )
     for method in ("naive", "sah", "binned"):
         bvh = build_bvh(mesh, method)
         stats = bvh.stats()
         start = time.perf_counter()
         hits, visited, tested = intersect(bvh, rays, counters=True, threads=None)
         seconds = time.perf_counter() - start
-        row = {"method": method, "build_ms": stats["build_ms"], "sah_cost": stats["sah_cost"],
-               "depth": stats["depth"], "nodes": stats["nodes"],
-               "mrays_per_s": len(rays) / seconds / 1e6,
-               "nodes_per_ray": float(visited.mean()), "tris_per_ray": float(tested.mean())}
+        row = {
+            "method": method,
+            "build_ms": stats["build_ms"],
+            "sah_cost": stats["sah_cost"],
+            "depth": stats["depth"],
+            "nodes": stats["nodes"],
+            "mrays_per_s": len(rays) / seconds / 1e6,
+            "nodes_per_ray": float(visited.mean()),
+            "tris_per_ray": float(tested.mean()),
+        }
         rows.append(row)
-        print(f"{method:8s} {row['build_ms']:9.1f} {row['sah_cost']:9.2f} {row['depth']:6d} "
-              f"{row['nodes']:8d} {row['mrays_per_s']:8.3f} {row['nodes_per_ray']:10.1f} "
-              f"{row['tris_per_ray']:9.2f}")
+        print(
+            f"{method:8s} {row['build_ms']:9.1f} {row['sah_cost']:9.2f} {row['depth']:6d} "
+            f"{row['nodes']:8d} {row['mrays_per_s']:8.3f} {row['nodes_per_ray']:10.1f} "
+            f"{row['tris_per_ray']:9.2f}"
+        )
     if out:
         from bvhlab.core.image import write_png
 
@@ -56,14 +66,21 @@ def run(scene: str = "spiky:100000", out: str = "demo.png", size: int = 512) -> 
     return rows
 
 
-def run_world(name: str = "article10", out: str = "world.png", size: int = 512,
-              backend: str = "warp-cpu", count: int | None = None) -> dict:
+def run_world(
+    name: str = "article10",
+    out: str = "world.png",
+    size: int = 512,
+    backend: str = "warp-cpu",
+    count: int | None = None,
+) -> dict:
     """Render one of :mod:`bvhlab.scenes.worlds` (TLAS + BLAS) with diffuse grey shading."""
     from bvhlab import tlas
     from bvhlab.scenes import worlds
 
     kwargs = {} if count is None else {"count": count}
-    scene = getattr(worlds, name)(**kwargs) if name != "article6" else worlds.article6(0.5, **kwargs)
+    scene = (
+        getattr(worlds, name)(**kwargs) if name != "article6" else worlds.article6(0.5, **kwargs)
+    )
     top = tlas.build(scene)
     bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])
     rays = Rays.looking_at(bounds, size, size, direction=(0.3, 1.0, 0.8))
@@ -75,14 +92,18 @@ def run_world(name: str = "article10", out: str = "world.png", size: int = 512,
 
         hits = intersect_instanced(top, rays, backend=backend)
     seconds = time.perf_counter() - start
-    print(f"{name}: {len(scene)} instances, {scene.triangle_count} instanced triangles; TLAS "
-          f"{1e3 * top.build_seconds:.1f} ms; {len(rays)} rays in {seconds:.2f} s on {backend}")
+    print(
+        f"{name}: {len(scene)} instances, {scene.triangle_count} instanced triangles; TLAS "
+        f"{1e3 * top.build_seconds:.1f} ms; {len(rays)} rays in {seconds:.2f} s on {backend}"
+    )
     from bvhlab.shading import Scene, surface_at
 
     found = hits.hit
     s = surface_at(Scene(top, (0.8, 0.85, 0.9), -1), hits, rays.origins, rays.directions)
     rgb = np.zeros((len(rays), 3), np.float32)
-    rgb[s.ray] = (0.1 + 0.85 * np.maximum(s.normal @ LIGHT, 0))[:, None] * np.array([0.8, 0.85, 0.9])
+    rgb[s.ray] = (0.1 + 0.85 * np.maximum(s.normal @ LIGHT, 0))[:, None] * np.array(
+        [0.8, 0.85, 0.9]
+    )
     if out:
         from bvhlab.core.image import write_png
 

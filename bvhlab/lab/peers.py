@@ -49,7 +49,9 @@ def embree(mesh: Mesh):
             else:
                 out = scene.run(o, d, dists=tfar.copy(), output=1)
                 last["t"] = np.where(out["primID"] >= 0, out["tfar"], np.inf).astype(np.float32)
+
         return run, lambda: last["t"]
+
     return prepare
 
 
@@ -60,7 +62,9 @@ def open3d(mesh: Mesh):
     except Exception as err:  # ImportError, or OSError for a missing libusb
         raise Unavailable(f"open3d: {err}") from None
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices), o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    scene.add_triangles(
+        o3d.core.Tensor(mesh.vertices), o3d.core.Tensor(mesh.faces.astype(np.uint32))
+    )
 
     def prepare(rays: Rays, any_hit: bool = False):
         tensor = o3d.core.Tensor(np.concatenate([rays.origins, rays.directions], 1))
@@ -77,7 +81,9 @@ def open3d(mesh: Mesh):
             else:
                 t = scene.cast_rays(tensor)["t_hit"].numpy()
                 last["t"] = np.where(t < tfar, t, np.inf).astype(np.float32)
+
         return run, lambda: last["t"]
+
     return prepare
 
 
@@ -85,6 +91,7 @@ def warp_mesh(mesh: Mesh, device: str = "cpu", constructor: str = "sah"):
     """warp's ``wp.Mesh`` with ``bvh_constructor=constructor`` and ``mesh_query_ray``."""
     try:
         from bvhlab.backends.warp_trace import _warp
+
         wp = _warp()
         from bvhlab.kernels import peers
     except (ImportError, ValueError) as err:
@@ -92,9 +99,11 @@ def warp_mesh(mesh: Mesh, device: str = "cpu", constructor: str = "sah"):
     if device != "cpu" and not wp.is_cuda_available():
         raise Unavailable("warp: no CUDA device")
     try:
-        wmesh = wp.Mesh(wp.array(mesh.vertices, dtype=wp.vec3, device=device),
-                        wp.array(mesh.faces.reshape(-1), dtype=wp.int32, device=device),
-                        bvh_constructor=constructor)
+        wmesh = wp.Mesh(
+            wp.array(mesh.vertices, dtype=wp.vec3, device=device),
+            wp.array(mesh.faces.reshape(-1), dtype=wp.int32, device=device),
+            bvh_constructor=constructor,
+        )
     except (RuntimeError, ValueError) as err:
         raise Unavailable(f"wp.Mesh({constructor}) on {device}: {err}") from None
 
@@ -107,14 +116,20 @@ def warp_mesh(mesh: Mesh, device: str = "cpu", constructor: str = "sah"):
         hits = wp.empty(len(rays), dtype=Hit, device=device)
 
         def run():
-            wp.launch(peers.mesh_closest_hit, dim=len(rays), device=device,
-                      inputs=[wmesh.id, o, d, tm, int(any_hit), hits])
+            wp.launch(
+                peers.mesh_closest_hit,
+                dim=len(rays),
+                device=device,
+                inputs=[wmesh.id, o, d, tm, int(any_hit), hits],
+            )
             wp.synchronize_device(device)
 
         def fetch():
             return hits.numpy().view(HIT_DTYPE)["t"].copy()
+
         run.keep = wmesh  # the mesh must outlive the launches
         return run, fetch
+
     return prepare
 
 
@@ -130,12 +145,15 @@ def trimesh_python(mesh: Mesh):
 
         def run():
             loc, index_ray, _ = intersector.intersects_location(
-                rays.origins, rays.directions, multiple_hits=False)
+                rays.origins, rays.directions, multiple_hits=False
+            )
             t = np.full(len(rays), np.inf, np.float32)
             dist = np.einsum("ij,ij->i", loc - rays.origins[index_ray], rays.directions[index_ray])
             dist /= np.einsum("ij,ij->i", rays.directions[index_ray], rays.directions[index_ray])
             ok = dist < rays.t_max[index_ray]
             t[index_ray[ok]] = dist[ok]
             last["t"] = np.where(np.isfinite(t), 0.0, np.inf).astype(np.float32) if any_hit else t
+
         return run, lambda: last["t"]
+
     return prepare

@@ -46,8 +46,10 @@ def run(quick: bool = False, backends=("numpy", "warp-cpu"), json_path=None, svg
     from bvhlab.scenes.hardcases import cases
 
     rows = []
-    print(f"{'case':52s} {'variant':26s} {'backend':9s} {'Mrays/s':>8s} {'leaks':>8s} "
-          f"{'false':>8s} {'max rel t err':>13s}")
+    print(
+        f"{'case':52s} {'variant':26s} {'backend':9s} {'Mrays/s':>8s} {'leaks':>8s} "
+        f"{'false':>8s} {'max rel t err':>13s}"
+    )
     for case in cases(quick):
         tree = build_bvh(case.mesh, "binned")
         _, t_ref = intersect_brute(case.mesh, case.rays, watertight=True)
@@ -62,15 +64,23 @@ def run(quick: bool = False, backends=("numpy", "warp-cpu"), json_path=None, svg
                 hit = hits.hit
                 both = hit & np.isfinite(t_ref)
                 rel = np.abs(hits.t[both] - t_ref[both]) / np.maximum(np.abs(t_ref[both]), 1e-30)
-                row = {"case": case.name, "variant": name, "backend": backend,
-                       "rays": len(case.rays), "mrays_per_s": len(case.rays) / seconds / 1e6,
-                       "leak_rate": float((must & ~hit).mean()),
-                       "false_hit_rate": float((hit & ~np.isfinite(t_ref)).mean()),
-                       "max_rel_t_error": float(rel.max()) if len(rel) else 0.0}
+                row = {
+                    "case": case.name,
+                    "variant": name,
+                    "backend": backend,
+                    "rays": len(case.rays),
+                    "mrays_per_s": len(case.rays) / seconds / 1e6,
+                    "leak_rate": float((must & ~hit).mean()),
+                    "false_hit_rate": float((hit & ~np.isfinite(t_ref)).mean()),
+                    "max_rel_t_error": float(rel.max()) if len(rel) else 0.0,
+                }
                 rows.append(row)
-                print(f"{case.name[:52]:52s} {name[:26]:26s} {backend:9s} {row['mrays_per_s']:8.3f} "
-                      f"{row['leak_rate']:8.2%} {row['false_hit_rate']:8.2%} "
-                      f"{row['max_rel_t_error']:13.2e}", flush=True)
+                print(
+                    f"{case.name[:52]:52s} {name[:26]:26s} {backend:9s} {row['mrays_per_s']:8.3f} "
+                    f"{row['leak_rate']:8.2%} {row['false_hit_rate']:8.2%} "
+                    f"{row['max_rel_t_error']:13.2e}",
+                    flush=True,
+                )
     if json_path:
         with open(json_path, "w") as f:
             json.dump(rows, f, indent=1)
@@ -91,8 +101,20 @@ def write_svg(rows, path) -> None:
         p["rays"] += r["rays"]
         p["seconds"] += r["rays"] / (r["mrays_per_s"] * 1e6)
         p["bad"] += (r["leak_rate"] + r["false_hit_rate"]) * r["rays"]
-    scatter_svg([("all hard cases", [(p["rays"] / p["seconds"] / 1e6, p["bad"] / p["rays"],
-                                      variant, backend)
-                                     for (variant, backend), p in points.items()])],
-                path, "Mrays/s (log)", "leaks + false hits (fraction of rays)",
-                "Intersection variants: speed against error", log_x=True, panel_width=420)
+    scatter_svg(
+        [
+            (
+                "all hard cases",
+                [
+                    (p["rays"] / p["seconds"] / 1e6, p["bad"] / p["rays"], variant, backend)
+                    for (variant, backend), p in points.items()
+                ],
+            )
+        ],
+        path,
+        "Mrays/s (log)",
+        "leaks + false hits (fraction of rays)",
+        "Intersection variants: speed against error",
+        log_x=True,
+        panel_width=420,
+    )

@@ -18,10 +18,18 @@ RAMP = np.array([[0.02, 0.02, 0.12], [0.35, 0.05, 0.45], [0.85, 0.25, 0.15], [1.
 
 # a 3x5 bitmap font for the colour bar's numbers
 _GLYPHS = {
-    "0": "111101101101111", "1": "010110010010111", "2": "111001111100111",
-    "3": "111001111001111", "4": "101101111001001", "5": "111100111001111",
-    "6": "111100111101111", "7": "111001001001001", "8": "111101111101111",
-    "9": "111101111001111", ".": "000000000000010", " ": "000000000000000",
+    "0": "111101101101111",
+    "1": "010110010010111",
+    "2": "111001111100111",
+    "3": "111001111001111",
+    "4": "101101111001001",
+    "5": "111100111001111",
+    "6": "111100111101111",
+    "7": "111001001001001",
+    "8": "111101111101111",
+    "9": "111101111001111",
+    ".": "000000000000010",
+    " ": "000000000000000",
 }
 
 
@@ -38,12 +46,13 @@ def _text(img, text: str, x: int, y: int, scale: int = 2, colour=(1.0, 1.0, 1.0)
         bits = np.array([int(b) for b in _GLYPHS.get(ch, _GLYPHS[" "])], bool).reshape(5, 3)
         block = np.kron(bits, np.ones((scale, scale), bool))
         x0 = x + k * 4 * scale
-        region = img[y:y + block.shape[0], x0:x0 + block.shape[1]]
+        region = img[y : y + block.shape[0], x0 : x0 + block.shape[1]]
         region[block[: region.shape[0], : region.shape[1]]] = colour
 
 
-def heatmap_image(values: np.ndarray, width: int, height: int, vmax: float | None = None,
-                  bar: int = 48) -> np.ndarray:
+def heatmap_image(
+    values: np.ndarray, width: int, height: int, vmax: float | None = None, bar: int = 48
+) -> np.ndarray:
     """An (height, width + bar, 3) float image of ``values`` ((height * width,), row by row)
     with a colour bar on the right, labelled 0 at the bottom and ``vmax`` at the top."""
     values = np.asarray(values, np.float64)
@@ -54,15 +63,22 @@ def heatmap_image(values: np.ndarray, width: int, height: int, vmax: float | Non
     img = np.zeros((height, width + bar, 3))
     img[:, :width] = colormap(values.reshape(height, width) / vmax)
     ramp = colormap(np.linspace(1, 0, height))[:, None, :]
-    img[:, width + 8: width + 20] = ramp
+    img[:, width + 8 : width + 20] = ramp
     scale = max(1, height // 160)
     _text(img, f"{vmax:.0f}", width + 22, 2, scale)
     _text(img, "0", width + 22, height - 6 * scale - 2, scale)
     return img
 
 
-def traversal_heatmap(bvh: BVH, width: int = 256, height: int = 256, what: str = "nodes",
-                      rays: Rays | None = None, vmax: float | None = None, **options):
+def traversal_heatmap(
+    bvh: BVH,
+    width: int = 256,
+    height: int = 256,
+    what: str = "nodes",
+    rays: Rays | None = None,
+    vmax: float | None = None,
+    **options,
+):
     """Heat map of nodes visited (``what="nodes"``) or triangles tested (``"tris"``) per primary
     ray; returns ``(image, counts)``. ``options`` go to :func:`bvhlab.traverse.intersect`."""
     from bvhlab.traverse import intersect
@@ -95,8 +111,22 @@ def level_lines(bvh, depths=None, leaves_only: bool = False, nodes=None):
     lo, hi = bvh.nodes["aabb_min"][ids], bvh.nodes["aabb_max"][ids]
     pick = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)])  # box corners
     corners = np.where(pick[None] == 0, lo[:, None], hi[:, None]).reshape(-1, 3)
-    edges = np.array([[0, 1], [2, 3], [4, 5], [6, 7], [0, 2], [1, 3], [4, 6], [5, 7],
-                      [0, 4], [1, 5], [2, 6], [3, 7]])
+    edges = np.array(
+        [
+            [0, 1],
+            [2, 3],
+            [4, 5],
+            [6, 7],
+            [0, 2],
+            [1, 3],
+            [4, 6],
+            [5, 7],
+            [0, 4],
+            [1, 5],
+            [2, 6],
+            [3, 7],
+        ]
+    )
     seg = (edges[None] + 8 * np.arange(len(ids))[:, None, None]).reshape(-1, 2)
     lines = np.concatenate([np.full((len(seg), 1), 2), seg], axis=1).ravel()
     data = pv.PolyData(corners, lines=lines)
@@ -104,8 +134,16 @@ def level_lines(bvh, depths=None, leaves_only: bool = False, nodes=None):
     return data
 
 
-def plot_levels(bvh: BVH, depths=None, out: str | None = None, size: int = 768,
-                show_mesh: bool = True, leaves_only: bool = False, nodes=None, ray=None):
+def plot_levels(
+    bvh: BVH,
+    depths=None,
+    out: str | None = None,
+    size: int = 768,
+    show_mesh: bool = True,
+    leaves_only: bool = False,
+    nodes=None,
+    ray=None,
+):
     """Draw node boxes coloured by depth (and the mesh): those at ``depths``, only leaves, or the
     given ``nodes`` (for example ``traverse.visited_nodes(bvh, rays)[0]``, with ``ray`` = that
     ray's (origin, end) drawn as a line). Off screen to ``out`` (PNG) when given, else an
@@ -124,11 +162,13 @@ def plot_levels(bvh: BVH, depths=None, out: str | None = None, size: int = 768,
         m = bvh.mesh
         faces = np.concatenate([np.full((len(m.faces), 1), 3), m.faces], axis=1).ravel()
         plotter.add_mesh(pv.PolyData(m.vertices, faces), color="lightgrey", opacity=0.35)
-    plotter.add_mesh(level_lines(bvh, depths, leaves_only, nodes), scalars="depth",
-                     cmap="plasma", line_width=1)
+    plotter.add_mesh(
+        level_lines(bvh, depths, leaves_only, nodes), scalars="depth", cmap="plasma", line_width=1
+    )
     if ray is not None:
-        plotter.add_mesh(pv.Line(np.asarray(ray[0], float), np.asarray(ray[1], float)),
-                         color="red", line_width=3)
+        plotter.add_mesh(
+            pv.Line(np.asarray(ray[0], float), np.asarray(ray[1], float)), color="red", line_width=3
+        )
     plotter.view_isometric()
     if out is not None:
         plotter.screenshot(out)

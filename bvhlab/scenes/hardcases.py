@@ -31,20 +31,35 @@ def _aimed(mesh: Mesh, targets: np.ndarray, centre: np.ndarray, distance: float)
     return Rays(targets + distance * away, -distance * away)
 
 
-def closed_mesh_case(at: str = "vertices", offset: float = 0.0, scale: float = 1.0,
-                     n: int = 20_000, noise: float = 0.02) -> Case:
+def closed_mesh_case(
+    at: str = "vertices",
+    offset: float = 0.0,
+    scale: float = 1.0,
+    n: int = 20_000,
+    noise: float = 0.02,
+) -> Case:
     """A closed bumpy sphere (radius ``scale``, centred at ``(offset, offset, offset)``), with
     rays from outside aimed exactly at its vertices or at the midpoints of its edges."""
     base = geodesic_sphere(n, noise=noise, rng=3)
     centre = np.full(3, offset, np.float64)
-    mesh = Mesh(base.vertices.astype(np.float64) * scale + centre, base.faces,
-                name=f"closed sphere x{scale:g} at {offset:g}")
+    mesh = Mesh(
+        base.vertices.astype(np.float64) * scale + centre,
+        base.faces,
+        name=f"closed sphere x{scale:g} at {offset:g}",
+    )
     v = mesh.vertices.astype(np.float64)  # the float32 vertices, exactly
     if at == "vertices":
         targets = v
     else:
-        e = np.unique(np.sort(np.concatenate([mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]],
-                                              mesh.faces[:, [2, 0]]]), axis=1), axis=0)
+        e = np.unique(
+            np.sort(
+                np.concatenate(
+                    [mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]], mesh.faces[:, [2, 0]]]
+                ),
+                axis=1,
+            ),
+            axis=0,
+        )
         targets = (v[e[:, 0]] + v[e[:, 1]]) / 2
     rays = _aimed(mesh, targets, centre, 3.0 * scale)
     # far from the origin float32 rounds a unit sphere's vertices onto a coarse grid; from
@@ -82,7 +97,9 @@ def degenerate_case(n: int = 2000, seed: int = 0) -> Case:
     base = rng.uniform(-1, 1, (n, 1, 3)) + rng.uniform(-0.05, 0.05, (n, 3, 3))
     zero = base.copy()
     zero[: n // 4, 2] = zero[: n // 4, 1]  # a repeated corner: zero area
-    zero[n // 4: n // 2, 2] = (zero[n // 4: n // 2, 0] + zero[n // 4: n // 2, 1]) / 2  # collinear
+    zero[n // 4 : n // 2, 2] = (
+        zero[n // 4 : n // 2, 0] + zero[n // 4 : n // 2, 1]
+    ) / 2  # collinear
     sliver = base[: n // 4].copy()
     sliver[:, 2] = sliver[:, 0] + 1e-6 * (sliver[:, 1] - sliver[:, 0])[:, ::-1]
     tris = np.concatenate([zero, sliver, base[: n // 4]])  # the last block duplicates triangles
@@ -90,8 +107,9 @@ def degenerate_case(n: int = 2000, seed: int = 0) -> Case:
     tris = np.concatenate([tris, flat, flat])  # coplanar overlapping pairs, twice
     mesh = Mesh.from_triangles(tris, name="degenerate soup")
     rays = Rays.random(mesh.bounds, 4000, seed=seed)
-    return Case("zero-area, sliver, duplicate and coplanar triangles", mesh, rays,
-                np.zeros(len(rays), bool))
+    return Case(
+        "zero-area, sliver, duplicate and coplanar triangles", mesh, rays, np.zeros(len(rays), bool)
+    )
 
 
 def cases(quick: bool = False) -> list[Case]:
@@ -116,6 +134,9 @@ def builder_cases(n: int = 1_000_000) -> dict[str, Mesh]:
     tiny = scale[:, None, None] * np.array([[0, 0, 0], [1e-3, 0, 0], [0, 1e-3, 0]])[None]
     tiny = tiny + scale[:, None, None] * np.array([1.0, 1.0, 0.0])
     huge = np.array([[[-10, -10, 0.5], [10, -10, 0.5], [0, 10, 0.5]]])
-    return {"one spot": Mesh.from_triangles(spot, name=f"{n} triangles in one spot"),
-            "huge over tiny": Mesh.from_triangles(np.concatenate([huge, tiny]),
-                                                  name="one huge triangle over tiny ones")}
+    return {
+        "one spot": Mesh.from_triangles(spot, name=f"{n} triangles in one spot"),
+        "huge over tiny": Mesh.from_triangles(
+            np.concatenate([huge, tiny]), name="one huge triangle over tiny ones"
+        ),
+    }

@@ -22,8 +22,15 @@ def article5(mesh="spiky:20000", blas=None) -> Instances:
     """Article 5: two instances of one mesh, side by side, one turned."""
     blas = blas or _blas(mesh)
     size = float(np.max(blas.nodes[0]["aabb_max"] - blas.nodes[0]["aabb_min"]))
-    return Instances.of(blas, np.stack([translation([-0.6 * size, 0, 0]),
-                                        translation([0.6 * size, 0, 0]) @ rotation([0, 1, 0], 1.0)]))
+    return Instances.of(
+        blas,
+        np.stack(
+            [
+                translation([-0.6 * size, 0, 0]),
+                translation([0.6 * size, 0, 0]) @ rotation([0, 1, 0], 1.0),
+            ]
+        ),
+    )
 
 
 def article6(time: float = 0.0, mesh="icosphere:2000", count: int = 256, blas=None) -> Instances:
@@ -54,6 +61,8 @@ def article10(count: int = 11_042, mesh="spiky:20000", seed: int = 10, blas=None
     angle = rng.uniform(0, 2 * np.pi, count)
     c, s = np.cos(angle), np.sin(angle)
     m[:, 0, 0], m[:, 0, 2], m[:, 2, 0], m[:, 2, 2] = c, s, -s, c
-    m[:, :3, 3] = np.stack([rng.uniform(-extent, extent, count), np.zeros(count),
-                            rng.uniform(-extent, extent, count)], axis=1)
+    m[:, :3, 3] = np.stack(
+        [rng.uniform(-extent, extent, count), np.zeros(count), rng.uniform(-extent, extent, count)],
+        axis=1,
+    )
     return Instances.of(blas, m)

@@ -1,0 +1,31 @@
+"""The ``bvhlab`` command line: one module per command, each with ``register(sub)`` and ``run(args)``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from bvhlab.cli import bench, build, compare, demo, render, robustness, trace, viz
+
+COMMANDS = (build, trace, demo, bench, render, viz, compare, robustness)
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="bvhlab", description=__doc__)
+    sub = top.add_subparsers(dest="command", required=True)
+    for command in COMMANDS:
+        command.register(sub)
+    return top
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as err:
+        print(f"bvhlab: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
