@@ -1,29 +1,49 @@
 """Stage 3 (article 3): binned SAH.
 
-Per node and axis, the centroid range is cut into :data:`BINS` equal bins; each bin keeps a
-triangle count and the box of its triangles, and the ``BINS - 1`` planes between bins are the
-candidate splits, with cost ``n_L * A_L + n_R * A_R``. A node becomes a leaf when no candidate
-beats ``n * A_node`` (or when every axis has a flat centroid range).
+Per node and axis, the centroid range is cut into ``bins`` equal bins,
 
-Because :mod:`bvhlab.build` keeps every node's triangles sorted by centroid along each axis, the
-triangles of one bin are contiguous, so the bin boxes are one ``reduceat`` per axis and level
-(no scattered min/max updates).
+.. math:: b = \\min\\left(B - 1, \\left\\lfloor B \\, \\frac{c - c_{min}}{c_{max} - c_{min}}
+          \\right\\rfloor\\right);
+
+each bin keeps a triangle count and the box of its triangles, and the ``B - 1`` planes between
+bins are the candidate splits, scored by a left and a right sweep over the bins with the cost
+rule's ``c_trav A + c_int (n_L A_L + n_R A_R)``. A node becomes a leaf when no candidate beats
+``c_int n A`` (or when every axis has a flat centroid range).
+
+The bin pass is a counting pass over the whole level: one bin key per slot (``bin * S + node``),
+``np.bincount`` for the counts and ``np.minimum.at`` / ``np.maximum.at`` for the bin boxes, so the
+working arrays need no sorted order at all and the engine moves one unsorted slot order per level
+(:mod:`bvhlab.build` with ``presorted=False``).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from bvhlab import build as _build
-from bvhlab.core.bvh import BVH, box_area
+from bvhlab.core.bvh import BVH, cost_rule
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 
 #: Article 3's bin count.
 BINS = 8
+#: The documented range of ``bins``: at least two bins, at most this many (more bins than a
+#: full sweep's candidates buy nothing, and the per-level bin arrays grow as bins x nodes).
+MAX_BINS = 1024
 
 
-def build(mesh: Mesh | str, bins: int = BINS, traversal_cost: float = 0.0) -> BVH:
+def check_bins(bins) -> int:
+    """``bins`` as an int, or a ValueError: an integer in ``2 .. MAX_BINS``."""
+    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)):
+        raise ValueError(f"bins must be an integer in 2..{MAX_BINS}, got {bins!r}")
+    if not 2 <= bins <= MAX_BINS:
+        raise ValueError(f"bins must be an integer in 2..{MAX_BINS}, got {bins}")
+    return int(bins)
+
+
+def build(mesh: Mesh | str, *, bins: int = BINS, rule: str = "sah") -> BVH:
     """Build a BVH with binned SAH splits (article 3).
 
     Parameters
@@ -31,68 +51,117 @@ def build(mesh: Mesh | str, bins: int = BINS, traversal_cost: float = 0.0) -> BV
     mesh : Mesh or str
         The mesh, or anything :func:`bvhlab.core.loaders.load` takes.
     bins : int
-        Bins per axis, at least 2.
-    traversal_cost : float
-        Cost of one traversal step in units of a triangle test, charged to every split: a node
-        splits only when ``cost + traversal_cost * A_node < n * A_node``. 0 is article 3's rule;
-        1 is tinybvh's, which stops earlier and makes leaves of a few triangles.
+        Bins per axis, an integer in ``2 .. MAX_BINS``.
+    rule : str
+        The cost rule of the split and leaf tests (:data:`bvhlab.core.bvh.COST_RULES`):
+        ``"sah"`` charges C_TRAV to every split, as the reported SAH cost does (leaves of a few
+        triangles); ``"article3"`` is the article's rule, C_trav = 0 (leaves of about one).
+
+    Returns
+    -------
+    BVH
+        ``method="binned"``.
     """
-    bins = int(bins)
-    if bins < 2:
-        raise ValueError(f"bins must be >= 2, got {bins}")
-    if not traversal_cost >= 0:
-        raise ValueError(f"traversal_cost must be >= 0, got {traversal_cost}")
+    bins = check_bins(bins)
+    cost_rule(rule)
     return _build.build(
         load(mesh),
-        lambda level: choose_split(level, bins, traversal_cost),
+        lambda level: choose_split(level, bins=bins, rule=rule),
         "binned",
-        {"bins": bins, "traversal_cost": float(traversal_cost)},
+        {"bins": bins, "rule": rule},
+        presorted=False,
     )
 
 
-def choose_split(level: _build.Level, bins: int = BINS, traversal_cost: float = 0.0):
-    """Per node: the best of the ``3 * (bins - 1)`` bin planes, and its left count."""
+@dataclass
+class LevelBins:
+    """The bins of every node of a level, per axis (``S`` nodes, ``B`` bins, ``m`` slots)."""
+
+    c_min: np.ndarray  # (3, S) float32: centroid bounds per axis
+    c_max: np.ndarray  # (3, S) float32
+    flat: np.ndarray  # (3, S) bool: no centroid extent along the axis
+    bin_of: np.ndarray  # (3, m) int64: bin of every slot per axis
+    count: np.ndarray  # (3, B, S) int64
+    box_min: np.ndarray  # (3, B, S, 3) float32 (+inf for an empty bin)
+    box_max: np.ndarray  # (3, B, S, 3) float32 (-inf for an empty bin)
+    cost: (
+        np.ndarray
+    )  # (3, B - 1, S) float32: n_L A_L + n_R A_R per plane (node scale), inf if empty
+    n_left: np.ndarray  # (3, B - 1, S) int64
+
+
+def bin_level(level: _build.Level, bins: int = BINS) -> LevelBins:
+    """Bin every node of ``level`` on all three axes and score the ``bins - 1`` planes."""
     S = len(level.count)
-    best_cost = np.full(S, np.inf)
-    best_axis = np.zeros(S, np.int64)
-    best_left = np.zeros(S, np.int64)
-    seg, starts = level.segment, level.starts
-    ends = starts + level.count - 1
-    for axis in range(3):
-        data = level.payload_along(axis)
-        c = data[_build.CENTROID]
-        c_min, c_max = c[starts], c[ends]
-        flat = c_max <= c_min
-        scale = np.where(flat, 0.0, bins / np.where(flat, 1.0, c_max - c_min)).astype(np.float32)
-        b = np.minimum(((c - c_min[seg]) * scale[seg]).astype(np.int64), bins - 1)
-        group = seg * bins + b  # non-decreasing along the slots: bins are runs
-        run = np.flatnonzero(np.diff(group, prepend=-1))
-        # per-bin arrays laid out (bins, S): scans over bins then run over contiguous rows
-        at = b[run] * S + seg[run]
-        bin_min = np.full((bins * S, 3), np.inf, np.float32)
-        bin_max = np.full((bins * S, 3), -np.inf, np.float32)
-        bin_count = np.zeros(bins * S, np.int64)
-        bin_min[at], bin_max[at] = _build.run_boxes(data, run)
-        bin_count[at] = np.diff(run, append=len(group))
-        bin_min, bin_max = bin_min.reshape(bins, S, 3), bin_max.reshape(bins, S, 3)
-        bin_count = bin_count.reshape(bins, S)
-
-        left_n, left_area = _sweep(bin_count, bin_min, bin_max)
-        right_n, right_area = _sweep(bin_count[::-1], bin_min[::-1], bin_max[::-1])
+    seg = level.segment
+    cen, lo, hi = level.centroid, level.lo, level.hi
+    c_min = np.full((3, S), np.inf, np.float32)
+    c_max = np.full((3, S), -np.inf, np.float32)
+    for k in range(3):
+        np.minimum.at(c_min[k], seg, cen[k])
+        np.maximum.at(c_max[k], seg, cen[k])
+    extent = c_max - c_min
+    flat = ~(extent > 0)
+    scale = np.where(flat, 0, bins / np.where(flat, 1, extent)).astype(np.float32)
+    node_scale = level.node_scale()
+    n_keys = bins * S
+    bin_of = np.empty((3, len(seg)), np.int64)
+    count = np.empty((3, bins, S), np.int64)
+    box_min = np.full((3, 3, n_keys), np.inf, np.float32)  # axis, coordinate, key
+    box_max = np.full((3, 3, n_keys), -np.inf, np.float32)
+    cost = np.empty((3, bins - 1, S), np.float32)
+    n_left = np.empty((3, bins - 1, S), np.int64)
+    for k in range(3):
+        b = ((cen[k] - c_min[k][seg]) * scale[k][seg]).astype(np.int64)
+        np.minimum(b, bins - 1, out=b)
+        bin_of[k] = b
+        key = b * S + seg  # bins laid out (B, S): the sweeps then run over contiguous rows
+        count[k] = np.bincount(key, minlength=n_keys).reshape(bins, S)
+        for c in range(3):
+            np.minimum.at(box_min[k, c], key, lo[c])
+            np.maximum.at(box_max[k, c], key, hi[c])
+        bmin = box_min[k].T.reshape(bins, S, 3)
+        bmax = box_max[k].T.reshape(bins, S, 3)
+        left_n, left_area = _sweep(count[k], bmin, bmax, node_scale)
+        right_n, right_area = _sweep(count[k][::-1], bmin[::-1], bmax[::-1], node_scale)
         right_n, right_area = right_n[::-1], right_area[::-1]
-        cost = left_n * left_area + right_n * right_area
-        cost[(left_n == 0) | (right_n == 0) | flat[None, :]] = np.inf
-        j = np.argmin(cost, axis=0)
-        axis_cost = cost[j, np.arange(S)]
-        better = axis_cost < best_cost
-        best_cost[better] = axis_cost[better]
-        best_axis[better] = axis
-        best_left[better] = left_n[j, np.arange(S)][better]
-    area = box_area(level.box_min, level.box_max)
-    return best_cost + traversal_cost * area < level.count * area, best_axis, best_left
+        cost[k] = left_n * left_area + right_n * right_area
+        cost[k][(left_n == 0) | (right_n == 0) | flat[k][None, :]] = np.inf
+        n_left[k] = left_n
+    return LevelBins(
+        c_min,
+        c_max,
+        flat,
+        bin_of,
+        count,
+        box_min.transpose(0, 2, 1).reshape(3, bins, S, 3),
+        box_max.transpose(0, 2, 1).reshape(3, bins, S, 3),
+        cost,
+        n_left,
+    )
 
 
-def _sweep(count, lo, hi):
+def choose_split(level: _build.Level, *, bins: int = BINS, rule: str = "sah"):
+    """Per node: the best of the ``3 (bins - 1)`` bin planes.
+
+    Returns ``(split, goes_left)``: (S,) bool and (m,) bool per slot (bins up to the plane go
+    left), the engine's split-policy answer.
+    """
+    c_trav, c_int = cost_rule(rule)
+    S = len(level.count)
+    lb = bin_level(level, bins)
+    flat_cost = lb.cost.reshape(3 * (bins - 1), S)
+    best = np.argmin(flat_cost, axis=0)
+    best_cost = flat_cost[best, np.arange(S)]
+    axis, plane = best // (bins - 1), best % (bins - 1)
+    area = _build.area32(level.box_min, level.box_max, level.node_scale())
+    split = c_trav * area + c_int * best_cost < c_int * level.count * area
+    seg = level.segment
+    goes_left = lb.bin_of[axis[seg], np.arange(len(seg))] <= plane[seg]
+    return split, goes_left
+
+
+def _sweep(count, lo, hi, scale):
     """Counts and box areas of bins ``0..j`` for ``j = 0 .. bins - 2``: (bins - 1, S) each."""
     n = np.cumsum(count[:-1], axis=0)
     area = np.empty(n.shape, np.float32)
@@ -101,5 +170,72 @@ def _sweep(count, lo, hi):
         if j:
             np.minimum(run_lo, lo[j], out=run_lo)
             np.maximum(run_hi, hi[j], out=run_hi)
-        area[j] = _build.area32(run_lo, run_hi)
+        area[j] = _build.area32(run_lo, run_hi, scale)
     return n, area
+
+
+@dataclass
+class NodeBins:
+    """One node's bins and the costs of its ``B - 1`` planes (see :func:`node_bins`).
+
+    Costs are per unit of the node's area, ``c_trav + c_int (n_L A_L + n_R A_R) / A``, so they
+    compare directly with ``leaf_cost = c_int n`` (inf for a plane with an empty side).
+    """
+
+    bounds: np.ndarray  # (3, 2) float32: centroid min and max per axis
+    plane: np.ndarray  # (3, B - 1) float32: position of the plane after bin j
+    count: np.ndarray  # (3, B) int64: triangles per bin
+    box_min: np.ndarray  # (3, B, 3) float32: bin boxes (+inf where empty)
+    box_max: np.ndarray  # (3, B, 3) float32 (-inf where empty)
+    n_left: np.ndarray  # (3, B - 1) int64
+    cost: np.ndarray  # (3, B - 1) float64
+    leaf_cost: float
+    best_axis: int
+    best_plane: int  # bins 0..best_plane go left
+    best_cost: float
+    split: bool  # whether the builder splits this node
+
+
+def node_bins(level, node: int = 0, bins: int = BINS, *, rule: str = "sah") -> NodeBins:
+    """One node's bins as the binned builder sees them: bounds, counts, boxes, plane costs.
+
+    Parameters
+    ----------
+    level : bvhlab.build.Level, Mesh or str
+        A level of the engine (any layout), or a mesh (its root level).
+    node : int
+        Which node of the level (0 for the root).
+    bins : int
+        Bins per axis (2 .. MAX_BINS).
+    rule : str
+        The cost rule (:data:`bvhlab.core.bvh.COST_RULES`).
+    """
+    bins = check_bins(bins)
+    c_trav, c_int = cost_rule(rule)
+    if not isinstance(level, _build.Level):
+        level = _build.root_level(load(level), presorted=False)
+    level.node_slots(node)  # range check
+    lb = bin_level(level, bins)
+    area = float(_build.area32(level.box_min, level.box_max, level.node_scale())[node])
+    raw = lb.cost[:, :, node].astype(np.float64)
+    cost = c_trav + c_int * raw / area if area > 0 else np.where(np.isinf(raw), np.inf, np.nan)
+    j = np.arange(1, bins, dtype=np.float32)
+    c_min, c_max = lb.c_min[:, node], lb.c_max[:, node]
+    plane = c_min[:, None] + (c_max - c_min)[:, None] * (j / np.float32(bins))[None, :]
+    split, goes_left = choose_split(level, bins=bins, rule=rule)
+    flat = raw.reshape(-1)
+    best = int(np.argmin(flat))
+    return NodeBins(
+        bounds=np.stack([c_min, c_max], axis=1),
+        plane=plane.astype(np.float32),
+        count=lb.count[:, :, node],
+        box_min=lb.box_min[:, :, node],
+        box_max=lb.box_max[:, :, node],
+        n_left=lb.n_left[:, :, node],
+        cost=cost,
+        leaf_cost=c_int * int(level.count[node]),
+        best_axis=best // (bins - 1),
+        best_plane=best % (bins - 1),
+        best_cost=float(cost.reshape(-1)[best]),
+        split=bool(split[node]),
+    )

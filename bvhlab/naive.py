@@ -30,17 +30,17 @@ def build(mesh: Mesh | str) -> BVH:
     BVH
         ``method="naive"``.
     """
-    return _build.build(load(mesh), choose_split, "naive", {"leaf_size": LEAF_SIZE})
+    return _build.build(
+        load(mesh), choose_split, "naive", {"leaf_size": LEAF_SIZE}, presorted=False
+    )
 
 
 def choose_split(level: _build.Level):
-    """Per node: the longest axis, and how many centroids lie below its midpoint."""
+    """Per node: split at the midpoint of the longest axis; ``(split, goes_left)``."""
     extent = level.box_max - level.box_min
     axis = np.argmax(extent, axis=1)
-    plane = level.box_min[np.arange(len(axis)), axis] + 0.5 * extent[np.arange(len(axis)), axis]
+    rows = np.arange(len(axis))
+    plane = level.box_min[rows, axis] + np.float32(0.5) * extent[rows, axis]
     seg = level.segment
-    centroid = level.payload[axis[seg], _build.CENTROID, np.arange(len(seg))]
-    below = centroid < plane[seg]
-    n_left = np.add.reduceat(below.astype(np.int64), level.starts)
-    split = level.count > LEAF_SIZE
-    return split, axis, n_left
+    goes_left = level.centroid[axis[seg], np.arange(len(seg))] < plane[seg]
+    return level.count > LEAF_SIZE, goes_left

@@ -32,6 +32,22 @@ def test_more_bins_approach_the_full_sweep():
     assert costs[1] <= 1.02 * full  # measured 1.3% on bunny; see the README's build table
 
 
-def test_bad_bins():
-    with pytest.raises(ValueError, match="bins"):
-        binned.build("article1", bins=1)
+@pytest.mark.parametrize("bins", [1, 2.7, 10**6, "8", True, None])
+def test_bad_bins_are_refused(bins):
+    with pytest.raises(ValueError, match="bins must be an integer in 2..1024"):
+        binned.build("article1", bins=bins)
+
+
+def test_bad_rule_is_refused():
+    with pytest.raises(ValueError, match="cost rule"):
+        binned.build("article1", rule="tinybvh")
+
+
+def test_article3_rule_makes_smaller_leaves():
+    from conftest import mesh_named
+
+    m = mesh_named("bunny.obj")
+    consistent, article = binned.build(m), binned.build(m, rule="article3")
+    assert article.stats()["mean_leaf_size"] < consistent.stats()["mean_leaf_size"]
+    # the consistent rule minimises what is reported
+    assert consistent.stats()["sah_cost"] < article.stats()["sah_cost"]

@@ -32,8 +32,27 @@ assert NODE_DTYPE.itemsize == 32
 #: kernels holds MAX_DEPTH entries, and a near-first traversal never holds more than the depth.
 MAX_DEPTH = 64
 #: Cost of one traversal step and of one triangle test in the tree's SAH cost (tinybvh's defaults).
+#: The builders' split and leaf tests use the same two numbers (cost rule ``"sah"``), so what a
+#: builder minimises is what :func:`sah_cost` reports.
 C_TRAV = 1.0
 C_INT = 1.0
+#: Cost rules by name, ``(c_trav, c_int)`` as a builder's split and leaf tests use them:
+#: ``"sah"`` is the tree's reported cost (split while ``C_TRAV A + C_INT (n_L A_L + n_R A_R)``
+#: beats ``C_INT n A``); ``"article3"`` is article 3's rule, C_trav = 0 in the split (split
+#: while ``n_L A_L + n_R A_R < n A``: leaves of about one triangle, twice the nodes).
+COST_RULES = {"sah": (C_TRAV, C_INT), "article3": (0.0, C_INT)}
+
+
+def cost_rule(name: str) -> tuple[float, float]:
+    """``(c_trav, c_int)`` of the cost rule ``name`` (a key of :data:`COST_RULES`)."""
+    try:
+        return COST_RULES[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"unknown cost rule {name!r}; choose from {', '.join(COST_RULES)}"
+        ) from None
+
+
 #: Index of the root; node ROOT + 1 is the unused padding slot.
 ROOT = 0
 
