@@ -10,6 +10,10 @@ bins are the candidate splits, scored by a left and a right sweep over the bins 
 rule's ``c_trav A + c_int (n_L A_L + n_R A_R)``. A node becomes a leaf when no candidate beats
 ``c_int n A`` (or when every axis has a flat centroid range).
 
+A triangle's "centroid" here is the centre of its box (:data:`bvhlab.build.CENTERS`), as in
+tinybvh and Embree: on long, thin triangles (bigben.tri) binning box centres gives a 3-9% cheaper
+tree than binning triangle centroids, because a triangle's bin then follows where its box lies.
+
 The bin pass is a counting pass over the whole level: one bin key per slot (``bin * S + node``),
 ``np.bincount`` for the counts and ``np.minimum.at`` / ``np.maximum.at`` for the bin boxes, so the
 working arrays need no sorted order at all and the engine moves one unsorted slot order per level

@@ -191,9 +191,20 @@ def segment_boxes(lo_rows, hi_rows, segment, S: int):
     return box_min.T, box_max.T
 
 
-def _prim_rows(mesh: Mesh):
+#: What a primitive's "centroid" is for the split policies, by name: the centre of its box
+#: (tinybvh's and Embree's choice: it bins and sorts boxes by where they are, which gives
+#: cheaper trees on long, thin triangles) or the triangle's centroid (articles 1-3).
+CENTERS = ("box", "triangle")
+
+
+def _prim_rows(mesh: Mesh, centers: str = "box"):
+    if centers not in CENTERS:
+        raise ValueError(f"centers must be one of {', '.join(CENTERS)}, got {centers!r}")
     corners = mesh.corners
-    return corners.min(axis=1), corners.max(axis=1), mesh.tri["centroid"]
+    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    if centers == "triangle":
+        return lo, hi, mesh.tri["centroid"]
+    return lo, hi, np.float32(0.5) * lo + np.float32(0.5) * hi
 
 
 def build_tree(
@@ -201,6 +212,7 @@ def build_tree(
     choose_split,
     *,
     presorted: bool = True,
+    centers: str = "box",
     method: str = "custom",
     params: dict | None = None,
 ) -> BVH:
@@ -215,6 +227,8 @@ def build_tree(
         ``(split, axis, n_left)`` (see the module docstring).
     presorted : bool
         Keep the three centroid orders (needed for the ``n_left`` answer).
+    centers : str
+        What the policies see as a primitive's centroid (:data:`CENTERS`).
     method, params
         Recorded in the BVH.
 
@@ -223,24 +237,28 @@ def build_tree(
     BVH
     """
     start_time = time.perf_counter()
-    lo, hi, centroid = _prim_rows(mesh)
+    lo, hi, centroid = _prim_rows(mesh, centers)
     nodes, index = build_boxes(lo, hi, centroid, choose_split, presorted=presorted)
     return BVH(mesh, nodes, index, method, dict(params or {}), time.perf_counter() - start_time)
 
 
-def build(mesh: Mesh, choose_split, method: str, params: dict, *, presorted=True) -> BVH:
+def build(
+    mesh: Mesh, choose_split, method: str, params: dict, *, presorted=True, centers="box"
+) -> BVH:
     """:func:`build_tree` with the method name and parameters given positionally."""
-    return build_tree(mesh, choose_split, presorted=presorted, method=method, params=params)
+    return build_tree(
+        mesh, choose_split, presorted=presorted, centers=centers, method=method, params=params
+    )
 
 
-def root_level(mesh: Mesh, *, presorted: bool = True) -> Level:
+def root_level(mesh: Mesh, *, presorted: bool = True, centers: str = "box") -> Level:
     """The engine's root :class:`Level` of ``mesh``: one node holding every triangle.
 
     Handy to try a split policy by hand: ``choose_split(root_level(mesh))``.
     """
     if len(mesh) < 2:
         raise ValueError("a root level needs at least two triangles")
-    lo, hi, centroid = _prim_rows(mesh)
+    lo, hi, centroid = _prim_rows(mesh, centers)
     return _first_level(lo, hi, centroid, presorted)
 
 

@@ -31,7 +31,12 @@ def build(mesh: Mesh | str) -> BVH:
         ``method="naive"``.
     """
     return _build.build(
-        load(mesh), choose_split, "naive", {"leaf_size": LEAF_SIZE}, presorted=False
+        load(mesh),
+        choose_split,
+        "naive",
+        {"leaf_size": LEAF_SIZE},
+        presorted=False,
+        centers="triangle",
     )
 
 

@@ -35,7 +35,7 @@ def test_student_policy_through_the_hook_equals_the_builder():
         left = level.centroid[axis[seg], np.arange(len(seg))] < plane[seg]
         return level.count > naive.LEAF_SIZE, left
 
-    mine = build.build_tree(mesh, midpoint, presorted=False)
+    mine = build.build_tree(mesh, midpoint, presorted=False, centers="triangle")
     ref = naive.build(mesh)
     bvh_module.check(mine)
     assert np.array_equal(mine.nodes, ref.nodes) and np.array_equal(mine.tri_index, ref.tri_index)
