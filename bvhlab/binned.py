@@ -92,6 +92,8 @@ class LevelBins:
         np.ndarray
     )  # (3, B - 1, S) float32: n_L A_L + n_R A_R per plane (node scale), inf if empty
     n_left: np.ndarray  # (3, B - 1, S) int64
+    left_box: tuple  # (lo, hi), (3, B - 1, 3, S) float32 each: box of bins 0..j per plane j
+    right_box: tuple  # (lo, hi): box of bins j + 1 .. B - 1
 
 
 def bin_level(level: _build.Level, bins: int = BINS) -> LevelBins:
@@ -111,23 +113,30 @@ def bin_level(level: _build.Level, bins: int = BINS) -> LevelBins:
     n_keys = bins * S
     bin_of = np.empty((3, len(seg)), np.int64)
     count = np.empty((3, bins, S), np.int64)
+    # keys node-major (node * bins + bin): the slots are grouped by node, so the scattered
+    # min/max updates land close together
     box_min = np.full((3, 3, n_keys), np.inf, np.float32)  # axis, coordinate, key
     box_max = np.full((3, 3, n_keys), -np.inf, np.float32)
     cost = np.empty((3, bins - 1, S), np.float32)
     n_left = np.empty((3, bins - 1, S), np.int64)
+    sides = np.empty((4, 3, bins - 1, 3, S), np.float32)  # left lo, hi, right lo, hi
+    base = seg * bins
     for k in range(3):
         b = ((cen[k] - c_min[k][seg]) * scale[k][seg]).astype(np.int64)
         np.minimum(b, bins - 1, out=b)
         bin_of[k] = b
-        key = b * S + seg  # bins laid out (B, S): the sweeps then run over contiguous rows
-        count[k] = np.bincount(key, minlength=n_keys).reshape(bins, S)
+        key = base + b
+        count[k] = np.bincount(key, minlength=n_keys).reshape(S, bins).T
         for c in range(3):
             np.minimum.at(box_min[k, c], key, lo[c])
             np.maximum.at(box_max[k, c], key, hi[c])
-        bmin = box_min[k].T.reshape(bins, S, 3)
-        bmax = box_max[k].T.reshape(bins, S, 3)
-        left_n, left_area = _sweep(count[k], bmin, bmax, node_scale)
-        right_n, right_area = _sweep(count[k][::-1], bmin[::-1], bmax[::-1], node_scale)
+        # (bins, 3, S), contiguous: the sweeps accumulate over whole rows
+        bmin = np.ascontiguousarray(box_min[k].reshape(3, S, bins).transpose(2, 0, 1))
+        bmax = np.ascontiguousarray(box_max[k].reshape(3, S, bins).transpose(2, 0, 1))
+        left_n, left_area = _sweep(count[k], bmin, bmax, node_scale, sides[0, k], sides[1, k])
+        right_n, right_area = _sweep(
+            count[k][::-1], bmin[::-1], bmax[::-1], node_scale, sides[2, k, ::-1], sides[3, k, ::-1]
+        )
         right_n, right_area = right_n[::-1], right_area[::-1]
         cost[k] = left_n * left_area + right_n * right_area
         cost[k][(left_n == 0) | (right_n == 0) | flat[k][None, :]] = np.inf
@@ -138,10 +147,12 @@ def bin_level(level: _build.Level, bins: int = BINS) -> LevelBins:
         flat,
         bin_of,
         count,
-        box_min.transpose(0, 2, 1).reshape(3, bins, S, 3),
-        box_max.transpose(0, 2, 1).reshape(3, bins, S, 3),
+        box_min.reshape(3, 3, S, bins).transpose(0, 3, 2, 1),
+        box_max.reshape(3, 3, S, bins).transpose(0, 3, 2, 1),
         cost,
         n_left,
+        (sides[0], sides[1]),
+        (sides[2], sides[3]),
     )
 
 
@@ -162,20 +173,30 @@ def choose_split(level: _build.Level, *, bins: int = BINS, rule: str = "sah"):
     split = c_trav * area + c_int * best_cost < c_int * level.count * area
     seg = level.segment
     goes_left = lb.bin_of[axis[seg], np.arange(len(seg))] <= plane[seg]
+    nodes = np.arange(S)
+    level.child_boxes = tuple(
+        np.stack([lb.left_box[i][axis, plane, :, nodes], lb.right_box[i][axis, plane, :, nodes]], 1)
+        for i in (0, 1)
+    )
     return split, goes_left
 
 
-def _sweep(count, lo, hi, scale):
-    """Counts and box areas of bins ``0..j`` for ``j = 0 .. bins - 2``: (bins - 1, S) each."""
+def _sweep(count, lo, hi, scale, run_lo, run_hi):
+    """Counts and box areas of bins ``0..j`` for ``j = 0 .. bins - 2``: (bins - 1, S) each.
+
+    ``lo``, ``hi`` are (bins, 3, S) bin boxes; areas in the node scale ``scale`` (S,). The
+    running boxes are written to ``run_lo``, ``run_hi`` (bins - 1, 3, S).
+    """
     n = np.cumsum(count[:-1], axis=0)
-    area = np.empty(n.shape, np.float32)
-    run_lo, run_hi = lo[0].copy(), hi[0].copy()
-    for j in range(len(n)):  # a loop over bins
-        if j:
-            np.minimum(run_lo, lo[j], out=run_lo)
-            np.maximum(run_hi, hi[j], out=run_hi)
-        area[j] = _build.area32(run_lo, run_hi, scale)
-    return n, area
+    run_lo[...], run_hi[...] = lo[:-1], hi[:-1]
+    for j in range(1, len(n)):  # a loop over bins (row by row: faster than accumulate here)
+        np.minimum(run_lo[j - 1], run_lo[j], out=run_lo[j])
+        np.maximum(run_hi[j - 1], run_hi[j], out=run_hi[j])
+    e = run_hi - run_lo
+    np.maximum(e, np.float32(0), out=e)
+    e *= scale
+    x, y, z = e[:, 0], e[:, 1], e[:, 2]
+    return n, np.float32(2) * (x * y + y * z + z * x)
 
 
 @dataclass

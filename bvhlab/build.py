@@ -99,6 +99,9 @@ class Level:
     order: np.ndarray | None = None
     payload: np.ndarray | None = None
     _rows: np.ndarray | None = field(default=None, repr=False)
+    #: A policy may set this to ``(lo, hi)``, (S, 2, 3) float32 each: the boxes of each node's
+    #: left and right child under its answer, so the engine need not compute them.
+    child_boxes: tuple | None = field(default=None, repr=False)
 
     @property
     def presorted(self) -> bool:
@@ -298,16 +301,17 @@ def build_boxes(box_min, box_max, centroids, choose_split, *, presorted: bool = 
     next_free = ROOT + 2  # node 1 stays unused: sibling pairs then share a 64-byte line
     for depth in range(MAX_DEPTH):
         count, first = level.count, level.first
-        if depth:
+        if level.box_min is None:
             level.box_min, level.box_max = _level_boxes(level)
         nodes["aabb_min"][node_id] = level.box_min
         nodes["aabb_max"][node_id] = level.box_max
         splits_left = MAX_DEPTH - 1 - depth  # splits still allowed on a path through here
         if splits_left > 0:
+            level.child_boxes = None
             split, goes_left = _ask(level, choose_split)
-            split, goes_left, n_left = _enforce_limits(level, split, goes_left, splits_left)
+            split, goes_left, n_left, forced = _enforce_limits(level, split, goes_left, splits_left)
         else:
-            split = np.zeros(len(count), bool)
+            split, forced = np.zeros(len(count), bool), True
 
         leaf = ~split
         _emit_leaves(
@@ -323,9 +327,13 @@ def build_boxes(box_min, box_max, centroids, choose_split, *, presorted: bool = 
         child_id = np.stack([children, children + 1], axis=1).reshape(-1)
         child_count = np.stack([nl, c - nl], axis=1).reshape(-1)
         child_out = np.stack([of, of + nl], axis=1).reshape(-1)
+        hint = None if forced else level.child_boxes
         level, keep = _partition(
             level, split, goes_left, child_count, child_id, child_out, nodes, tri_index
         )
+        if hint is not None:  # the policy knew the children's boxes: no pass over the slots
+            lo, hi = (np.asarray(h, np.float32)[split].reshape(-1, 3)[keep] for h in hint)
+            level.box_min, level.box_max = lo, hi
         node_id, out_first = child_id[keep], child_out[keep]
         if not len(level.count):
             break
@@ -382,7 +390,7 @@ def _enforce_limits(level: Level, split, goes_left, splits_left: int):
         goes_left = np.where(force[seg], halves, goes_left)
         n_left = np.where(force, count // 2, n_left)
         split = split | force
-    return split, goes_left, n_left
+    return split, goes_left, n_left, bool(force.any())
 
 
 def _emit_leaves(nodes, tri_index, ids, first, out_first, count, tri) -> None:
@@ -456,7 +464,6 @@ def _partition(level: Level, split, goes_left, child_count, child_id, child_out,
     count = child_count[keep_child]
     S = len(count)
     segment = np.repeat(np.arange(S), count)
-    empty = np.empty((S, 3), np.float32)
-    nxt = Level(level.depth + 1, child_first[keep_child], count, segment, empty, empty, tri,
+    nxt = Level(level.depth + 1, child_first[keep_child], count, segment, None, None, tri,
                 level.prim_rows, order, payload, rows)  # fmt: skip
     return nxt, keep_child
