@@ -160,8 +160,34 @@ def choose_split(level: _build.Level, *, bins: int = BINS, rule: str = "sah"):
     """Per node: the best of the ``3 (bins - 1)`` bin planes.
 
     Returns ``(split, goes_left)``: (S,) bool and (m,) bool per slot (bins up to the plane go
-    left), the engine's split-policy answer.
+    left), the engine's split-policy answer; sets ``level.child_boxes``.
+
+    A node of ``n < bins`` triangles is binned with the next power of two ``>= n`` bins (at
+    least 2): deep levels hold many small nodes, and their per-node work then stays in
+    proportion to their triangles.
     """
+    S = len(level.count)
+    seg = level.segment
+    split = np.zeros(S, bool)
+    goes_left = np.zeros(len(seg), bool)
+    child_lo = np.empty((S, 2, 3), np.float32)
+    child_hi = np.empty((S, 2, 3), np.float32)
+    node_bins_ = np.minimum(bins, 2 ** np.ceil(np.log2(np.maximum(level.count, 2))).astype(int))
+    for b in np.unique(node_bins_):  # a loop over bin counts (at most log2(bins) of them)
+        nodes = np.flatnonzero(node_bins_ == b)
+        if len(nodes) == S:
+            sub, slots = level, slice(None)
+        else:
+            sub, slots = level.subset(nodes)
+        s_split, s_left, s_lo, s_hi = _choose_uniform(sub, int(b), rule)
+        split[nodes] = s_split
+        goes_left[slots] = s_left
+        child_lo[nodes], child_hi[nodes] = s_lo, s_hi
+    level.child_boxes = (child_lo, child_hi)
+    return split, goes_left
+
+
+def _choose_uniform(level: _build.Level, bins: int, rule: str):
     c_trav, c_int = cost_rule(rule)
     S = len(level.count)
     lb = bin_level(level, bins)
@@ -174,11 +200,11 @@ def choose_split(level: _build.Level, *, bins: int = BINS, rule: str = "sah"):
     seg = level.segment
     goes_left = lb.bin_of[axis[seg], np.arange(len(seg))] <= plane[seg]
     nodes = np.arange(S)
-    level.child_boxes = tuple(
+    lo, hi = (
         np.stack([lb.left_box[i][axis, plane, :, nodes], lb.right_box[i][axis, plane, :, nodes]], 1)
         for i in (0, 1)
     )
-    return split, goes_left
+    return split, goes_left, lo, hi
 
 
 def _sweep(count, lo, hi, scale, run_lo, run_hi):

@@ -149,6 +149,22 @@ class Level:
         """
         return extent_scale(self.box_max - self.box_min)
 
+    def subset(self, nodes: np.ndarray) -> tuple[Level, np.ndarray]:
+        """The level of nodes ``nodes`` (sorted indices) alone, and the slots it holds.
+
+        Unsorted layout (the slot rows are gathered); boxes and depth carried over.
+        """
+        nodes = np.asarray(nodes, np.int64)
+        count = self.count[nodes]
+        member = np.zeros(len(self.count), bool)
+        member[nodes] = True
+        slots = np.flatnonzero(member[self.segment])
+        first = np.cumsum(count) - count
+        sub = Level(self.depth, first, count, np.repeat(np.arange(len(nodes)), count),
+                    self.box_min[nodes], self.box_max[nodes], self.tri[slots], self.prim_rows,
+                    None, None, self.rows[:, slots])  # fmt: skip
+        return sub, slots
+
     def sorted_along(self, axis: int) -> np.ndarray:
         """(m,) int32: the primitives of every node, sorted by centroid ``axis`` (presorted)."""
         return self.order[axis]

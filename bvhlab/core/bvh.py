@@ -106,6 +106,8 @@ class BVH:
             "method": self.method,
             "params": dict(self.params),
             "triangles": len(self.mesh),
+            "references": len(self.tri_index),
+            "duplicated_references": len(self.tri_index) - len(self.mesh),
             "nodes": self.node_count,
             "leaves": int(leaves.sum()),
             "depth": int(self.depths().max()),
@@ -167,12 +169,27 @@ def check(bvh: BVH) -> None:
 
     Every triangle sits in exactly one leaf; every node's box contains its children's boxes and,
     for a leaf, its triangles; every node is reachable from the root exactly once.
+
+    A tree with spatial splits (``params["spatial_splits"]``, :mod:`bvhlab.sbvh`) holds
+    *references*: a triangle may sit in several leaves, each holding the part of it inside the
+    leaf box, so there every triangle sits in at least one leaf and each reference's triangle
+    box overlaps its leaf box.
     """
     nodes, mesh = bvh.nodes, bvh.mesh
     n_tri = len(mesh)
+    references = bool(bvh.params.get("spatial_splits"))
     assert nodes.dtype == NODE_DTYPE and nodes.dtype.itemsize == 32, "node layout"
-    assert len(bvh.tri_index) == n_tri, "tri_index length"
-    assert np.array_equal(np.sort(bvh.tri_index), np.arange(n_tri)), "tri_index is a permutation"
+    if references:
+        assert len(bvh.tri_index) >= n_tri, "tri_index length"
+        assert bvh.tri_index.max(initial=0) < max(n_tri, 1), "tri_index in range"
+        held = np.bincount(bvh.tri_index, minlength=n_tri)
+        assert np.all(held >= 1), "every triangle has a reference"
+    else:
+        assert len(bvh.tri_index) == n_tri, "tri_index length"
+        assert np.array_equal(np.sort(bvh.tri_index), np.arange(n_tri)), (
+            "tri_index is a permutation"
+        )
+    n_ref = len(bvh.tri_index)
     depth = bvh.depths()
     reached = depth >= 0
     assert reached[ROOT], "root reachable"
@@ -191,15 +208,19 @@ def check(bvh: BVH) -> None:
         assert np.all(nodes["aabb_max"][child] <= nodes["aabb_max"][interior]), "child box inside"
     first = nodes["left_first"][leaf].astype(np.int64)
     count = nodes["tri_count"][leaf].astype(np.int64)
-    covered = np.zeros(n_tri + 1, np.int64)
+    covered = np.zeros(n_ref + 1, np.int64)
     np.add.at(covered, first, 1)
     np.add.at(covered, first + count, -1)
-    assert np.all(np.cumsum(covered)[:n_tri] == 1), "leaf ranges cover every slot exactly once"
+    assert np.all(np.cumsum(covered)[:n_ref] == 1), "leaf ranges cover every slot exactly once"
     # slot i of tri_index belongs to the leaf whose range holds it
-    slot_owner = np.empty(n_tri, np.int64)
+    slot_owner = np.empty(n_ref, np.int64)
     slots = np.repeat(first - (np.cumsum(count) - count), count) + np.arange(count.sum())
     slot_owner[slots] = np.repeat(np.flatnonzero(leaf), count)
     corners = mesh.corners[bvh.tri_index]
     tri_lo, tri_hi = corners.min(axis=1), corners.max(axis=1)
+    if references:
+        assert np.all(tri_lo <= nodes["aabb_max"][slot_owner]), "reference overlaps its leaf"
+        assert np.all(tri_hi >= nodes["aabb_min"][slot_owner]), "reference overlaps its leaf"
+        return
     assert np.all(tri_lo >= nodes["aabb_min"][slot_owner]), "leaf box contains its triangles"
     assert np.all(tri_hi <= nodes["aabb_max"][slot_owner]), "leaf box contains its triangles"
