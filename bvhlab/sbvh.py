@@ -247,8 +247,8 @@ def _build_sbvh(mesh, bins, spatial_bins, alpha, max_duplicates, rule):
         nodes["aabb_min"][0], nodes["aabb_max"][0] = lo[0], hi[0]
         nodes["tri_count"][0] = 1
         return nodes[:1], tri_out[:1]
-    root_area = float(_build.area32(lo.min(0), hi.max(0)))
     root_scale = float(_build.extent_scale(hi.max(0) - lo.min(0)))
+    root_area = float(_build.area32(lo.min(0), hi.max(0), root_scale))  # in the root's scale
     tri = np.arange(n, dtype=np.int32)
     rows = prim_rows.copy()
     first = np.array([0], np.int64)
@@ -362,7 +362,7 @@ def _try_spatial(
     o_hi = np.minimum(child_hi[:, 0], child_hi[:, 1])
     overlaps = np.all(o_hi > o_lo, axis=1)
     overlap = np.where(overlaps, _build.area32(o_lo, o_hi, np.full(S, root_scale, np.float32)), 0)
-    candidates = many & (overlap > np.float32(alpha) * root_area * np.float32(root_scale) ** 2)
+    candidates = many & (overlap > np.float32(alpha) * np.float32(root_area))
     none = np.zeros(S, bool)
     if not candidates.any():
         return none, obj_left, ~obj_left, level.rows, level.rows

@@ -6,8 +6,7 @@ import time
 
 import numpy as np
 
-from bvhlab.builders import build_bvh
-from bvhlab.cli.common import add_build_args
+from bvhlab.cli.common import add_build_args, build_from_args
 from bvhlab.trace import BACKENDS
 
 
@@ -21,7 +20,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from bvhlab.core.loaders import load
     from bvhlab.core.rays import Rays
     from bvhlab.trace import trace
 
@@ -34,7 +32,7 @@ def run(args) -> int:
             )
     except (OSError, EOFError) as err:
         raise ValueError(f"{args.rays}: cannot read rays: {err}") from None
-    bvh = build_bvh(load(args.mesh), args.method, args.bins)
+    bvh = build_from_args(args)
     start = time.perf_counter()
     hits = trace(bvh, rays, backend=args.backend)
     seconds = time.perf_counter() - start

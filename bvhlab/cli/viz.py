@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from bvhlab.builders import build_bvh
-from bvhlab.cli.common import add_build_args
+from bvhlab.cli.common import add_build_args, build_from_args
 
 
 def register(sub) -> None:
@@ -22,10 +21,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from bvhlab.core.loaders import load
     from bvhlab.lab import viz
 
-    bvh = build_bvh(load(args.mesh), args.method, args.bins)
+    bvh = build_from_args(args)
     if args.what == "levels":
         lo, _, hi = args.depths.partition(":")
         try:

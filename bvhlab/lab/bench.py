@@ -104,7 +104,43 @@ def bench_build(args) -> int:
             f"{row['binned8_cost_ratio']:7.4f} {row['binned32_cost_ratio']:7.4f}",
             flush=True,
         )
+        if not big:  # the registry's other builders and the optimiser, beside binned 8
+            row["builders"] = _more_builders(mesh, b8, t_embree)
     return 0
+
+
+def _more_builders(mesh, b8, t_embree) -> dict:
+    """One line per further builder of the registry (and binned 8 + reinsertion): build time
+    against Embree's, SAH cost against binned 8's, references, nodes and leaves."""
+    from bvhlab.builders import BUILDERS
+
+    out = {}
+    base = b8.stats()["sah_cost"]
+    extra = [(m, {}) for m in BUILDERS if m not in ("naive", "sah", "binned")]
+    for method, params in extra + [("binned", {"optimize": True})]:
+        label = method + ("+optimize" if params.get("optimize") else "")
+        start = time.perf_counter()
+        tree = build_bvh(mesh, method, **params)
+        seconds = time.perf_counter() - start
+        st = tree.stats()
+        out[label] = {
+            "ms": 1e3 * seconds,
+            "x_embree": seconds / t_embree,
+            "sah_cost": st["sah_cost"],
+            "cost_vs_binned8": st["sah_cost"] / base,
+            "references": st["references"],
+            "nodes": st["nodes"],
+            "leaves": st["leaves"],
+        }
+        curve = tree.params.get("optimize_costs")
+        print(
+            f"  {label:18s} {1e3 * seconds:9.0f} ms ({seconds / t_embree:.1f}x embree), SAH "
+            f"{st['sah_cost']:.3f} = {st['sah_cost'] / base:.4f}x binned 8, references "
+            f"+{st['duplicated_references'] / len(mesh):.1%}"
+            + (f", {len(curve) - 1} rounds" if curve else ""),
+            flush=True,
+        )
+    return out
 
 
 def surface_points(mesh, n: int, rng) -> np.ndarray:

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from bvhlab.builders import build_bvh
+from bvhlab.builders import BUILDERS, build_bvh
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 
@@ -31,6 +31,13 @@ def _settings(refit_frames: int):
         ("sah (full sweep)", lambda m: build_bvh(m, "sah")),
     ]
     out += [(f"binned {b}", lambda m, b=b: build_bvh(m, "binned", b)) for b in BIN_COUNTS]
+    # the registry's further builders, and the reinsertion optimiser on binned 8
+    out += [
+        (name, lambda m, name=name: build_bvh(m, name))
+        for name in BUILDERS
+        if name not in ("naive", "sah", "binned")
+    ]
+    out.append(("binned 8 + reinsertion", lambda m: build_bvh(m, "binned", optimize=True)))
 
     def refitted(m):
         tree = build_bvh(m, "binned")
