@@ -1,30 +1,40 @@
-"""Stage 7 (article 7): textured, shaded meshes; what a shader needs, rebuilt from the hit record.
+"""Stage 7 (article 7): the shaded scene, and what a shader rebuilds from the hit record.
 
-From ``t``, ``u``, ``v`` and the (instance, primitive) ids of article 7's 16-byte hit record, and
-the mesh's ``TriEx`` data (64 bytes a triangle, kept apart from the 48-byte ``Tri`` that
-intersection reads): the hit point ``origin + t * direction``, the barycentrics ``(w, u, v)`` with
-``w = 1 - u - v`` (the weights of vertex 0, 1, 2), the interpolated normal (the face normal where
-the mesh has none) taken to the world by the instance's inverse transpose, the interpolated uv and
-the texel. Textures are read with OpenImageIO (any format it reads) and sampled bilinearly with
-wrapping.
+**The scene** (:class:`Scene`, the one scene model of stages 7 and 8): instances (stage 5) under
+a TLAS (stage 6), a material per instance (an albedo, optionally times a :class:`Texture`; a
+mirror reflectivity and an index of refraction, read by stage 8), point lights (stage 8), and an
+environment (a procedural sky, or an equirectangular image) for rays that leave the scene.
+:mod:`bvhlab.whitted` renders the same object; the built-in ones are in :mod:`bvhlab.scenes`.
+
+**Surface reconstruction** (:func:`surface_at`, :func:`surface`): from ``t``, ``u``, ``v`` and
+the (instance, primitive) ids of article 7's 16-byte hit record, and the mesh's ``TriEx`` data
+(64 bytes a triangle, kept apart from the 48-byte ``Tri`` that intersection reads): the hit point
+``origin + t * direction``, the barycentrics ``(w, u, v)`` with ``w = 1 - u - v`` (the weights of
+vertex 0, 1, 2), the interpolated normal (the face normal where the mesh has none) taken to the
+world by the instance's inverse transpose (:func:`transform_normals`), and the interpolated uv.
+
+**Shading** (:func:`albedo_at`, :func:`shade`, :func:`shade_scene`): the texel (textures are read
+with OpenImageIO and sampled bilinearly with wrapping) and the debug and diffuse modes of
+:data:`MODES`. Images are written by :mod:`bvhlab.core.image`.
 
 uv convention (the OBJ and trimesh one): ``u`` runs left to right, ``v`` bottom to top, so
 uv (0, 0) is the bottom-left corner of the image: pixel row ``(1 - v) * height``.
-
-A :class:`Scene` is instances (stage 5) under a TLAS (stage 6) with a material per instance: an
-albedo, optionally times a texture, and an environment (a procedural sky, or an equirectangular
-image) for rays that leave the scene. Built-in scenes that need no download: :func:`globe`
-(pyvista's textured globe) and :func:`article7` (16 textured instances in a grid).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
+from dataclasses import KW_ONLY, dataclass, field
 
 import numpy as np
 
+from bvhlab.binned import build as build_blas
+from bvhlab.core.image import read_image
+from bvhlab.core.instances import Instances
 from bvhlab.core.mesh import Mesh
-from bvhlab.core.rays import Hits, Rays
+from bvhlab.core.rays import Hits, Rays, view_of
+from bvhlab.tlas import TLAS
+from bvhlab.tlas import build as build_tlas
 
 MODES = ("barycentric", "normal", "uv", "textured")
 #: Direction towards the light of the "textured" mode's diffuse shading.
@@ -35,6 +45,8 @@ SKY_HORIZON = (0.85, 0.9, 1.0)
 SKY_GROUND = (0.3, 0.27, 0.24)
 #: ``Scene.environment`` of the procedural sky.
 PROCEDURAL_SKY = -1
+#: The rules :func:`transform_normals` knows.
+NORMAL_RULES = ("inverse_transpose", "matrix")
 
 
 @dataclass
@@ -86,7 +98,7 @@ class Texture:
         The pixels are sRGB-encoded (8-bit photographs are): decode them to linear.
     """
 
-    def __init__(self, pixels: np.ndarray, srgb: bool = False):
+    def __init__(self, pixels: np.ndarray, srgb: bool = False) -> None:
         p = np.asarray(pixels)
         if p.ndim == 2:
             p = p[..., None]
@@ -108,8 +120,6 @@ class Texture:
     @classmethod
     def read(cls, path, srgb: bool | None = None) -> Texture:
         """Any image file OpenImageIO reads. ``srgb`` defaults to True for 8-bit files."""
-        from bvhlab.core.image import read_image
-
         pixels, bits = read_image(path, with_bits=True)
         return cls(pixels, srgb=bits <= 8 if srgb is None else srgb)
 
@@ -160,22 +170,36 @@ def equirect_uv(directions: np.ndarray) -> np.ndarray:
 
 @dataclass(eq=False)
 class Scene:
-    """Instances under a TLAS with a material per instance (stage 7).
+    """Instances under a TLAS with a material per instance, lights and an environment.
+
+    The one scene of stages 7 and 8: :func:`shade_scene` reads the geometry, albedo, textures
+    and environment; :func:`bvhlab.whitted.trace_paths` also the mirror, ior and lights.
 
     Parameters
     ----------
     tlas : bvhlab.tlas.TLAS
     albedo : (I, 3) float array
-        Linear RGB reflectance per instance (multiplied by the texel where there is a texture).
+        Linear RGB reflectance per instance (multiplied by the texel where there is a texture);
+        a (3,) colour is broadcast to all instances.
     texture : (I,) int array
         Index into ``textures`` per instance, -1 for none.
     textures : list of Texture
     environment : int
         Index into ``textures`` of an equirectangular environment map, or
         :data:`PROCEDURAL_SKY`.
+    mirror : (I,) float array in [0, 1]
+        Reflectivity per instance (1: a perfect mirror); stage 8.
+    ior : (I,) float array
+        Index of refraction per instance: 0 for opaque (``mirror`` applies), > 0 for a
+        dielectric (``mirror`` ignored); stage 8.
+    light_position : (L, 3) float array
+    light_color : (L, 3) float array
+        Point lights (linear RGB intensity, falling off as 1 / distance^2); stage 8.
     camera : dict
         A default view: ``eye``, ``target`` (3,) and ``fov`` (degrees).
     name : str
+
+    Everything after ``textures`` is keyword-only.
 
     Attributes
     ----------
@@ -191,15 +215,20 @@ class Scene:
     has_normals, has_uv : (B,) bool
     """
 
-    tlas: object
+    tlas: TLAS
     albedo: np.ndarray
-    texture: np.ndarray
-    textures: list = field(default_factory=list)
+    texture: np.ndarray | int = -1
+    textures: list[Texture] = field(default_factory=list)
+    _: KW_ONLY
     environment: int = PROCEDURAL_SKY
+    mirror: np.ndarray | float = 0.0
+    ior: np.ndarray | float = 0.0
+    light_position: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    light_color: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     camera: dict = field(default_factory=dict)
     name: str = "scene"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         n = len(self.tlas.instances)
         self.albedo = np.ascontiguousarray(
             np.broadcast_to(np.asarray(self.albedo, np.float32), (n, 3))
@@ -215,6 +244,23 @@ class Scene:
             raise ValueError(f"texture ids must be -1 or index the {len(self.textures)} textures")
         if not -1 <= self.environment < len(self.textures):
             raise ValueError("environment must be -1 (procedural sky) or index the textures")
+        self.mirror = np.ascontiguousarray(
+            np.broadcast_to(np.asarray(self.mirror, np.float32), (n,))
+        )
+        self.ior = np.ascontiguousarray(np.broadcast_to(np.asarray(self.ior, np.float32), (n,)))
+        if not ((self.mirror >= 0) & (self.mirror <= 1)).all():
+            raise ValueError("mirror must be in [0, 1]")
+        if not (np.isfinite(self.ior) & (self.ior >= 0)).all():
+            raise ValueError("ior must be 0 (opaque) or positive")
+        self.light_position = np.asarray(self.light_position, np.float32).reshape(-1, 3)
+        self.light_color = np.asarray(self.light_color, np.float32).reshape(-1, 3)
+        if len(self.light_position) != len(self.light_color):
+            raise ValueError(
+                f"{len(self.light_position)} light positions but "
+                f"{len(self.light_color)} light colours"
+            )
+        if not (np.isfinite(self.light_position).all() and np.isfinite(self.light_color).all()):
+            raise ValueError("lights hold NaN or inf")
         meshes = [b.mesh for b in self.tlas.instances.blas]
         counts = np.array([len(m) for m in meshes])
         self.tri_base = np.cumsum(counts) - counts
@@ -248,20 +294,34 @@ class Scene:
         mesh: Mesh,
         albedo=(0.8, 0.8, 0.8),
         texture: Texture | None = None,
-        transform=None,
+        transform: np.ndarray | None = None,
         **options,
     ) -> Scene:
-        """One mesh as a scene of one instance (``transform``: (4, 4), identity by default)."""
-        from bvhlab import tlas as _tlas
-        from bvhlab.binned import build
-        from bvhlab.core.instances import Instances
-
-        top = _tlas.build(Instances.of(build(mesh), np.eye(4) if transform is None else transform))
+        """One mesh as a scene of one instance (``transform``: (4, 4), identity by default);
+        ``options`` are the keyword-only fields."""
+        instances = Instances.of(build_blas(mesh), np.eye(4) if transform is None else transform)
         textures = [texture] if texture is not None else []
-        return cls(top, albedo, 0 if texture is not None else -1, textures, **options)
+        return cls(
+            build_tlas(instances), albedo, 0 if texture is not None else -1, textures, **options
+        )
+
+    def lit(self, light_position=None, light_color=None) -> Scene:
+        """A copy with the given point lights (``(L, 3)`` each) in place of its own; by default
+        one white light above and in front of the scene's box, three radii from its centre,
+        bright enough to give about 0.9 irradiance at the centre."""
+        if light_position is None:
+            b = self.instances.world_bounds
+            lo, hi = b[:, 0].min(0), b[:, 1].max(0)
+            radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-6)
+            direction = np.array([0.5, 1.0, 0.7]) / np.linalg.norm([0.5, 1.0, 0.7])
+            light_position = (lo + hi) / 2 + 3 * radius * direction
+            light_color = (0.9 * (3 * radius) ** 2,) * 3
+        elif light_color is None:
+            raise ValueError("give light_color with light_position")
+        return dataclasses.replace(self, light_position=light_position, light_color=light_color)
 
     @property
-    def instances(self):
+    def instances(self) -> Instances:
         return self.tlas.instances
 
     def triangle(self, inst: np.ndarray, prim: np.ndarray) -> np.ndarray:
@@ -279,16 +339,88 @@ class Scene:
         """The scene's camera, or one looking at its box (as :meth:`Rays.looking_at`)."""
         if self.camera:
             return {"fov": 45.0, **self.camera}
-        from bvhlab.core.rays import view_of
-
         b = self.instances.world_bounds
         eye, target = view_of(np.stack([b[:, 0].min(0), b[:, 1].max(0)]))
         return {"eye": eye, "target": target, "fov": 45.0}
 
-    def default_rays(self, width: int, height: int) -> Rays:
-        """Primary rays through the pixel centres of :meth:`view`."""
+    def default_rays(self, width: int, height: int, *, spp: int = 1, seed: int = 0) -> Rays:
+        """``spp * width * height`` camera rays of :meth:`view`; ray ``i`` belongs to pixel
+        ``i % (width * height)``. One sample per pixel goes through the pixel centre; more are
+        jittered uniformly within the pixel (one seeded generator: every backend gets the same
+        rays)."""
+        if spp < 1:
+            raise ValueError(f"spp must be at least 1, got {spp}")
         v = self.view()
-        return Rays.camera(v["eye"], v["target"], width, height, v["fov"])
+        rng = np.random.default_rng(seed)
+        batches = [
+            Rays.camera(
+                v["eye"],
+                v["target"],
+                width,
+                height,
+                v["fov"],
+                jitter=None if spp == 1 else rng.random((width * height, 2)),
+            )
+            for _ in range(spp)
+        ]  # a loop over samples per pixel
+        if spp == 1:
+            return batches[0]
+        return Rays(
+            np.concatenate([r.origins for r in batches]),
+            np.concatenate([r.directions for r in batches]),
+        )
+
+
+def transform_normals(
+    normals: np.ndarray,
+    matrix: np.ndarray,
+    *,
+    rule: str = "inverse_transpose",
+    inverse: np.ndarray | None = None,
+) -> np.ndarray:
+    """Unit normals taken from object to world space by the object-to-world ``matrix``.
+
+    A normal is not a point or a direction on the surface: under a transform ``M`` the tangents
+    of a surface become ``M t``, and the vector that stays perpendicular to all of them is
+    ``M^{-T} n`` (``(M^{-T} n) . (M t) = n . t = 0``). ``M n`` is the same only when ``M`` is a
+    rotation times a uniform scale; under a non-uniform scale or a shear it tilts the normal.
+
+    Parameters
+    ----------
+    normals : (K, 3) float32 or float64
+    matrix : (3, 3), (4, 4), (K, 3, 3) or (K, 4, 4) float
+        Object to world, one for all normals or one per normal; only the upper-left 3x3 counts
+        (normals do not move).
+    rule : {"inverse_transpose", "matrix"}
+        ``"inverse_transpose"`` (right): ``n' = M^{-T} n``; ``"matrix"`` (wrong under
+        non-uniform scale, for comparison): ``n' = M n``.
+    inverse : array like ``matrix``, optional
+        ``M^{-1}`` where it is known (instances keep theirs), to spare the inversion.
+
+    Returns
+    -------
+    (K, 3) unit normals, in the dtype of ``normals``.
+    """
+    n = np.asarray(normals)
+    if n.ndim != 2 or n.shape[1] != 3:
+        raise ValueError(f"normals must be (K, 3), got {n.shape}")
+    if n.dtype.kind != "f":
+        n = n.astype(np.float64)
+    if rule not in NORMAL_RULES:
+        raise ValueError(f"rule must be one of {NORMAL_RULES}, got {rule!r}")
+    m = np.asarray(matrix if rule == "matrix" or inverse is None else inverse)
+    if m.shape[-2:] not in ((3, 3), (4, 4)) or m.ndim not in (2, 3):
+        raise ValueError(f"matrix must be (3, 3), (4, 4) or one per normal, got {m.shape}")
+    if m.ndim == 3 and len(m) != len(n):
+        raise ValueError(f"{len(m)} matrices for {len(n)} normals")
+    m = m[..., :3, :3].astype(n.dtype)
+    if rule == "matrix":
+        out = n @ m.T if m.ndim == 2 else np.einsum("nab,nb->na", m, n)
+    else:
+        inv = m if inverse is not None else np.linalg.inv(m)
+        # the inverse transpose: n_world[a] = sum_b inverse[b, a] n[b]
+        out = n @ inv if inv.ndim == 2 else np.einsum("nba,nb->na", inv, n)
+    return _unit(out)
 
 
 def surface_at(
@@ -310,33 +442,34 @@ def surface_at(
         None if scene.corner_normals is None else scene.corner_normals[g].astype(dtype),
         scene.has_normals[blas],
         None if scene.corner_uv is None else scene.corner_uv[g].astype(dtype),
-        scene.instances.inverses[inst, :3, :3].astype(dtype),
+        (scene.instances.transforms[inst], scene.instances.inverses[inst, :3, :3].astype(dtype)),
         d,
     )
     return Surface(ray, point, bary, normal, uv, inst, outward, scene.has_uv[blas])
 
 
-def _interpolate(bary, corners, corner_normals, smooth, corner_uv, inverse, directions):
+def _interpolate(bary, corners, corner_normals, smooth, corner_uv, to_world, directions):
     """What :func:`surface_at` and :func:`surface` share, per hit: the unit shading normal
     (``corner_normals`` interpolated where ``smooth``, else the face normal) turned to face
     ``directions``, the unit outward face normal, and the interpolated uv (None without
-    ``corner_uv``). ``inverse`` (K, 3, 3) moves normals to the world (None: object = world)."""
+    ``corner_uv``). ``to_world``: ``(transforms (K, 4, 4), inverses (K, 3, 3))`` of the hit
+    instances, or None (object space is world space)."""
     face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     n = face
     if corner_normals is not None:
         n = np.where(smooth[:, None], np.einsum("nk,nkc->nc", bary, corner_normals), face)
-    outward = face
-    if inverse is not None:
-        # normals go to the world by the inverse transpose: n_world[a] = sum_b inverse[b, a] n[b]
-        n = np.einsum("nba,nb->na", inverse, n)
-        outward = np.einsum("nba,nb->na", inverse, face)
-    n, outward = _unit(n), _unit(outward)
+    if to_world is not None:
+        matrix, inverse = to_world
+        n = transform_normals(n, matrix, inverse=inverse)
+        outward = transform_normals(face, matrix, inverse=inverse)
+    else:
+        n, outward = _unit(n), _unit(face)
     n *= np.where(np.einsum("ij,ij->i", n, directions) > 0, -1, 1).astype(n.dtype)[:, None]
     uv = None if corner_uv is None else np.einsum("nk,nkc->nc", bary, corner_uv)
     return n, outward, uv
 
 
-def _unit(x):
+def _unit(x: np.ndarray) -> np.ndarray:
     return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), x.dtype.type(1e-30))
 
 
@@ -438,127 +571,3 @@ def _shade_modes(s: Surface, n: int, mode: str, background, name: str, albedo) -
     else:
         rgb[s.ray] = albedo(s) * (0.15 + 0.85 * np.maximum(s.normal @ SUN, 0))[:, None]
     return rgb
-
-
-def write_images(rgb: np.ndarray, path_stem: str) -> tuple[str, str]:
-    """Write an (H, W, 3) float32 buffer as ``STEM.exr`` (float, linear) and ``STEM.png``
-    (8-bit sRGB) with OpenImageIO; returns both paths."""
-    import OpenImageIO as oiio
-
-    from bvhlab.core.image import write_png
-
-    rgb = np.ascontiguousarray(rgb, np.float32)
-    exr = f"{path_stem}.exr"
-    out = oiio.ImageOutput.create(exr)
-    if out is None:
-        raise ValueError(f"{exr}: OpenImageIO cannot write it: {oiio.geterror()}")
-    out.open(exr, oiio.ImageSpec(rgb.shape[1], rgb.shape[0], 3, "float"))
-    out.write_image(rgb)
-    out.close()
-    png = f"{path_stem}.png"
-    write_png(png, rgb)
-    return exr, png
-
-
-# --------------------------------------------------------------------------------------------
-# built-in scenes (no download: pyvista's wheel ships the globe, scikit-image's the textures)
-
-
-def globe_mesh() -> tuple[Mesh, Texture]:
-    """pyvista's textured globe (980 triangles) scaled to unit radius, with smooth normals, and
-    its 2k earth texture (sRGB JPEG, read with OpenImageIO). Needs pyvista."""
-    import os
-
-    try:
-        import pyvista as pv
-        from pyvista import examples
-    except ImportError:
-        raise ValueError("the globe scene needs pyvista: pip install 'bvhlab[viz]'") from None
-    folder = os.path.dirname(examples.__file__)
-    data = pv.read(os.path.join(folder, "globe.vtk")).triangulate()
-    points = np.asarray(data.points, np.float64)
-    points /= np.linalg.norm(points, axis=1).max()  # the file holds 6.4e9: millimetres
-    faces = np.asarray(data.faces).reshape(-1, 4)[:, 1:]
-    uv = np.asarray(data.active_texture_coordinates, np.float64)
-    mesh = Mesh(
-        points,
-        faces,
-        uv=uv,
-        normals=points / np.linalg.norm(points, axis=1, keepdims=True),
-        name="globe",
-    )
-    return mesh, Texture.read(os.path.join(folder, "2k_earth_daymap.jpg"))
-
-
-def globe() -> Scene:
-    """pyvista's textured globe on the procedural sky, turned so its north (+z in the file)
-    points up (+y)."""
-    from bvhlab.core.instances import rotation
-
-    mesh, texture = globe_mesh()
-    return Scene.of_mesh(
-        mesh,
-        (1.0, 1.0, 1.0),
-        texture,
-        rotation([1.0, 0.0, 0.0], -np.pi / 2),
-        name="globe",
-        camera={"eye": (0.0, 1.2, 3.2), "target": (0.0, 0.0, 0.0), "fov": 40.0},
-    )
-
-
-def skimage_texture(name: str) -> Texture:
-    """One of scikit-image's bundled images (``"brick"``, ``"grass"``, ...) as a texture."""
-    try:
-        from skimage import data
-    except ImportError:
-        raise ValueError(
-            "the built-in textures need scikit-image: pip install 'bvhlab[images]'"
-        ) from None
-    return Texture(getattr(data, name)(), srgb=True)
-
-
-def torus(
-    major: float = 1.0, minor: float = 0.4, n_major: int = 48, n_minor: int = 24, repeat=(4, 1)
-) -> Mesh:
-    """A torus about the y axis with uv (``repeat`` tiles of the texture around each circle) and
-    smooth normals; the seam vertices are doubled so uv does not jump."""
-    a = np.linspace(0, 2 * np.pi, n_major + 1)
-    b = np.linspace(0, 2 * np.pi, n_minor + 1)
-    A, B = np.meshgrid(a, b, indexing="ij")
-    ring = major + minor * np.cos(B)
-    points = np.stack([ring * np.cos(A), minor * np.sin(B), ring * np.sin(A)], -1).reshape(-1, 3)
-    normals = np.stack([np.cos(B) * np.cos(A), np.sin(B), np.cos(B) * np.sin(A)], -1).reshape(-1, 3)
-    uv = np.stack([A / (2 * np.pi) * repeat[0], B / (2 * np.pi) * repeat[1]], -1).reshape(-1, 2)
-    i, j = np.meshgrid(np.arange(n_major), np.arange(n_minor), indexing="ij")
-    v00 = (i * (n_minor + 1) + j).reshape(-1)
-    v10, v01, v11 = v00 + n_minor + 1, v00 + 1, v00 + n_minor + 2
-    faces = np.concatenate([np.stack([v00, v01, v10], 1), np.stack([v10, v01, v11], 1)])
-    return Mesh(points, faces, uv=uv, normals=normals, name="torus")
-
-
-def article7(side: int = 4) -> Scene:
-    """Article 7's grid: ``side`` x ``side`` textured instances (16 by default) of one mesh, each
-    turned its own way, alternating scikit-image's brick and grass textures."""
-    from bvhlab import tlas as _tlas
-    from bvhlab.binned import build
-    from bvhlab.core.instances import Instances, rotation
-
-    blas = build(torus())
-    k = np.arange(side * side)
-    x, z = (k % side - (side - 1) / 2) * 3.0, (k // side - (side - 1) / 2) * 3.0
-    angle = 0.4 * k
-    c, s = np.cos(angle), np.sin(angle)
-    m = np.tile(np.eye(4), (len(k), 1, 1))
-    m[:, 0, 0], m[:, 0, 2], m[:, 2, 0], m[:, 2, 2] = c, s, -s, c  # turn about y ...
-    m = m @ rotation([1.0, 0.0, 0.0], 0.6)  # ... after a common tilt
-    m[:, :3, 3] = np.stack([x, np.zeros_like(x), z], axis=1)
-    top = _tlas.build(Instances.of(blas, m))
-    hue = np.stack([0.6 + 0.4 * np.sin(k), 0.6 + 0.4 * np.sin(k + 2), 0.6 + 0.4 * np.sin(k + 4)], 1)
-    return Scene(
-        top,
-        hue,
-        k % 2,
-        [skimage_texture("brick"), skimage_texture("grass")],
-        name="article7",
-        camera={"eye": (0.0, 9.0, 13.0), "target": (0.0, 0.0, 0.0), "fov": 45.0},
-    )

@@ -1,18 +1,25 @@
-"""Stage 8 (article 8): Whitted-style ray tracing over a shaded, instanced scene.
+"""Stage 8 (article 8): Whitted-style ray tracing over a :class:`bvhlab.shading.Scene`.
+
+This module is the material model (:func:`reflect`, :func:`refract`, :func:`schlick`, the
+constants and the self-intersection offsets) and the numpy reference tracer
+(:func:`trace_paths`). :mod:`bvhlab.render` is the front end that renders an image on any
+backend (tiles, progress bar, timing); :mod:`bvhlab.kernels.whitted` the same tracer as a warp
+kernel, launched by :mod:`bvhlab.backends.warp_render`.
 
 Each primary ray starts a path; at every hit:
 
 * **diffuse** surfaces (``mirror < 1``) add ``(1 - mirror) * albedo * (AMBIENT + direct)``, where
   ``direct`` sums, over the point lights, ``colour * max(n . l, 0) / distance^2`` for each light
   that a shadow ray (any-hit traversal, ``t_max`` short of the light) finds unblocked;
-* **mirrors** (``mirror > 0``) continue along the reflected direction with weight ``mirror``;
+* **mirrors** (``mirror > 0``) continue along the reflected direction (:func:`reflect`) with
+  weight ``mirror``;
 * **dielectrics** (``ior > 0``: glass, no direct light) split into a reflected ray with Schlick's
-  Fresnel weight ``F`` and a refracted one with ``(1 - F) * albedo`` (Snell's law; total internal
-  reflection sends everything into the reflection). Entering or leaving is told by the
+  Fresnel weight ``F`` (:func:`schlick`) and a refracted one (:func:`refract`, Snell's law) with
+  ``(1 - F) * albedo``; total internal reflection sends everything into the reflection. Entering or leaving is told by the
   geometric outward normal (the triangle winding), so a dielectric must be a closed mesh;
 * a ray that leaves the scene adds the environment (procedural sky or equirectangular map).
 
-A path ends after ``depth`` reflections or refractions (``depth = 0``: primary rays and shadows
+A path ends after ``depth`` (at most :data:`MAX_PATH_DEPTH`) reflections or refractions (``depth = 0``: primary rays and shadows
 only). Glass casts an opaque shadow, as in Whitted's paper.
 
 **Self-intersection.** A new ray starts at the hit point moved off the surface along the
@@ -29,22 +36,21 @@ and shades in float64: the reference render.
 Backends: ``"numpy"`` (this module: a wavefront, one array operation per bounce for all rays;
 the readable reference) and ``"warp-cpu"`` / ``"warp-cuda"`` (:mod:`bvhlab.kernels.whitted`, a
 thread per primary ray walking its path depth first with a small stack of pending rays; the
-same formulas). Images are rendered in tiles with a progress bar; the jitter of the primary rays
-comes from one seeded generator, so every backend sees the same rays.
+same formulas under the same names, in the same order).
 """
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass
-
 import numpy as np
 
-from bvhlab import shading
 from bvhlab.core.rays import Hits, Rays
+from bvhlab.shading import Scene, albedo_at, surface_at
+from bvhlab.tlas import intersect
+from bvhlab.traverse import intersect_triangles
 
 #: Largest path depth (reflections + refractions); the kernel's pending-ray stack holds this.
-MAX_DEPTH = 8
+#: (Not the builders' tree-depth cap, which lives in :mod:`bvhlab.core.bvh`.)
+MAX_PATH_DEPTH = 8
 #: Ambient light added to every diffuse hit (linear RGB), so unlit sides are not black.
 AMBIENT = np.float32(0.08)
 #: Self-intersection offset relative to the hit point's largest coordinate (2^-18: 32 to 64 ulps
@@ -55,218 +61,92 @@ OFFSET_RELATIVE = 2.0**-18
 OFFSET_FLOOR = 1.0
 #: Shadow rays stop this fraction short of the light.
 SHADOW_SHORTEN = 1e-4
-#: Pixels per side of a render tile: small for warp-cpu (tiles spread over the cores), larger for
-#: numpy (each tile is one wavefront; bigger ones amortise numpy's per-call cost).
-TILE = {"warp-cpu": 64, "numpy": 256}
-BACKENDS = ("numpy", "warp-cpu", "warp-cuda")
 
 
-@dataclass(eq=False)
-class Scene:
-    """A :class:`bvhlab.shading.Scene` with Whitted materials and point lights (stage 8).
+# --------------------------------------------------------------------------------------------
+# materials: the directions and weights a hit passes on
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", a, b)
+
+
+def reflect(d: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Mirror directions ``r = d - 2 (d . n) n``.
 
     Parameters
     ----------
-    shaded : bvhlab.shading.Scene
-    mirror : (I,) float array in [0, 1]
-        Reflectivity per instance (1: a perfect mirror).
-    ior : (I,) float array
-        Index of refraction per instance; 0 for an opaque one (``mirror`` then ignored).
-    light_position : (L, 3) float array
-    light_color : (L, 3) float array
-        Intensity (linear RGB); the light falls off as 1 / distance^2.
+    d : (K, 3) or (3,) float
+        Incoming directions (unit, for a unit result).
+    n : (K, 3) or (3,) float
+        Unit normals (either side: the formula does not care).
+
+    Returns
+    -------
+    (K, 3) or (3,) float, the dtype of the inputs: the angle to ``n`` is the incoming one, on
+    the other side of the plane of ``n``.
     """
-
-    shaded: shading.Scene
-    mirror: np.ndarray
-    ior: np.ndarray
-    light_position: np.ndarray
-    light_color: np.ndarray
-
-    def __post_init__(self):
-        n = len(self.shaded.instances)
-        self.mirror = np.ascontiguousarray(
-            np.broadcast_to(np.asarray(self.mirror, np.float32), (n,))
-        )
-        self.ior = np.ascontiguousarray(np.broadcast_to(np.asarray(self.ior, np.float32), (n,)))
-        if not ((self.mirror >= 0) & (self.mirror <= 1)).all():
-            raise ValueError("mirror must be in [0, 1]")
-        if not (np.isfinite(self.ior) & (self.ior >= 0)).all():
-            raise ValueError("ior must be 0 (opaque) or positive")
-        self.light_position = np.asarray(self.light_position, np.float32).reshape(-1, 3)
-        self.light_color = np.asarray(self.light_color, np.float32).reshape(-1, 3)
-        if len(self.light_position) != len(self.light_color):
-            raise ValueError(
-                f"{len(self.light_position)} light positions but "
-                f"{len(self.light_color)} light colours"
-            )
-        if not (np.isfinite(self.light_position).all() and np.isfinite(self.light_color).all()):
-            raise ValueError("lights hold NaN or inf")
-
-    @property
-    def name(self) -> str:
-        return self.shaded.name
-
-    @classmethod
-    def lit(cls, shaded: shading.Scene, light_position=None, light_color=None):
-        """A shading scene with opaque diffuse materials and one white light; by default above
-        and in front of the scene's box, three radii from its centre, bright enough to give
-        about 0.9 irradiance at the centre."""
-        if light_position is None:
-            b = shaded.instances.world_bounds
-            lo, hi = b[:, 0].min(0), b[:, 1].max(0)
-            radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-6)
-            direction = np.array([0.5, 1.0, 0.7]) / np.linalg.norm([0.5, 1.0, 0.7])
-            light_position = (lo + hi) / 2 + 3 * radius * direction
-            light_color = (0.9 * (3 * radius) ** 2,) * 3
-        elif light_color is None:
-            raise ValueError("give light_color with light_position")
-        return cls(shaded, 0.0, 0.0, light_position, light_color)
+    d, n = np.asarray(d), np.asarray(n)
+    return d - 2 * _dot(d, n)[..., None] * n
 
 
-def quad(corner, edge1, edge2, repeat=(1.0, 1.0)):
-    """Two triangles spanning ``corner + a * edge1 + b * edge2`` (a, b in [0, 1]), with uv
-    ``(a * repeat[0], b * repeat[1])`` and the normal ``edge1 x edge2``."""
-    from bvhlab.core.mesh import Mesh
+def refract(d: np.ndarray, n: np.ndarray, eta) -> tuple[np.ndarray, np.ndarray]:
+    """Refracted directions by Snell's law, and where total internal reflection leaves none.
 
-    c, e1, e2 = (np.asarray(x, np.float64) for x in (corner, edge1, edge2))
-    points = np.stack([c, c + e1, c + e1 + e2, c + e2])
-    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float64) * repeat
-    n = np.cross(e1, e2)
-    return Mesh(
-        points,
-        [[0, 1, 2], [0, 2, 3]],
-        uv=uv,
-        normals=np.tile(n / np.linalg.norm(n), (4, 1)),
-        name="quad",
-    )
+    With ``cos_i = -d . n`` and ``eta = n1 / n2`` (the index of refraction on the side the ray
+    comes from over the one it enters), ``sin_t = eta sin_i``, so
+    ``cos_t = sqrt(1 - eta^2 (1 - cos_i^2))`` and ``t = eta d + (eta cos_i - cos_t) n``. Where the
+    square root's argument is negative, ``sin_t`` would exceed 1: no ray is transmitted.
 
+    Parameters
+    ----------
+    d : (K, 3) or (3,) float
+        Unit incoming directions.
+    n : (K, 3) or (3,) float
+        Unit normals on the side the ray comes from (``d . n <= 0``).
+    eta : float or (K,) float
+        ``n1 / n2``.
 
-def box(size) -> object:
-    """An axis-aligned box centred on the origin, ``size`` (3,), outward winding, flat."""
-    from bvhlab.core.mesh import Mesh
-
-    h = np.asarray(size, np.float64) / 2
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
-    faces = [
-        [0, 1, 3],
-        [0, 3, 2],
-        [4, 6, 7],
-        [4, 7, 5],
-        [0, 4, 5],
-        [0, 5, 1],
-        [2, 3, 7],
-        [2, 7, 6],
-        [0, 2, 6],
-        [0, 6, 4],
-        [1, 5, 7],
-        [1, 7, 3],
-    ]
-    return Mesh(corners, faces, name="box")
+    Returns
+    -------
+    direction : (K, 3) or (3,) float
+        Unit refracted directions (along the surface where ``total``: ignore them there).
+    total : (K,) or () bool
+        Total internal reflection: everything is reflected.
+    """
+    d, n = np.asarray(d), np.asarray(n)
+    eta = np.asarray(eta, d.dtype)
+    cos_i = -_dot(d, n)
+    k = 1 - eta * eta * (1 - cos_i * cos_i)
+    total = k < 0
+    cos_t = np.sqrt(np.maximum(k, 0))
+    return eta[..., None] * d + (eta * cos_i - cos_t)[..., None] * n, total
 
 
-def smooth_sphere(n: int = 1280):
-    """A closed unit geodesic sphere of about ``n`` triangles with smooth (radial) normals."""
-    from bvhlab.core.mesh import Mesh
-    from bvhlab.core.shapes import geodesic_sphere
+def schlick(cos_theta, n1, n2):
+    """Schlick's approximation of the Fresnel reflectance of unpolarised light.
 
-    s = geodesic_sphere(n)
-    return Mesh(s.vertices, s.faces, normals=s.vertices, name="sphere")
+    ``F = R0 + (1 - R0) (1 - cos_theta)^5`` with ``R0 = ((n1 - n2) / (n1 + n2))^2``, the
+    reflectance head on. ``cos_theta`` is the cosine on the less dense side: the incident angle
+    entering a denser medium, the transmitted one leaving it (the formula is symmetric in
+    ``n1``, ``n2``; the angle is not).
 
+    Parameters
+    ----------
+    cos_theta : float or (K,) float in [0, 1]
+    n1, n2 : float or (K,) float
+        Indices of refraction on either side.
 
-def whitted_scene(far: float = 0.0) -> Scene:
-    """The built-in Whitted scene: a brick floor, a mirror, a glass sphere, the textured torus
-    and two lights under the procedural sky. ``far`` moves all of it (camera and lights too)
-    along x, for the self-intersection study."""
-    from bvhlab import tlas as _tlas
-    from bvhlab.binned import build
-    from bvhlab.core.instances import Instances, rotation, scaling, translation
-
-    blas = [
-        build(quad((-6, 0, 6), (12, 0, 0), (0, 0, -12), repeat=(6, 6))),  # floor, normal +y
-        build(box((3.2, 2.4, 0.12))),
-        build(smooth_sphere()),
-        build(shading.torus()),
-    ]
-    move = translation([far, 0, 0])
-    transforms = np.stack(
-        [
-            move,
-            move @ translation([0.4, 1.25, -2.2]) @ rotation([0, 1, 0], -0.35),
-            move @ translation([0.5, 0.9, 0.9]) @ scaling(0.9),
-            move @ translation([-1.6, 0.55, 0.1]) @ rotation([1, 0, 0], 1.1) @ scaling(0.75),
-            move @ translation([2.4, 0.7, 0.3]) @ scaling(0.7),
-        ]
-    )
-    top = _tlas.build(Instances(blas, np.array([0, 1, 2, 3, 2]), transforms))
-    albedo = [
-        (0.95, 0.8, 0.65),
-        (0.95, 0.95, 0.95),
-        (0.95, 0.97, 1.0),
-        (0.55, 0.9, 0.45),
-        (0.9, 0.25, 0.2),
-    ]
-    shaded = shading.Scene(
-        top,
-        albedo,
-        [0, -1, -1, 1, -1],
-        [shading.skimage_texture("brick"), shading.skimage_texture("grass")],
-        name="whitted" if not far else f"whitted+{far:g}",
-        camera={"eye": (far + 0.8, 2.6, 6.2), "target": (far + 0.2, 0.9, -0.4), "fov": 48.0},
-    )
-    return Scene(
-        shaded,
-        mirror=[0.0, 0.9, 0.0, 0.0, 0.35],
-        ior=[0.0, 0.0, 1.5, 0.0, 0.0],
-        light_position=[(far - 3.0, 6.0, 4.0), (far + 4.0, 5.0, 2.0)],
-        light_color=[(30.0, 28.0, 25.0), (14.0, 16.0, 20.0)],
-    )
+    Returns
+    -------
+    float or (K,) float: the reflected fraction; ``1 - F`` is transmitted.
+    """
+    r0 = ((n1 - n2) / (n1 + n2)) ** 2
+    return r0 + (1 - r0) * (1 - cos_theta) ** 5
 
 
-SCENES = {
-    "whitted": whitted_scene,
-    "globe": lambda: Scene.lit(shading.globe(), (3.0, 5.0, 6.0), (50.0, 50.0, 50.0)),
-    "article7": lambda: Scene.lit(shading.article7(), (2.0, 14.0, 10.0), (260.0, 260.0, 250.0)),
-}
-
-
-def load_scene(name: str) -> Scene:
-    """A built-in scene by name (:data:`SCENES`); ``"whitted+1000"`` is the Whitted scene moved
-    1000 units along x."""
-    base, _, far = name.partition("+")
-    if base not in SCENES or (far and base != "whitted"):
-        raise ValueError(f"unknown scene {name!r}; built-in: {', '.join(SCENES)} (and whitted+D)")
-    try:
-        return whitted_scene(float(far)) if far else SCENES[base]()
-    except ValueError as err:
-        if far and "could not convert" in str(err):
-            raise ValueError(f"{name!r}: the distance after '+' must be a number") from None
-        raise
-
-
-def primary_rays(scene: Scene, width: int, height: int, spp: int = 1, seed: int = 0) -> Rays:
-    """``spp * width * height`` camera rays of the scene's camera; ray ``i`` belongs to pixel
-    ``i % (width * height)``. One sample per pixel goes through the pixel centre; more are
-    jittered uniformly within the pixel (one seeded generator: every backend gets these rays)."""
-    if spp < 1:
-        raise ValueError(f"spp must be at least 1, got {spp}")
-    cam = scene.shaded.view()
-    rng = np.random.default_rng(seed)
-    batches = [
-        Rays.camera(
-            cam["eye"],
-            cam["target"],
-            width,
-            height,
-            cam["fov"],
-            jitter=None if spp == 1 else rng.random((width * height, 2)),
-        )
-        for _ in range(spp)
-    ]  # a loop over samples per pixel
-    return Rays(
-        np.concatenate([r.origins for r in batches]),
-        np.concatenate([r.directions for r in batches]),
-    )
+# --------------------------------------------------------------------------------------------
+# self-intersection: how far a new ray starts off the surface
 
 
 def offset_parameters(offset) -> tuple[float, float]:
@@ -294,30 +174,24 @@ def offset_distance(points: np.ndarray, relative: float, absolute: float) -> np.
     return dtype(relative) * magnitude + dtype(absolute)
 
 
+# --------------------------------------------------------------------------------------------
+# the numpy reference tracer: all paths, one bounce at a time
+
+
 def _closest(scene: Scene, origins, directions, t_max=None, any_hit=False) -> Hits:
-    from bvhlab.tlas import intersect
-
-    return intersect(
-        scene.shaded.tlas, Rays(origins, directions, t_max), any_hit=any_hit, threads=None
-    )
-
-
-def _dot(a, b):
-    return np.einsum("ij,ij->i", a, b)
+    return intersect(scene.tlas, Rays(origins, directions, t_max), any_hit=any_hit, threads=None)
 
 
 def _refine(scene: Scene, hits: Hits, origins, directions) -> Hits:
     """The hits with t, u, v recomputed in float64 for the triangle traversal found; where the
     float64 test misses (a grazing or edge hit) the float32 values stay. The record's float32
     fields cannot hold the result, so it is returned as float64 arrays in a Hits-like view."""
-    from bvhlab.traverse import intersect_triangles
-
     ray = np.flatnonzero(hits.hit)
     inst, prim = hits.inst[ray], hits.prim[ray]
-    inv = scene.shaded.instances.inverses[inst]
+    inv = scene.instances.inverses[inst]
     o = np.einsum("nab,nb->na", inv[:, :3, :3], origins[ray]) + inv[:, :3, 3]
     d = np.einsum("nab,nb->na", inv[:, :3, :3], directions[ray])
-    c = scene.shaded.corners[scene.shaded.triangle(inst, prim)].astype(np.float64)
+    c = scene.corners[scene.triangle(inst, prim)].astype(np.float64)
     t, u, v = intersect_triangles(o, d, c[:, 0], c[:, 1], c[:, 2], dtype=np.float64)
     ok = np.isfinite(t)
     out = _Hits64(hits)
@@ -328,7 +202,7 @@ def _refine(scene: Scene, hits: Hits, origins, directions) -> Hits:
 class _Hits64:
     """A :class:`Hits` with float64 ``t``, ``u``, ``v`` (what :func:`shading.surface_at` reads)."""
 
-    def __init__(self, hits: Hits):
+    def __init__(self, hits: Hits) -> None:
         self.t = hits.t.astype(np.float64)
         self.u = hits.u.astype(np.float64)
         self.v = hits.v.astype(np.float64)
@@ -339,10 +213,10 @@ def trace_paths(
     scene: Scene,
     rays: Rays,
     depth: int = 4,
-    dtype=np.float32,
-    offset="scaled",
+    dtype: type = np.float32,
+    offset: str | float | tuple[float, float] = "scaled",
     stats: dict | None = None,
-):
+) -> tuple[np.ndarray, int]:
     """The numpy reference: the colour of every ray's Whitted path.
 
     Parameters
@@ -351,7 +225,7 @@ def trace_paths(
     rays : Rays
         Primary rays, (N,).
     depth : int
-        Reflections and refractions a path may take, 0..:data:`MAX_DEPTH`.
+        Reflections and refractions a path may take, 0..:data:`MAX_PATH_DEPTH`.
     dtype : np.float32 or np.float64
         Precision of hit points and shading (see the module text).
     offset : "scaled" or float
@@ -367,12 +241,11 @@ def trace_paths(
     rays_cast : int
         Every ray traced: primary, reflected, refracted and shadow rays.
     """
-    if not 0 <= depth <= MAX_DEPTH:
-        raise ValueError(f"depth must be 0..{MAX_DEPTH}, got {depth}")
+    if not 0 <= depth <= MAX_PATH_DEPTH:
+        raise ValueError(f"depth must be 0..{MAX_PATH_DEPTH}, got {depth}")
     if dtype not in (np.float32, np.float64):
         raise ValueError(f"dtype must be np.float32 or np.float64, got {dtype}")
     relative, absolute = offset_parameters(offset)
-    sh = scene.shaded
     one = dtype(1)
     n = len(rays)
     colour = np.zeros((n, 3), dtype)
@@ -393,10 +266,10 @@ def trace_paths(
         miss = ~hits.hit
         key = _key(scene, hits)
         self_hits += int(((key == source) & (source >= 0)).sum())
-        _add(colour, pixel[miss], weight[miss] * sh.background(d[miss]))
-        s = shading.surface_at(sh, hits, o, d, dtype)
+        _add(colour, pixel[miss], weight[miss] * scene.background(d[miss]))
+        s = surface_at(scene, hits, o, d, dtype)
         k = s.ray
-        albedo = shading.albedo_at(sh, s).astype(dtype)
+        albedo = albedo_at(scene, s).astype(dtype)
         w, dk, p = weight[k], d[k], s.point
         front = _dot(s.outward, dk) < 0
         facing = np.where(front[:, None], s.outward, -s.outward)  # geometric, towards the ray
@@ -435,17 +308,15 @@ def trace_paths(
             break
 
         # the rays to follow: mirror reflections, and glass reflection + refraction
-        cos_i = -_dot(dk, s.normal)  # >= 0: the shading normal faces the ray
-        reflected = dk + 2 * cos_i[:, None] * s.normal
+        reflected = reflect(dk, s.normal)
         ior = scene.ior[s.inst].astype(dtype)
-        eta = np.where(front, one / np.where(glass, ior, one), ior)
-        k2 = one - eta * eta * (one - cos_i * cos_i)
-        total = glass & (k2 < 0)
-        cos_t = np.sqrt(np.maximum(k2, 0))
-        refracted = eta[:, None] * dk + (eta * cos_i - cos_t)[:, None] * s.normal
-        r0 = ((ior - one) / (ior + one)) ** 2
-        c = np.where(front, cos_i, cos_t)
-        fresnel = np.where(total, one, r0 + (one - r0) * (one - c) ** 5)
+        eta = np.where(front, one / np.where(glass, ior, one), ior)  # n1 / n2
+        refracted, total = refract(dk, s.normal, eta)
+        total &= glass
+        cos_i = -_dot(dk, s.normal)  # >= 0: the shading normal faces the ray
+        cos_t = -_dot(refracted, s.normal)
+        n1, n2 = np.where(front, one, ior), np.where(front, ior, one)
+        fresnel = np.where(total, one, schlick(np.where(front, cos_i, cos_t), n1, n2))
         reflect_w = np.where(glass[:, None], fresnel[:, None], mirror[:, None]) * w
         refract_w = ((one - fresnel)[:, None] * albedo) * w
         go_r = np.flatnonzero(glass | (mirror > 0))
@@ -463,8 +334,8 @@ def trace_paths(
 
 def _key(scene: Scene, hits) -> np.ndarray:
     """(N,) int64 one number per (instance, triangle) hit, -2 on a miss."""
-    g = scene.shaded.triangle(np.maximum(hits.inst, 0), hits.prim)
-    return np.where(hits.hit, hits.inst * len(scene.shaded.corners) + g, -2)
+    g = scene.triangle(np.maximum(hits.inst, 0), hits.prim)
+    return np.where(hits.hit, hits.inst * len(scene.corners) + g, -2)
 
 
 def _add(colour, pixel, values) -> None:
@@ -472,120 +343,3 @@ def _add(colour, pixel, values) -> None:
         colour[:, c] += np.bincount(pixel, weights=values[:, c], minlength=len(colour)).astype(
             colour.dtype
         )
-
-
-def tiles(width: int, height: int, tile: int = 64):
-    """(row0, row1, col0, col1) of the tiles covering the image, row by row."""
-    return [
-        (r, min(r + tile, height), c, min(c + tile, width))
-        for r in range(0, height, tile)
-        for c in range(0, width, tile)
-    ]  # a loop over tiles
-
-
-@dataclass
-class Render:
-    """A rendered image and how it was made.
-
-    Attributes
-    ----------
-    image : (H, W, 3) float32
-        Linear RGB (the mean over the samples of each pixel).
-    seconds : float
-        Rendering time (primary rays to image, without building the scene).
-    rays_cast : int
-        Every ray traced (primary, secondary, shadow).
-    backend : str
-    """
-
-    image: np.ndarray
-    seconds: float
-    rays_cast: int
-    backend: str
-
-    @property
-    def mrays_per_s(self) -> float:
-        return self.rays_cast / max(self.seconds, 1e-12) / 1e6
-
-
-def render(
-    scene: Scene | str,
-    width: int = 320,
-    height: int = 240,
-    spp: int = 1,
-    depth: int = 4,
-    backend: str = "numpy",
-    dtype=np.float32,
-    offset="scaled",
-    seed: int = 0,
-    progress: bool = True,
-    tile: int | None = None,
-    stats: dict | None = None,
-) -> Render:
-    """Render ``scene`` (a :class:`Scene` or a built-in name) with Whitted ray tracing.
-
-    The image is cut into ``tile`` x ``tile`` tiles (default :data:`TILE`): the numpy backend
-    renders them one after another, warp-cpu on a thread per core, warp-cuda the whole frame in
-    one launch. ``dtype`` and ``stats`` apply to the numpy backend only (the kernels are
-    float32). See :func:`trace_paths`.
-    """
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
-    if width < 1 or height < 1:
-        raise ValueError(f"image size must be positive, got {width}x{height}")
-    if backend != "numpy" and dtype != np.float32:
-        raise ValueError(
-            "the warp kernels shade in float32; dtype=np.float64 needs backend='numpy'"
-        )
-    if isinstance(scene, str):
-        scene = load_scene(scene)
-    rays = primary_rays(scene, width, height, spp, seed)
-    if backend != "numpy":
-        from bvhlab.backends.warp_render import prepare
-
-        prepare(scene, backend)  # compile (or load from the cache) and upload, outside the timing
-    start = time.perf_counter()
-    if backend == "warp-cuda":
-        from bvhlab.backends.warp_render import trace_paths_warp
-
-        colour, cast = trace_paths_warp(scene, rays, depth, offset, backend)
-    else:
-        colour = np.zeros((len(rays), 3), np.float32)
-        sample_index = np.arange(len(rays)).reshape(spp, height, width)
-        parts = tiles(width, height, tile or TILE[backend])
-        bar = _progress(len(parts), progress, f"{scene.name} {width}x{height} {backend}")
-
-        def run(part):
-            r0, r1, c0, c1 = part
-            index = sample_index[:, r0:r1, c0:c1].reshape(-1)
-            if backend == "numpy":
-                colour[index], n = trace_paths(scene, rays[index], depth, dtype, offset, stats)
-            else:
-                from bvhlab.backends.warp_render import trace_paths_warp
-
-                colour[index], n = trace_paths_warp(scene, rays[index], depth, offset, backend)
-            bar.update(1)
-            return n
-
-        if backend == "warp-cpu":
-            import os
-            from concurrent.futures import ThreadPoolExecutor
-
-            with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
-                cast = sum(pool.map(run, parts))
-        else:
-            cast = sum(run(part) for part in parts)  # a loop over tiles
-        bar.close()
-    # the frame buffer: a float32 RGB accumulator over the samples of each pixel
-    image = np.zeros((height, width, 3), np.float32)
-    for sample in colour.reshape(spp, height, width, 3):  # a loop over samples per pixel
-        image += sample
-    image /= np.float32(spp)
-    seconds = time.perf_counter() - start
-    return Render(image, seconds, int(cast), backend)
-
-
-def _progress(total: int, enabled: bool, label: str):
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc=label, unit="tile", disable=not enabled, leave=False)

@@ -1,37 +1,39 @@
 """warp kernel of stage 8: Whitted-style ray tracing, one thread per primary ray.
 
-Read this beside :mod:`bvhlab.whitted` (``trace_paths``) and :mod:`bvhlab.shading`
-(``surface_at``, ``albedo_at``, ``Texture.sample``, ``sky``, ``equirect_uv``): the same formulas in
-the same order. The numpy reference advances all paths one bounce at a time; here a thread walks
-its own path depth first, keeping the rays still to follow (the other branch of a glass split) on
-a small stack of :data:`PENDING` entries: each bounce leaves at most one ray waiting, so
-``MAX_DEPTH + 1`` entries always suffice. Everything is float32.
+Read this beside :mod:`bvhlab.whitted` (``trace_paths``, ``reflect``, ``refract``, ``schlick``)
+and :mod:`bvhlab.shading` (``surface_at``, ``transform_normals``, ``albedo_at``,
+``Texture.sample``, ``sky``, ``equirect_uv``): the same formulas under the same names, in the same
+order. The numpy reference advances all paths one bounce at a time; here a thread walks its own
+path depth first, keeping the rays still to follow (the other branch of a glass split) on a small
+stack of :data:`PENDING` entries: each bounce leaves at most one ray waiting, so
+``MAX_PATH_DEPTH + 1`` entries always suffice. Everything is float32. The constants come from the
+numpy modules, so the two cannot drift apart.
 """
 
 import warp as wp
+
+from bvhlab import shading, whitted
 
 from .traverse import NO_HIT, Node, Tri, trace_instanced
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
-#: Largest path depth (== bvhlab.whitted.MAX_DEPTH).
-MAX_DEPTH = 8
+#: Largest path depth (reflections + refractions): :data:`bvhlab.whitted.MAX_PATH_DEPTH`.
+MAX_PATH_DEPTH = whitted.MAX_PATH_DEPTH
 #: Pending rays per thread.
-PENDING = MAX_DEPTH + 1
-#: == bvhlab.whitted.AMBIENT, OFFSET_FLOOR, SHADOW_SHORTEN
-AMBIENT = wp.constant(0.08)
-OFFSET_FLOOR = wp.constant(1.0)
-SHADOW_SHORTEN = wp.constant(1.0e-4)
-#: == bvhlab.shading.SKY_ZENITH, SKY_HORIZON, SKY_GROUND
-SKY_ZENITH = wp.constant(wp.vec3(0.22, 0.42, 0.85))
-SKY_HORIZON = wp.constant(wp.vec3(0.85, 0.9, 1.0))
-SKY_GROUND = wp.constant(wp.vec3(0.3, 0.27, 0.24))
+PENDING = MAX_PATH_DEPTH + 1
+AMBIENT = wp.constant(float(whitted.AMBIENT))
+OFFSET_FLOOR = wp.constant(float(whitted.OFFSET_FLOOR))
+SHADOW_SHORTEN = wp.constant(float(whitted.SHADOW_SHORTEN))
+SKY_ZENITH = wp.constant(wp.vec3(*shading.SKY_ZENITH))
+SKY_HORIZON = wp.constant(wp.vec3(*shading.SKY_HORIZON))
+SKY_GROUND = wp.constant(wp.vec3(*shading.SKY_GROUND))
 PI = wp.constant(3.14159265358979)
 
 
 @wp.struct
 class Shaded:
-    """A ``bvhlab.whitted.Scene`` on the device: the instanced scene of ``closest_hit_instanced``,
+    """A ``bvhlab.shading.Scene`` on the device: the instanced scene of ``closest_hit_instanced``,
     the ``TriEx`` data (normals and uv, three per triangle id, BLAS after BLAS at ``tri_base``),
     the materials per instance, all textures' texels back to back, and the lights."""
 
@@ -105,18 +107,38 @@ def background(s: Shaded, d: wp.vec3):
 
 
 @wp.func
-def to_world_normal(m: wp.mat44, n: wp.vec3):
-    """The inverse transpose at work: ``n_world[a] = sum_b inverse[b, a] n[b]``."""
-    return wp.vec3(
-        m[0, 0] * n[0] + m[1, 0] * n[1] + m[2, 0] * n[2],
-        m[0, 1] * n[0] + m[1, 1] * n[1] + m[2, 1] * n[2],
-        m[0, 2] * n[0] + m[1, 2] * n[1] + m[2, 2] * n[2],
-    )
+def unit(x: wp.vec3):
+    return x / wp.max(wp.length(x), 1.0e-30)
 
 
 @wp.func
-def unit(x: wp.vec3):
-    return x / wp.max(wp.length(x), 1.0e-30)
+def transform_normals(inverse: wp.mat44, n: wp.vec3):
+    """``shading.transform_normals`` (the inverse-transpose rule) for one normal:
+    ``unit(inverse^T n)``, the world-to-object ``inverse`` being what the instances keep."""
+    return unit(wp.transform_vector(wp.transpose(inverse), n))
+
+
+@wp.func
+def reflect(d: wp.vec3, n: wp.vec3):
+    """``whitted.reflect``: ``d - 2 (d . n) n``."""
+    return d - 2.0 * wp.dot(d, n) * n
+
+
+@wp.func
+def refract(d: wp.vec3, n: wp.vec3, eta: float):
+    """``whitted.refract``: Snell's law for ``eta = n1 / n2``; returns (direction, total)."""
+    cos_i = -wp.dot(d, n)
+    k = 1.0 - eta * eta * (1.0 - cos_i * cos_i)
+    total = k < 0.0
+    cos_t = wp.sqrt(wp.max(k, 0.0))
+    return eta * d + (eta * cos_i - cos_t) * n, total
+
+
+@wp.func
+def schlick(cos_theta: float, n1: float, n2: float):
+    """``whitted.schlick``: ``R0 + (1 - R0) (1 - cos_theta)^5``."""
+    r0 = ((n1 - n2) / (n1 + n2)) * ((n1 - n2) / (n1 + n2))
+    return r0 + (1.0 - r0) * wp.pow(1.0 - cos_theta, 5.0)
 
 
 @wp.func
@@ -199,9 +221,9 @@ def whitted(
                 + u * s.corner_normals[3 * g + 1]
                 + v * s.corner_normals[3 * g + 2]
             )
-        m = s.inverses[inst]
-        n = unit(to_world_normal(m, n))
-        outward = unit(to_world_normal(m, face))
+        inverse = s.inverses[inst]
+        n = transform_normals(inverse, n)
+        outward = transform_normals(inverse, face)
         if wp.dot(n, d) > 0.0:
             n = -n
         albedo = s.albedo[inst]
@@ -245,23 +267,24 @@ def whitted(
             continue
 
         # the rays to follow: mirror reflections, and glass reflection + refraction
-        cos_i = -wp.dot(d, n)
-        reflected = d + 2.0 * cos_i * n
+        reflected = reflect(d, n)
         if glass:
-            eta = ior
+            eta = ior  # n1 / n2
             if front:
                 eta = 1.0 / ior
-            k2 = 1.0 - eta * eta * (1.0 - cos_i * cos_i)
-            total = k2 < 0.0
-            cos_t = wp.sqrt(wp.max(k2, 0.0))
-            refracted = eta * d + (eta * cos_i - cos_t) * n
-            r0 = ((ior - 1.0) / (ior + 1.0)) * ((ior - 1.0) / (ior + 1.0))
-            c = cos_t
-            if front:
-                c = cos_i
+            refracted, total = refract(d, n, eta)
+            cos_i = -wp.dot(d, n)  # >= 0: the shading normal faces the ray
+            cos_t = -wp.dot(refracted, n)
+            n1 = float(1.0)
+            n2 = ior
+            c = cos_i
+            if not front:
+                n1 = ior
+                n2 = 1.0
+                c = cos_t
             fresnel = float(1.0)
             if not total:
-                fresnel = r0 + (1.0 - r0) * wp.pow(1.0 - c, 5.0)
+                fresnel = schlick(c, n1, n2)
             pend_o[pending] = above
             pend_d[pending] = wp.normalize(reflected)
             pend_w[pending] = fresnel * w

@@ -2,9 +2,13 @@ import numpy as np
 import pytest
 from conftest import mesh_named
 
-from bvhlab import binned, shading, traverse
+from bvhlab import binned, shading, tlas, traverse
+from bvhlab.core.image import read_image, write_exr
+from bvhlab.core.instances import Instances, rotation, scaling, translation
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
+from bvhlab.core.shapes import torus
+from bvhlab.scenes.shaded import article7, globe
 
 
 def hits_on(mesh, n=400, seed=0):
@@ -60,9 +64,8 @@ def test_barycentric_mode_colours_sum_to_one(tmp_path):
     np.testing.assert_allclose(rgb[0], [0.5, 0.2, 0.3], atol=1e-6)
     with pytest.raises(ValueError, match="no uv"):
         shading.shade(m, hits, rays, "uv")
-    exr, png = shading.write_images(np.tile(rgb, (4, 1)).reshape(2, 2, 3), str(tmp_path / "x"))
-    from bvhlab.core.image import read_image
-
+    exr = tmp_path / "x.exr"
+    write_exr(exr, np.tile(rgb, (4, 1)).reshape(2, 2, 3))
     np.testing.assert_allclose(read_image(exr)[0, 0], [0.5, 0.2, 0.3], atol=1e-6)
 
 
@@ -79,10 +82,7 @@ def test_textured_teapot_with_the_shared_bricks(tmp_path):
 def test_instanced_normals_follow_the_inverse_transpose_like_trimesh():
     import trimesh
 
-    from bvhlab import tlas
-    from bvhlab.core.instances import Instances, rotation, scaling, translation
-
-    mesh = shading.torus(n_major=24, n_minor=12)
+    mesh = torus(n_major=24, n_minor=12)
     m = translation([0.3, -0.2, 0.5]) @ rotation([1, 2, 0.5], 0.7) @ scaling([2.0, 0.5, 1.0])
     scene = shading.Scene(tlas.build(Instances.of(binned.build(mesh), m)), (1, 1, 1), -1)
     rays = Rays.looking_at(scene.instances.world_bounds[0], 40, 40)
@@ -127,10 +127,8 @@ def test_srgb_textures_decode_to_linear_and_equirect_directions():
 
 
 def test_built_in_shaded_scenes_render_their_textures():
-    for scene in (shading.globe(), shading.article7()):
+    for scene in (globe(), article7()):
         rays = scene.default_rays(48, 32)
-        from bvhlab import tlas
-
         hits = tlas.intersect(scene.tlas, rays)
         rgb = shading.shade_scene(scene, hits, rays, "textured")
         assert 0.1 < hits.hit.mean() < 0.95

@@ -1,11 +1,16 @@
 import numpy as np
 import pytest
 
-from bvhlab import shading, whitted
+from bvhlab import scenes, shading, whitted
+from bvhlab.backends.warp_render import trace_paths_warp
 from bvhlab.backends.warp_trace import cuda_available
 from bvhlab.binned import build
+from bvhlab.core.image import write_exr
 from bvhlab.core.instances import Instances, translation
 from bvhlab.core.rays import Rays
+from bvhlab.core.shapes import box, quad, smooth_sphere
+from bvhlab.render import render
+from bvhlab.scenes.shaded import whitted_scene
 from bvhlab.tlas import build as build_tlas
 
 CUDA = pytest.mark.skipif(not cuda_available(), reason="no CUDA GPU")
@@ -17,24 +22,31 @@ def scene_of(
 ):
     top = build_tlas(Instances([build(m) for m in meshes], np.arange(len(meshes)), transforms))
     textures = [] if environment is None else [shading.Texture(environment)]
-    sh = shading.Scene(top, albedo, -1, textures, environment=-1 if environment is None else 0)
     lp = np.array([p for p, _ in lights], np.float64).reshape(-1, 3)
     lc = np.array([c for _, c in lights], np.float64).reshape(-1, 3)
-    return whitted.Scene(sh, mirror, ior, lp, lc)
+    return shading.Scene(
+        top,
+        albedo,
+        -1,
+        textures,
+        environment=-1 if environment is None else 0,
+        mirror=mirror,
+        ior=ior,
+        light_position=lp,
+        light_color=lc,
+    )
 
 
 def colours(scene, rays, depth, backend):
     if backend == "numpy":
         return whitted.trace_paths(scene, rays, depth)
-    from bvhlab.backends.warp_render import trace_paths_warp
-
     return trace_paths_warp(scene, rays, depth, backend=backend)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_a_mirror_reflects_a_known_colour(backend):
     env = np.tile(np.array([0.2, 0.5, 0.7], np.float32), (8, 16, 1))
-    mirror = whitted.quad((-1, -1, 0), (2, 0, 0), (0, 2, 0))  # faces +z
+    mirror = quad((-1, -1, 0), (2, 0, 0), (0, 2, 0))  # faces +z
     scene = scene_of([mirror], np.eye(4)[None], mirror=0.8, environment=env)
     rays = Rays([[0.1, 0.2, 3.0], [0.1, 0.2, 3.0]], [[0, 0, -1], [0.1, -0.1, -1]])
     rgb, cast = colours(scene, rays, 1, backend)
@@ -47,7 +59,7 @@ def test_a_mirror_reflects_a_known_colour(backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_total_internal_reflection_at_the_critical_angle(backend):
-    scene = scene_of([whitted.smooth_sphere()], np.eye(4)[None], albedo=(1, 1, 1), ior=1.5)
+    scene = scene_of([smooth_sphere()], np.eye(4)[None], albedo=(1, 1, 1), ior=1.5)
     # from inside, travelling along z at distance x from the axis: sin(incidence) = x
     critical = 1 / 1.5
     x = np.array([0.0, critical - 0.05, critical + 0.05, 0.9])
@@ -63,8 +75,8 @@ def test_total_internal_reflection_at_the_critical_angle(backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_shadow_rays_darken_what_a_blocker_hides(backend):
-    floor = whitted.quad((-5, 0, 5), (10, 0, 0), (0, 0, -10))
-    blocker = whitted.box((1.0, 0.2, 1.0))
+    floor = quad((-5, 0, 5), (10, 0, 0), (0, 0, -10))
+    blocker = box((1.0, 0.2, 1.0))
     scene = scene_of(
         [floor, blocker],
         np.stack([np.eye(4), translation([0, 2, 0])]),
@@ -86,9 +98,9 @@ def test_shadow_rays_darken_what_a_blocker_hides(backend):
 def test_numpy_and_warp_renders_agree_on_the_built_in_scenes(name, backend):
     if name == "globe":
         pytest.importorskip("pyvista")
-    scene = whitted.load_scene(name)
-    a = whitted.render(scene, 48, 32, backend="numpy", progress=False)
-    b = whitted.render(scene, 48, 32, backend=backend, progress=False)
+    scene = scenes.make(name)
+    a = render(scene, 48, 32, backend="numpy", progress=False)
+    b = render(scene, 48, 32, backend=backend, progress=False)
     diff = np.abs(a.image - b.image)
     assert diff.max() < 0.02 and diff.mean() < 1e-3, name
     assert abs(a.rays_cast - b.rays_cast) <= 0.002 * a.rays_cast, name
@@ -98,27 +110,27 @@ def test_numpy_and_warp_renders_agree_on_the_built_in_scenes(name, backend):
 def test_float32_path_is_close_to_the_float64_reference():
     from skimage.metrics import peak_signal_noise_ratio
 
-    scene = whitted.load_scene("whitted")
-    ref = whitted.render(scene, 64, 36, dtype=np.float64, progress=False).image
-    got = whitted.render(scene, 64, 36, dtype=np.float32, progress=False).image
+    scene = scenes.make("whitted")
+    ref = render(scene, 64, 36, dtype=np.float64, progress=False).image
+    got = render(scene, 64, 36, dtype=np.float32, progress=False).image
     assert 40 < peak_signal_noise_ratio(ref, got, data_range=1.0) < np.inf
 
 
 def test_scaled_offset_avoids_the_self_hits_of_a_fixed_one_far_from_the_origin():
-    scene = whitted.whitted_scene(far=10_000.0)
+    scene = whitted_scene(far=10_000.0)
     counts = {}
     for label, offset in (("none", 0.0), ("fixed", 1e-4), ("scaled", "scaled")):
         stats = {}
-        whitted.render(scene, 48, 27, offset=offset, progress=False, stats=stats)
+        render(scene, 48, 27, offset=offset, progress=False, stats=stats)
         counts[label] = stats["self_hits"]
     assert counts["none"] > 20 * max(counts["scaled"], 1)
     assert counts["fixed"] > 10 * max(counts["scaled"], 1)
 
 
 def test_jittered_samples_stay_in_their_pixel_and_average():
-    scene = whitted.load_scene("globe")
-    rays = whitted.primary_rays(scene, 8, 6, spp=4, seed=3)
-    centre = whitted.primary_rays(scene, 8, 6, spp=1)
+    scene = scenes.make("globe")
+    rays = scene.default_rays(8, 6, spp=4, seed=3)
+    centre = scene.default_rays(8, 6, spp=1)
     assert len(rays) == 4 * 48
     cos = np.einsum("ij,ij->i", rays.directions.reshape(4, 48, 3)[1], centre.directions)
     pixel_angle = np.radians(40.0) / 6
@@ -127,21 +139,23 @@ def test_jittered_samples_stay_in_their_pixel_and_average():
 
 
 def test_bad_arguments_are_clear():
-    scene = whitted.load_scene("globe")
+    scene = scenes.make("globe")
     with pytest.raises(ValueError, match="depth"):
-        whitted.render(scene, 8, 8, depth=whitted.MAX_DEPTH + 1, progress=False)
+        render(scene, 8, 8, depth=whitted.MAX_PATH_DEPTH + 1, progress=False)
     with pytest.raises(ValueError, match="spp"):
-        whitted.render(scene, 8, 8, spp=0, progress=False)
+        render(scene, 8, 8, spp=0, progress=False)
     with pytest.raises(ValueError, match="float32"):
-        whitted.render(scene, 8, 8, backend="warp-cpu", dtype=np.float64, progress=False)
+        render(scene, 8, 8, backend="warp-cpu", dtype=np.float64, progress=False)
     with pytest.raises(ValueError, match="unknown scene"):
-        whitted.load_scene("cornell")
+        scenes.make("cornell")
     with pytest.raises(ValueError, match="offset"):
         whitted.offset_parameters(-1.0)
     with pytest.raises(ValueError, match="mirror"):
-        whitted.Scene(scene.shaded, 2.0, 0.0, [], [])
+        shading.Scene(scene.tlas, 0.5, mirror=2.0)
     with pytest.raises(ValueError, match="light"):
-        whitted.Scene(scene.shaded, 0.0, 0.0, [(0, 0, 0)], [])
+        shading.Scene(scene.tlas, 0.5, light_position=[(0, 0, 0)], light_color=[])
+    with pytest.raises(ValueError, match="bvhlab.scenes.make"):
+        render("globe", 8, 8, progress=False)
 
 
 def test_render_command_writes_png_and_exr(tmp_path):
@@ -228,12 +242,12 @@ def test_an_hdr_environment_map_read_from_exr(tmp_path, backend):
     env = np.zeros((8, 16, 3), np.float32)
     env[:, :8] = (4.0, 2.0, 1.0)  # u < 0.5: directions with x < 0
     env[:, 8:] = (0.5, 0.25, 0.125)
-    shading.write_images(env, str(tmp_path / "env"))
+    write_exr(tmp_path / "env.exr", env)
     texture = shading.Texture.read(tmp_path / "env.exr")
     assert texture.pixels.max() == 4.0  # a float file is not sRGB-decoded
-    scene = scene_of([whitted.box((1, 1, 1))], translation([0, -50, 0])[None])
-    scene.shaded.textures.append(texture)
-    scene.shaded.environment = 0
+    scene = scene_of([box((1, 1, 1))], translation([0, -50, 0])[None])
+    scene.textures.append(texture)
+    scene.environment = 0
     rays = Rays(np.zeros((2, 3)), [[-1.0, 0.2, -0.3], [1.0, 0.2, -0.3]])
     rgb, _ = colours(scene, rays, 0, backend)
     np.testing.assert_allclose(rgb, [[4.0, 2.0, 1.0], [0.5, 0.25, 0.125]], rtol=1e-5)

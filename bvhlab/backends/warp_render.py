@@ -1,5 +1,9 @@
-"""The warp backends of stage 8: move a :class:`bvhlab.whitted.Scene` to the device once (cached
-per scene and device) and launch :func:`bvhlab.kernels.whitted.whitted` over primary rays."""
+"""The warp backends of stage 8: move a :class:`bvhlab.shading.Scene` to the device once (cached
+per scene and device) and launch :func:`bvhlab.kernels.whitted.whitted` over primary rays.
+
+This glue imports the stage (:mod:`bvhlab.whitted`, for its limits and offset rule), never the
+reverse; :mod:`bvhlab.render` picks between the two tracers.
+"""
 
 from __future__ import annotations
 
@@ -9,19 +13,26 @@ import numpy as np
 
 from bvhlab.backends.warp_trace import _warp, device_name, tlas_arrays
 from bvhlab.core.rays import Rays
+from bvhlab.shading import Scene
+from bvhlab.whitted import MAX_PATH_DEPTH, offset_parameters
 
 _scene_structs: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def scene_struct(scene, device: str):
+def _kernels():
+    from bvhlab.kernels import whitted as kernels  # imports warp: late, warp is optional
+
+    assert kernels.MAX_PATH_DEPTH == MAX_PATH_DEPTH
+    return kernels
+
+
+def scene_struct(scene: Scene, device: str):
     """The kernel's ``Shaded`` struct of ``scene`` on ``device``."""
     per_device = _scene_structs.setdefault(scene, {})
     if device not in per_device:
         wp = _warp()
-        from bvhlab.kernels import whitted as kw
-
-        sh = scene.shaded
-        a = tlas_arrays(sh.tlas, device)
+        kw = _kernels()
+        a = tlas_arrays(scene.tlas, device)
         s = kw.Shaded()
         for key in (
             "tlas",
@@ -41,24 +52,28 @@ def scene_struct(scene, device: str):
 
         # has_normals / has_uv keep the kernel off the one-entry stand-ins
         normals = (
-            sh.corner_normals if sh.corner_normals is not None else np.zeros((1, 3), np.float32)
+            scene.corner_normals
+            if scene.corner_normals is not None
+            else np.zeros((1, 3), np.float32)
         )
-        uv = sh.corner_uv if sh.corner_uv is not None else np.zeros((1, 2), np.float32)
+        uv = scene.corner_uv if scene.corner_uv is not None else np.zeros((1, 2), np.float32)
         s.corner_normals = arr(normals.reshape(-1, 3), wp.vec3)
         s.corner_uv = arr(uv.reshape(-1, 2), wp.vec2)
-        s.has_normals = arr(sh.has_normals.astype(np.int32), wp.int32)
-        s.has_uv = arr(sh.has_uv.astype(np.int32), wp.int32)
-        s.albedo = arr(sh.albedo, wp.vec3)
-        s.texture = arr(sh.texture, wp.int32)
+        s.has_normals = arr(scene.has_normals.astype(np.int32), wp.int32)
+        s.has_uv = arr(scene.has_uv.astype(np.int32), wp.int32)
+        s.albedo = arr(scene.albedo, wp.vec3)
+        s.texture = arr(scene.texture, wp.int32)
         s.mirror = arr(scene.mirror, wp.float32)
         s.ior = arr(scene.ior, wp.float32)
-        texels = [t.pixels.reshape(-1, 3) for t in sh.textures] or [np.zeros((1, 3), np.float32)]
+        texels = [t.pixels.reshape(-1, 3) for t in scene.textures] or [np.zeros((1, 3), np.float32)]
         sizes = np.array([len(t) for t in texels])
         s.texels = arr(np.concatenate(texels), wp.vec3)
         s.tex_offset = arr((np.cumsum(sizes) - sizes).astype(np.int32), wp.int32)
-        s.tex_width = arr(np.array([t.shape[1] for t in sh.textures] or [1], np.int32), wp.int32)
-        s.tex_height = arr(np.array([t.shape[0] for t in sh.textures] or [1], np.int32), wp.int32)
-        s.environment = int(sh.environment)
+        s.tex_width = arr(np.array([t.shape[1] for t in scene.textures] or [1], np.int32), wp.int32)
+        s.tex_height = arr(
+            np.array([t.shape[0] for t in scene.textures] or [1], np.int32), wp.int32
+        )
+        s.environment = int(scene.environment)
         lights = len(scene.light_position)
         s.light_position = arr(
             scene.light_position if lights else np.zeros((1, 3), np.float32), wp.vec3
@@ -69,32 +84,32 @@ def scene_struct(scene, device: str):
     return per_device[device]
 
 
-def prepare(scene, backend: str = "warp-cpu") -> None:
+def prepare(scene: Scene, backend: str = "warp-cpu") -> None:
     """Load the kernel module on the device (compiling it on a machine's first use) and upload
     ``scene``: what the first render would otherwise spend inside its timing."""
     device = device_name(backend)
     wp = _warp()
-    from bvhlab.kernels import whitted as kw
-
-    wp.load_module(kw, device=device)
+    wp.load_module(_kernels(), device=device)
     scene_struct(scene, device)
 
 
-def trace_paths_warp(scene, rays: Rays, depth: int = 4, offset="scaled", backend: str = "warp-cpu"):
+def trace_paths_warp(
+    scene: Scene,
+    rays: Rays,
+    depth: int = 4,
+    offset: str | float | tuple[float, float] = "scaled",
+    backend: str = "warp-cpu",
+) -> tuple[np.ndarray, int]:
     """:func:`bvhlab.whitted.trace_paths` on a warp device (one launch, float32).
 
     Returns ``(colour (N, 3) float32, rays_cast int)``.
     """
-    from bvhlab.whitted import MAX_DEPTH, offset_parameters
-
-    if not 0 <= depth <= MAX_DEPTH:
-        raise ValueError(f"depth must be 0..{MAX_DEPTH}, got {depth}")
+    if not 0 <= depth <= MAX_PATH_DEPTH:
+        raise ValueError(f"depth must be 0..{MAX_PATH_DEPTH}, got {depth}")
     relative, absolute = offset_parameters(offset)
     device = device_name(backend)
     wp = _warp()
-    from bvhlab.kernels import whitted as kw
-
-    assert kw.MAX_DEPTH == MAX_DEPTH
+    kw = _kernels()
     s = scene_struct(scene, device)
     n = len(rays)
     copy = device != "cpu"

@@ -12,7 +12,9 @@ from bvhlab.trace import BACKENDS
 def register(sub) -> None:
     p = sub.add_parser("render", help="render a built-in scene or a mesh (stages 7 and 8)")
     p.add_argument(
-        "scene", help="whitted, globe, article7 (or whitted+D: moved D units), or a mesh file"
+        "scene",
+        help="a scene of bvhlab.scenes (whitted, globe, article7, whitted+D: moved D units, "
+        "or any mesh or world there, grey and lit) or a mesh file",
     )
     p.add_argument(
         "-o",
@@ -47,23 +49,25 @@ def register(sub) -> None:
 def run(args) -> int:
     import os
 
-    from bvhlab import shading, whitted
+    from bvhlab import scenes, shading
+    from bvhlab.core.image import write_exr, write_png
+    from bvhlab.render import render
 
     if os.path.isfile(args.scene):
         from bvhlab.core.loaders import load
 
         texture = shading.Texture.read(args.texture) if args.texture else None
         mesh = load(args.scene)
-        scene = whitted.Scene.lit(shading.Scene.of_mesh(mesh, texture=texture, name=mesh.name))
+        scene = shading.Scene.of_mesh(mesh, texture=texture, name=mesh.name).lit()
     else:
         if args.texture:
             raise ValueError("--texture applies to a mesh file, not to a built-in scene")
-        scene = whitted.load_scene(args.scene)
+        scene = scenes.make_scene(args.scene)
     stem, ext = os.path.splitext(args.out)
     if ext.lower() != ".png":
         raise ValueError(f"--out must end in .png (an .exr is written beside it), got {args.out!r}")
     if args.mode == "whitted":
-        r = whitted.render(
+        r = render(
             scene,
             args.width,
             args.height,
@@ -83,13 +87,15 @@ def run(args) -> int:
     else:
         from bvhlab.tlas import intersect
 
-        rays = scene.shaded.default_rays(args.width, args.height)
+        rays = scene.default_rays(args.width, args.height)
         start = time.perf_counter()
-        hits = intersect(scene.shaded.tlas, rays, threads=None)
-        image = shading.shade_scene(scene.shaded, hits, rays, args.mode).reshape(
+        hits = intersect(scene.tlas, rays, threads=None)
+        image = shading.shade_scene(scene, hits, rays, args.mode).reshape(
             args.height, args.width, 3
         )
         note = f"{time.perf_counter() - start:.2f} s (numpy, {args.mode})"
-    exr, png = shading.write_images(image, stem)
+    exr, png = f"{stem}.exr", f"{stem}.png"
+    write_exr(exr, image)
+    write_png(png, image)
     print(f"{scene.name} {args.width}x{args.height}: {note} -> {png}, {exr}")
     return 0

@@ -134,13 +134,30 @@ def translation(offset) -> np.ndarray:
     return m
 
 
-def rotation(axis, angle: float) -> np.ndarray:
-    """(4, 4) rotation by ``angle`` radians about ``axis`` (Rodrigues)."""
+def rotation(axis, angle) -> np.ndarray:
+    """Rotation by ``angle`` radians about ``axis`` (Rodrigues: ``I + sin K + (1 - cos) K^2``).
+
+    Parameters
+    ----------
+    axis : (3,) float
+        Any non-zero length.
+    angle : float or (K,) float array
+        Radians, counter-clockwise seen from the tip of ``axis``.
+
+    Returns
+    -------
+    (4, 4) float64 for a scalar ``angle``, (K, 4, 4) for an array of them (one per instance:
+    the turn about y of the article 6, 7 and 10 scenes is ``rotation([0, 1, 0], angles)``).
+    """
     k = np.asarray(axis, np.float64)
+    if k.shape != (3,) or not np.linalg.norm(k) > 0:
+        raise ValueError(f"a rotation axis is a non-zero (3,) vector, got {axis!r}")
     k = k / np.linalg.norm(k)
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    m = np.eye(4)
-    m[:3, :3] = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+    a = np.asarray(angle, np.float64)
+    s, c = np.sin(a)[..., None, None], np.cos(a)[..., None, None]
+    m = np.broadcast_to(np.eye(4), a.shape + (4, 4)).copy()
+    m[..., :3, :3] = np.eye(3) + s * K + (1 - c) * (K @ K)
     return m
 
 

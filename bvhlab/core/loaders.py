@@ -91,10 +91,10 @@ def load(source) -> Mesh:
         path = os.fspath(source)
         if os.path.isfile(path):
             return read_tri(path) if path.lower().endswith(".tri") else read_trimesh(path)
-        if shapes.is_scene_name(path):
+        if shapes.is_shape_name(path):
             return shapes.make(path)
         raise ValueError(
             f"{path!r} is neither a mesh file nor a built-in scene "
-            f"(scenes: {', '.join(shapes.SCENES)})"
+            f"(scenes: {', '.join(shapes.SHAPES)})"
         )
     raise ValueError(f"cannot load a mesh from {type(source).__name__}")

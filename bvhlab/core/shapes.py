@@ -1,4 +1,5 @@
-"""Built-in procedural scenes, addressed by name: ``"NAME"`` or ``"NAME:N"`` (N triangles).
+"""Procedural meshes: the named shapes ``"NAME"`` or ``"NAME:N"`` (N triangles), and the
+geometry generators of the shaded scenes.
 
 ========== ============================================================ ==========
 name       what                                                         default N
@@ -11,8 +12,12 @@ spiky      the same with 5% radial noise: long thin overlapping tris    20480
 terrain    a height field on a square grid                              20000
 ========== ============================================================ ==========
 
-Every scene is deterministic (fixed seeds) and needs no download. Sphere sizes are the nearest
-``20 f^2`` to N; terrain sizes the nearest ``2 k^2``.
+Every shape is deterministic (fixed seeds) and needs no download. Sphere sizes are the nearest
+``20 f^2`` to N; terrain sizes the nearest ``2 k^2``. :func:`bvhlab.load` resolves these names;
+:mod:`bvhlab.scenes` lists them beside the instanced worlds, shaded scenes and hard cases.
+
+The generators with shading data (smooth normals, uv) that the shaded scenes are made of:
+:func:`torus`, :func:`quad`, :func:`box`, :func:`smooth_sphere`.
 """
 
 from __future__ import annotations
@@ -21,7 +26,8 @@ import numpy as np
 
 from bvhlab.core.mesh import Mesh
 
-SCENES = {
+#: The named shapes and their default triangle counts.
+SHAPES = {
     "article1": 64,
     "soup": 10_000,
     "sphere": 20_480,
@@ -32,21 +38,22 @@ SCENES = {
 _NOISE = {"sphere": 0.0, "icosphere": 0.01, "spiky": 0.05}
 
 
-def is_scene_name(name: str) -> bool:
-    return name.split(":", 1)[0] in SCENES
+def is_shape_name(name: str) -> bool:
+    """Whether ``name`` (``"NAME"`` or ``"NAME:N"``) names one of :data:`SHAPES`."""
+    return name.split(":", 1)[0] in SHAPES
 
 
 def make(name: str, seed: int = 1) -> Mesh:
-    """The scene ``"NAME"`` or ``"NAME:N"``; see the module table."""
+    """The shape ``"NAME"`` or ``"NAME:N"``; see the module table."""
     base, _, count = name.partition(":")
-    if base not in SCENES:
-        raise ValueError(f"unknown scene {base!r}; choose from {', '.join(SCENES)}")
+    if base not in SHAPES:
+        raise ValueError(f"unknown shape {base!r}; choose from {', '.join(SHAPES)}")
     try:
-        n = int(float(count)) if count else SCENES[base]
+        n = int(float(count)) if count else SHAPES[base]
     except ValueError:
-        raise ValueError(f"scene size must be an integer, got {count!r} in {name!r}") from None
+        raise ValueError(f"shape size must be an integer, got {count!r} in {name!r}") from None
     if n < 1:
-        raise ValueError(f"scene size must be >= 1, got {n}")
+        raise ValueError(f"shape size must be >= 1, got {n}")
     rng = np.random.default_rng(seed)
     if base == "article1":
         return article1(n, rng)
@@ -177,3 +184,75 @@ def terrain(n: int = 20_000, rng=None) -> Mesh:
     v01, v10, v11 = v00 + 1, v00 + k + 1, v00 + k + 2
     faces = np.concatenate([np.stack([v00, v10, v01], 1), np.stack([v01, v10, v11], 1)])
     return Mesh(vertices, faces, name=f"terrain:{2 * k * k}")
+
+
+def smooth_sphere(n: int = 1280) -> Mesh:
+    """A closed unit geodesic sphere of about ``n`` triangles with smooth (radial) normals."""
+    s = geodesic_sphere(n)
+    return Mesh(s.vertices, s.faces, normals=s.vertices, name="sphere")
+
+
+def torus(
+    major: float = 1.0,
+    minor: float = 0.4,
+    n_major: int = 48,
+    n_minor: int = 24,
+    repeat: tuple[float, float] = (4, 1),
+) -> Mesh:
+    """A torus about the y axis with uv (``repeat`` tiles of the texture around each circle) and
+    smooth normals; the seam vertices are doubled so uv does not jump."""
+    a = np.linspace(0, 2 * np.pi, n_major + 1)
+    b = np.linspace(0, 2 * np.pi, n_minor + 1)
+    A, B = np.meshgrid(a, b, indexing="ij")
+    ring = major + minor * np.cos(B)
+    points = np.stack([ring * np.cos(A), minor * np.sin(B), ring * np.sin(A)], -1).reshape(-1, 3)
+    normals = np.stack([np.cos(B) * np.cos(A), np.sin(B), np.cos(B) * np.sin(A)], -1).reshape(-1, 3)
+    uv = np.stack([A / (2 * np.pi) * repeat[0], B / (2 * np.pi) * repeat[1]], -1).reshape(-1, 2)
+    i, j = np.meshgrid(np.arange(n_major), np.arange(n_minor), indexing="ij")
+    v00 = (i * (n_minor + 1) + j).reshape(-1)
+    v10, v01, v11 = v00 + n_minor + 1, v00 + 1, v00 + n_minor + 2
+    faces = np.concatenate([np.stack([v00, v01, v10], 1), np.stack([v10, v01, v11], 1)])
+    return Mesh(points, faces, uv=uv, normals=normals, name="torus")
+
+
+def quad(corner, edge1, edge2, repeat: tuple[float, float] = (1.0, 1.0)) -> Mesh:
+    """Two triangles spanning ``corner + a * edge1 + b * edge2`` (a, b in [0, 1]), with uv
+    ``(a * repeat[0], b * repeat[1])`` and the normal ``edge1 x edge2``."""
+    c, e1, e2 = (np.asarray(x, np.float64) for x in (corner, edge1, edge2))
+    points = np.stack([c, c + e1, c + e1 + e2, c + e2])
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float64) * repeat
+    n = np.cross(e1, e2)
+    return Mesh(
+        points,
+        [[0, 1, 2], [0, 2, 3]],
+        uv=uv,
+        normals=np.tile(n / np.linalg.norm(n), (4, 1)),
+        name="quad",
+    )
+
+
+#: The twelve outward-wound triangles of a box over the corners ``(x, y, z)`` in {-1, 1}^3,
+#: corner index ``4 * (x > 0) + 2 * (y > 0) + (z > 0)``.
+_BOX_FACES = np.array(
+    [
+        [0, 1, 3],
+        [0, 3, 2],
+        [4, 6, 7],
+        [4, 7, 5],
+        [0, 4, 5],
+        [0, 5, 1],
+        [2, 3, 7],
+        [2, 7, 6],
+        [0, 2, 6],
+        [0, 6, 4],
+        [1, 5, 7],
+        [1, 7, 3],
+    ]
+)
+
+
+def box(size) -> Mesh:
+    """An axis-aligned box centred on the origin, ``size`` (3,), outward winding, flat."""
+    h = np.asarray(size, np.float64) / 2
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
+    return Mesh(corners, _BOX_FACES, name="box")

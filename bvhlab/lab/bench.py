@@ -452,19 +452,20 @@ def bench_detform(args) -> int:
 def bench_whitted(args) -> int:
     """Stage 8 frame times: the Whitted scene at ``width x height``, one ray per pixel, depth
     ``depth``, on each backend; the numpy reference in the same run gives the ratios."""
-    from bvhlab import whitted
+    from bvhlab import scenes
+    from bvhlab.render import render
 
-    scene = whitted.load_scene(args.scene)
+    scene = scenes.make_scene(args.scene)
     backends = args.backends or (["numpy", "warp-cpu"] + (["warp-cuda"] if _has_cuda() else []))
     print(
-        f"{scene.name}: {scene.shaded.instances.triangle_count} instanced triangles, "
+        f"{scene.name}: {scene.instances.triangle_count} instanced triangles, "
         f"{args.width}x{args.height}, spp {args.spp}, depth {args.depth}"
     )
     base = None
     for backend in backends:
         best = None
         for _ in range(1 if backend == "numpy" else args.repeat):
-            r = whitted.render(
+            r = render(
                 scene, args.width, args.height, args.spp, args.depth, backend, progress=False
             )
             best = r if best is None or r.seconds < best.seconds else best
@@ -483,7 +484,7 @@ def _has_cuda() -> bool:
     return cuda_available()
 
 
-#: The offsets of the speed-against-error study: label -> ``offset`` argument of whitted.render.
+#: The offsets of the speed-against-error study: label -> ``offset`` argument of render.render.
 ERROR_OFFSETS = {
     "none (T_MIN only)": 0.0,
     "fixed 1e-4": 1e-4,
@@ -506,7 +507,8 @@ def bench_whitted_error(args) -> int:
 
     from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
-    from bvhlab import whitted
+    from bvhlab.render import render
+    from bvhlab.scenes.shaded import whitted_scene
 
     paths = [("numpy", np.float64), ("numpy", np.float32), ("warp-cpu", np.float32)]
     rows = []
@@ -515,14 +517,14 @@ def bench_whitted_error(args) -> int:
         f"{'SSIM':>7s} {'RMS':>9s} {'self-hits':>9s}"
     )
     for far in args.far:
-        scene = whitted.whitted_scene(far)
-        reference = whitted.render(
+        scene = whitted_scene(far)
+        reference = render(
             scene, args.width, args.height, depth=args.depth, dtype=np.float64, progress=False
         ).image
         for backend, dtype in paths:
             for label, offset in ERROR_OFFSETS.items():
                 stats = {} if backend == "numpy" else None
-                r = whitted.render(
+                r = render(
                     scene,
                     args.width,
                     args.height,

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import trimesh
 
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
@@ -72,8 +73,6 @@ def axis_parallel_case(n: int = 4000, seed: int = 0) -> Case:
     """Axis-parallel rays with +0.0 and -0.0 in the other components, half of them starting
     exactly on a face plane of a closed box mesh (the ``0 * inf`` case of the slab test)."""
     rng = np.random.default_rng(seed)
-    import trimesh
-
     box = trimesh.creation.box(extents=(2, 2, 2))
     mesh = Mesh(box.vertices, box.faces, name="box")
     axis = rng.integers(0, 3, n)
@@ -112,31 +111,52 @@ def degenerate_case(n: int = 2000, seed: int = 0) -> Case:
     )
 
 
+#: The robustness report's cases by name: each takes ``quick`` (small, for tests).
+HARD_CASES = {
+    "closed-vertices": lambda quick=False: closed_mesh_case("vertices", n=_size(quick)),
+    "closed-edges": lambda quick=False: closed_mesh_case("edges", n=_size(quick)),
+    "closed-far-1e3": lambda quick=False: closed_mesh_case("edges", offset=1e3, n=_size(quick)),
+    "closed-far-1e5": lambda quick=False: closed_mesh_case("edges", offset=1e5, n=_size(quick)),
+    "closed-far-1e7": lambda quick=False: closed_mesh_case("edges", offset=1e7, n=_size(quick)),
+    # ~1e-4 edges
+    "closed-tiny": lambda quick=False: closed_mesh_case(
+        "edges", scale=1e-4 * np.sqrt(_size(quick) / 20), n=_size(quick)
+    ),
+    "axis-parallel": lambda quick=False: axis_parallel_case(1000 if quick else 4000),
+    "degenerate": lambda quick=False: degenerate_case(500 if quick else 2000),
+}
+
+
+def _size(quick: bool) -> int:
+    return 2000 if quick else 5000
+
+
 def cases(quick: bool = False) -> list[Case]:
-    """The report's cases; ``quick`` keeps them small (for tests)."""
-    n = 2000 if quick else 5000
-    out = [closed_mesh_case(at, n=n) for at in ("vertices", "edges")]
-    for offset in (1e3, 1e5, 1e7):
-        out.append(closed_mesh_case("edges", offset=offset, n=n))
-    out.append(closed_mesh_case("edges", scale=1e-4 * np.sqrt(n / 20), n=n))  # ~1e-4 edges
-    out.append(axis_parallel_case(1000 if quick else 4000))
-    out.append(degenerate_case(500 if quick else 2000))
-    return out
+    """The report's cases (:data:`HARD_CASES`, in order); ``quick`` keeps them small (for
+    tests)."""
+    return [make(quick) for make in HARD_CASES.values()]
 
 
-def builder_cases(n: int = 1_000_000) -> dict[str, Mesh]:
-    """Adversarial inputs for the builders: ``n`` identical triangles in one spot, and one
-    huge triangle over ``n // 10`` tiny ones at geometrically shrinking positions (each midpoint
-    split peels off a few, which would go far deeper than the stack without the depth cap)."""
+def one_spot(n: int = 1_000_000) -> Mesh:
+    """A builder's adversary: ``n`` identical triangles in one spot."""
     spot = np.tile(np.array([[[0, 0, 0], [1e-3, 0, 0], [0, 1e-3, 0]]]), (n, 1, 1))
+    return Mesh.from_triangles(spot, name=f"{n} triangles in one spot")
+
+
+def huge_over_tiny(n: int = 1_000_000) -> Mesh:
+    """A builder's adversary: one huge triangle over ``n // 10`` tiny ones at geometrically
+    shrinking positions (each midpoint split peels off a few, which would go far deeper than
+    the stack without the depth cap)."""
     k = n // 10
     scale = 2.0 ** -np.linspace(0, 60, k)
     tiny = scale[:, None, None] * np.array([[0, 0, 0], [1e-3, 0, 0], [0, 1e-3, 0]])[None]
     tiny = tiny + scale[:, None, None] * np.array([1.0, 1.0, 0.0])
     huge = np.array([[[-10, -10, 0.5], [10, -10, 0.5], [0, 10, 0.5]]])
-    return {
-        "one spot": Mesh.from_triangles(spot, name=f"{n} triangles in one spot"),
-        "huge over tiny": Mesh.from_triangles(
-            np.concatenate([huge, tiny]), name="one huge triangle over tiny ones"
-        ),
-    }
+    return Mesh.from_triangles(
+        np.concatenate([huge, tiny]), name="one huge triangle over tiny ones"
+    )
+
+
+def builder_cases(n: int = 1_000_000) -> dict[str, Mesh]:
+    """Adversarial inputs for the builders: :func:`one_spot` and :func:`huge_over_tiny`."""
+    return {"one spot": one_spot(n), "huge over tiny": huge_over_tiny(n)}
