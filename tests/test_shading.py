@@ -134,3 +134,44 @@ def test_built_in_shaded_scenes_render_their_textures():
         assert 0.1 < hits.hit.mean() < 0.95
         assert rgb[hits.hit].std() > 0.03  # texture detail, not flat albedo
         np.testing.assert_allclose(rgb[~hits.hit], scene.background(rays.directions[~hits.hit]))
+
+
+def test_transform_normals_inverse_transpose_keeps_them_perpendicular_like_trimesh():
+    import trimesh
+
+    mesh = torus(n_major=12, n_minor=8)
+    m = translation([1.0, 2.0, 3.0]) @ rotation([1, 1, 0], 0.5) @ scaling([3.0, 0.3, 1.0])
+    corners = mesh.corners.astype(np.float64)
+    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    right = shading.transform_normals(face, m)
+    wrong = shading.transform_normals(face, m, rule="matrix")
+    np.testing.assert_allclose(np.linalg.norm(right, axis=1), 1, atol=1e-12)
+    # the moved triangle's edges: the inverse transpose stays perpendicular, M itself does not
+    edges = (corners[:, 1:] - corners[:, :1]) @ m[:3, :3].T
+    assert np.abs(np.einsum("tkc,tc->tk", edges, right)).max() < 1e-9
+    assert (
+        np.abs(
+            np.einsum("tkc,tc->tk", edges / np.linalg.norm(edges, axis=2, keepdims=True), wrong)
+        ).max()
+        > 0.3
+    )
+    theirs = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    theirs.apply_transform(m)
+    np.testing.assert_allclose(right, theirs.face_normals, atol=1e-5)
+    # one matrix per normal, or the inverse given, is the same transform
+    per_normal = np.broadcast_to(m, (len(face), 4, 4))
+    np.testing.assert_allclose(shading.transform_normals(face, per_normal), right, atol=1e-12)
+    inverse = np.broadcast_to(np.linalg.inv(m), (len(face), 4, 4))
+    given = shading.transform_normals(face, per_normal, inverse=inverse)
+    np.testing.assert_allclose(given, right, atol=1e-12)
+    # under a rotation and uniform scale the two rules agree
+    rigid = rotation([0.3, 1, 0.2], 1.1) @ scaling(2.0)
+    np.testing.assert_allclose(
+        shading.transform_normals(face, rigid),
+        shading.transform_normals(face, rigid, rule="matrix"),
+        atol=1e-12,
+    )
+    with pytest.raises(ValueError, match="rule"):
+        shading.transform_normals(face, m, rule="transpose")
+    with pytest.raises(ValueError, match="normals"):
+        shading.transform_normals(face[:, :2], m)

@@ -251,3 +251,120 @@ def test_an_hdr_environment_map_read_from_exr(tmp_path, backend):
     rays = Rays(np.zeros((2, 3)), [[-1.0, 0.2, -0.3], [1.0, 0.2, -0.3]])
     rgb, _ = colours(scene, rays, 0, backend)
     np.testing.assert_allclose(rgb, [[4.0, 2.0, 1.0], [0.5, 0.25, 0.125]], rtol=1e-5)
+
+
+def unit_vectors(n, seed):
+    v = np.random.default_rng(seed).normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def test_reflect_keeps_the_angle_and_mirrors_across_the_normal():
+    d, n = unit_vectors(500, 1), unit_vectors(500, 2)
+    r = whitted.reflect(d, n)
+    np.testing.assert_allclose(np.linalg.norm(r, axis=1), 1, atol=1e-12)
+    np.testing.assert_allclose(
+        np.einsum("ij,ij->i", r, n), -np.einsum("ij,ij->i", d, n), atol=1e-12
+    )
+    # r - d is along n: the tangential part is unchanged
+    np.testing.assert_allclose(np.cross(r - d, n), 0, atol=1e-12)
+    np.testing.assert_allclose(whitted.reflect([1.0, -1.0, 0.0], [0.0, 1.0, 0.0]), [1, 1, 0])
+
+
+def test_refract_follows_snell_and_reports_total_internal_reflection():
+    n = unit_vectors(2000, 3)
+    d = unit_vectors(2000, 4)
+    d[np.einsum("ij,ij->i", d, n) > 0] *= -1  # the normal faces the ray
+    eta = np.random.default_rng(5).uniform(0.5, 1.6, 2000)
+    t, total = whitted.refract(d, n, eta)
+    sin_i = np.linalg.norm(np.cross(d, n), axis=1)
+    np.testing.assert_array_equal(total, eta * sin_i > 1 + 1e-12)
+    ok = ~total
+    assert ok.sum() > 1000 and total.sum() > 100
+    np.testing.assert_allclose(np.linalg.norm(t[ok], axis=1), 1, atol=1e-12)
+    sin_t = np.linalg.norm(np.cross(t[ok], n[ok]), axis=1)
+    np.testing.assert_allclose(sin_t, eta[ok] * sin_i[ok], atol=1e-9)  # Snell's law
+    assert (np.einsum("ij,ij->i", t[ok], n[ok]) <= 1e-12).all()  # it goes through
+    coplanar = np.einsum("ij,ij->i", np.cross(d[ok], n[ok]), t[ok])
+    np.testing.assert_allclose(coplanar, 0, atol=1e-12)
+    # eta = 1: straight on; head on: straight on at any eta
+    np.testing.assert_allclose(whitted.refract(d, n, 1.0)[0], d, atol=1e-12)
+    np.testing.assert_allclose(whitted.refract([0, 0, -1.0], [0, 0, 1.0], 1.4)[0], [0, 0, -1])
+
+
+def test_schlick_is_r0_head_on_one_at_grazing_and_close_to_fresnel():
+    np.testing.assert_allclose(whitted.schlick(1.0, 1.0, 1.5), 0.04)
+    assert whitted.schlick(0.0, 1.0, 1.5) == 1.0
+    cos_i = np.linspace(0, 1, 1001)
+    np.testing.assert_array_equal(
+        whitted.schlick(cos_i, 1.0, 1.5), whitted.schlick(cos_i, 1.5, 1.0)
+    )
+    # the exact Fresnel reflectance of unpolarised light entering glass
+    cos_t = np.sqrt(1 - (1 / 1.5) ** 2 * (1 - cos_i**2))
+    rs = ((cos_i - 1.5 * cos_t) / (cos_i + 1.5 * cos_t)) ** 2
+    rp = ((cos_t - 1.5 * cos_i) / (cos_t + 1.5 * cos_i)) ** 2
+    assert np.abs(whitted.schlick(cos_i, 1.0, 1.5) - (rs + rp) / 2).max() < 0.04
+    assert np.all(np.diff(whitted.schlick(cos_i, 1.0, 1.5)) <= 0)
+
+
+@pytest.mark.parametrize("backend", ["warp-cpu", pytest.param("warp-cuda", marks=CUDA)])
+def test_the_kernel_s_material_functions_are_the_numpy_ones(backend):
+    wp = pytest.importorskip("warp")
+    from bvhlab.backends.warp_trace import device_name
+    from bvhlab.kernels import whitted as kw
+
+    @wp.kernel
+    def materials(
+        d: wp.array(dtype=wp.vec3),
+        n: wp.array(dtype=wp.vec3),
+        eta: wp.array(dtype=float),
+        inverse: wp.array(dtype=wp.mat44),
+        reflected: wp.array(dtype=wp.vec3),
+        refracted: wp.array(dtype=wp.vec3),
+        total: wp.array(dtype=wp.int32),
+        fresnel: wp.array(dtype=float),
+        normal: wp.array(dtype=wp.vec3),
+    ):
+        i = wp.tid()
+        reflected[i] = kw.reflect(d[i], n[i])
+        t, tir = kw.refract(d[i], n[i], eta[i])
+        refracted[i] = t
+        total[i] = wp.where(tir, 1, 0)
+        fresnel[i] = kw.schlick(-wp.dot(d[i], n[i]), 1.0, 1.0 / eta[i])
+        normal[i] = kw.transform_normals(inverse[i], n[i])
+
+    k = 512
+    n = unit_vectors(k, 6).astype(np.float32)
+    d = unit_vectors(k, 7).astype(np.float32)
+    d[np.einsum("ij,ij->i", d, n) > 0] *= -1
+    eta = np.random.default_rng(8).uniform(0.6, 1.5, k).astype(np.float32)
+    m = np.random.default_rng(9).normal(size=(k, 4, 4))
+    m[:, 3] = (0, 0, 0, 1)
+    inverse = np.linalg.inv(m).astype(np.float32)
+    device = device_name(backend)
+    out = {
+        name: wp.zeros(k, dtype=dtype, device=device)
+        for name, dtype in (
+            ("reflected", wp.vec3),
+            ("refracted", wp.vec3),
+            ("total", wp.int32),
+            ("fresnel", float),
+            ("normal", wp.vec3),
+        )
+    }
+    inputs = [
+        wp.array(d, dtype=wp.vec3, device=device),
+        wp.array(n, dtype=wp.vec3, device=device),
+        wp.array(eta, dtype=float, device=device),
+        wp.array(inverse, dtype=wp.mat44, device=device),
+    ]
+    wp.launch(materials, dim=k, inputs=inputs, outputs=list(out.values()), device=device)
+    got = {name: a.numpy() for name, a in out.items()}
+    np.testing.assert_allclose(got["reflected"], whitted.reflect(d, n), atol=1e-6)
+    t, total = whitted.refract(d, n, eta)
+    near = np.abs(1 - eta**2 * (1 - np.einsum("ij,ij->i", d, n) ** 2)) < 1e-5
+    np.testing.assert_array_equal(got["total"][~near].astype(bool), total[~near])
+    np.testing.assert_allclose(got["refracted"][~total], t[~total], atol=1e-5)
+    cos_i = -np.einsum("ij,ij->i", d, n)
+    np.testing.assert_allclose(got["fresnel"], whitted.schlick(cos_i, 1.0, 1 / eta), atol=1e-6)
+    theirs = shading.transform_normals(n, m)
+    np.testing.assert_allclose(got["normal"], theirs, atol=1e-4)

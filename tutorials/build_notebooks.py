@@ -298,10 +298,13 @@ interpolated normal $n = w N_0 + u N_1 + v N_2$, moved to the world by the insta
 transpose $M^{-T}$ (a plain $M$ would tilt normals under non-uniform scale), and the uv
 $w\\,uv_0 + u\\,uv_1 + v\\,uv_2$ that picks the texel (v runs bottom to top, as in OBJ files).""",
         ),
-        ("code", "import numpy as np\nimport bvhlab\nfrom bvhlab import shading, tlas\n" + SHOW),
         (
             "code",
-            "globe = shading.globe()       # pyvista's textured globe: ships in its wheel\n"
+            "import numpy as np\nimport bvhlab\nfrom bvhlab import scenes, shading, tlas\n" + SHOW,
+        ),
+        (
+            "code",
+            'globe = scenes.make("globe")  # pyvista\'s textured globe: ships in its wheel\n'
             "rays = globe.default_rays(256, 192)\n"
             "hits = tlas.intersect(globe.tlas, rays, threads=None)\n"
             "pictures = [shading.shade_scene(globe, hits, rays, mode).reshape(192, 256, 3)\n"
@@ -321,7 +324,7 @@ brick and grass), under one TLAS.""",
         ),
         (
             "code",
-            "grid = shading.article7()\nrays = grid.default_rays(320, 200)\n"
+            'grid = scenes.make("article7")\nrays = grid.default_rays(320, 200)\n'
             "hits = tlas.intersect(grid.tlas, rays, threads=None)\n"
             'show(shading.shade_scene(grid, hits, rays, "textured").reshape(200, 320, 3), "article7")',
         ),
@@ -359,14 +362,15 @@ the rounding error of a point grows with its magnitude, so the offset must too."
         ),
         (
             "code",
-            "import time\nimport numpy as np\nimport bvhlab\nfrom bvhlab import whitted\n"
-            "from bvhlab.backends.warp_trace import cuda_available\n" + SHOW,
+            "import time\nimport numpy as np\nimport bvhlab\nfrom bvhlab import scenes\n"
+            "from bvhlab.backends.warp_trace import cuda_available\nfrom bvhlab.render import render\n"
+            + SHOW,
         ),
         (
             "code",
-            'scene = whitted.load_scene("whitted")\n'
+            'scene = scenes.make("whitted")\n'
             'backend = "warp-cuda" if cuda_available() else "warp-cpu"\n'
-            "r = whitted.render(scene, 480, 270, depth=4, backend=backend, progress=False)\n"
+            "r = render(scene, 480, 270, depth=4, backend=backend, progress=False)\n"
             'print(f"{r.rays_cast} rays in {r.seconds:.2f} s on {backend}: {r.mrays_per_s:.2f} Mrays/s")\n'
             'show(r.image, "whitted")',
         ),
@@ -376,7 +380,7 @@ the rounding error of a point grows with its magnitude, so the offset must too."
         ),
         (
             "code",
-            "rows = [whitted.render(scene, 240, 135, depth=d, backend=backend, progress=False).image\n"
+            "rows = [render(scene, 240, 135, depth=d, backend=backend, progress=False).image\n"
             "        for d in (0, 1, 2, 4)]\n"
             'show(np.concatenate([np.concatenate(rows[:2], 1), np.concatenate(rows[2:], 1)]), "depths")',
         ),
@@ -389,8 +393,8 @@ each path depth first. They agree to float rounding:""",
         ),
         (
             "code",
-            'a = whitted.render(scene, 160, 90, backend="numpy", progress=False)\n'
-            "b = whitted.render(scene, 160, 90, backend=backend, progress=False)\n"
+            'a = render(scene, 160, 90, backend="numpy", progress=False)\n'
+            "b = render(scene, 160, 90, backend=backend, progress=False)\n"
             'print("max |numpy - warp|", np.abs(a.image - b.image).max(), "| rays", a.rays_cast, b.rays_cast)',
         ),
         (
@@ -402,10 +406,10 @@ fixed one, secondary and shadow rays hit the triangle they start on; the scaled 
         ),
         (
             "code",
-            "far = whitted.whitted_scene(far=10_000.0)\nimages = []\n"
+            'far = scenes.make("whitted+10000")\nimages = []\n'
             'for offset in (0.0, 1e-4, "scaled"):\n'
             "    stats = {}\n"
-            "    images.append(whitted.render(far, 200, 112, offset=offset, progress=False, stats=stats).image)\n"
+            "    images.append(render(far, 200, 112, offset=offset, progress=False, stats=stats).image)\n"
             "    print(f\"offset {offset!s:7s}: {stats['self_hits']} self-hits\")\n"
             'show(np.concatenate(images, 1), "offsets")',
         ),
