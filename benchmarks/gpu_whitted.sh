@@ -15,8 +15,9 @@ python3 -c "import warp; print('warp', warp.__version__)" | tee -a "$out/card.tx
 timeout 200 python3 -m bvhlab.cli bench whitted --backends numpy warp-cuda --repeat 5 2>&1 | tee "$out/gpu_whitted.txt"
 timeout 60 python3 - <<'PY' 2>&1 | tee -a "$out/gpu_whitted.txt"
 import numpy as np
-from bvhlab import whitted
-r = whitted.render("whitted", 320, 180, backend="warp-cuda", progress=False)
+from bvhlab import scenes
+from bvhlab.render import render
+r = render(scenes.make("whitted"), 320, 180, backend="warp-cuda", progress=False)
 np.save("whitted_cuda.npy", r.image)
 print(f"320x180 warp-cuda render: {r.rays_cast} rays")
 PY
