@@ -12,6 +12,7 @@ neither has to import the other.
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -24,6 +25,8 @@ from bvhlab.backends import warp_render
 from bvhlab.shading import Scene
 from bvhlab.trace import BACKENDS
 from bvhlab.whitted import trace_paths
+
+logger = logging.getLogger(__name__)
 
 #: Pixels per side of a render tile: small for warp-cpu (tiles spread over the cores), larger for
 #: numpy (each tile is one wavefront; bigger ones amortise numpy's per-call cost).
@@ -137,6 +140,17 @@ def render(
         image += sample
     image /= np.float32(spp)
     seconds = time.perf_counter() - start
+    logger.debug(
+        "%s %dx%d spp %d depth %d on %s: %d rays in %.3f s",
+        scene.name,
+        width,
+        height,
+        spp,
+        depth,
+        backend,
+        cast,
+        seconds,
+    )
     return Render(image, seconds, int(cast), backend)
 
 

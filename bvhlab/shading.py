@@ -24,9 +24,11 @@ uv (0, 0) is the bottom-left corner of the image: pixel row ``(1 - v) * height``
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import KW_ONLY, dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from bvhlab.binned import build as build_blas
 from bvhlab.core.image import read_image
@@ -118,7 +120,7 @@ class Texture:
         )
 
     @classmethod
-    def read(cls, path, srgb: bool | None = None) -> Texture:
+    def read(cls, path: str | os.PathLike, srgb: bool | None = None) -> Texture:
         """Any image file OpenImageIO reads. ``srgb`` defaults to True for 8-bit files."""
         pixels, bits = read_image(path, with_bits=True)
         return cls(pixels, srgb=bits <= 8 if srgb is None else srgb)
@@ -292,7 +294,7 @@ class Scene:
     def of_mesh(
         cls,
         mesh: Mesh,
-        albedo=(0.8, 0.8, 0.8),
+        albedo: ArrayLike = (0.8, 0.8, 0.8),
         texture: Texture | None = None,
         transform: np.ndarray | None = None,
         **options,
@@ -305,7 +307,9 @@ class Scene:
             build_tlas(instances), albedo, 0 if texture is not None else -1, textures, **options
         )
 
-    def lit(self, light_position=None, light_color=None) -> Scene:
+    def lit(
+        self, light_position: ArrayLike | None = None, light_color: ArrayLike | None = None
+    ) -> Scene:
         """A copy with the given point lights (``(L, 3)`` each) in place of its own; by default
         one white light above and in front of the scene's box, three radii from its centre,
         bright enough to give about 0.9 irradiance at the centre."""
@@ -424,7 +428,11 @@ def transform_normals(
 
 
 def surface_at(
-    scene: Scene, hits: Hits, origins: np.ndarray, directions: np.ndarray, dtype=np.float32
+    scene: Scene,
+    hits: Hits,
+    origins: np.ndarray,
+    directions: np.ndarray,
+    dtype: type = np.float32,
 ) -> Surface:
     """:class:`Surface` of the hits of rays ``origins + t * directions`` ((N, 3) each, any float
     type; the hit point is computed in ``dtype``) against ``scene``."""
@@ -524,7 +532,7 @@ def shade(
     rays: Rays,
     mode: str = "barycentric",
     texture: Texture | None = None,
-    background=(0.0, 0.0, 0.0),
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> np.ndarray:
     """(N, 3) float32 linear RGB per ray in one of :data:`MODES`: ``"barycentric"`` (article
     7's picture: w, u, v as red, green, blue), ``"normal"``, ``"uv"``, ``"textured"`` (texture

@@ -42,6 +42,7 @@ same formulas under the same names, in the same order).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from bvhlab.core.rays import Hits, Rays
 from bvhlab.shading import Scene, albedo_at, surface_at
@@ -71,7 +72,7 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...i->...", a, b)
 
 
-def reflect(d: np.ndarray, n: np.ndarray) -> np.ndarray:
+def reflect(d: ArrayLike, n: ArrayLike) -> np.ndarray:
     """Mirror directions ``r = d - 2 (d . n) n``.
 
     Parameters
@@ -90,7 +91,7 @@ def reflect(d: np.ndarray, n: np.ndarray) -> np.ndarray:
     return d - 2 * _dot(d, n)[..., None] * n
 
 
-def refract(d: np.ndarray, n: np.ndarray, eta) -> tuple[np.ndarray, np.ndarray]:
+def refract(d: ArrayLike, n: ArrayLike, eta: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Refracted directions by Snell's law, and where total internal reflection leaves none.
 
     With ``cos_i = -d . n`` and ``eta = n1 / n2`` (the index of refraction on the side the ray
@@ -123,7 +124,7 @@ def refract(d: np.ndarray, n: np.ndarray, eta) -> tuple[np.ndarray, np.ndarray]:
     return eta[..., None] * d + (eta * cos_i - cos_t)[..., None] * n, total
 
 
-def schlick(cos_theta, n1, n2):
+def schlick(cos_theta: ArrayLike, n1: ArrayLike, n2: ArrayLike) -> np.ndarray | float:
     """Schlick's approximation of the Fresnel reflectance of unpolarised light.
 
     ``F = R0 + (1 - R0) (1 - cos_theta)^5`` with ``R0 = ((n1 - n2) / (n1 + n2))^2``, the
@@ -149,7 +150,7 @@ def schlick(cos_theta, n1, n2):
 # self-intersection: how far a new ray starts off the surface
 
 
-def offset_parameters(offset) -> tuple[float, float]:
+def offset_parameters(offset: str | float | tuple[float, float]) -> tuple[float, float]:
     """``(relative, absolute)`` of an ``offset`` argument: ``"scaled"`` (the default rule of the
     module text), a number (a fixed world distance), ``0`` (none: ``T_MIN`` alone), or a
     ``(relative, absolute)`` pair (offset ``relative * max(|p|_inf, OFFSET_FLOOR) + absolute``)."""

@@ -368,3 +368,17 @@ def test_the_kernel_s_material_functions_are_the_numpy_ones(backend):
     np.testing.assert_allclose(got["fresnel"], whitted.schlick(cos_i, 1.0, 1 / eta), atol=1e-6)
     theirs = shading.transform_normals(n, m)
     np.testing.assert_allclose(got["normal"], theirs, atol=1e-4)
+
+
+def test_the_stage_does_not_import_its_warp_glue():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, bvhlab.whitted, bvhlab.shading\n"
+        "assert 'bvhlab.backends.warp_render' not in sys.modules\n"
+        "assert 'warp' not in sys.modules\n"
+        "import bvhlab.render\n"
+        "assert 'bvhlab.backends.warp_render' in sys.modules\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

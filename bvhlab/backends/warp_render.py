@@ -26,7 +26,7 @@ def _kernels():
     return kernels
 
 
-def scene_struct(scene: Scene, device: str):
+def scene_struct(scene: Scene, device: str) -> object:
     """The kernel's ``Shaded`` struct of ``scene`` on ``device``."""
     per_device = _scene_structs.setdefault(scene, {})
     if device not in per_device:

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from bvhlab.core.bvh import BVH
 from bvhlab.core.mesh import Mesh
@@ -94,7 +95,7 @@ class Instances:
         self.world_bounds = np.stack([world.min(axis=1), world.max(axis=1)], axis=1)
 
     @classmethod
-    def of(cls, bvh: BVH, transforms) -> Instances:
+    def of(cls, bvh: BVH, transforms: ArrayLike) -> Instances:
         """Copies of one BLAS."""
         m = np.asarray(transforms, np.float64)
         m = m[None] if m.ndim == 2 else m
@@ -127,14 +128,14 @@ class Instances:
         return Mesh.from_triangles(out, name="flattened")
 
 
-def translation(offset) -> np.ndarray:
+def translation(offset: ArrayLike) -> np.ndarray:
     """(4, 4) translation by ``offset``."""
     m = np.eye(4)
     m[:3, 3] = offset
     return m
 
 
-def rotation(axis, angle) -> np.ndarray:
+def rotation(axis: ArrayLike, angle: ArrayLike) -> np.ndarray:
     """Rotation by ``angle`` radians about ``axis`` (Rodrigues: ``I + sin K + (1 - cos) K^2``).
 
     Parameters
@@ -161,7 +162,7 @@ def rotation(axis, angle) -> np.ndarray:
     return m
 
 
-def scaling(factors) -> np.ndarray:
+def scaling(factors: ArrayLike) -> np.ndarray:
     """(4, 4) scaling by ``factors`` (3,) or a scalar; negative factors mirror."""
     m = np.eye(4)
     m[[0, 1, 2], [0, 1, 2]] = np.broadcast_to(np.asarray(factors, np.float64), 3)

@@ -23,6 +23,7 @@ The generators with shading data (smooth normals, uv) that the shaded scenes are
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from bvhlab.core.mesh import Mesh
 
@@ -64,7 +65,7 @@ def make(name: str, seed: int = 1) -> Mesh:
     return geodesic_sphere(n, noise=_NOISE[base], rng=rng, name=f"{base}:{n}")
 
 
-def article1(n: int = 64, rng=None) -> Mesh:
+def article1(n: int = 64, rng: np.random.Generator | int | None = None) -> Mesh:
     """Article 1's scene: vertex0 uniform in [-5, 4]^3, the other two offset by up to 1."""
     rng = np.random.default_rng(rng)
     r0, r1, r2 = rng.random((3, n, 3), dtype=np.float32)
@@ -72,7 +73,7 @@ def article1(n: int = 64, rng=None) -> Mesh:
     return Mesh.from_triangles(np.stack([v0, v0 + r1, v0 + r2], axis=1), name=f"article1:{n}")
 
 
-def soup(n: int = 10_000, rng=None, size: float = 0.02) -> Mesh:
+def soup(n: int = 10_000, rng: np.random.Generator | int | None = None, size: float = 0.02) -> Mesh:
     """``n`` random triangles of edge about ``size`` scattered in the unit cube."""
     rng = np.random.default_rng(rng)
     v0 = rng.random((n, 1, 3), dtype=np.float32)
@@ -124,7 +125,12 @@ _ICO_FACES = np.array(
 )
 
 
-def geodesic_sphere(n: int = 20_480, noise: float = 0.0, rng=None, name: str = "sphere") -> Mesh:
+def geodesic_sphere(
+    n: int = 20_480,
+    noise: float = 0.0,
+    rng: np.random.Generator | int | None = None,
+    name: str = "sphere",
+) -> Mesh:
     """A unit geodesic sphere of about ``n`` triangles, vertices pushed radially by up to ``noise``.
 
     Each icosahedron face is cut into ``f^2`` triangles, ``f = round(sqrt(n / 20))``; vertices on
@@ -165,7 +171,7 @@ def geodesic_sphere(n: int = 20_480, noise: float = 0.0, rng=None, name: str = "
     return Mesh(vertices, faces, name=name)
 
 
-def terrain(n: int = 20_000, rng=None) -> Mesh:
+def terrain(n: int = 20_000, rng: np.random.Generator | int | None = None) -> Mesh:
     """A height field of about ``n`` triangles on the square [-1, 1]^2 (y up)."""
     rng = np.random.default_rng(rng)
     k = max(1, int(round((n / 2) ** 0.5)))
@@ -215,7 +221,12 @@ def torus(
     return Mesh(points, faces, uv=uv, normals=normals, name="torus")
 
 
-def quad(corner, edge1, edge2, repeat: tuple[float, float] = (1.0, 1.0)) -> Mesh:
+def quad(
+    corner: ArrayLike,
+    edge1: ArrayLike,
+    edge2: ArrayLike,
+    repeat: tuple[float, float] = (1.0, 1.0),
+) -> Mesh:
     """Two triangles spanning ``corner + a * edge1 + b * edge2`` (a, b in [0, 1]), with uv
     ``(a * repeat[0], b * repeat[1])`` and the normal ``edge1 x edge2``."""
     c, e1, e2 = (np.asarray(x, np.float64) for x in (corner, edge1, edge2))
@@ -251,7 +262,7 @@ _BOX_FACES = np.array(
 )
 
 
-def box(size) -> Mesh:
+def box(size: ArrayLike) -> Mesh:
     """An axis-aligned box centred on the origin, ``size`` (3,), outward winding, flat."""
     h = np.asarray(size, np.float64) / 2
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h

@@ -22,7 +22,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from bvhlab.core import shapes
+from bvhlab.core.instances import Instances
+from bvhlab.core.mesh import Mesh
 from bvhlab.scenes import hardcases, shaded, worlds
+from bvhlab.scenes.hardcases import Case
 from bvhlab.shading import Scene
 from bvhlab.tlas import build as build_tlas
 
@@ -119,7 +122,7 @@ def is_scene_name(name: str) -> bool:
     return (not size or entry.default_size is not None) and (not far or base == "whitted")
 
 
-def make(name: str):
+def make(name: str) -> Mesh | Instances | Scene | Case:
     """The scene ``name`` (see the module table): a Mesh, Instances, Scene or hard case."""
     base, size, far = _split(name)
     if base not in SCENES:
