@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import json
 
-from bvhlab.builders import build_bvh
-from bvhlab.cli.common import add_build_args
+from bvhlab.cli.common import add_build_args, build_from_args
 
 
 def register(sub) -> None:
@@ -16,9 +15,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from bvhlab.core.loaders import load
-
-    bvh = build_bvh(load(args.mesh), args.method, args.bins)
+    bvh = build_from_args(args)
     stats = bvh.stats()
     stats["bytes"]["total"] = int(sum(stats["bytes"].values()))
     if args.json:

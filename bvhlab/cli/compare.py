@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
+
+from bvhlab.cli.common import check_backend
+from bvhlab.core.io import prepare_output
+from bvhlab.core.loaders import load
+from bvhlab.lab import compare
 from bvhlab.trace import BACKENDS
 
 
@@ -16,10 +22,24 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from bvhlab.lab.compare import run
+def check_meshes(names: list[str]) -> None:
+    """Load every mesh before any work, so a bad one is named at once (not after the others
+    have run)."""
+    for index, name in enumerate(names):
+        try:
+            load(name)
+        except (ValueError, OSError) as err:
+            raise ValueError(f"mesh {index + 1} of {len(names)} ({name}): {err}") from None
 
-    run(
+
+def run(args: argparse.Namespace) -> int:
+    for backend in args.backends:
+        check_backend(backend)
+    for path in (args.json, args.html):
+        if path:
+            prepare_output(path)
+    check_meshes(args.meshes)
+    compare.run(
         args.meshes,
         size=args.size,
         refit_frames=args.frames,
@@ -27,6 +47,7 @@ def run(args) -> int:
         json_path=args.json,
         html_path=args.html,
     )
-    if args.html:
-        print(f"report -> {args.html}")
+    for label, path in (("results", args.json), ("report", args.html)):
+        if path:
+            print(f"{label} -> {path}")
     return 0

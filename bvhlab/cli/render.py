@@ -2,11 +2,23 @@
 
 from __future__ import annotations
 
+import argparse
+import os
 import time
 
 import numpy as np
 
+from bvhlab import shading, whitted
+from bvhlab.cli.common import check_backend
+from bvhlab.core.image import write_exr, write_png
+from bvhlab.core.io import prepare_output
+from bvhlab.core.loaders import load
+from bvhlab.tlas import intersect
 from bvhlab.trace import BACKENDS
+
+#: Backend of each mode when ``--backend`` is not given; stage 7's modes trace on numpy only.
+DEFAULT_BACKEND = {"whitted": "warp-cpu"}
+SHADING_BACKEND = "numpy"
 
 
 def register(sub) -> None:
@@ -24,7 +36,12 @@ def register(sub) -> None:
     p.add_argument("--height", type=int, default=360)
     p.add_argument("--spp", type=int, default=1, help="jittered samples per pixel")
     p.add_argument("--depth", type=int, default=4, help="reflections + refractions per path")
-    p.add_argument("--backend", choices=BACKENDS, default="warp-cpu")
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default=None,
+        help="default warp-cpu (whitted); stage 7's shading modes run on numpy only",
+    )
     p.add_argument(
         "--mode",
         default="whitted",
@@ -44,24 +61,36 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    import os
+def _is_builtin(name: str) -> bool:
+    return name.partition("+")[0] in whitted.SCENES
 
-    from bvhlab import shading, whitted
 
-    if os.path.isfile(args.scene):
-        from bvhlab.core.loaders import load
+def load_render_scene(name: str, texture: str | None) -> whitted.Scene:
+    """A built-in scene by name, or a mesh file lit as a scene; a name that looks like a path
+    (a folder part or an extension) and is no file is reported as a missing file."""
+    if os.path.isfile(name):
+        image = shading.Texture.read(texture) if texture else None
+        mesh = load(name)
+        return whitted.Scene.lit(shading.Scene.of_mesh(mesh, texture=image, name=mesh.name))
+    if not _is_builtin(name) and (os.sep in name or os.path.splitext(name)[1]):
+        raise ValueError(f"{name}: no such file (and not a built-in scene)")
+    if texture:
+        raise ValueError("--texture applies to a mesh file, not to a built-in scene")
+    return whitted.load_scene(name)
 
-        texture = shading.Texture.read(args.texture) if args.texture else None
-        mesh = load(args.scene)
-        scene = whitted.Scene.lit(shading.Scene.of_mesh(mesh, texture=texture, name=mesh.name))
-    else:
-        if args.texture:
-            raise ValueError("--texture applies to a mesh file, not to a built-in scene")
-        scene = whitted.load_scene(args.scene)
+
+def run(args: argparse.Namespace) -> int:
     stem, ext = os.path.splitext(args.out)
     if ext.lower() != ".png":
         raise ValueError(f"--out must end in .png (an .exr is written beside it), got {args.out!r}")
+    backend = args.backend or DEFAULT_BACKEND.get(args.mode, SHADING_BACKEND)
+    if args.mode != "whitted" and backend != SHADING_BACKEND:
+        raise ValueError(f"--mode {args.mode} renders on numpy only, not --backend {backend}")
+    check_backend(backend)
+    png, exr = f"{stem}{ext}", f"{stem}.exr"
+    for path in (png, exr):
+        prepare_output(path)
+    scene = load_render_scene(args.scene, args.texture)
     if args.mode == "whitted":
         r = whitted.render(
             scene,
@@ -69,20 +98,13 @@ def run(args) -> int:
             args.height,
             args.spp,
             args.depth,
-            args.backend,
+            backend,
             dtype=np.dtype(args.precision).type,
             seed=args.seed,
         )
-        image, note = (
-            r.image,
-            (
-                f"{r.seconds:.2f} s, {r.rays_cast} rays, "
-                f"{r.mrays_per_s:.2f} Mrays/s on {args.backend}"
-            ),
-        )
+        image = r.image
+        note = f"{r.seconds:.2f} s, {r.rays_cast} rays, {r.mrays_per_s:.2f} Mrays/s on {backend}"
     else:
-        from bvhlab.tlas import intersect
-
         rays = scene.shaded.default_rays(args.width, args.height)
         start = time.perf_counter()
         hits = intersect(scene.shaded.tlas, rays, threads=None)
@@ -90,6 +112,7 @@ def run(args) -> int:
             args.height, args.width, 3
         )
         note = f"{time.perf_counter() - start:.2f} s (numpy, {args.mode})"
-    exr, png = shading.write_images(image, stem)
+    write_exr(exr, image)
+    write_png(png, image)
     print(f"{scene.name} {args.width}x{args.height}: {note} -> {png}, {exr}")
     return 0

@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
+import json
+
+from bvhlab.cli.common import check_backend
+from bvhlab.core.io import prepare_output, write_text
+from bvhlab.lab import robust
 from bvhlab.trace import BACKENDS
 
 
@@ -14,10 +20,17 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from bvhlab.lab.robust import run
-
-    run(quick=args.quick, backends=args.backends, json_path=args.json, svg_path=args.svg)
+def run(args: argparse.Namespace) -> int:
+    for backend in args.backends:
+        check_backend(backend)
+    for path in (args.json, args.svg):
+        if path:
+            prepare_output(path)
+    rows = robust.run(quick=args.quick, backends=args.backends, json_path=None, svg_path=None)
+    if args.json:
+        write_text(args.json, json.dumps(rows, indent=1))
+        print(f"results -> {args.json}")
     if args.svg:
+        robust.write_svg(rows, args.svg)
         print(f"plot -> {args.svg}")
     return 0

@@ -2,13 +2,22 @@
 
 from __future__ import annotations
 
+import argparse
+import os
 import time
+import zipfile
 
 import numpy as np
 
-from bvhlab.builders import build_bvh
-from bvhlab.cli.common import add_build_args
-from bvhlab.trace import BACKENDS
+from bvhlab.cli.common import add_build_args, build_from_args, check_backend, check_build_args
+from bvhlab.core.bvh import BVH
+from bvhlab.core.io import atomic_write, prepare_output
+from bvhlab.core.rays import Rays
+from bvhlab.trace import BACKENDS, trace
+
+#: The arrays a rays file must have, and the one it may have.
+REQUIRED_KEYS = ("origins", "directions")
+OPTIONAL_KEYS = ("tmax",)
 
 
 def register(sub) -> None:
@@ -20,27 +29,59 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from bvhlab.core.loaders import load
-    from bvhlab.core.rays import Rays
-    from bvhlab.trace import trace
-
+def read_rays(path: str | os.PathLike) -> Rays:
+    """The rays of an ``.npz`` file with arrays ``origins``, ``directions`` (N, 3) and optionally
+    ``tmax`` (N,); any other array is an error (a misspelt ``t_max`` must not trace unbounded
+    rays). Raises ValueError naming ``path`` for a missing file, a file that is no ``.npz``
+    archive (a ``.npy`` array, a mesh), or wrong keys."""
+    path = os.fspath(path)
+    known = ", ".join(REQUIRED_KEYS + OPTIONAL_KEYS)
+    if not os.path.isfile(path):
+        raise ValueError(f"{path}: no such rays file")
+    if not zipfile.is_zipfile(path):
+        kind = "a .npy array" if path.lower().endswith(".npy") else "not an .npz archive"
+        raise ValueError(f"{path}: {kind}; rays need an .npz (numpy.savez) with arrays {known}")
     try:
-        with np.load(args.rays) as data:
-            if "origins" not in data or "directions" not in data:
-                raise ValueError(f"{args.rays}: needs arrays 'origins' and 'directions'")
-            rays = Rays(
-                data["origins"], data["directions"], data["tmax"] if "tmax" in data else None
-            )
-    except (OSError, EOFError) as err:
-        raise ValueError(f"{args.rays}: cannot read rays: {err}") from None
-    bvh = build_bvh(load(args.mesh), args.method, args.bins)
+        with np.load(path, allow_pickle=False) as data:
+            keys = set(data.files)
+            unknown = sorted(keys - set(REQUIRED_KEYS + OPTIONAL_KEYS))
+            if unknown:
+                raise ValueError(f"{path}: unknown arrays {', '.join(unknown)}; known: {known}")
+            missing = [k for k in REQUIRED_KEYS if k not in keys]
+            if missing:
+                raise ValueError(
+                    f"{path}: needs arrays 'origins' and 'directions' (known: {known})"
+                )
+            arrays = {k: data[k] for k in keys}
+    except (OSError, EOFError, zipfile.BadZipFile) as err:
+        raise ValueError(f"{path}: cannot read rays: {err}") from None
+    try:
+        return Rays(arrays["origins"], arrays["directions"], arrays.get("tmax"))
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+
+
+def hits_path(out: str) -> str:
+    """``out`` with the ``.npz`` suffix numpy.savez would give it."""
+    return out if out.lower().endswith(".npz") else out + ".npz"
+
+
+def run(args: argparse.Namespace) -> int:
+    check_build_args(args)
+    check_backend(args.backend)
+    out = hits_path(args.out)
+    prepare_output(out)
+    rays = read_rays(args.rays)
+    bvh = build_from_args(args)
+    if not isinstance(bvh, BVH):  # the API's trace() owns this check too (see the arch helper)
+        raise ValueError(f"trace needs a BVH, got {type(bvh).__name__}")
     start = time.perf_counter()
     hits = trace(bvh, rays, backend=args.backend)
     seconds = time.perf_counter() - start
-    np.savez(args.out, t=hits.t, prim=hits.prim, u=hits.u, v=hits.v)
+    with atomic_write(out, "wb") as f:
+        np.savez(f, t=hits.t, prim=hits.prim, u=hits.u, v=hits.v)
     print(
         f"{len(rays)} rays, {int(hits.hit.sum())} hits, {seconds * 1e3:.1f} ms "
-        f"({len(rays) / max(seconds, 1e-9) / 1e6:.3f} Mrays/s, {args.backend}) -> {args.out}"
+        f"({len(rays) / max(seconds, 1e-9) / 1e6:.3f} Mrays/s, {args.backend}) -> {out}"
     )
     return 0

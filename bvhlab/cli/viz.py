@@ -2,8 +2,15 @@
 
 from __future__ import annotations
 
-from bvhlab.builders import build_bvh
-from bvhlab.cli.common import add_build_args
+import argparse
+
+from bvhlab.cli.common import add_build_args, build_from_args, check_build_args, refuse
+from bvhlab.core.image import write_png
+from bvhlab.core.io import atomic_path, prepare_output
+from bvhlab.lab import viz
+
+#: Levels drawn by ``viz levels`` when ``--depths`` is not given.
+DEFAULT_DEPTHS = "0:6"
 
 
 def register(sub) -> None:
@@ -14,28 +21,48 @@ def register(sub) -> None:
         choices=("nodes", "tris", "levels"),
         help="heat map of nodes visited / triangles tested per ray, or level boxes",
     )
-    p.add_argument("--depths", default="0:6", help="levels to draw, as first:last (levels)")
+    p.add_argument(
+        "--depths", default=None, help=f"levels to draw, as first:last (levels; {DEFAULT_DEPTHS})"
+    )
     p.add_argument("--size", type=int, default=512)
     p.add_argument("--vmax", type=float, default=None, help="top of the heat map's colour bar")
     p.add_argument("--out", default="bvh.png")
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from bvhlab.core.loaders import load
-    from bvhlab.lab import viz
+def parse_depths(text: str) -> range:
+    """``"first:last"`` (or one level ``"d"``) as a non-empty range of tree depths."""
+    lo, _, hi = text.partition(":")
+    try:
+        depths = range(int(lo), int(hi or lo) + 1)
+    except ValueError:
+        raise ValueError(f"--depths must be first:last, got {text!r}") from None
+    if depths.start < 0 or len(depths) == 0:
+        raise ValueError(
+            f"--depths {text!r} is an empty range of levels (first:last, 0 <= first <= last)"
+        )
+    return depths
 
-    bvh = build_bvh(load(args.mesh), args.method, args.bins)
+
+def run(args: argparse.Namespace) -> int:
+    check_build_args(args)
     if args.what == "levels":
-        lo, _, hi = args.depths.partition(":")
-        try:
-            depths = range(int(lo), int(hi or lo) + 1)
-        except ValueError:
-            raise ValueError(f"--depths must be first:last, got {args.depths!r}") from None
-        viz.plot_levels(bvh, depths, out=args.out, size=args.size)
+        refuse(args, {"vmax": None}, "to the heat maps (nodes, tris), not to levels")
+        depths = parse_depths(args.depths or DEFAULT_DEPTHS)
     else:
-        from bvhlab.core.image import write_png
-
+        refuse(args, {"depths": None}, "to levels, not to the heat maps")
+    prepare_output(args.out)
+    bvh = build_from_args(args)
+    if args.what == "levels":
+        deepest = bvh.stats()["depth"]
+        if depths.start > deepest:
+            raise ValueError(
+                f"--depths {args.depths or DEFAULT_DEPTHS}: the tree has levels 0..{deepest}, "
+                "none to draw"
+            )
+        with atomic_path(args.out) as temp:
+            viz.plot_levels(bvh, depths, out=temp, size=args.size)
+    else:
         img, counts = viz.traversal_heatmap(bvh, args.size, args.size, args.what, vmax=args.vmax)
         write_png(args.out, img, srgb=False)
         print(f"{args.what} per ray: mean {counts.mean():.1f}, max {counts.max()}")

@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from bvhlab.builders import build_bvh
+from bvhlab.core.io import atomic_write
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 
@@ -154,10 +155,10 @@ def run(
                 )
             )
     if json_path:
-        with open(json_path, "w") as f:
+        with atomic_write(json_path) as f:  # atomic and checked (bvhlab.core.io)
             json.dump(rows, f, indent=1)
     if html_path:
-        with open(html_path, "w") as f:
+        with atomic_write(html_path) as f:
             f.write(
                 "<!doctype html><html><head><meta charset='utf-8'><title>bvhlab compare</title>"
                 "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}"

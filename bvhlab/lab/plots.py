@@ -5,6 +5,8 @@ from __future__ import annotations
 import html
 import math
 
+from bvhlab.core.io import write_text
+
 COLOURS = [
     "#1b9e77",
     "#d95f02",
@@ -115,6 +117,5 @@ def scatter_svg(
     parts.append("</svg>")
     text = "\n".join(parts)
     if path is not None:
-        with open(path, "w") as f:
-            f.write(text)
+        write_text(path, text)  # atomic and checked (bvhlab.core.io)
     return text
