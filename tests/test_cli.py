@@ -149,3 +149,254 @@ def test_demo_renders_an_instanced_world(tmp_path):
     )
     img = read_image(out)
     assert img.shape == (48, 48, 3) and img.max() > 0.2
+
+
+# ---------------------------------------------------------------------------------------------
+# strict inputs (issue 14, items 5 and 8): one "bvhlab: error:" line, exit 2, no traceback
+
+
+def _rays_npz(path, **extra):
+    rays = Rays.random(load("article1").bounds, 8, seed=1)
+    np.savez(path, origins=rays.origins, directions=rays.directions, **extra)
+    return str(path)
+
+
+def _error(capsys) -> str:
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("bvhlab: error: ")]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def _trace(rays, out, *more):
+    return main(["trace", "article1", "--rays", str(rays), "--out", str(out), *more])
+
+
+def test_rays_file_with_an_unknown_key_is_refused(tmp_path, capsys):
+    rays = _rays_npz(tmp_path / "r.npz", t_max=np.ones(8, np.float32))
+    assert _trace(rays, tmp_path / "h.npz") == 2
+    line = _error(capsys)
+    assert "t_max" in line and "tmax" in line and "origins" in line and "r.npz" in line
+    assert not (tmp_path / "h.npz").exists()
+
+
+def test_rays_file_that_is_no_npz_names_the_file(tmp_path, capsys):
+    np.save(tmp_path / "r.npy", np.zeros((4, 3)))
+    assert _trace(tmp_path / "r.npy", tmp_path / "h.npz") == 2
+    line = _error(capsys)
+    assert "r.npy" in line and ".npy" in line and ".npz" in line
+    tri = tmp_path / "mesh.tri"
+    tri.write_text("0 0 0 1 0 0 0 1 0\n")
+    assert _trace(tri, tmp_path / "h.npz") == 2
+    assert "mesh.tri" in _error(capsys)
+
+
+def test_bins_with_a_method_that_takes_none_is_refused(capsys):
+    assert main(["build", "article1", "--method", "sah", "--bins", "4"]) == 2
+    line = _error(capsys)
+    assert "--bins" in line and "sah" in line
+    assert main(["build", "article1", "--method", "naive", "--bins", "4"]) == 2
+    assert main(["build", "article1", "--method", "binned", "--bins", "4"]) == 0
+
+
+def test_a_named_backend_that_is_not_there_is_an_error(tmp_path, capsys, monkeypatch):
+    from bvhlab.cli import common
+
+    def absent(backend):
+        raise ValueError(f"backend {backend!r} is not available here")
+
+    monkeypatch.setattr(common, "device_name", absent)
+    rays = _rays_npz(tmp_path / "r.npz")
+    assert _trace(rays, tmp_path / "h.npz", "--backend", "warp-cuda") == 2
+    assert "warp-cuda" in _error(capsys)
+    out = tmp_path / "r.png"
+    assert main(["render", "whitted", "--backend", "warp-cuda", "-o", str(out)]) == 2
+    assert "warp-cuda" in _error(capsys)
+    assert not out.exists() and not (tmp_path / "r.exr").exists()
+
+
+def test_warp_cuda_without_a_gpu_is_an_error_not_a_fallback(tmp_path, capsys):
+    import pytest
+
+    pytest.importorskip("warp", reason="warp-lang is not installed")
+    from bvhlab.backends.warp_trace import cuda_available
+
+    if cuda_available():
+        pytest.skip("this machine has a CUDA GPU")
+    args = ["--width", "8", "--height", "4", "-o", str(tmp_path / "r.png")]
+    assert main(["render", "whitted", "--backend", "warp-cuda", *args]) == 2
+    assert "warp-cuda" in _error(capsys)
+    assert not (tmp_path / "r.png").exists()
+
+
+def test_shading_modes_refuse_a_warp_backend(tmp_path, capsys):
+    out = str(tmp_path / "r.png")
+    assert main(["render", "whitted", "--mode", "normal", "--backend", "warp-cpu", "-o", out]) == 2
+    assert "numpy" in _error(capsys)
+
+
+def test_render_of_a_missing_file_says_so(tmp_path, capsys):
+    missing = tmp_path / "missing.obj"
+    assert main(["render", str(missing), "-o", str(tmp_path / "r.png")]) == 2
+    line = _error(capsys)
+    assert "missing.obj" in line and "no such file" in line and "unknown scene" not in line
+    assert main(["render", "no-such-scene", "-o", str(tmp_path / "r.png")]) == 2
+    assert "unknown scene" in _error(capsys)
+
+
+def test_viz_refuses_an_empty_depth_range(tmp_path, capsys):
+    out = tmp_path / "v.png"
+    assert main(["viz", "article1", "levels", "--depths", "5:2", "--out", str(out)]) == 2
+    assert "empty" in _error(capsys)
+    assert main(["viz", "article1", "levels", "--depths", "40:60", "--out", str(out)]) == 2
+    assert "levels 0.." in _error(capsys)
+    assert main(["viz", "article1", "nodes", "--depths", "0:2", "--out", str(out)]) == 2
+    assert "--depths" in _error(capsys)
+    assert not out.exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# outputs never lost (issue 14, item 7). Tests run as root, where chmod does not stop a write:
+# an unwritable destination is a path whose parent is a file.
+
+
+def _blocked(tmp_path, name):
+    (tmp_path / "afile").write_text("not a folder")
+    return str(tmp_path / "afile" / name)
+
+
+def test_unwritable_outputs_fail_before_any_work(tmp_path, capsys, monkeypatch):
+    from bvhlab.lab import compare, robust
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the command started its work before checking its output")
+
+    monkeypatch.setattr(compare, "run", no_work)
+    monkeypatch.setattr(robust, "run", no_work)
+    monkeypatch.setattr("bvhlab.cli.common.build_bvh", no_work)
+    monkeypatch.setattr("bvhlab.whitted.render", no_work)
+    rays = _rays_npz(tmp_path / "r.npz")
+    commands = [
+        ["trace", "article1", "--rays", rays, "--out", _blocked(tmp_path, "h.npz")],
+        ["render", "whitted", "-o", _blocked(tmp_path, "r.png")],
+        ["viz", "article1", "nodes", "--out", _blocked(tmp_path, "v.png")],
+        ["viz", "article1", "levels", "--out", _blocked(tmp_path, "v.png")],
+        ["compare", "article1", "--json", _blocked(tmp_path, "c.json")],
+        ["compare", "article1", "--html", _blocked(tmp_path, "c.html")],
+        ["robustness", "--quick", "--json", _blocked(tmp_path, "r.json")],
+        ["robustness", "--quick", "--svg", _blocked(tmp_path, "r.svg")],
+    ]
+    for argv in commands:
+        assert main(argv) == 2, argv
+        assert "afile" in _error(capsys), argv
+
+
+def test_render_creates_its_folder_and_writes_both_files(tmp_path, capsys):
+    from bvhlab.core.image import read_image
+
+    out = tmp_path / "newdir" / "deeper" / "r.png"
+    argv = ["render", "whitted", "--mode", "normal", "--width", "16", "--height", "8"]
+    assert main([*argv, "-o", str(out)]) == 0
+    claimed = capsys.readouterr().out
+    for path in (out, out.with_suffix(".exr")):
+        assert str(path) in claimed
+        assert read_image(path).shape == (8, 16, 3)
+    assert sorted(p.name for p in out.parent.iterdir()) == ["r.exr", "r.png"]
+
+
+def _full_disk(monkeypatch, target, name):
+    """Make ``target.name`` write a few bytes, then fail as a full disk does."""
+    import errno
+
+    def write_then_fail(f_or_path, *args, **kwargs):
+        if isinstance(f_or_path, str):
+            with open(f_or_path, "wb") as f:
+                f.write(b"partial")
+        else:
+            f_or_path.write(b"partial")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(target, name, write_then_fail)
+
+
+def test_trace_on_a_full_disk_keeps_the_good_file(tmp_path, capsys, monkeypatch):
+    rays = _rays_npz(tmp_path / "r.npz")
+    out = tmp_path / "h.npz"
+    assert _trace(rays, out) == 0
+    good = out.read_bytes()
+    capsys.readouterr()
+    _full_disk(monkeypatch, np, "savez")
+    assert _trace(rays, out) == 2
+    assert "No space left" in _error(capsys)
+    assert out.read_bytes() == good
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["h.npz", "r.npz"]  # no temporary left
+
+
+def test_render_on_a_full_disk_claims_nothing_and_keeps_the_good_files(
+    tmp_path, capsys, monkeypatch
+):
+    from bvhlab.core import image
+
+    out = tmp_path / "r.png"
+    argv = ["render", "whitted", "--mode", "normal", "--width", "16", "--height", "8"]
+    assert main([*argv, "-o", str(out)]) == 0
+    good = {p: p.read_bytes() for p in (out, out.with_suffix(".exr"))}
+    capsys.readouterr()
+    _full_disk(monkeypatch, image, "_write_oiio")
+    assert main([*argv, "-o", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert "->" not in captured.out and "No space left" in captured.err
+    assert {p: p.read_bytes() for p in good} == good
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.exr", "r.png"]
+
+
+def test_an_image_writer_that_writes_nothing_is_a_failure(tmp_path, monkeypatch):
+    import pytest
+
+    from bvhlab.core import image
+
+    monkeypatch.setattr(image, "_write_oiio", lambda path, pixels, fmt: None)  # reports success
+    with pytest.raises(OSError, match="no data"):
+        image.write_png(tmp_path / "x.png", np.zeros((2, 2, 3)))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_openimageio_failures_raise_oserror(tmp_path):
+    import pytest
+
+    from bvhlab.core import image
+
+    pytest.importorskip("OpenImageIO")
+    with pytest.raises(OSError, match="x.png"):
+        image._write_oiio(
+            str(tmp_path / "missing" / "x.png"), np.zeros((2, 2, 3), np.uint8), "uint8"
+        )
+
+
+def test_atomic_write_leaves_the_old_file_on_any_failure(tmp_path):
+    import pytest
+
+    from bvhlab.core.io import atomic_write, write_text
+
+    path = tmp_path / "a.json"
+    write_text(path, "good")
+    with pytest.raises(RuntimeError), atomic_write(path) as f:
+        f.write("half")
+        raise RuntimeError("the caller failed mid-write")
+    assert path.read_text() == "good"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.json"]
+    write_text(path, "better")
+    assert path.read_text() == "better"
+
+
+def test_compare_names_a_bad_mesh_before_any_work(tmp_path, capsys, monkeypatch):
+    from bvhlab.lab import compare
+
+    ran = []
+    monkeypatch.setattr(compare, "run", lambda *a, **k: ran.append(a))
+    argv = ["compare", "article1", str(tmp_path / "bad.obj"), "--html", str(tmp_path / "c.html")]
+    assert main(argv) == 2
+    line = _error(capsys)
+    assert "mesh 2 of 2" in line and "bad.obj" in line
+    assert ran == []
