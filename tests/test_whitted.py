@@ -190,16 +190,14 @@ def test_render_command_writes_png_and_exr(tmp_path):
 
 
 def test_error_benchmark_reports_every_path_and_offset(tmp_path):
-    import argparse
     import json
 
+    from bvhlab.cli import main
     from bvhlab.lab import bench
 
     out = tmp_path / "e.json"
-    args = argparse.Namespace(
-        width=24, height=14, depth=2, far=[0.0], json=str(out), svg=str(tmp_path / "e.svg")
-    )
-    assert bench.bench_whitted_error(args) == 0
+    argv = ["bench", "whitted-error", "--width", "24", "--height", "14", "--depth", "2"]
+    assert main([*argv, "--far", "0", "--json", str(out), "--svg", str(tmp_path / "e.svg")]) == 0
     rows = json.loads(out.read_text())
     assert len(rows) == 3 * len(bench.ERROR_OFFSETS)
     assert sum(r["reference"] for r in rows) == 1

@@ -1,42 +1,70 @@
-"""The main job: the stage 1-3 builders side by side on a built-in scene, and a render."""
+"""The main job: the stage 1-3 builders side by side on a built-in scene, and instanced worlds
+(TLAS + BLAS) rendered with diffuse grey shading.
+
+The functions measure and shade; they return their rows and the picture (an (H, W, 3) float32
+buffer) and print nothing: ``bvhlab demo`` (:mod:`bvhlab.cli.demo`) prints and writes.
+"""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
+from bvhlab import shading, tlas
+from bvhlab.backends.warp_trace import intersect_instanced
 from bvhlab.builders import build_bvh
 from bvhlab.core.loaders import load
-from bvhlab.core.rays import Rays
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.rays import Hits, Rays
+from bvhlab.scenes import worlds
 from bvhlab.traverse import intersect
 
 #: Direction towards the light of the demo's diffuse shading.
 LIGHT = np.array([0.5, 0.8, 0.6]) / np.linalg.norm([0.5, 0.8, 0.6])
+#: Surface colours of the single-mesh demo and of the instanced worlds.
+MESH_COLOUR = np.array([0.9, 0.8, 0.7])
+WORLD_COLOUR = np.array([0.8, 0.85, 0.9])
+#: The builders of the side-by-side table, in the order of the series.
+DEMO_METHODS = ("naive", "sah", "binned")
+#: The instanced worlds of :mod:`bvhlab.scenes.worlds` the demo renders.
+WORLDS = ("article5", "article6", "article10")
 
 
-def shade_normals(mesh, hits, rays) -> np.ndarray:
-    """(N, 3) float32 diffuse grey: the surface normal against :data:`LIGHT`, black background."""
-    from bvhlab.shading import surface
-
-    s = surface(mesh, hits, rays)
-    rgb = np.zeros((len(rays), 3), np.float32)
-    rgb[s.ray] = (0.1 + 0.85 * np.maximum(s.normal @ LIGHT, 0))[:, None] * np.array([0.9, 0.8, 0.7])
+def _diffuse(ray: np.ndarray, normal: np.ndarray, n: int, colour: np.ndarray) -> np.ndarray:
+    rgb = np.zeros((n, 3), np.float32)
+    rgb[ray] = (0.1 + 0.85 * np.maximum(normal @ LIGHT, 0))[:, None] * colour
     return rgb
 
 
-def run(scene: str = "spiky:100000", out: str = "demo.png", size: int = 512) -> list[dict]:
-    """Build the scene with every builder, trace ``size`` x ``size`` camera rays, print a table,
-    write the render of the last builder to ``out``; returns the table rows."""
+def shade_normals(mesh: Mesh, hits: Hits, rays: Rays) -> np.ndarray:
+    """(N, 3) float32 diffuse grey: the surface normal against :data:`LIGHT`, black background."""
+    s = shading.surface(mesh, hits, rays)
+    return _diffuse(s.ray, s.normal, len(rays), MESH_COLOUR)
+
+
+def compare_builders(
+    *,
+    scene: str = "spiky:100000",
+    size: int = 512,
+    progress: Callable[[str, dict], None] | None = None,
+) -> dict:
+    """Build ``scene`` with every builder of :data:`DEMO_METHODS`, trace ``size`` x ``size``
+    camera rays on the numpy reference with counters.
+
+    Returns ``{"mesh", "triangles", "rays", "rows", "image"}``: one row per builder (build ms,
+    SAH cost, depth, nodes, Mrays/s, nodes and triangles per ray) and the (size, size, 3)
+    float32 render of the last builder. ``progress("start", ...)`` and ``progress("row", row)``
+    are called as they are ready.
+    """
     mesh = load(scene)
     rays = Rays.looking_at(mesh.bounds, size, size)
-    rows = []
-    print(f"{mesh.name}: {len(mesh)} triangles, {len(rays)} primary rays (numpy traversal)")
-    print(
-        f"{'method':8s} {'build ms':>9s} {'SAH cost':>9s} {'depth':>6s} {'nodes':>8s} "
-        f"{'Mrays/s':>8s} {'nodes/ray':>10s} {'tris/ray':>9s}"
-    )
-    for method in ("naive", "sah", "binned"):
+    result = {"mesh": mesh.name, "triangles": len(mesh), "rays": len(rays), "rows": []}
+    if progress:
+        progress("start", {k: result[k] for k in ("mesh", "triangles", "rays")})
+    hits = None
+    for method in DEMO_METHODS:
         bvh = build_bvh(mesh, method)
         stats = bvh.stats()
         start = time.perf_counter()
@@ -52,31 +80,28 @@ def run(scene: str = "spiky:100000", out: str = "demo.png", size: int = 512) -> 
             "nodes_per_ray": float(visited.mean()),
             "tris_per_ray": float(tested.mean()),
         }
-        rows.append(row)
-        print(
-            f"{method:8s} {row['build_ms']:9.1f} {row['sah_cost']:9.2f} {row['depth']:6d} "
-            f"{row['nodes']:8d} {row['mrays_per_s']:8.3f} {row['nodes_per_ray']:10.1f} "
-            f"{row['tris_per_ray']:9.2f}"
-        )
-    if out:
-        from bvhlab.core.image import write_png
-
-        write_png(out, shade_normals(mesh, hits, rays).reshape(size, size, 3))
-        print(f"render -> {out}")
-    return rows
+        result["rows"].append(row)
+        if progress:
+            progress("row", row)
+    result["image"] = shade_normals(mesh, hits, rays).reshape(size, size, 3)
+    return result
 
 
-def run_world(
+def render_world(
+    *,
     name: str = "article10",
-    out: str = "world.png",
     size: int = 512,
     backend: str = "warp-cpu",
     count: int | None = None,
 ) -> dict:
-    """Render one of :mod:`bvhlab.scenes.worlds` (TLAS + BLAS) with diffuse grey shading."""
-    from bvhlab import tlas
-    from bvhlab.scenes import worlds
+    """Render the instanced world ``name`` (one of :data:`WORLDS`; ``count`` instances where
+    it takes one) with diffuse grey shading on ``backend``.
 
+    Returns ``{"name", "instances", "triangles", "tlas_ms", "rays", "seconds", "backend",
+    "hit_fraction", "image"}`` with the (size, size, 3) float32 picture.
+    """
+    if name not in WORLDS:
+        raise ValueError(f"unknown world {name!r}; choose from {', '.join(WORLDS)}")
     kwargs = {} if count is None else {"count": count}
     scene = (
         getattr(worlds, name)(**kwargs) if name != "article6" else worlds.article6(0.5, **kwargs)
@@ -88,25 +113,19 @@ def run_world(
     if backend == "numpy":
         hits = tlas.intersect(top, rays, threads=None)
     else:
-        from bvhlab.backends.warp_trace import intersect_instanced
-
         hits = intersect_instanced(top, rays, backend=backend)
     seconds = time.perf_counter() - start
-    print(
-        f"{name}: {len(scene)} instances, {scene.triangle_count} instanced triangles; TLAS "
-        f"{1e3 * top.build_seconds:.1f} ms; {len(rays)} rays in {seconds:.2f} s on {backend}"
+    s = shading.surface_at(
+        shading.Scene(top, tuple(WORLD_COLOUR), -1), hits, rays.origins, rays.directions
     )
-    from bvhlab.shading import Scene, surface_at
-
-    found = hits.hit
-    s = surface_at(Scene(top, (0.8, 0.85, 0.9), -1), hits, rays.origins, rays.directions)
-    rgb = np.zeros((len(rays), 3), np.float32)
-    rgb[s.ray] = (0.1 + 0.85 * np.maximum(s.normal @ LIGHT, 0))[:, None] * np.array(
-        [0.8, 0.85, 0.9]
-    )
-    if out:
-        from bvhlab.core.image import write_png
-
-        write_png(out, rgb.reshape(size, size, 3))
-        print(f"render -> {out}")
-    return {"seconds": seconds, "hit_fraction": float(found.mean())}
+    return {
+        "name": name,
+        "instances": len(scene),
+        "triangles": scene.triangle_count,
+        "tlas_ms": 1e3 * top.build_seconds,
+        "rays": len(rays),
+        "seconds": seconds,
+        "backend": backend,
+        "hit_fraction": float(hits.hit.mean()),
+        "image": _diffuse(s.ray, s.normal, len(rays), WORLD_COLOUR).reshape(size, size, 3),
+    }
