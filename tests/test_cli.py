@@ -400,3 +400,24 @@ def test_compare_names_a_bad_mesh_before_any_work(tmp_path, capsys, monkeypatch)
     line = _error(capsys)
     assert "mesh 2 of 2" in line and "bad.obj" in line
     assert ran == []
+
+
+def test_compare_writes_what_finished_when_a_later_mesh_fails(tmp_path, capsys, monkeypatch):
+    from bvhlab.lab import compare
+
+    real_load = compare.load
+
+    def load_or_fail(name):
+        if name == "icosphere:500":
+            raise MemoryError("simulated failure on the second mesh")
+        return real_load(name)
+
+    monkeypatch.setattr(compare, "load", load_or_fail)  # the CLI's own check still passes
+    out_json, out_html = tmp_path / "c.json", tmp_path / "c.html"
+    argv = ["compare", "article1", "icosphere:500", "--size", "8", "--backends", "numpy"]
+    assert main([*argv, "--json", str(out_json), "--html", str(out_html)]) == 2
+    line = _error(capsys)
+    assert "mesh 2 of 2" in line and "icosphere:500" in line and "MemoryError" in line
+    rows = json.loads(out_json.read_text())
+    assert rows and {r["mesh"] for r in rows} == {"article1:64"}
+    assert "article1" in out_html.read_text()

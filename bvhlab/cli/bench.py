@@ -12,7 +12,7 @@ from bvhlab.lab import bench
 from bvhlab.trace import BACKENDS
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks (reference measured in the same run)")
     bsub = p.add_subparsers(dest="what", required=True)
     b = bsub.add_parser("build", help="build times against Embree's, SAH cost against full sweep")

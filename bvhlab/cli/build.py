@@ -2,19 +2,20 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 from bvhlab.cli.common import add_build_args, build_from_args
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("build", help="build a BVH and print its statistics")
     add_build_args(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     bvh = build_from_args(args)
     stats = bvh.stats()
     stats["bytes"]["total"] = int(sum(stats["bytes"].values()))

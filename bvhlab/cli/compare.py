@@ -11,7 +11,7 @@ from bvhlab.lab import compare
 from bvhlab.trace import BACKENDS
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare", help="the build-heuristics report: table, JSON, HTML page")
     p.add_argument("meshes", nargs="+", help="mesh files or built-in scene names")
     p.add_argument("--size", type=int, default=128, help="primary rays: size x size")

@@ -15,7 +15,7 @@ DEFAULT_SCENE = "spiky:100000"
 DEFAULT_WORLD_BACKEND = "warp-cpu"
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the three builders side by side on a built-in scene")
     p.add_argument("--scene", default=None, help=f"mesh or built-in scene ({DEFAULT_SCENE})")
     p.add_argument("--out", default="demo.png", help="picture of the render")

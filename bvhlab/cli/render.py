@@ -21,7 +21,7 @@ DEFAULT_BACKEND = {"whitted": "warp-cpu"}
 SHADING_BACKEND = "numpy"
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render", help="render a built-in scene or a mesh (stages 7 and 8)")
     p.add_argument(
         "scene", help="whitted, globe, article7 (or whitted+D: moved D units), or a mesh file"

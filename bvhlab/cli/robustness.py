@@ -11,7 +11,7 @@ from bvhlab.lab import robust
 from bvhlab.trace import BACKENDS
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("robustness", help="speed against error of the intersection variants")
     p.add_argument("--quick", action="store_true", help="small cases")
     p.add_argument("--json", default=None)

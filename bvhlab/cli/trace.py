@@ -20,7 +20,7 @@ REQUIRED_KEYS = ("origins", "directions")
 OPTIONAL_KEYS = ("tmax",)
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("trace", help="closest hits for rays from an .npz file")
     add_build_args(p)
     p.add_argument("--rays", required=True, help=".npz with origins, directions (N, 3), tmax (N,)")

@@ -13,7 +13,7 @@ from bvhlab.lab import viz
 DEFAULT_DEPTHS = "0:6"
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("viz", help="pictures of a BVH: traversal heat map or level boxes")
     add_build_args(p)
     p.add_argument(

@@ -24,12 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from bvhlab import refit, tlas, whitted
-from bvhlab.backends.warp_trace import InstancedLaunch, Launch, cuda_available
+from bvhlab.backends.warp_trace import InstancedLaunch, Launch, _warp, cuda_available
 from bvhlab.builders import build_bvh
 from bvhlab.core.bvh import sah_cost
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 from bvhlab.lab import peers
+from bvhlab.lab.plots import scatter_svg
 from bvhlab.lab.raysets import incoherent_rays, shadow_rays
 from bvhlab.oracle import agreement, intersect_brute
 from bvhlab.scenes import worlds
@@ -262,8 +263,6 @@ def trace(
             "sets": list(sets),
         }
         if gpu:
-            from bvhlab.backends.warp_trace import _warp
-
             wp = _warp()
             info["gpu"] = wp.get_device("cuda:0").name
             info["warp"] = wp.__version__
@@ -620,8 +619,6 @@ def whitted_error_svg(
 ) -> str:
     """The plot of :func:`whitted_error`'s rows: seconds against PSNR, one panel per placement;
     written to ``path`` (atomically) when given; returns the SVG text."""
-    from bvhlab.lab.plots import scatter_svg
-
     placements = list(dict.fromkeys(r["far"] for r in rows))
     panels = [
         (

@@ -95,65 +95,74 @@ def run(
         + f" {'B/tri':>6s} {'agree':>6s}"
     )
     print(header)
-    for name in meshes:
-        mesh = load(name)
-        rays = Rays.looking_at(mesh.bounds, size, size)
-        sample = np.random.default_rng(0).choice(len(rays), min(len(rays), 512), replace=False)
-        _, t_ref = intersect_brute(mesh, rays[sample])
-        pics = []
-        for label, make in _settings(refit_frames):
-            tree = make(mesh)
-            moved = tree.mesh is not mesh
-            stats = tree.stats()
-            rr = Rays.looking_at(tree.mesh.bounds, size, size) if moved else rays
-            from bvhlab.traverse import intersect
+    # a mesh that fails stops the run; what finished is still written (labcli, issue 14)
+    meshes = list(meshes)
+    failed = None
+    for index, name in enumerate(meshes):
+        finished = len(rows)
+        try:
+            mesh = load(name)
+            rays = Rays.looking_at(mesh.bounds, size, size)
+            sample = np.random.default_rng(0).choice(len(rays), min(len(rays), 512), replace=False)
+            _, t_ref = intersect_brute(mesh, rays[sample])
+            pics = []
+            for label, make in _settings(refit_frames):
+                tree = make(mesh)
+                moved = tree.mesh is not mesh
+                stats = tree.stats()
+                rr = Rays.looking_at(tree.mesh.bounds, size, size) if moved else rays
+                from bvhlab.traverse import intersect
 
-            hits, visited, tested = intersect(tree, rr, counters=True, threads=None)
-            speeds = {}
-            for backend in backends:
-                try:
-                    trace(tree, rr[:64], backend=backend)  # warm-up
-                    start = time.perf_counter()
-                    trace(tree, rr, backend=backend, threads=None)
-                    speeds[backend] = len(rr) / (time.perf_counter() - start) / 1e6
-                except ValueError as err:
-                    speeds[backend] = float("nan")
-                    print(f"  ({backend}: {err})")
-            if moved:
-                _, t_moved = intersect_brute(tree.mesh, rr[sample])
-                agree = float(agreement(hits.t[sample], t_moved).mean())
-            else:
-                agree = float(agreement(hits.t[sample], t_ref).mean())
-            nbytes = stats["bytes"]["nodes"] + stats["bytes"]["tri_index"]
-            row = {
-                "mesh": mesh.name,
-                "setting": label,
-                "build_ms": stats["build_ms"],
-                "sah_cost": stats["sah_cost"],
-                "nodes_per_ray": float(visited.mean()),
-                "tris_per_ray": float(tested.mean()),
-                "mrays_per_s": speeds,
-                "bytes_per_triangle": nbytes / len(mesh),
-                "agreement": agree,
-            }
-            rows.append(row)
-            print(
-                f"{mesh.name[:16]:16s} {label[:34]:34s} {row['build_ms']:9.1f} {row['sah_cost']:9.2f} "
-                f"{row['nodes_per_ray']:9.1f} {row['tris_per_ray']:8.2f} "
-                + " ".join(f"{speeds[b]:14.3f}" for b in backends)
-                + f" {row['bytes_per_triangle']:6.1f} {agree:6.3f}",
-                flush=True,
-            )
-            if pictures and html_path and label in ("naive", "binned 8"):
-                img, _ = viz.traversal_heatmap(tree, 160, 160, "nodes", vmax=120)
-                pics.append((f"{label}: nodes visited per ray", _png_base64(img)))
-        rows += _warp_reference(mesh, rays, sample, t_ref)
-        if html_path:
-            sections.append(
-                _section(
-                    mesh, [r for r in rows if r["mesh"] == mesh.name], pics, pictures, backends
+                hits, visited, tested = intersect(tree, rr, counters=True, threads=None)
+                speeds = {}
+                for backend in backends:
+                    try:
+                        trace(tree, rr[:64], backend=backend)  # warm-up
+                        start = time.perf_counter()
+                        trace(tree, rr, backend=backend, threads=None)
+                        speeds[backend] = len(rr) / (time.perf_counter() - start) / 1e6
+                    except ValueError as err:
+                        speeds[backend] = float("nan")
+                        print(f"  ({backend}: {err})")
+                if moved:
+                    _, t_moved = intersect_brute(tree.mesh, rr[sample])
+                    agree = float(agreement(hits.t[sample], t_moved).mean())
+                else:
+                    agree = float(agreement(hits.t[sample], t_ref).mean())
+                nbytes = stats["bytes"]["nodes"] + stats["bytes"]["tri_index"]
+                row = {
+                    "mesh": mesh.name,
+                    "setting": label,
+                    "build_ms": stats["build_ms"],
+                    "sah_cost": stats["sah_cost"],
+                    "nodes_per_ray": float(visited.mean()),
+                    "tris_per_ray": float(tested.mean()),
+                    "mrays_per_s": speeds,
+                    "bytes_per_triangle": nbytes / len(mesh),
+                    "agreement": agree,
+                }
+                rows.append(row)
+                print(
+                    f"{mesh.name[:16]:16s} {label[:34]:34s} {row['build_ms']:9.1f} {row['sah_cost']:9.2f} "
+                    f"{row['nodes_per_ray']:9.1f} {row['tris_per_ray']:8.2f} "
+                    + " ".join(f"{speeds[b]:14.3f}" for b in backends)
+                    + f" {row['bytes_per_triangle']:6.1f} {agree:6.3f}",
+                    flush=True,
                 )
-            )
+                if pictures and html_path and label in ("naive", "binned 8"):
+                    img, _ = viz.traversal_heatmap(tree, 160, 160, "nodes", vmax=120)
+                    pics.append((f"{label}: nodes visited per ray", _png_base64(img)))
+            rows += _warp_reference(mesh, rays, sample, t_ref)
+            if html_path:
+                sections.append(
+                    _section(
+                        mesh, [r for r in rows if r["mesh"] == mesh.name], pics, pictures, backends
+                    )
+                )
+        except Exception as err:  # reported below, after the writes
+            del rows[finished:]
+            failed = (index, name, err)
+            break
     if json_path:
         with atomic_write(json_path) as f:  # atomic and checked (bvhlab.core.io)
             json.dump(rows, f, indent=1)
@@ -166,6 +175,12 @@ def run(
                 "figure{display:inline-block;margin:0 1em 1em 0}</style></head><body>"
                 "<h1>bvhlab build heuristics</h1>" + "".join(sections) + "</body></html>"
             )
+    if failed is not None:
+        index, name, err = failed
+        raise ValueError(
+            f"mesh {index + 1} of {len(meshes)} ({name}) failed: {type(err).__name__}: {err}; "
+            f"the results of the {index} before it were written"
+        ) from err
     return rows
 
 

@@ -5,8 +5,6 @@ from __future__ import annotations
 import html
 import math
 
-from bvhlab.core.io import write_text
-
 COLOURS = [
     "#1b9e77",
     "#d95f02",
@@ -117,5 +115,6 @@ def scatter_svg(
     parts.append("</svg>")
     text = "\n".join(parts)
     if path is not None:
-        write_text(path, text)  # atomic and checked (bvhlab.core.io)
+        with open(path, "w") as f:
+            f.write(text)
     return text
