@@ -413,7 +413,7 @@ def test_compare_writes_what_finished_when_a_later_mesh_fails(tmp_path, capsys, 
         return real_load(name)
 
     monkeypatch.setattr(compare, "load", load_or_fail)  # the CLI's own check still passes
-    out_json, out_html = tmp_path / "c.json", tmp_path / "c.html"
+    out_json, out_html = tmp_path / "new" / "c.json", tmp_path / "other" / "c.html"  # created
     argv = ["compare", "article1", "icosphere:500", "--size", "8", "--backends", "numpy"]
     assert main([*argv, "--json", str(out_json), "--html", str(out_html)]) == 2
     line = _error(capsys)
