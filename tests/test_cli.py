@@ -421,3 +421,28 @@ def test_compare_writes_what_finished_when_a_later_mesh_fails(tmp_path, capsys, 
     rows = json.loads(out_json.read_text())
     assert rows and {r["mesh"] for r in rows} == {"article1:64"}
     assert "article1" in out_html.read_text()
+
+
+def test_ray_sets_are_seeded_and_well_formed():
+    from bvhlab import binned
+    from bvhlab.core.mesh import Mesh
+    from bvhlab.lab.raysets import incoherent_rays, shadow_rays, surface_points
+    from bvhlab.traverse import intersect
+
+    mesh = load("icosphere:2000")
+    a, b = incoherent_rays(mesh, 500, seed=3), incoherent_rays(mesh, 500, seed=3)
+    np.testing.assert_array_equal(a.origins, b.origins)
+    assert not np.array_equal(a.origins, incoherent_rays(mesh, 500, seed=4).origins)
+    np.testing.assert_allclose(np.linalg.norm(a.directions, axis=1), 1, rtol=1e-5)
+    lo, hi = mesh.bounds.astype(np.float64)
+    grow = 0.1 * (hi - lo) + 1e-6
+    assert np.all((a.origins >= lo - grow) & (a.origins <= hi + grow))
+    triangle = Mesh.from_triangles([[[0, 0, 0], [2, 0, 0], [0, 1, 0]]])
+    p = surface_points(triangle, 500, np.random.default_rng(0))
+    assert np.all(p[:, 2] == 0) and np.all(p[:, :2] >= 0)
+    assert np.all(p[:, 0] / 2 + p[:, 1] <= 1 + 1e-12)  # inside the triangle
+    primary = Rays.looking_at(mesh.bounds, 16, 16)
+    _, t_primary = intersect_brute(mesh, primary)
+    hits = intersect(binned.build(mesh), primary)
+    shadow = shadow_rays(mesh, primary, hits)
+    assert len(shadow) == int(np.isfinite(t_primary).sum()) == int(hits.hit.sum())
