@@ -2,14 +2,27 @@
 
 from __future__ import annotations
 
+import argparse
+import os
 import time
 
 import numpy as np
 
+from bvhlab import scenes, shading
+from bvhlab.cli.common import check_backend
+from bvhlab.core.image import write_exr, write_png
+from bvhlab.core.io import prepare_output
+from bvhlab.core.loaders import load
+from bvhlab.render import render
+from bvhlab.tlas import intersect
 from bvhlab.trace import BACKENDS
 
+#: Backend of each mode when ``--backend`` is not given; stage 7's modes trace on numpy only.
+DEFAULT_BACKEND = {"whitted": "warp-cpu"}
+SHADING_BACKEND = "numpy"
 
-def register(sub) -> None:
+
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render", help="render a built-in scene or a mesh (stages 7 and 8)")
     p.add_argument(
         "scene",
@@ -26,7 +39,12 @@ def register(sub) -> None:
     p.add_argument("--height", type=int, default=360)
     p.add_argument("--spp", type=int, default=1, help="jittered samples per pixel")
     p.add_argument("--depth", type=int, default=4, help="reflections + refractions per path")
-    p.add_argument("--backend", choices=BACKENDS, default="warp-cpu")
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default=None,
+        help="default warp-cpu (whitted); stage 7's shading modes run on numpy only",
+    )
     p.add_argument(
         "--mode",
         default="whitted",
@@ -46,26 +64,32 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    import os
+def load_render_scene(name: str, texture: str | None) -> shading.Scene:
+    """A built-in scene by name, or a mesh file lit as a scene; a name that looks like a path
+    (a folder part or an extension) and is no file is reported as a missing file."""
+    if os.path.isfile(name):
+        image = shading.Texture.read(texture) if texture else None
+        mesh = load(name)
+        return shading.Scene.of_mesh(mesh, texture=image, name=mesh.name).lit()
+    if not scenes.is_scene_name(name) and (os.sep in name or os.path.splitext(name)[1]):
+        raise ValueError(f"{name}: no such file (and not a built-in scene)")
+    if texture:
+        raise ValueError("--texture applies to a mesh file, not to a built-in scene")
+    return scenes.make_scene(name)
 
-    from bvhlab import scenes, shading
-    from bvhlab.core.image import write_exr, write_png
-    from bvhlab.render import render
 
-    if os.path.isfile(args.scene):
-        from bvhlab.core.loaders import load
-
-        texture = shading.Texture.read(args.texture) if args.texture else None
-        mesh = load(args.scene)
-        scene = shading.Scene.of_mesh(mesh, texture=texture, name=mesh.name).lit()
-    else:
-        if args.texture:
-            raise ValueError("--texture applies to a mesh file, not to a built-in scene")
-        scene = scenes.make_scene(args.scene)
+def run(args: argparse.Namespace) -> int:
     stem, ext = os.path.splitext(args.out)
     if ext.lower() != ".png":
         raise ValueError(f"--out must end in .png (an .exr is written beside it), got {args.out!r}")
+    backend = args.backend or DEFAULT_BACKEND.get(args.mode, SHADING_BACKEND)
+    if args.mode != "whitted" and backend != SHADING_BACKEND:
+        raise ValueError(f"--mode {args.mode} renders on numpy only, not --backend {backend}")
+    check_backend(backend)
+    png, exr = f"{stem}{ext}", f"{stem}.exr"
+    for path in (png, exr):
+        prepare_output(path)
+    scene = load_render_scene(args.scene, args.texture)
     if args.mode == "whitted":
         r = render(
             scene,
@@ -73,20 +97,13 @@ def run(args) -> int:
             args.height,
             args.spp,
             args.depth,
-            args.backend,
+            backend,
             dtype=np.dtype(args.precision).type,
             seed=args.seed,
         )
-        image, note = (
-            r.image,
-            (
-                f"{r.seconds:.2f} s, {r.rays_cast} rays, "
-                f"{r.mrays_per_s:.2f} Mrays/s on {args.backend}"
-            ),
-        )
+        image = r.image
+        note = f"{r.seconds:.2f} s, {r.rays_cast} rays, {r.mrays_per_s:.2f} Mrays/s on {backend}"
     else:
-        from bvhlab.tlas import intersect
-
         rays = scene.default_rays(args.width, args.height)
         start = time.perf_counter()
         hits = intersect(scene.tlas, rays, threads=None)
@@ -94,7 +111,6 @@ def run(args) -> int:
             args.height, args.width, 3
         )
         note = f"{time.perf_counter() - start:.2f} s (numpy, {args.mode})"
-    exr, png = f"{stem}.exr", f"{stem}.png"
     write_exr(exr, image)
     write_png(png, image)
     print(f"{scene.name} {args.width}x{args.height}: {note} -> {png}, {exr}")
