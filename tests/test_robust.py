@@ -1,5 +1,7 @@
 """Hard cases: rays aimed exactly at the shared vertices and edges of closed meshes."""
 
+import html
+
 import numpy as np
 import pytest
 
@@ -78,7 +80,8 @@ def test_robustness_report_runs_and_targets_hold(tmp_path):
     rows = robust.run(
         quick=True, backends=("numpy",), json_path=tmp_path / "r.json", svg_path=tmp_path / "r.svg"
     )
-    assert (tmp_path / "r.svg").read_text().startswith("<svg")
+    svg = (tmp_path / "r.svg").read_text()
+    assert "<svg" in svg and all(html.escape(variant) in svg for variant in robust.VARIANTS)
     for r in rows:
         assert set(r) >= {
             "case",

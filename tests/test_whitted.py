@@ -1,3 +1,5 @@
+import html
+
 import numpy as np
 import pytest
 
@@ -218,7 +220,10 @@ def test_error_benchmark_reports_every_path_and_offset(tmp_path):
     }
     assert all(keys <= set(r) for r in rows)
     assert all(r["psnr_db"] > 20 for r in rows if not r["reference"])
-    assert (tmp_path / "e.svg").read_text().count("<circle") >= len(bench.ERROR_OFFSETS)
+    svg = (tmp_path / "e.svg").read_text()
+    assert "<svg" in svg and all(
+        html.escape(label.split(" (")[0]) in svg for label in bench.ERROR_OFFSETS
+    )
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

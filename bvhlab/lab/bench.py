@@ -564,7 +564,7 @@ def bench_whitted_error(args) -> int:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)
     if args.svg:
-        from bvhlab.lab.plots import scatter_svg
+        from bvhlab.lab import plots
 
         panels = [
             (
@@ -577,15 +577,15 @@ def bench_whitted_error(args) -> int:
             )
             for far in args.far
         ]
-        scatter_svg(
+        figure = plots.scatter(
             panels,
-            args.svg,
-            "seconds per frame (log)",
-            "PSNR (dB, capped at 99)",
-            f"Whitted scene {args.width}x{args.height}, depth {args.depth}: error against "
+            xlabel="seconds per frame (log)",
+            ylabel="PSNR (dB, capped at 99)",
+            title=f"Whitted scene {args.width}x{args.height}, depth {args.depth}: error against "
             f"numpy float64 with the default offset",
             log_x=True,
         )
+        plots.save(figure, args.svg)
         print(f"plot -> {args.svg}")
     return 0
 

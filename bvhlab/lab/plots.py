@@ -1,120 +1,319 @@
-"""Plain SVG plots without a plotting library (the report and benchmark figures)."""
+"""Figures through matplotlib: scatter panels with a legend, Pareto fronts, in-memory encoding.
+
+Every figure of the lab (the comparison page, the robustness and Whitted error studies, the heat
+maps of :mod:`bvhlab.lab.viz`) is a :class:`matplotlib.figure.Figure` drawn on the Agg canvas,
+never through ``pyplot``: no global state, no display needed, safe to call from worker threads.
+matplotlib is an optional dependency and is imported only when a figure is made.
+
+Each series (a setting, a variant) gets its own colour *and* marker, in order, so two series
+never look alike even in greyscale; log axes carry 1-2-5 ticks written plainly (0.5, 1, 2, 5,
+10, ...) rather than ticks at arbitrary positions.
+"""
 
 from __future__ import annotations
 
-import html
+import base64
+import io
+import logging
 import math
+import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-COLOURS = [
-    "#1b9e77",
-    "#d95f02",
-    "#7570b3",
-    "#e7298a",
-    "#66a61e",
-    "#e6ab02",
-    "#a6761d",
-    "#666666",
-    "#1f78b4",
-    "#b2df8a",
-]
+import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+log = logging.getLogger(__name__)
+
+#: The qualitative colours of the series, in order (matplotlib's tab10, then the darker half of
+#: tab20b): the first ten are as far apart as a qualitative map gets.
+COLOURS = (
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#d62728",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#7f7f7f",
+    "#bcbd22",
+    "#17becf",
+    "#393b79",
+    "#637939",
+    "#8c6d31",
+    "#843c39",
+    "#7b4173",
+)
+#: Markers of the series (or of the groups when a plot has several), in order.
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">", "h", "p", "d", "8", "H")
+#: Resolution of the PNG figures (dots per inch of matplotlib's inch).
+DPI = 110
+#: Colour of a Pareto front's line.
+FRONT_COLOUR = "#222222"
+
+Point = tuple  # (x, y, series, group)
 
 
-def _marker(x, y, colour, shape) -> str:
-    if shape == 0:
-        return f'<circle cx="{x:.1f}" cy="{y:.1f}" r="4.5" fill="{colour}"/>'
-    if shape == 1:
-        return f'<rect x="{x - 4:.1f}" y="{y - 4:.1f}" width="8" height="8" fill="{colour}"/>'
-    return (
-        f'<polygon points="{x:.1f},{y - 5:.1f} {x - 5:.1f},{y + 4:.1f} {x + 5:.1f},'
-        f'{y + 4:.1f}" fill="{colour}"/>'
-    )
+def styles(names: Sequence[str]) -> dict[str, tuple[str, str]]:
+    """``name -> (colour, marker)`` for the distinct ``names`` in order of first appearance.
+
+    Colours and markers advance together, so the first ``len(COLOURS)`` names differ in both.
+    """
+    unique = list(dict.fromkeys(names))
+    return {
+        name: (COLOURS[i % len(COLOURS)], MARKERS[i % len(MARKERS)])
+        for i, name in enumerate(unique)
+    }
 
 
-def scatter_svg(
-    panels,
-    path,
+def new_figure(width: float, height: float) -> Figure:
+    """A figure of ``width`` x ``height`` inches on its own Agg canvas (no pyplot state)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def pareto_front(
+    x: Sequence[float], y: Sequence[float], *, minimize_x: bool = True, minimize_y: bool = True
+) -> np.ndarray:
+    """Indices of the points no other point beats in both coordinates, in order of ``x``.
+
+    Parameters
+    ----------
+    x, y : (N,) float
+        The two measures; non-finite points never belong to the front.
+    minimize_x, minimize_y : bool
+        Whether smaller is better for each (``False``: larger is better, e.g. Mrays/s).
+
+    Returns
+    -------
+    (K,) int64
+        The front's points, best ``x`` first. A point is on it when every point at least as good
+        in ``x`` is strictly worse in ``y``; of exact duplicates, the first is kept.
+    """
+    x = np.asarray(x, np.float64)
+    y = np.asarray(y, np.float64)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError(f"x and y must be (N,) arrays of one length, got {x.shape} and {y.shape}")
+    keep = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
+    sx = x[keep] if minimize_x else -x[keep]
+    sy = y[keep] if minimize_y else -y[keep]
+    order = np.lexsort((sy, sx))  # by x, ties by y: the best y of a tie comes first
+    ys = sy[order]
+    best_before = np.concatenate([[np.inf], np.minimum.accumulate(ys)[:-1]])
+    return keep[order[ys < best_before]].astype(np.int64)
+
+
+def log_ticks(lo: float, hi: float) -> list[float]:
+    """Round tick values for a log axis spanning ``[lo, hi]`` (``0 < lo <= hi``).
+
+    Powers of ten over three decades or more, 1-2-5 steps over one or more, every integer
+    multiple of the decade below that, and plain linear steps for a range narrower still.
+    """
+    if not (lo > 0 and hi >= lo and math.isfinite(hi)):
+        raise ValueError(f"a log axis needs 0 < lo <= hi, got {lo}, {hi}")
+    first, last = math.floor(math.log10(lo)), math.ceil(math.log10(hi))
+    for mantissas in ((1,), (1, 2, 5), tuple(range(1, 10))):
+        if mantissas == (1,) and math.log10(hi / lo) < 3:
+            continue
+        ticks = [
+            m * 10.0**e
+            for e in range(first, last + 1)  # a loop over decades
+            for m in mantissas
+            if lo <= m * 10.0**e <= hi
+        ]
+        if len(ticks) >= 3:
+            return [float(f"{t:.12g}") for t in ticks]
+    from matplotlib.ticker import MaxNLocator
+
+    return [float(t) for t in MaxNLocator(4).tick_values(lo, hi) if lo <= t <= hi]
+
+
+def format_tick(value: float) -> str:
+    """A tick label without trailing zeros or exponent clutter (0.02, 1, 250, 1e+06)."""
+    return f"{value:.6g}"
+
+
+def set_log_axis(ax: Axes, which: str, values: Sequence[float], pad: float = 0.08) -> None:
+    """Make ``ax``'s ``which`` axis ("x" or "y") logarithmic over the positive ``values`` with
+    :func:`log_ticks` labels and a margin of ``pad`` of the range (in log space)."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
+
+    v = np.asarray(values, np.float64)
+    v = v[np.isfinite(v) & (v > 0)]
+    axis = ax.xaxis if which == "x" else ax.yaxis
+    (ax.set_xscale if which == "x" else ax.set_yscale)("log")
+    if len(v) == 0:
+        return
+    lo, hi = np.log10(v.min()), np.log10(v.max())
+    margin = max((hi - lo) * pad, 0.05)
+    lo, hi = 10 ** (lo - margin), 10 ** (hi + margin)
+    (ax.set_xlim if which == "x" else ax.set_ylim)(lo, hi)
+    axis.set_major_locator(FixedLocator(log_ticks(lo, hi)))
+    axis.set_major_formatter(FuncFormatter(lambda value, _pos: format_tick(value)))
+    axis.set_minor_formatter(NullFormatter())
+
+
+def scatter(
+    panels: Sequence[tuple[str, Sequence[Point]]],
+    *,
     xlabel: str,
     ylabel: str,
     title: str = "",
     log_x: bool = False,
-    panel_width: int = 300,
-    height: int = 420,
-) -> str:
-    """Scatter plots side by side with shared axes. ``panels`` is a list of ``(title, points)``,
-    ``points`` a list of ``(x, y, series, group)``: the series picks the colour, the group the
-    marker (circle, square, triangle); one legend for all panels. Returns the SVG text and
-    writes it to ``path`` unless that is None."""
-    esc = html.escape
-    xlabel, ylabel, title = esc(xlabel), esc(ylabel), esc(title)
-    panels = [
-        (esc(name), [(x, y, esc(str(s)), esc(str(g))) for x, y, s, g in pts])
-        for name, pts in panels
-    ]
+    log_y: bool = False,
+    front: tuple[bool, bool] | None = None,
+    label_points: bool = False,
+    panel_size: tuple[float, float] = (4.2, 3.4),
+) -> Figure:
+    """Scatter panels side by side with a shared y axis and one legend.
+
+    Parameters
+    ----------
+    panels : list of (title, points)
+        ``points`` is a list of ``(x, y, series, group)``. With one group, each series gets its
+        own colour and marker (:func:`styles`); with several, the series picks the colour and
+        the group the marker, and the legend has a key for each.
+    xlabel, ylabel, title : str
+        Axis labels and the figure's title (text, drawn as text: no markup).
+    log_x, log_y : bool
+        Logarithmic axes with round ticks (:func:`set_log_axis`).
+    front : (minimize_x, minimize_y) or None
+        Draw each panel's Pareto front (:func:`pareto_front`) as a dashed step line.
+    label_points : bool
+        Write each point's series beside it as well.
+    panel_size : (float, float)
+        Inches of one panel.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.lines import Line2D
+
     points = [p for _, pts in panels for p in pts]
-    fx = (lambda x: math.log10(x)) if log_x else (lambda x: x)
-    xs, ys = [fx(p[0]) for p in points], [p[1] for p in points]
-    x0, x1, y0, y1 = min(xs), max(xs), min(ys), max(ys)
-    pad_x, pad_y = (x1 - x0) * 0.08 or 1.0, (y1 - y0) * 0.08 or 1.0
-    x0, x1, y0, y1 = x0 - pad_x, x1 + pad_x, y0 - pad_y, y1 + pad_y
-    left, gap, legend, top, bottom = 60, 24, 190, 40, 50
-    width = left + len(panels) * (panel_width + gap) + legend
-    ph = height - top - bottom
-    series = list(dict.fromkeys(p[2] for p in points))
-    groups = list(dict.fromkeys(p[3] for p in points))
-
-    def sy(y):
-        return top + ph * (1 - (y - y0) / (y1 - y0))
-
-    parts = [
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
-        f'font-family="sans-serif" font-size="11">',
-        f'<rect width="{width}" height="{height}" fill="white"/>',
-        f'<text x="{left}" y="18" font-size="13">{title}</text>',
-        f'<text x="14" y="{top + ph / 2}" transform="rotate(-90 14 {top + ph / 2})" '
-        f'text-anchor="middle">{ylabel}</text>',
+    if not points:
+        raise ValueError("scatter needs at least one point")
+    series = styles([str(p[2]) for p in points])
+    groups = list(dict.fromkeys(str(p[3]) for p in points))
+    by_group = len(groups) > 1
+    group_marker = {g: MARKERS[i % len(MARKERS)] for i, g in enumerate(groups)}
+    legend_width = 2.6
+    fig = new_figure(panel_size[0] * len(panels) + legend_width, panel_size[1] + 0.5)
+    axes = fig.subplots(1, len(panels), sharey=True, squeeze=False)[0]
+    xs = [p[0] for p in points]
+    ys = [p[1] for p in points]
+    for ax, (name, pts) in zip(axes, panels):  # a loop over panels
+        for x, y, s, g in pts:  # a loop over a handful of plotted settings
+            colour, marker = series[str(s)]
+            ax.scatter(
+                [x],
+                [y],
+                c=colour,
+                marker=group_marker[str(g)] if by_group else marker,
+                s=46,
+                edgecolors="black",
+                linewidths=0.5,
+                zorder=3,
+            )
+            if label_points:
+                ax.annotate(str(s), (x, y), xytext=(4, 4), textcoords="offset points", fontsize=7)
+        if front is not None and pts:
+            px = np.array([p[0] for p in pts], np.float64)
+            py = np.array([p[1] for p in pts], np.float64)
+            on = pareto_front(px, py, minimize_x=front[0], minimize_y=front[1])
+            if len(on):
+                ax.step(
+                    px[on],
+                    py[on],
+                    where="post",
+                    color=FRONT_COLOUR,
+                    linestyle="--",
+                    linewidth=1,
+                    zorder=2,
+                )
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel(xlabel)
+        ax.grid(True, which="major", color="#dddddd", linewidth=0.6, zorder=0)
+        if log_x:
+            set_log_axis(ax, "x", xs)
+    axes[0].set_ylabel(ylabel)
+    if log_y:
+        set_log_axis(axes[0], "y", ys)
+    handles = [
+        Line2D(
+            [],
+            [],
+            color=c,
+            marker=("o" if by_group else m),
+            linestyle="",
+            markersize=7,
+            markeredgecolor="black",
+            markeredgewidth=0.5,
+            label=s,
+        )
+        for s, (c, m) in series.items()
     ]
-    for k in range(5):  # a loop over tick marks
-        y = y0 + (y1 - y0) * k / 4
-        parts.append(f'<text x="{left - 5}" y="{sy(y) + 4:.1f}" text-anchor="end">{y:.3g}</text>')
-    for i, (name, pts) in enumerate(panels):  # a loop over panels
-        px = left + i * (panel_width + gap)
-
-        def sx(x, px=px):
-            return px + panel_width * (fx(x) - x0) / (x1 - x0)
-
-        parts.append(
-            f'<rect x="{px}" y="{top}" width="{panel_width}" height="{ph}" fill="none" '
-            f'stroke="#444"/><text x="{px + panel_width / 2}" y="{top - 6}" '
-            f'text-anchor="middle">{name}</text>'
-        )
-        parts.append(
-            f'<text x="{px + panel_width / 2}" y="{height - 12}" '
-            f'text-anchor="middle">{xlabel}</text>'
-        )
-        for k in range(4):
-            v = x0 + (x1 - x0) * (k + 0.5) / 4
-            x = 10**v if log_x else v
-            parts.append(
-                f'<text x="{sx(x):.1f}" y="{top + ph + 16}" text-anchor="middle">{x:.3g}</text>'
+    if by_group:
+        handles += [
+            Line2D(
+                [], [], color="#555555", marker=group_marker[g], linestyle="", markersize=7, label=g
             )
-        for x, y, s, g in pts:
-            parts.append(
-                _marker(sx(x), sy(y), COLOURS[series.index(s) % len(COLOURS)], groups.index(g) % 3)
-            )
-    lx = width - legend + 10
-    for i, s in enumerate(series):
-        parts.append(
-            f'<rect x="{lx}" y="{top + 16 * i}" width="10" height="10" '
-            f'fill="{COLOURS[i % len(COLOURS)]}"/><text x="{lx + 16}" '
-            f'y="{top + 16 * i + 9}">{s}</text>'
-        )
-    y = top + 16 * len(series) + 12
-    for i, g in enumerate(groups if len(groups) > 1 else []):  # a single group needs no key
-        parts.append(_marker(lx + 5, y + 16 * i + 4, "#444", i % 3))
-        parts.append(f'<text x="{lx + 16}" y="{y + 16 * i + 8}">{g}</text>')
-    parts.append("</svg>")
-    text = "\n".join(parts)
-    if path is not None:
-        with open(path, "w") as f:
-            f.write(text)
-    return text
+            for g in groups
+        ]
+    if front is not None:
+        handles.append(Line2D([], [], color=FRONT_COLOUR, linestyle="--", label="Pareto front"))
+    fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    return fig
+
+
+def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
+    """The figure encoded as ``fmt`` ("png", "svg", "pdf") in memory."""
+    from matplotlib import rc_context
+
+    buffer = io.BytesIO()
+    # SVG keeps its words as text (searchable, selectable, smaller) rather than glyph outlines
+    with rc_context({"svg.fonttype": "none"}):
+        fig.savefig(buffer, format=fmt, dpi=DPI, facecolor="white")
+    return buffer.getvalue()
+
+
+def png_base64(fig: Figure) -> str:
+    """The figure as base64 PNG text, for an ``<img src="data:image/png;base64,...">``."""
+    return base64.b64encode(figure_bytes(fig, "png")).decode("ascii")
+
+
+def image_png_base64(rgb: np.ndarray) -> str:
+    """An (H, W, 3) or (H, W, 4) float image in [0, 1] (or uint8) as base64 PNG text."""
+    from matplotlib.image import imsave
+
+    buffer = io.BytesIO()
+    imsave(buffer, np.asarray(rgb), format="png")
+    return base64.b64encode(buffer.getvalue()).decode("ascii")
+
+
+def figure_rgb(fig: Figure) -> np.ndarray:
+    """The figure rendered to an (H, W, 3) float32 array in [0, 1] (display-encoded)."""
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba(), np.float32)[..., :3] / 255.0
+
+
+def save(fig: Figure, path: str | os.PathLike) -> None:
+    """Write the figure to ``path``; the format follows the suffix (.svg, .png, .pdf)."""
+    path = os.fspath(path)
+    fmt = os.path.splitext(path)[1].lstrip(".").lower() or "png"
+    data = figure_bytes(fig, fmt)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "wb") as f:  # written whole, then moved into place
+        f.write(data)
+    os.replace(tmp, path)
+    log.info("figure -> %s", path)

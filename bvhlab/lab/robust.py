@@ -4,20 +4,25 @@ For each hard case of :mod:`bvhlab.scenes.hardcases`, each variant and each CPU 
 leak rate (rays that must hit but miss), the false-hit rate (hits where the reference finds
 none) and the largest relative ``t`` error against the reference. The reference is the float64
 brute force with the *watertight* test: float64 Möller–Trumbore itself slips through shared
-edges and vertices on these rays. Output: a table, JSON, and an
-SVG plot of speed against error (no plotting library needed).
+edges and vertices on these rays. Output: a table, JSON, and a matplotlib plot of speed
+against error (SVG, or PNG / PDF by the file's suffix).
 """
 
 from __future__ import annotations
 
 import json
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from bvhlab.builders import build_bvh
+from bvhlab.lab import plots
 from bvhlab.oracle import intersect_brute
 from bvhlab.traverse import SERIES_DET_EPSILON
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 #: name -> options for the traversal call.
 VARIANTS = {
@@ -89,11 +94,9 @@ def run(quick: bool = False, backends=("numpy", "warp-cpu"), json_path=None, svg
     return rows
 
 
-def write_svg(rows, path) -> None:
-    """Speed (Mrays/s, all cases together) against error rate (leaks + false hits), one point
-    per variant and backend, as a plain SVG file."""
-    from bvhlab.lab.plots import scatter_svg
-
+def speed_error_figure(rows: list[dict]) -> Figure:
+    """Speed (Mrays/s over all cases together) against error rate (leaks + false hits), one
+    point per variant (colour) and backend (marker)."""
     points = {}
     for r in rows:
         key = (r["variant"], r["backend"])
@@ -101,7 +104,7 @@ def write_svg(rows, path) -> None:
         p["rays"] += r["rays"]
         p["seconds"] += r["rays"] / (r["mrays_per_s"] * 1e6)
         p["bad"] += (r["leak_rate"] + r["false_hit_rate"]) * r["rays"]
-    scatter_svg(
+    return plots.scatter(
         [
             (
                 "all hard cases",
@@ -111,10 +114,14 @@ def write_svg(rows, path) -> None:
                 ],
             )
         ],
-        path,
-        "Mrays/s (log)",
-        "leaks + false hits (fraction of rays)",
-        "Intersection variants: speed against error",
+        xlabel="Mrays/s (log)",
+        ylabel="leaks + false hits (fraction of rays)",
+        title="Intersection variants: speed against error",
         log_x=True,
-        panel_width=420,
+        panel_size=(5.5, 4.0),
     )
+
+
+def write_svg(rows: list[dict], path) -> None:
+    """:func:`speed_error_figure` written to ``path`` (SVG, or PNG / PDF by the suffix)."""
+    plots.save(speed_error_figure(rows), path)

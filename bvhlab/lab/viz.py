@@ -1,73 +1,135 @@
-"""Pictures of BVHs: traversal heat maps (numpy only) and node boxes level by level (pyvista).
+"""Pictures of BVHs: traversal heat maps (matplotlib) and node boxes level by level (pyvista).
 
 Heat maps colour every pixel of a camera image by the nodes visited or triangles tested for its
-primary ray, the classic picture of BVH quality, with a colour bar and its range in the corner.
-Level views draw the boxes of chosen depths as *one* line dataset built from numpy arrays, so a
-tree of a million triangles draws in seconds; pyvista is imported only there.
+primary ray, the classic picture of BVH quality, drawn with a matplotlib colour map and a colour
+bar that names the measure and its range. Level views draw the boxes of chosen depths as *one*
+line dataset built from numpy arrays, so a tree of a million triangles draws in seconds; the
+camera frames the root box whole. matplotlib and pyvista are imported only where they draw.
 """
 
 from __future__ import annotations
 
+import logging
+import os
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from bvhlab.core.bvh import BVH
+from bvhlab.core.bvh import BVH, node_depths
 from bvhlab.core.rays import Rays
+from bvhlab.lab import plots
+from bvhlab.traverse import intersect
 
-#: Anchor colours of the heat map ramp (dark blue, purple, orange, pale yellow), linear RGB.
-RAMP = np.array([[0.02, 0.02, 0.12], [0.35, 0.05, 0.45], [0.85, 0.25, 0.15], [1.0, 0.95, 0.6]])
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
-# a 3x5 bitmap font for the colour bar's numbers
-_GLYPHS = {
-    "0": "111101101101111",
-    "1": "010110010010111",
-    "2": "111001111100111",
-    "3": "111001111001111",
-    "4": "101101111001001",
-    "5": "111100111001111",
-    "6": "111100111101111",
-    "7": "111001001001001",
-    "8": "111101111101111",
-    "9": "111101111001111",
-    ".": "000000000000010",
-    " ": "000000000000000",
-}
+log = logging.getLogger(__name__)
 
-
-def colormap(x: np.ndarray) -> np.ndarray:
-    """(..., 3) RGB for values ``x`` in [0, 1] along :data:`RAMP`."""
-    x = np.clip(np.asarray(x, np.float64), 0, 1) * (len(RAMP) - 1)
-    i = np.minimum(x.astype(int), len(RAMP) - 2)
-    f = (x - i)[..., None]
-    return (1 - f) * RAMP[i] + f * RAMP[i + 1]
+#: The heat maps' colour map (perceptually uniform, dark = few, bright = many).
+HEATMAP_CMAP = "inferno"
+#: The level views' colour map of depth.
+LEVEL_CMAP = "plasma"
+#: What the colour bar says for each measure of :func:`traversal_heatmap`.
+MEASURES = {"nodes": "nodes visited per ray", "tris": "triangles tested per ray"}
+#: Smallest long side, in screen pixels, of a heat map's image (small renders are enlarged).
+HEATMAP_MIN_PIXELS = 320
+#: The level view looks from this direction (x, y, z): the camera of Rays.looking_at, y up.
+LEVEL_VIEW_DIRECTION = (0.4, 0.35, 1.0)
+#: How much of the frame the root box's bounding sphere fills in a level view.
+LEVEL_VIEW_FILL = 0.9
 
 
-def _text(img, text: str, x: int, y: int, scale: int = 2, colour=(1.0, 1.0, 1.0)) -> None:
-    for k, ch in enumerate(text):
-        bits = np.array([int(b) for b in _GLYPHS.get(ch, _GLYPHS[" "])], bool).reshape(5, 3)
-        block = np.kron(bits, np.ones((scale, scale), bool))
-        x0 = x + k * 4 * scale
-        region = img[y : y + block.shape[0], x0 : x0 + block.shape[1]]
-        region[block[: region.shape[0], : region.shape[1]]] = colour
+def heatmap_figure(
+    values: np.ndarray,
+    width: int,
+    height: int,
+    *,
+    vmax: float | None = None,
+    label: str = MEASURES["nodes"],
+    title: str = "",
+) -> Figure:
+    """A heat map of ``values`` with a colour bar from 0 to ``vmax``.
 
+    Parameters
+    ----------
+    values : (height * width,) number
+        One value a pixel, row by row from the top (the order of :meth:`Rays.camera`).
+    width, height : int
+        The image's size in pixels.
+    vmax : float, optional
+        Top of the colour bar (default: the largest value); larger values show the top colour
+        and the bar gets an arrow.
+    label, title : str
+        The colour bar's label (what is counted) and the figure's title.
 
-def heatmap_image(
-    values: np.ndarray, width: int, height: int, vmax: float | None = None, bar: int = 48
-) -> np.ndarray:
-    """An (height, width + bar, 3) float image of ``values`` ((height * width,), row by row)
-    with a colour bar on the right, labelled 0 at the bottom and ``vmax`` at the top."""
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One image axes and one colour bar whose ticks include 0 and ``vmax``.
+    """
+    from matplotlib.ticker import MaxNLocator
+
     values = np.asarray(values, np.float64)
     if values.shape != (width * height,):
         raise ValueError(f"values must have shape ({width * height},), got {values.shape}")
-    vmax = float(values.max()) if vmax is None else float(vmax)
-    vmax = vmax if vmax > 0 else 1.0
-    img = np.zeros((height, width + bar, 3))
-    img[:, :width] = colormap(values.reshape(height, width) / vmax)
-    ramp = colormap(np.linspace(1, 0, height))[:, None, :]
-    img[:, width + 8 : width + 20] = ramp
-    scale = max(1, height // 160)
-    _text(img, f"{vmax:.0f}", width + 22, 2, scale)
-    _text(img, "0", width + 22, height - 6 * scale - 2, scale)
-    return img
+    top = float(values.max()) if vmax is None else float(vmax)
+    top = top if top > 0 else 1.0
+    scale = max(1.0, HEATMAP_MIN_PIXELS / max(width, height))
+    inches_w, inches_h = width * scale / plots.DPI, height * scale / plots.DPI
+    fig = plots.new_figure(inches_w + 1.3, inches_h + (0.55 if title else 0.25))
+    ax = fig.add_subplot()
+    image = ax.imshow(
+        values.reshape(height, width),
+        cmap=HEATMAP_CMAP,
+        vmin=0.0,
+        vmax=top,
+        interpolation="nearest",
+    )
+    ax.set_axis_off()
+    extend = "max" if vmax is not None and values.max() > top else "neither"
+    bar = fig.colorbar(image, ax=ax, fraction=0.08, pad=0.03, extend=extend)
+    ticks = [t for t in MaxNLocator(5, integer=True).tick_values(0, top) if 0 <= t < 0.88 * top]
+    bar.set_ticks([*ticks, top])
+    bar.set_ticklabels([plots.format_tick(t) for t in [*ticks, round(top, 2)]])
+    bar.set_label(label)
+    if title:
+        ax.set_title(title, fontsize=10)
+    return fig
+
+
+def heatmap_image(
+    values: np.ndarray,
+    width: int,
+    height: int,
+    *,
+    vmax: float | None = None,
+    label: str = MEASURES["nodes"],
+    title: str = "",
+) -> np.ndarray:
+    """:func:`heatmap_figure` rendered to an (H, W, 3) float32 array in [0, 1], already
+    display-encoded (write it with ``write_png(..., srgb=False)``)."""
+    return plots.figure_rgb(
+        heatmap_figure(values, width, height, vmax=vmax, label=label, title=title)
+    )
+
+
+def traversal_counts(
+    bvh: BVH,
+    width: int = 256,
+    height: int = 256,
+    what: str = "nodes",
+    rays: Rays | None = None,
+    **options,
+) -> np.ndarray:
+    """(width * height,) int: nodes visited (``what="nodes"``) or triangles tested (``"tris"``)
+    by each primary ray of the default camera (or ``rays``). ``options`` go to
+    :func:`bvhlab.traverse.intersect`."""
+    if what not in MEASURES:
+        raise ValueError(f"what must be one of {sorted(MEASURES)}, got {what!r}")
+    rays = rays or Rays.looking_at(bvh.mesh.bounds, width, height)
+    _, visited, tested = intersect(bvh, rays, counters=True, threads=None, **options)
+    return visited if what == "nodes" else tested
 
 
 def traversal_heatmap(
@@ -78,26 +140,20 @@ def traversal_heatmap(
     rays: Rays | None = None,
     vmax: float | None = None,
     **options,
-):
+) -> tuple[np.ndarray, np.ndarray]:
     """Heat map of nodes visited (``what="nodes"``) or triangles tested (``"tris"``) per primary
-    ray; returns ``(image, counts)``. ``options`` go to :func:`bvhlab.traverse.intersect`."""
-    from bvhlab.traverse import intersect
-
-    if what not in ("nodes", "tris"):
-        raise ValueError(f"what must be 'nodes' or 'tris', got {what!r}")
-    rays = rays or Rays.looking_at(bvh.mesh.bounds, width, height)
-    _, visited, tested = intersect(bvh, rays, counters=True, threads=None, **options)
-    counts = visited if what == "nodes" else tested
-    return heatmap_image(counts, width, height, vmax), counts
+    ray; returns ``(image, counts)``: the picture with its colour bar ((H, W, 3) float32,
+    display-encoded) and the (width * height,) counts. ``options`` go to
+    :func:`bvhlab.traverse.intersect`."""
+    counts = traversal_counts(bvh, width, height, what, rays, **options)
+    return heatmap_image(counts, width, height, vmax=vmax, label=MEASURES[what]), counts
 
 
-def level_lines(bvh, depths=None, leaves_only: bool = False, nodes=None):
+def level_lines(bvh, depths: Iterable[int] | None = None, leaves_only: bool = False, nodes=None):
     """The boxes of the nodes at ``depths`` (default: all) as one pyvista line dataset with a
     ``depth`` cell array; the padding node is skipped. ``leaves_only`` keeps only leaves;
     ``nodes`` (an index array) picks the nodes instead. ``bvh`` may be a BVH or a TLAS."""
     import pyvista as pv
-
-    from bvhlab.core.bvh import node_depths
 
     depth = node_depths(bvh.nodes)
     if nodes is not None:
@@ -134,10 +190,102 @@ def level_lines(bvh, depths=None, leaves_only: bool = False, nodes=None):
     return data
 
 
+def _frame_camera(plotter, bounds: np.ndarray, size: tuple[int, int], bar_room: float) -> None:
+    """Point the camera at the box ``bounds`` from :data:`LEVEL_VIEW_DIRECTION`, y up, far
+    enough that the box's bounding sphere fills :data:`LEVEL_VIEW_FILL` of the frame's shorter
+    side, and shifted so the box sits left of the colour bar's strip (``bar_room`` of the width)."""
+    centre = bounds.mean(axis=0)
+    radius = max(0.5 * float(np.linalg.norm(bounds[1] - bounds[0])), 1e-9)
+    view = np.asarray(LEVEL_VIEW_DIRECTION, np.float64)
+    view /= np.linalg.norm(view)
+    camera = plotter.camera
+    half_angle = np.radians(camera.view_angle) / 2  # vertical field of view
+    aspect = size[0] / size[1]
+    half = np.arctan(np.tan(half_angle) * min(1.0, aspect * (1 - bar_room)))
+    distance = radius / (LEVEL_VIEW_FILL * np.sin(half))
+    up = np.array([0.0, 1.0, 0.0])
+    right = np.cross(up, view)
+    right /= np.linalg.norm(right)
+    # move the camera right by half the bar's strip, so the box sits in the rest of the frame
+    shift = right * bar_room * aspect * distance * np.tan(half_angle)
+    camera.focal_point = tuple(centre + shift)
+    camera.position = tuple(centre + shift + view * distance)
+    camera.up = tuple(up)
+    plotter.reset_camera_clipping_range()
+
+
+def levels_image(
+    bvh,
+    depths: Iterable[int] | None = None,
+    *,
+    size: int | tuple[int, int] = 768,
+    show_mesh: bool = True,
+    leaves_only: bool = False,
+    nodes=None,
+    ray=None,
+) -> np.ndarray:
+    """The level view of :func:`plot_levels` rendered off screen, as an (H, W, 3) uint8 array
+    (in memory: no file)."""
+    plotter = _level_plotter(bvh, depths, size, show_mesh, leaves_only, nodes, ray, True)
+    try:
+        return np.asarray(plotter.screenshot(None, return_img=True))[..., :3]
+    finally:
+        plotter.close()
+
+
+def _level_plotter(bvh, depths, size, show_mesh, leaves_only, nodes, ray, off_screen: bool):
+    if off_screen and not os.environ.get("DISPLAY"):
+        # headless: VTK's wheels render through EGL (Mesa's software renderer without a GPU);
+        # naming the EGL window skips the attempt to open an X display
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    import pyvista as pv
+
+    window = (size, size) if isinstance(size, int) else tuple(size)
+    plotter = pv.Plotter(off_screen=off_screen, window_size=window)
+    plotter.set_background("white")
+    if show_mesh and hasattr(bvh, "mesh"):
+        m = bvh.mesh
+        faces = np.concatenate([np.full((len(m.faces), 1), 3), m.faces], axis=1).ravel()
+        plotter.add_mesh(pv.PolyData(m.vertices, faces), color="lightgrey", opacity=0.35)
+    lines = level_lines(bvh, depths, leaves_only, nodes)
+    shown = np.unique(lines.cell_data["depth"]) if lines.n_cells else np.array([0])
+    plotter.add_mesh(
+        lines,
+        scalars="depth",
+        cmap=LEVEL_CMAP,
+        clim=(float(shown.min()), float(max(shown.max(), shown.min() + 1))),
+        line_width=1.5,
+        scalar_bar_args={
+            "title": "depth",
+            "vertical": True,
+            "position_x": 0.86,
+            "position_y": 0.15,
+            "width": 0.05,
+            "height": 0.7,
+            "n_labels": int(min(len(shown), 6)) if len(shown) > 1 else 2,
+            "fmt": "%.0f",
+            "color": "black",
+            "title_font_size": 14,
+            "label_font_size": 12,
+        },
+    )
+    if ray is not None:
+        plotter.add_mesh(
+            pv.Line(np.asarray(ray[0], float), np.asarray(ray[1], float)), color="red", line_width=3
+        )
+    root = np.stack([bvh.nodes["aabb_min"][0], bvh.nodes["aabb_max"][0]]).astype(np.float64)
+    if ray is not None:
+        root = np.stack(
+            [np.minimum(root[0], np.minimum(*ray)), np.maximum(root[1], np.maximum(*ray))]
+        )
+    _frame_camera(plotter, root, window, bar_room=0.16)
+    return plotter
+
+
 def plot_levels(
-    bvh: BVH,
-    depths=None,
-    out: str | None = None,
+    bvh,
+    depths: Iterable[int] | None = None,
+    out: str | os.PathLike | None = None,
     size: int = 768,
     show_mesh: bool = True,
     leaves_only: bool = False,
@@ -148,29 +296,10 @@ def plot_levels(
     given ``nodes`` (for example ``traverse.visited_nodes(bvh, rays)[0]``, with ``ray`` = that
     ray's (origin, end) drawn as a line). Off screen to ``out`` (PNG) when given, else an
     interactive pyvista plotter (in Jupyter too). ``bvh`` may be a TLAS (no mesh is drawn).
-    Returns the plotter."""
-    import os
-
-    if out is not None and not os.environ.get("DISPLAY"):
-        # headless: VTK's wheels render through EGL (Mesa's software renderer without a GPU);
-        # naming the EGL window skips the attempt to open an X display
-        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-    import pyvista as pv
-
-    plotter = pv.Plotter(off_screen=out is not None, window_size=(size, size))
-    if show_mesh and hasattr(bvh, "mesh"):
-        m = bvh.mesh
-        faces = np.concatenate([np.full((len(m.faces), 1), 3), m.faces], axis=1).ravel()
-        plotter.add_mesh(pv.PolyData(m.vertices, faces), color="lightgrey", opacity=0.35)
-    plotter.add_mesh(
-        level_lines(bvh, depths, leaves_only, nodes), scalars="depth", cmap="plasma", line_width=1
-    )
-    if ray is not None:
-        plotter.add_mesh(
-            pv.Line(np.asarray(ray[0], float), np.asarray(ray[1], float)), color="red", line_width=3
-        )
-    plotter.view_isometric()
+    The camera frames the root box (and the ray) whole, y up. Returns the plotter."""
+    plotter = _level_plotter(bvh, depths, size, show_mesh, leaves_only, nodes, ray, out is not None)
     if out is not None:
-        plotter.screenshot(out)
+        plotter.screenshot(os.fspath(out))
         plotter.close()
+        log.info("level view -> %s", out)
     return plotter
