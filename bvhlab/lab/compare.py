@@ -1,276 +1,666 @@
-"""``bvhlab compare MESH...``: the build-heuristics report.
+"""``bvhlab compare MESH...``: the build-heuristics report, as a grid of meshes x settings.
 
 For every builder and setting (naive, full-sweep SAH, binned with 4 to 64 bins, a binned tree
 refitted after N frames of a twist, and warp's own ``wp.Mesh`` builders for reference): build
 time, SAH cost, nodes visited and triangles tested per primary ray, Mrays/s on each CPU backend,
-bytes per triangle and agreement with the float64 oracle. Output: a terminal table, JSON, and a
-self-contained HTML page with plots (SVG), level views and heat maps (embedded PNG).
+bytes per triangle, agreement with the float64 oracle and the largest relative distance error.
+Output: rows (a terminal table through :func:`format_table`), JSON, and a self-contained HTML
+page whose figures are matplotlib's, embedded in memory (inline SVG plots, base64 PNG pictures).
+
+How the grid runs
+-----------------
+One job a cell (a mesh and a setting), in passes that keep timings apart from everything else:
+
+1. **untimed, in parallel** through joblib (``n_jobs`` local workers, or every worker of a Dask
+   cluster when ``scheduler`` names one): the float64 oracle of each mesh (one job a mesh), then
+   each cell's tree, SAH cost, traversal counters, agreement and error on every backend, and
+   the counts of its heat map. Nothing here is timed, so sharing cores costs only wall time.
+2. **timed, one cell at a time**, in this process, after pass 1 has finished: each cell's tree
+   is built again (the builders are deterministic; the SAH cost is checked to be the same) with
+   its build time taken, then traced on every backend after a warm-up. No other job of ours runs
+   meanwhile, so no two timed jobs ever share a core, and every timing of a report comes from
+   one machine (the row's ``host``), whether or not pass 1 ran on a cluster.
+3. **figures**, in this process: plots, heat maps and level views for the page.
+
+Running the timed pass on the cluster instead would put timings from machines of different
+speeds side by side, and would need the cluster to give each timed job a machine of its own.
+Each row records the package versions and the host that timed it (``host``) and that ran its
+untimed job (``cell_host``).
 """
 
 from __future__ import annotations
 
-import base64
+import functools
 import html
+import importlib.metadata
 import json
+import logging
+import os
+import platform
+import socket
+import threading
 import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from string import Template
 
 import numpy as np
+from tqdm.auto import tqdm
 
+from bvhlab import refit
 from bvhlab.builders import build_bvh
+from bvhlab.core.bvh import BVH
 from bvhlab.core.loaders import load
+from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
+from bvhlab.lab import peers, plots, viz
+from bvhlab.oracle import agreement, intersect_brute
+from bvhlab.trace import trace
+from bvhlab.traverse import intersect
+
+log = logging.getLogger(__name__)
 
 BIN_COUNTS = (4, 8, 16, 32, 64)
+#: Primary rays checked against the float64 oracle per mesh (a fixed random sample).
+ORACLE_SAMPLE = 512
+#: The settings whose traversal heat maps the page shows.
+PICTURED = ("naive", "binned 8")
+#: Depths drawn in the page's level view.
+LEVEL_DEPTHS = range(0, 5)
+#: Size in pixels (width, height) of the page's level view.
+LEVEL_VIEW_SIZE = (520, 440)
+#: Row keys that hold timings (left out when runs are compared).
+TIMING_KEYS = ("build_ms", "mrays_per_s", "wp_mesh_cpu_mrays_per_s")
+#: Relative errors below this are drawn at it (a log axis has no zero).
+ERROR_FLOOR = 1e-10
+#: Packages whose versions every row records.
+VERSIONED = ("bvhlab", "numpy", "warp-lang", "trimesh", "matplotlib", "joblib", "dask")
+#: warp launches are serialised within one process: worker threads share warp's runtime.
+_WARP_LOCK = threading.Lock()
 
 
-def _settings(refit_frames: int):
-    from bvhlab import refit
+@dataclass(frozen=True)
+class Setting:
+    """One column of the grid: a builder with its parameters, optionally refitted.
 
-    out = [
-        ("naive", lambda m: build_bvh(m, "naive")),
-        ("sah (full sweep)", lambda m: build_bvh(m, "sah")),
-    ]
-    out += [(f"binned {b}", lambda m, b=b: build_bvh(m, "binned", b)) for b in BIN_COUNTS]
+    ``refit_frames > 0``: build ``method`` on the mesh, twist the mesh by that many frames of
+    article 4's animation and refit; the build time is then the refit's.
+    """
 
-    def refitted(m):
-        tree = build_bvh(m, "binned")
-        moved = refit.twist(m, 0.25 * refit_frames)
-        start = time.perf_counter()
-        fitted = refit.refit(tree, moved)
-        fitted.build_seconds = time.perf_counter() - start
-        return fitted
+    label: str
+    method: str
+    bins: int | None = None
+    refit_frames: int = 0
 
-    out.append((f"binned 8, refit after {refit_frames} twist frames", refitted))
+
+def settings(refit_frames: int = 5) -> list[Setting]:
+    """The grid's settings in report order."""
+    out = [Setting("naive", "naive"), Setting("sah (full sweep)", "sah")]
+    out += [Setting(f"binned {b}", "binned", b) for b in BIN_COUNTS]
+    out.append(
+        Setting(f"binned 8, refit after {refit_frames} twist frames", "binned", 8, refit_frames)
+    )
     return out
 
 
-def _png_base64(rgb) -> str:
-    import os
-    import tempfile
-
-    from bvhlab.core.image import write_png
-
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "x.png")
-        write_png(path, rgb, srgb=False)
-        with open(path, "rb") as f:
-            return base64.b64encode(f.read()).decode()
-
-
-def _scatter_svg(points, xlabel, ylabel, logx=False) -> str:
-    """An SVG scatter of labelled points [(x, y, label)], one colour per label."""
-    from bvhlab.lab.plots import scatter_svg
-
-    return scatter_svg(
-        [("", [(x, y, label, "") for x, y, label in points])],
-        None,
-        xlabel,
-        ylabel,
-        log_x=logx,
-        panel_width=300,
-        height=300,
-    )
+def make_tree(mesh: Mesh, setting: Setting) -> BVH:
+    """The tree of ``setting`` on ``mesh`` (its ``build_seconds`` is the build's or the refit's)."""
+    params = {} if setting.bins is None else {"bins": setting.bins}
+    tree = build_bvh(mesh, setting.method, **params)
+    if setting.refit_frames <= 0:
+        return tree
+    moved = refit.twist(mesh, 0.25 * setting.refit_frames)
+    start = time.perf_counter()
+    fitted = refit.refit(tree, moved)
+    fitted.build_seconds = time.perf_counter() - start
+    return fitted
 
 
-def run(
-    meshes,
-    size: int = 128,
-    refit_frames: int = 5,
-    backends=("numpy", "warp-cpu"),
-    json_path=None,
-    html_path=None,
-    pictures: bool = True,
-) -> list[dict]:
-    """Measure every setting on every mesh; returns the rows (and writes JSON / HTML)."""
-    from bvhlab.lab import viz
-    from bvhlab.oracle import agreement, intersect_brute
-    from bvhlab.trace import trace
+@functools.lru_cache(maxsize=4)
+def _mesh(name: str) -> Mesh:
+    """Each worker loads a mesh once, however many of its cells it runs."""
+    return load(name)
 
-    rows, sections = [], []
-    header = (
-        f"{'mesh':16s} {'setting':34s} {'build ms':>9s} {'SAH cost':>9s} {'nodes/ray':>9s} "
-        f"{'tris/ray':>8s} "
-        + " ".join(f"{b + ' Mr/s':>14s}" for b in backends)
-        + f" {'B/tri':>6s} {'agree':>6s}"
-    )
-    print(header)
-    for name in meshes:
-        mesh = load(name)
-        rays = Rays.looking_at(mesh.bounds, size, size)
-        sample = np.random.default_rng(0).choice(len(rays), min(len(rays), 512), replace=False)
-        _, t_ref = intersect_brute(mesh, rays[sample])
-        pics = []
-        for label, make in _settings(refit_frames):
-            tree = make(mesh)
-            moved = tree.mesh is not mesh
-            stats = tree.stats()
-            rr = Rays.looking_at(tree.mesh.bounds, size, size) if moved else rays
-            from bvhlab.traverse import intersect
 
-            hits, visited, tested = intersect(tree, rr, counters=True, threads=None)
-            speeds = {}
-            for backend in backends:
-                try:
-                    trace(tree, rr[:64], backend=backend)  # warm-up
-                    start = time.perf_counter()
-                    trace(tree, rr, backend=backend, threads=None)
-                    speeds[backend] = len(rr) / (time.perf_counter() - start) / 1e6
-                except ValueError as err:
-                    speeds[backend] = float("nan")
-                    print(f"  ({backend}: {err})")
-            if moved:
-                _, t_moved = intersect_brute(tree.mesh, rr[sample])
-                agree = float(agreement(hits.t[sample], t_moved).mean())
+def _rays(mesh: Mesh, size: int) -> Rays:
+    return Rays.looking_at(mesh.bounds, size, size)
+
+
+def _sample(count: int) -> np.ndarray:
+    return np.random.default_rng(0).choice(count, min(count, ORACLE_SAMPLE), replace=False)
+
+
+def versions() -> dict[str, str]:
+    """Python's version and those of :data:`VERSIONED` (the installed ones)."""
+    out = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def _distance_error(t: np.ndarray, t_ref: np.ndarray) -> tuple[float, float]:
+    """(agreement rate, largest relative distance error where both hit)."""
+    both = np.isfinite(t) & np.isfinite(t_ref)
+    rel = np.abs(t[both] - t_ref[both]) / np.maximum(np.abs(t_ref[both]), 1e-30)
+    return float(agreement(t, t_ref).mean()), float(rel.max()) if len(rel) else 0.0
+
+
+def oracle_job(name: str, size: int) -> dict:
+    """Pass 1, one job a mesh: the float64 brute-force distances of the sampled primary rays."""
+    mesh = _mesh(name)
+    rays = _rays(mesh, size)
+    _, t_ref = intersect_brute(mesh, rays[_sample(len(rays))])
+    return {"mesh": mesh.name, "triangles": len(mesh), "t_ref": t_ref}
+
+
+def untimed_job(
+    name: str,
+    setting: Setting,
+    size: int,
+    backends: Sequence[str],
+    t_ref: np.ndarray,
+    keep_counts: bool,
+) -> dict:
+    """Pass 1, one job a cell: everything of a row but its timings."""
+    mesh = _mesh(name)
+    tree = make_tree(mesh, setting)
+    rays = _rays(tree.mesh, size)
+    sample = _sample(len(rays))
+    if tree.mesh is not mesh:  # refitted: the oracle of the moved mesh
+        _, t_ref = intersect_brute(tree.mesh, rays[sample])
+    _, visited, tested = intersect(tree, rays, counters=True, threads=1)
+    stats = tree.stats()
+    agree, error = {}, {}
+    for backend in backends:
+        try:
+            if backend == "numpy":
+                t = trace(tree, rays[sample], backend=backend).t
             else:
-                agree = float(agreement(hits.t[sample], t_ref).mean())
-            nbytes = stats["bytes"]["nodes"] + stats["bytes"]["tri_index"]
-            row = {
-                "mesh": mesh.name,
-                "setting": label,
-                "build_ms": stats["build_ms"],
-                "sah_cost": stats["sah_cost"],
-                "nodes_per_ray": float(visited.mean()),
-                "tris_per_ray": float(tested.mean()),
-                "mrays_per_s": speeds,
-                "bytes_per_triangle": nbytes / len(mesh),
-                "agreement": agree,
-            }
-            rows.append(row)
-            print(
-                f"{mesh.name[:16]:16s} {label[:34]:34s} {row['build_ms']:9.1f} {row['sah_cost']:9.2f} "
-                f"{row['nodes_per_ray']:9.1f} {row['tris_per_ray']:8.2f} "
-                + " ".join(f"{speeds[b]:14.3f}" for b in backends)
-                + f" {row['bytes_per_triangle']:6.1f} {agree:6.3f}",
-                flush=True,
-            )
-            if pictures and html_path and label in ("naive", "binned 8"):
-                img, _ = viz.traversal_heatmap(tree, 160, 160, "nodes", vmax=120)
-                pics.append((f"{label}: nodes visited per ray", _png_base64(img)))
-        rows += _warp_reference(mesh, rays, sample, t_ref)
-        if html_path:
-            sections.append(
-                _section(
-                    mesh, [r for r in rows if r["mesh"] == mesh.name], pics, pictures, backends
-                )
-            )
-    if json_path:
-        with open(json_path, "w") as f:
-            json.dump(rows, f, indent=1)
-    if html_path:
-        with open(html_path, "w") as f:
-            f.write(
-                "<!doctype html><html><head><meta charset='utf-8'><title>bvhlab compare</title>"
-                "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}"
-                "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}"
-                "figure{display:inline-block;margin:0 1em 1em 0}</style></head><body>"
-                "<h1>bvhlab build heuristics</h1>" + "".join(sections) + "</body></html>"
-            )
-    return rows
+                with _WARP_LOCK:
+                    t = trace(tree, rays[sample], backend=backend).t
+        except ValueError as err:  # a backend this machine lacks
+            log.warning("%s on %s: %s", backend, name, err)
+            agree[backend], error[backend] = float("nan"), float("nan")
+            continue
+        agree[backend], error[backend] = _distance_error(np.asarray(t, np.float64), t_ref)
+    return {
+        "mesh": mesh.name,
+        "source": name,
+        "setting": setting.label,
+        "triangles": len(mesh),
+        "sah_cost": stats["sah_cost"],
+        "nodes_per_ray": float(visited.mean()),
+        "tris_per_ray": float(tested.mean()),
+        "bytes_per_triangle": (stats["bytes"]["nodes"] + stats["bytes"]["tri_index"]) / len(mesh),
+        "agreement": min(agree.values()) if agree else float("nan"),
+        "agreement_by_backend": agree,
+        "max_rel_t_error": error,
+        "cell_host": socket.gethostname(),
+        "counts": visited if keep_counts else None,
+    }
 
 
-def _warp_reference(mesh, rays, sample, t_ref) -> list[dict]:
-    """warp's own ``wp.Mesh`` builders, for reference: build time, its CPU query's Mrays/s (one
-    thread) and agreement on the same rays (its trees are not bvhlab arrays: no SAH cost)."""
-    from bvhlab.lab import peers
-    from bvhlab.oracle import agreement
+def timed_job(name: str, setting: Setting, size: int, backends: Sequence[str]) -> dict:
+    """Pass 2, one cell at a time: build time and Mrays/s on every backend (after a warm-up)."""
+    mesh = _mesh(name)
+    tree = make_tree(mesh, setting)
+    rays = _rays(tree.mesh, size)
+    speeds = {}
+    for backend in backends:
+        try:
+            trace(tree, rays[:64], backend=backend)  # warm-up (compiles a kernel once)
+            start = time.perf_counter()
+            trace(tree, rays, backend=backend, threads=None)
+            speeds[backend] = len(rays) / (time.perf_counter() - start) / 1e6
+        except ValueError as err:
+            log.warning("%s on %s: %s", backend, name, err)
+            speeds[backend] = float("nan")
+    return {
+        "build_ms": 1e3 * tree.build_seconds,
+        "sah_cost_timed": tree.stats()["sah_cost"],
+        "mrays_per_s": speeds,
+    }
 
+
+def warp_reference(name: str, size: int, t_ref: np.ndarray) -> list[dict]:
+    """Timed, like pass 2: warp's own ``wp.Mesh`` builders for reference: build time, its CPU
+    query's Mrays/s (one thread), agreement and error on the sampled rays (its trees are not
+    bvhlab arrays: no SAH cost)."""
+    mesh = _mesh(name)
+    rays = _rays(mesh, size)
+    sample = _sample(len(rays))
     out = []
     for constructor in ("sah", "median"):
         try:
             start = time.perf_counter()
             prepare = peers.warp_mesh(mesh, "cpu", constructor)
             build_ms = 1e3 * (time.perf_counter() - start)
-            run, fetch = prepare(rays)
-            run()  # warm-up (compiles the query kernel once)
+            run_query, fetch = prepare(rays)
+            run_query()  # warm-up (compiles the query kernel once)
             start = time.perf_counter()
-            run()
+            run_query()
             mrays = len(rays) / (time.perf_counter() - start) / 1e6
-        except peers.Unavailable:
+        except peers.Unavailable as err:
+            log.info("wp.Mesh reference skipped: %s", err)
             return out
-        agree = float(agreement(fetch()[sample], t_ref).mean())
+        agree, error = _distance_error(np.asarray(fetch()[sample], np.float64), t_ref)
         out.append(
             {
                 "mesh": mesh.name,
+                "source": name,
                 "setting": f"wp.Mesh {constructor} (reference)",
+                "triangles": len(mesh),
                 "build_ms": build_ms,
                 "wp_mesh_cpu_mrays_per_s": mrays,
                 "agreement": agree,
+                "max_rel_t_error": {"wp.Mesh query": error},
             }
-        )
-        print(
-            f"{mesh.name[:16]:16s} {'wp.Mesh ' + constructor + ' (reference)':34s} "
-            f"{build_ms:9.1f}   (wp.Mesh query, 1 thread: {mrays:.3f} Mrays/s, agree {agree:.3f})"
         )
     return out
 
 
-def _section(mesh, rows, pics, pictures, backends) -> str:
-    ours = [r for r in rows if "sah_cost" in r]
-    cells = "".join(
-        f"<tr><td style='text-align:left'>{html.escape(r['setting'])}</td><td>{r['build_ms']:.1f}</td>"
-        + (
-            f"<td>{r['sah_cost']:.2f}</td><td>{r['nodes_per_ray']:.1f}</td><td>{r['tris_per_ray']:.2f}</td>"
-            + "".join(f"<td>{r['mrays_per_s'][b]:.3f}</td>" for b in backends)
-            + f"<td>{r['bytes_per_triangle']:.1f}</td><td>{r['agreement']:.3f}</td>"
-            if "sah_cost" in r
-            else f"<td colspan='99' style='text-align:left'>wp.Mesh CPU query, one thread: "
-            f"{r.get('wp_mesh_cpu_mrays_per_s', float('nan')):.3f} Mrays/s</td>"
+@contextmanager
+def _cluster(scheduler: str | None) -> Iterator[None]:
+    """joblib's backend for pass 1: its default (local processes), or the Dask cluster at
+    ``scheduler`` (an address such as ``tcp://host:8786``)."""
+    if scheduler is None:
+        yield
+        return
+    import joblib
+    from dask.distributed import Client
+
+    with Client(scheduler) as client, joblib.parallel_config(backend="dask"):
+        log.info("pass 1 on the Dask cluster at %s: %s", scheduler, client)
+        yield
+
+
+def _parallel_map(jobs: list, n_jobs: int, dask: bool, progress: bool, what: str) -> list:
+    """Run joblib ``delayed`` jobs; results in job order, with a progress bar."""
+    from joblib import Parallel
+
+    runner = Parallel(n_jobs=-1 if dask else n_jobs, return_as="generator")
+    results = runner(jobs)
+    return list(tqdm(results, total=len(jobs), desc=what, disable=not progress, leave=False))
+
+
+def run(
+    meshes: Sequence[str],
+    *,
+    size: int = 128,
+    refit_frames: int = 5,
+    backends: Sequence[str] = ("numpy", "warp-cpu"),
+    json_path: str | os.PathLike | None = None,
+    html_path: str | os.PathLike | None = None,
+    pictures: bool = True,
+    n_jobs: int = 1,
+    scheduler: str | None = None,
+    warp_references: bool = True,
+    progress: bool = True,
+) -> list[dict]:
+    """Measure every setting of :func:`settings` on every mesh; returns the rows.
+
+    Parameters
+    ----------
+    meshes : list of str
+        Mesh files, registry names or built-in scene names (whatever :func:`bvhlab.load` takes).
+    size : int
+        Primary rays per cell: ``size`` x ``size`` from the default camera.
+    refit_frames : int
+        Twist frames before the refitted setting's refit.
+    backends : list of str
+        Backends to trace on (each is timed and checked against the oracle).
+    json_path, html_path : path, optional
+        Where to write the rows (JSON) and the page (HTML).
+    pictures : bool
+        Heat maps and a level view on the page (the level view needs pyvista).
+    n_jobs : int
+        joblib workers for the untimed pass (``-1``: every core); timings always run one at a
+        time (see the module's notes).
+    scheduler : str, optional
+        A Dask scheduler's address: the untimed pass runs on that cluster's workers.
+    warp_references : bool
+        Add warp's ``wp.Mesh`` builders as reference rows (when warp is installed).
+    progress : bool
+        Progress bars on stderr.
+
+    Returns
+    -------
+    list of dict
+        One row a cell (and a reference row per ``wp.Mesh`` builder), each with ``host`` and
+        ``versions``.
+    """
+    from joblib import delayed
+
+    if size < 1:
+        raise ValueError(f"size must be at least 1, got {size}")
+    backends = tuple(backends)
+    grid = settings(refit_frames)
+    keep_counts = bool(pictures and html_path)
+    with _cluster(scheduler):
+        oracles = _parallel_map(
+            [delayed(oracle_job)(name, size) for name in meshes],
+            n_jobs,
+            scheduler is not None,
+            progress,
+            "oracle",
         )
-        + "</tr>"
-        for r in rows
+        t_refs = dict(zip(meshes, (o["t_ref"] for o in oracles)))
+        cells = [(name, s) for name in meshes for s in grid]
+        untimed = _parallel_map(
+            [
+                delayed(untimed_job)(
+                    name, s, size, backends, t_refs[name], keep_counts and s.label in PICTURED
+                )
+                for name, s in cells
+            ],
+            n_jobs,
+            scheduler is not None,
+            progress,
+            "cells",
+        )
+    host, stamp = socket.gethostname(), versions()
+    rows, counts = [], {}
+    for (name, setting), row in zip(
+        cells, tqdm(untimed, desc="timings", disable=not progress, leave=False)
+    ):
+        timed = timed_job(name, setting, size, backends)
+        if not np.isclose(timed.pop("sah_cost_timed"), row["sah_cost"], rtol=1e-9, atol=0):
+            raise RuntimeError(f"{name}, {setting.label}: the rebuilt tree differs from pass 1's")
+        picture = row.pop("counts")
+        if picture is not None:
+            counts[(row["mesh"], setting.label)] = picture
+        rows.append({**row, **timed, "host": host, "versions": stamp})
+        if setting is grid[-1] and warp_references:
+            rows += [
+                {**r, "host": host, "cell_host": host, "versions": stamp}
+                for r in warp_reference(name, size, t_refs[name])
+            ]
+    if json_path:
+        _write_text(json_path, json.dumps(rows, indent=1))
+    if html_path:
+        page = report_page(rows, backends, counts=counts, size=size, level_views=pictures)
+        _write_text(html_path, page)
+    return rows
+
+
+def _write_text(path: str | os.PathLike, text: str) -> None:
+    path = os.fspath(path)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def without_timings(rows: Sequence[dict]) -> list[dict]:
+    """The rows less :data:`TIMING_KEYS` (what two runs of one grid must agree on)."""
+    return [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in rows]
+
+
+def format_table(rows: Sequence[dict], backends: Sequence[str]) -> str:
+    """The rows as a fixed-width text table (what ``bvhlab compare`` prints)."""
+    lines = [
+        f"{'mesh':16s} {'setting':34s} {'build ms':>9s} {'SAH cost':>9s} {'nodes/ray':>9s} "
+        f"{'tris/ray':>8s} "
+        + " ".join(f"{b + ' Mr/s':>14s}" for b in backends)
+        + f" {'B/tri':>6s} {'agree':>6s}"
+    ]
+    for r in rows:
+        head = f"{r['mesh'][:16]:16s} {r['setting'][:34]:34s} {r['build_ms']:9.1f}"
+        if "sah_cost" not in r:
+            lines.append(
+                f"{head}   (wp.Mesh query, 1 thread: {r['wp_mesh_cpu_mrays_per_s']:.3f} Mrays/s, "
+                f"agree {r['agreement']:.3f})"
+            )
+            continue
+        lines.append(
+            f"{head} {r['sah_cost']:9.2f} {r['nodes_per_ray']:9.1f} {r['tris_per_ray']:8.2f} "
+            + " ".join(f"{r['mrays_per_s'][b]:14.3f}" for b in backends)
+            + f" {r['bytes_per_triangle']:6.1f} {r['agreement']:6.3f}"
+        )
+    return "\n".join(lines)
+
+
+# ---- the page ----------------------------------------------------------------------------
+
+PAGE = Template(
+    """<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>bvhlab compare</title>
+<style>
+body{font-family:sans-serif;margin:2em;max-width:1400px}
+table{border-collapse:collapse;margin-bottom:1em}
+td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}
+td:first-child,th:first-child{text-align:left}
+figure{display:inline-block;vertical-align:top;margin:0 1.5em 1.5em 0}
+figure svg,figure img{max-width:100%;height:auto}
+figcaption{max-width:44em;font-size:90%;color:#333}
+.meta{color:#555;font-size:90%}
+</style></head><body>
+<h1>bvhlab build heuristics</h1>
+<p class="meta">$meta</p>
+$sections
+</body></html>
+"""
+)
+
+SECTION = Template(
+    """<section data-mesh="$mesh_attr">
+<h2>$mesh ($triangles triangles)</h2>
+<table><tr>$head</tr>
+$rows</table>
+$figures
+</section>
+"""
+)
+
+
+def _figure(kind: str, body: str, caption: str) -> str:
+    """One ``<figure>``: ``body`` is markup made here (inline SVG or an ``<img>``), the caption
+    plain text (escaped)."""
+    return (
+        f'<figure data-plot="{html.escape(kind)}">{body}'
+        f"<figcaption>{html.escape(caption)}</figcaption></figure>\n"
     )
-    head = (
-        "<tr><th>setting</th><th>build ms</th><th>SAH cost</th><th>nodes/ray</th><th>tris/ray</th>"
-        + "".join(f"<th>{b} Mrays/s</th>" for b in backends)
-        + "<th>bytes/tri</th><th>agree</th></tr>"
+
+
+def _inline_svg(fig) -> str:
+    svg = plots.figure_bytes(fig, "svg").decode("utf-8")
+    return svg[svg.index("<svg") :]  # drop the XML prolog and doctype: inline in HTML5
+
+
+def _img(b64: str, alt: str) -> str:
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{b64}">'
+
+
+def _cell(value, fmt: str) -> str:
+    return "<td>" + (html.escape(format(value, fmt)) if value is not None else "") + "</td>"
+
+
+def _table(rows: Sequence[dict], backends: Sequence[str]) -> tuple[str, str]:
+    names = ["setting", "build ms", "SAH cost", "nodes/ray", "tris/ray"]
+    names += [f"{b} Mrays/s" for b in backends] + ["bytes/tri", "agreement", "max rel t error"]
+    head = "".join(f"<th>{html.escape(n)}</th>" for n in names)
+    body = []
+    for r in rows:
+        cells = f"<td>{html.escape(r['setting'])}</td>" + _cell(r["build_ms"], ".1f")
+        if "sah_cost" in r:
+            cells += _cell(r["sah_cost"], ".2f") + _cell(r["nodes_per_ray"], ".1f")
+            cells += _cell(r["tris_per_ray"], ".2f")
+            cells += "".join(_cell(r["mrays_per_s"][b], ".3f") for b in backends)
+            cells += _cell(r["bytes_per_triangle"], ".1f")
+        else:
+            note = f"wp.Mesh CPU query, one thread: {r['wp_mesh_cpu_mrays_per_s']:.3f} Mrays/s"
+            cells += f'<td colspan="{4 + len(backends)}">{html.escape(note)}</td>'
+        cells += _cell(r["agreement"], ".3f")
+        cells += _cell(max(r["max_rel_t_error"].values()), ".2e")
+        body.append(f"<tr>{cells}</tr>")
+    return head, "\n".join(body)
+
+
+def plot_build_against_sah(rows: Sequence[dict], style: dict):
+    """Build time (log) against SAH cost, one point a setting, with the Pareto front (both
+    smaller is better)."""
+    ours = [r for r in rows if "sah_cost" in r]
+    return plots.scatter(
+        [("", [(r["build_ms"], r["sah_cost"], r["setting"], "") for r in ours])],
+        xlabel="build time (ms, log)",
+        ylabel="SAH cost",
+        log_x=True,
+        front=(True, True),
+        style=style,
     )
-    plot1 = _scatter_svg(
-        [(r["build_ms"], r["sah_cost"], r["setting"].split(",")[0]) for r in ours],
-        "build time (ms, log)",
-        "SAH cost",
-        logx=True,
+
+
+def plot_speed_against_sah(rows: Sequence[dict], backends: Sequence[str], style: dict):
+    """SAH cost against trace speed, a panel a backend, with the Pareto front (low cost, high
+    speed)."""
+    ours = [r for r in rows if "sah_cost" in r]
+    panels = [
+        (
+            backend,
+            [
+                (r["sah_cost"], r["mrays_per_s"][backend], r["setting"], "")
+                for r in ours
+                if np.isfinite(r["mrays_per_s"][backend])
+            ],
+        )
+        for backend in backends
+    ]
+    return plots.scatter(
+        [p for p in panels if p[1]],
+        xlabel="SAH cost",
+        ylabel="Mrays/s",
+        front=(True, False),
+        share_y=False,
+        style=style,
     )
-    main = backends[-1]
-    plot2 = _scatter_svg(
-        [
-            (r["build_ms"], r["mrays_per_s"][main], r["setting"].split(",")[0])
-            for r in ours
-            if np.isfinite(r["mrays_per_s"][main])
-        ],
-        "build time (ms, log)",
-        f"{main} Mrays/s",
-        logx=True,
+
+
+def plot_speed_against_error(rows: Sequence[dict], backends: Sequence[str], style: dict):
+    """Trace speed (log) against the largest relative distance error (log) on the sampled rays,
+    colour by setting, marker by backend (``wp.Mesh`` rows with their own query)."""
+    points = []
+    for r in rows:
+        errors = r["max_rel_t_error"]
+        if "sah_cost" in r:
+            speeds = {b: r["mrays_per_s"][b] for b in backends}
+        else:
+            speeds = {"wp.Mesh query": r["wp_mesh_cpu_mrays_per_s"]}
+        for backend, speed in speeds.items():
+            if np.isfinite(speed) and np.isfinite(errors.get(backend, np.nan)):
+                points.append((speed, max(errors[backend], ERROR_FLOOR), r["setting"], backend))
+    return plots.scatter(
+        [("", points)],
+        xlabel="Mrays/s (log)",
+        ylabel="largest relative distance error (log)",
+        log_x=True,
+        log_y=True,
+        style=style,
     )
-    plot3 = _scatter_svg(
-        [(r["mrays_per_s"]["numpy"], 1 - r["agreement"], r["setting"].split(",")[0]) for r in ours],
-        "numpy Mrays/s",
-        "disagreement with the oracle",
+
+
+def _section(
+    rows: Sequence[dict],
+    backends: Sequence[str],
+    counts: dict,
+    size: int,
+    level_views: bool,
+    style: dict,
+) -> str:
+    mesh_name = rows[0]["mesh"]
+    head, body = _table(rows, backends)
+    ours = [r for r in rows if "sah_cost" in r]
+    agreements = [r["agreement"] for r in ours if np.isfinite(r["agreement"])]
+    errors = [e for r in ours for e in r["max_rel_t_error"].values() if np.isfinite(e)]
+    exact = bool(agreements) and min(agreements) == 1.0
+    figures = _figure(
+        "build-sah",
+        _inline_svg(plot_build_against_sah(rows, style)),
+        "Build time against SAH cost (lower is better for both); the dashed line is the Pareto "
+        "front: no other setting builds faster and gives a cheaper tree.",
     )
-    figs = "".join(
-        f"<figure><img src='data:image/png;base64,{b64}'><figcaption>{html.escape(c)}"
-        f"</figcaption></figure>"
-        for c, b64 in pics
+    figures += _figure(
+        "speed-sah",
+        _inline_svg(plot_speed_against_sah(rows, backends, style)),
+        "SAH cost against measured trace speed, a panel a backend; the dashed line is the Pareto "
+        "front (lower cost, higher speed).",
     )
-    if pictures:
+    if errors:
+        spread = f"{min(errors):.2g} to {max(errors):.2g}"
+        why = (
+            f"Every tree here gives the same closest hits as the float64 oracle (agreement "
+            f"{min(agreements):.3f}), so its distance error ({spread}) is that of the float32 "
+            "triangle test, whatever the tree: a better tree buys speed, not accuracy. "
+            if exact
+            else f"Agreement with the float64 oracle is as low as {min(agreements):.3f}. "
+        )
+        figures += _figure(
+            "speed-error",
+            _inline_svg(plot_speed_against_error(rows, backends, style)),
+            "Trace speed against the largest relative distance error |t - t64| / t64 on "
+            f"{ORACLE_SAMPLE} sampled rays. {why}wp.Mesh, with warp's own triangle test, for "
+            "contrast.",
+        )
+    pictured = [
+        (label, counts[(mesh_name, label)]) for label in PICTURED if (mesh_name, label) in counts
+    ]
+    if pictured:
+        top = max(float(c.max()) for _, c in pictured)
+        fig = viz.heatmap_panels(
+            [(label, c) for label, c in pictured], size, size, vmax=top, label=viz.MEASURES["nodes"]
+        )
+        figures += _figure(
+            "heatmap",
+            _img(plots.png_base64(fig), "nodes visited per ray"),
+            f"Nodes visited per primary ray ({size}x{size}), one colour scale for both trees.",
+        )
+    if level_views:
         try:
-            import os
-            import tempfile
-
-            from bvhlab.lab import viz
-
-            with tempfile.TemporaryDirectory() as d:
-                path = os.path.join(d, "levels.png")
-                viz.plot_levels(build_bvh(mesh, "binned"), range(0, 5), out=path, size=360)
-                with open(path, "rb") as f:
-                    b64 = base64.b64encode(f.read()).decode()
-            figs += (
-                f"<figure><img src='data:image/png;base64,{b64}'><figcaption>binned 8: "
-                f"levels 0-4</figcaption></figure>"
+            tree = build_bvh(_mesh(rows[0]["source"]), "binned", bins=8)
+            image = viz.levels_image(tree, LEVEL_DEPTHS, size=LEVEL_VIEW_SIZE)
+            figures += _figure(
+                "levels",
+                _img(plots.image_png_base64(image), "BVH levels"),
+                f"binned 8: the boxes of levels {LEVEL_DEPTHS.start} to {LEVEL_DEPTHS.stop - 1}.",
             )
         except ImportError:
-            figs += "<p>(level view skipped: pyvista is not installed)</p>"
-    return (
-        f"<h2>{html.escape(mesh.name)} ({len(mesh)} triangles)</h2><table>{head}{cells}</table>"
-        f"<h3>build time against SAH cost</h3>{plot1}<h3>trace speed against build time</h3>{plot2}"
-        f"<h3>speed against error</h3>{plot3}<h3>pictures</h3>{figs}"
+            figures += "<p>(level view skipped: pyvista is not installed)</p>\n"
+    return SECTION.substitute(
+        mesh_attr=html.escape(mesh_name, quote=True),
+        mesh=html.escape(mesh_name),
+        triangles=f"{rows[0]['triangles']:,}",
+        head=head,
+        rows=body,
+        figures=figures,
     )
+
+
+def report_page(
+    rows: Sequence[dict],
+    backends: Sequence[str],
+    *,
+    counts: dict | None = None,
+    size: int = 128,
+    level_views: bool = True,
+) -> str:
+    """The self-contained HTML page of ``rows``: per mesh a table, the plots of
+    :func:`plot_build_against_sah`, :func:`plot_speed_against_sah` and
+    :func:`plot_speed_against_error` (inline SVG), heat maps of ``counts`` (``(mesh, setting)
+    -> (size * size,)`` nodes visited) and a level view (base64 PNG). One colour and marker per
+    setting across the page."""
+    style = plots.styles([r["setting"] for r in rows])
+    by_mesh: dict[str, list[dict]] = {}
+    for r in rows:
+        by_mesh.setdefault(r["mesh"], []).append(r)
+    sections = "".join(
+        _section(group, backends, counts or {}, size, level_views, style)
+        for group in by_mesh.values()
+    )
+    first = rows[0] if rows else {}
+    stamp = ", ".join(f"{k} {v}" for k, v in first.get("versions", {}).items())
+    meta = f"timed on {first.get('host', '?')}; {stamp}"
+    return PAGE.substitute(meta=html.escape(meta), sections=sections)

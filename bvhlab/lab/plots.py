@@ -17,7 +17,7 @@ import io
 import logging
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -57,7 +57,7 @@ FRONT_COLOUR = "#222222"
 Point = tuple  # (x, y, series, group)
 
 
-def styles(names: Sequence[str]) -> dict[str, tuple[str, str]]:
+def styles(names: Iterable) -> dict[str, tuple[str, str]]:
     """``name -> (colour, marker)`` for the distinct ``names`` in order of first appearance.
 
     Colours and markers advance together, so the first ``len(COLOURS)`` names differ in both.
@@ -128,7 +128,7 @@ def log_ticks(lo: float, hi: float) -> list[float]:
             for m in mantissas
             if lo <= m * 10.0**e <= hi
         ]
-        if len(ticks) >= 3:
+        if len(ticks) >= (2 if mantissas == (1, 2, 5) else 3):
             return [float(f"{t:.12g}") for t in ticks]
     from matplotlib.ticker import MaxNLocator
 
@@ -136,8 +136,12 @@ def log_ticks(lo: float, hi: float) -> list[float]:
 
 
 def format_tick(value: float) -> str:
-    """A tick label without trailing zeros or exponent clutter (0.02, 1, 250, 1e+06)."""
-    return f"{value:.6g}"
+    """A tick label without trailing zeros or exponent clutter (0.02, 1, 250, 1e6, 5e-7)."""
+    text = f"{value:.6g}"
+    if "e" in text:
+        mantissa, exponent = text.split("e")
+        text = f"{mantissa}e{int(exponent)}"
+    return text
 
 
 def set_log_axis(ax: Axes, which: str, values: Sequence[float], pad: float = 0.08) -> None:
@@ -170,6 +174,8 @@ def scatter(
     log_y: bool = False,
     front: tuple[bool, bool] | None = None,
     label_points: bool = False,
+    share_y: bool = True,
+    style: dict[str, tuple[str, str]] | None = None,
     panel_size: tuple[float, float] = (4.2, 3.4),
 ) -> Figure:
     """Scatter panels side by side with a shared y axis and one legend.
@@ -188,6 +194,11 @@ def scatter(
         Draw each panel's Pareto front (:func:`pareto_front`) as a dashed step line.
     label_points : bool
         Write each point's series beside it as well.
+    share_y : bool
+        One y axis for all panels (else each its own, labelled).
+    style : dict, optional
+        ``series -> (colour, marker)`` (from :func:`styles`), to keep a series' look across
+        figures; series it lacks get the next free style.
     panel_size : (float, float)
         Inches of one panel.
 
@@ -200,13 +211,19 @@ def scatter(
     points = [p for _, pts in panels for p in pts]
     if not points:
         raise ValueError("scatter needs at least one point")
-    series = styles([str(p[2]) for p in points])
+    names = [str(p[2]) for p in points]
+    series = dict(style or {})
+    missing = [n for n in dict.fromkeys(names) if n not in series]
+    used = set(series.values())
+    free = (st for st in styles(range(len(missing) + len(used))).values() if st not in used)
+    series.update(zip(missing, free))
+    series = {n: series[n] for n in dict.fromkeys(names)}  # the legend: these, in order
     groups = list(dict.fromkeys(str(p[3]) for p in points))
     by_group = len(groups) > 1
     group_marker = {g: MARKERS[i % len(MARKERS)] for i, g in enumerate(groups)}
     legend_width = 2.6
     fig = new_figure(panel_size[0] * len(panels) + legend_width, panel_size[1] + 0.5)
-    axes = fig.subplots(1, len(panels), sharey=True, squeeze=False)[0]
+    axes = fig.subplots(1, len(panels), sharey=share_y, squeeze=False)[0]
     xs = [p[0] for p in points]
     ys = [p[1] for p in points]
     for ax, (name, pts) in zip(axes, panels):  # a loop over panels
@@ -243,8 +260,11 @@ def scatter(
         ax.grid(True, which="major", color="#dddddd", linewidth=0.6, zorder=0)
         if log_x:
             set_log_axis(ax, "x", xs)
-    axes[0].set_ylabel(ylabel)
-    if log_y:
+        if log_y and not share_y:
+            set_log_axis(ax, "y", [p[1] for p in pts])
+        if not share_y or ax is axes[0]:
+            ax.set_ylabel(ylabel)
+    if log_y and share_y:
         set_log_axis(axes[0], "y", ys)
     handles = [
         Line2D(
@@ -261,9 +281,16 @@ def scatter(
         for s, (c, m) in series.items()
     ]
     if by_group:
-        handles += [
+        handles += [  # hollow: a marker's shape tells the group, a filled one's colour the series
             Line2D(
-                [], [], color="#555555", marker=group_marker[g], linestyle="", markersize=7, label=g
+                [],
+                [],
+                color="black",
+                markerfacecolor="white",
+                marker=group_marker[g],
+                linestyle="",
+                markersize=7,
+                label=g,
             )
             for g in groups
         ]

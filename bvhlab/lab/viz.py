@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -40,6 +40,68 @@ LEVEL_VIEW_DIRECTION = (0.4, 0.35, 1.0)
 LEVEL_VIEW_FILL = 0.9
 
 
+def heatmap_panels(
+    panels: Sequence[tuple[str, np.ndarray]],
+    width: int,
+    height: int,
+    *,
+    vmax: float | None = None,
+    label: str = MEASURES["nodes"],
+) -> Figure:
+    """Heat maps side by side on one colour scale from 0 to ``vmax``, with one colour bar.
+
+    Parameters
+    ----------
+    panels : list of (title, values)
+        ``values`` is (height * width,) numbers, one a pixel, row by row from the top (the order
+        of :meth:`Rays.camera`); ``title`` may be empty.
+    width, height : int
+        Each image's size in pixels.
+    vmax : float, optional
+        Top of the colour bar (default: the largest value); larger values show the top colour
+        and the bar gets an arrow.
+    label : str
+        The colour bar's label: what is counted.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One image axes a panel and one colour bar whose ticks include 0 and ``vmax``.
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    if not panels:
+        raise ValueError("heatmap_panels needs at least one panel")
+    arrays = []
+    for _, values in panels:
+        values = np.asarray(values, np.float64)
+        if values.shape != (width * height,):
+            raise ValueError(f"values must have shape ({width * height},), got {values.shape}")
+        arrays.append(values.reshape(height, width))
+    largest = max(float(a.max()) for a in arrays)
+    top = largest if vmax is None else float(vmax)
+    top = top if top > 0 else 1.0
+    titled = any(title for title, _ in panels)
+    scale = max(1.0, HEATMAP_MIN_PIXELS / max(width, height))
+    inches_w, inches_h = width * scale / plots.DPI, height * scale / plots.DPI
+    fig = plots.new_figure(
+        len(panels) * (inches_w + 0.1) + 1.3, inches_h + (0.5 if titled else 0.25)
+    )
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, (title, _), values in zip(axes, panels, arrays):  # a loop over a few panels
+        image = ax.imshow(values, cmap=HEATMAP_CMAP, vmin=0.0, vmax=top, interpolation="nearest")
+        ax.set_axis_off()
+        if title:
+            ax.set_title(title, fontsize=10)
+    extend = "max" if largest > top else "neither"
+    bar = fig.colorbar(image, ax=list(axes), fraction=0.08 / len(panels), pad=0.03, extend=extend)
+    ticks = [t for t in MaxNLocator(5, integer=True).tick_values(0, top) if 0 <= t < 0.88 * top]
+    bar.set_ticks([*ticks, top])
+    bar.set_ticklabels([plots.format_tick(t) for t in [*ticks, round(top, 2)]])
+    bar.set_label(label)
+    return fig
+
+
 def heatmap_figure(
     values: np.ndarray,
     width: int,
@@ -49,53 +111,9 @@ def heatmap_figure(
     label: str = MEASURES["nodes"],
     title: str = "",
 ) -> Figure:
-    """A heat map of ``values`` with a colour bar from 0 to ``vmax``.
-
-    Parameters
-    ----------
-    values : (height * width,) number
-        One value a pixel, row by row from the top (the order of :meth:`Rays.camera`).
-    width, height : int
-        The image's size in pixels.
-    vmax : float, optional
-        Top of the colour bar (default: the largest value); larger values show the top colour
-        and the bar gets an arrow.
-    label, title : str
-        The colour bar's label (what is counted) and the figure's title.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        One image axes and one colour bar whose ticks include 0 and ``vmax``.
-    """
-    from matplotlib.ticker import MaxNLocator
-
-    values = np.asarray(values, np.float64)
-    if values.shape != (width * height,):
-        raise ValueError(f"values must have shape ({width * height},), got {values.shape}")
-    top = float(values.max()) if vmax is None else float(vmax)
-    top = top if top > 0 else 1.0
-    scale = max(1.0, HEATMAP_MIN_PIXELS / max(width, height))
-    inches_w, inches_h = width * scale / plots.DPI, height * scale / plots.DPI
-    fig = plots.new_figure(inches_w + 1.3, inches_h + (0.55 if title else 0.25))
-    ax = fig.add_subplot()
-    image = ax.imshow(
-        values.reshape(height, width),
-        cmap=HEATMAP_CMAP,
-        vmin=0.0,
-        vmax=top,
-        interpolation="nearest",
-    )
-    ax.set_axis_off()
-    extend = "max" if vmax is not None and values.max() > top else "neither"
-    bar = fig.colorbar(image, ax=ax, fraction=0.08, pad=0.03, extend=extend)
-    ticks = [t for t in MaxNLocator(5, integer=True).tick_values(0, top) if 0 <= t < 0.88 * top]
-    bar.set_ticks([*ticks, top])
-    bar.set_ticklabels([plots.format_tick(t) for t in [*ticks, round(top, 2)]])
-    bar.set_label(label)
-    if title:
-        ax.set_title(title, fontsize=10)
-    return fig
+    """One heat map of ``values`` ((height * width,), row by row) with its colour bar from 0 to
+    ``vmax``: :func:`heatmap_panels` with one panel."""
+    return heatmap_panels([(title, values)], width, height, vmax=vmax, label=label)
 
 
 def heatmap_image(
