@@ -17,7 +17,8 @@ One job a cell (a mesh and a setting), in passes that keep timings apart from ev
    the counts of its heat map. Nothing here is timed, so sharing cores costs only wall time.
 2. **timed, one cell at a time**, in this process, after pass 1 has finished: each cell's tree
    is built again (the builders are deterministic; the SAH cost is checked to be the same) with
-   its build time taken, then traced on every backend after a warm-up. No other job of ours runs
+   its build time taken, then traced on every backend after a warm-up (the best of
+   :data:`TIMING_REPEATS` runs). No other job of ours runs
    meanwhile, so no two timed jobs ever share a core, and every timing of a report comes from
    one machine (the row's ``host``), whether or not pass 1 ran on a cluster.
 3. **figures**, in this process: plots, heat maps and level views for the page.
@@ -72,6 +73,8 @@ LEVEL_DEPTHS = range(0, 5)
 LEVEL_VIEW_SIZE = (520, 440)
 #: Row keys that hold timings (left out when runs are compared).
 TIMING_KEYS = ("build_ms", "mrays_per_s", "wp_mesh_cpu_mrays_per_s")
+#: Trace timings are the best of this many runs (after a warm-up): the least disturbed one.
+TIMING_REPEATS = 3
 #: Relative errors below this are drawn at it (a log axis has no zero).
 ERROR_FLOOR = 1e-10
 #: Packages whose versions every row records.
@@ -213,9 +216,12 @@ def timed_job(name: str, setting: Setting, size: int, backends: Sequence[str]) -
     for backend in backends:
         try:
             trace(tree, rays[:64], backend=backend)  # warm-up (compiles a kernel once)
-            start = time.perf_counter()
-            trace(tree, rays, backend=backend, threads=None)
-            speeds[backend] = len(rays) / (time.perf_counter() - start) / 1e6
+            best = np.inf
+            for _ in range(TIMING_REPEATS):
+                start = time.perf_counter()
+                trace(tree, rays, backend=backend, threads=None)
+                best = min(best, time.perf_counter() - start)
+            speeds[backend] = len(rays) / best / 1e6
         except ValueError as err:
             log.warning("%s on %s: %s", backend, name, err)
             speeds[backend] = float("nan")
@@ -241,9 +247,12 @@ def warp_reference(name: str, size: int, t_ref: np.ndarray) -> list[dict]:
             build_ms = 1e3 * (time.perf_counter() - start)
             run_query, fetch = prepare(rays)
             run_query()  # warm-up (compiles the query kernel once)
-            start = time.perf_counter()
-            run_query()
-            mrays = len(rays) / (time.perf_counter() - start) / 1e6
+            best = np.inf
+            for _ in range(TIMING_REPEATS):
+                start = time.perf_counter()
+                run_query()
+                best = min(best, time.perf_counter() - start)
+            mrays = len(rays) / best / 1e6
         except peers.Unavailable as err:
             log.info("wp.Mesh reference skipped: %s", err)
             return out

@@ -245,7 +245,16 @@ def scatter(
             px = np.array([p[0] for p in pts], np.float64)
             py = np.array([p[1] for p in pts], np.float64)
             on = pareto_front(px, py, minimize_x=front[0], minimize_y=front[1])
-            if len(on):
+            if len(on):  # ringed, so a front of one point shows too
+                ax.scatter(
+                    px[on],
+                    py[on],
+                    s=150,
+                    facecolors="none",
+                    edgecolors=FRONT_COLOUR,
+                    linewidths=1.0,
+                    zorder=4,
+                )
                 ax.step(
                     px[on],
                     py[on],
@@ -295,7 +304,18 @@ def scatter(
             for g in groups
         ]
     if front is not None:
-        handles.append(Line2D([], [], color=FRONT_COLOUR, linestyle="--", label="Pareto front"))
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color=FRONT_COLOUR,
+                linestyle="--",
+                marker="o",
+                markersize=10,
+                markerfacecolor="none",
+                label="Pareto front",
+            )
+        )
     fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False)
     if title:
         fig.suptitle(title, fontsize=11)

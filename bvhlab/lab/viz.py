@@ -251,6 +251,12 @@ def levels_image(
         plotter.close()
 
 
+def _depth_labels(span: int) -> int:
+    """Labels on a depth bar of ``span`` levels that all fall on whole depths (at most six)."""
+    steps = next(k for k in (5, 4, 3, 2, 1) if span % k == 0) if span > 0 else 1
+    return steps + 1
+
+
 def _level_plotter(bvh, depths, size, show_mesh, leaves_only, nodes, ray, off_screen: bool):
     if off_screen and not os.environ.get("DISPLAY"):
         # headless: VTK's wheels render through EGL (Mesa's software renderer without a GPU);
@@ -274,18 +280,24 @@ def _level_plotter(bvh, depths, size, show_mesh, leaves_only, nodes, ray, off_sc
         clim=(float(shown.min()), float(max(shown.max(), shown.min() + 1))),
         line_width=1.5,
         scalar_bar_args={
-            "title": "depth",
+            "title": "",  # written above the bar by add_text: VTK's own title meets the top label
             "vertical": True,
             "position_x": 0.86,
-            "position_y": 0.15,
+            "position_y": 0.12,
             "width": 0.05,
-            "height": 0.7,
-            "n_labels": int(min(len(shown), 6)) if len(shown) > 1 else 2,
+            "height": 0.72,
+            "n_labels": _depth_labels(int(shown.max() - shown.min())),
             "fmt": "%.0f",
             "color": "black",
             "title_font_size": 14,
             "label_font_size": 12,
         },
+    )
+    plotter.add_text(
+        "depth",
+        position=(int(0.845 * window[0]), int(0.88 * window[1])),
+        font_size=9,
+        color="black",
     )
     if ray is not None:
         plotter.add_mesh(
