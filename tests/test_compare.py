@@ -104,7 +104,11 @@ def test_every_setting_has_its_own_colour_and_marker_on_every_plot():
         (compare.plot_speed_against_sah(rows, ["numpy"], style), labels[:-1]),
         (compare.plot_speed_against_error(rows, ["numpy"], style), labels),
     ):
-        colours = [tuple(c.get_facecolors()[0][:3]) for c in fig.axes[0].collections]
+        colours = [
+            tuple(c.get_facecolors()[0][:3])
+            for c in fig.axes[0].collections
+            if len(c.get_facecolors())
+        ]  # not the front's rings
         assert len(set(colours)) == len(colours) == len(shown)  # one point a setting, distinct
         wanted = [plots.COLOURS[labels.index(name)] for name in shown]
         assert [to_hex(c) for c in colours] == wanted  # the page's one style, plot after plot

@@ -68,7 +68,7 @@ def test_scatter_gives_every_series_its_own_colour_and_marker(tmp_path):
     legend = fig.legends[0]
     assert [t.get_text() for t in legend.get_texts()] == [*names, "Pareto front"]
     ax = fig.axes[0]
-    colours = {tuple(c.get_facecolors()[0]) for c in ax.collections}
+    colours = {tuple(c.get_facecolors()[0]) for c in ax.collections if len(c.get_facecolors())}
     assert len(colours) == 9
     assert ax.get_xscale() == "log"
     assert all(len(t.get_text()) <= 4 for t in ax.get_xticklabels())
