@@ -45,6 +45,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from string import Template
+from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -59,6 +60,9 @@ from bvhlab.lab import peers, plots, viz
 from bvhlab.oracle import agreement, intersect_brute
 from bvhlab.trace import trace
 from bvhlab.traverse import intersect
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 log = logging.getLogger(__name__)
 
@@ -476,7 +480,7 @@ def _figure(kind: str, body: str, caption: str) -> str:
     )
 
 
-def _inline_svg(fig) -> str:
+def _inline_svg(fig: Figure) -> str:
     svg = plots.figure_bytes(fig, "svg").decode("utf-8")
     return svg[svg.index("<svg") :]  # drop the XML prolog and doctype: inline in HTML5
 
@@ -510,7 +514,7 @@ def _table(rows: Sequence[dict], backends: Sequence[str]) -> tuple[str, str]:
     return head, "\n".join(body)
 
 
-def plot_build_against_sah(rows: Sequence[dict], style: dict):
+def plot_build_against_sah(rows: Sequence[dict], style: dict) -> Figure:
     """Build time (log) against SAH cost, one point a setting, with the Pareto front (both
     smaller is better)."""
     ours = [r for r in rows if "sah_cost" in r]
@@ -524,7 +528,7 @@ def plot_build_against_sah(rows: Sequence[dict], style: dict):
     )
 
 
-def plot_speed_against_sah(rows: Sequence[dict], backends: Sequence[str], style: dict):
+def plot_speed_against_sah(rows: Sequence[dict], backends: Sequence[str], style: dict) -> Figure:
     """SAH cost against trace speed, a panel a backend, with the Pareto front (low cost, high
     speed)."""
     ours = [r for r in rows if "sah_cost" in r]
@@ -549,7 +553,7 @@ def plot_speed_against_sah(rows: Sequence[dict], backends: Sequence[str], style:
     )
 
 
-def plot_speed_against_error(rows: Sequence[dict], backends: Sequence[str], style: dict):
+def plot_speed_against_error(rows: Sequence[dict], backends: Sequence[str], style: dict) -> Figure:
     """Trace speed (log) against the largest relative distance error (log) on the sampled rays,
     colour by setting, marker by backend (``wp.Mesh`` rows with their own query)."""
     points = []

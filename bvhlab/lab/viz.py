@@ -22,7 +22,10 @@ from bvhlab.lab import plots
 from bvhlab.traverse import intersect
 
 if TYPE_CHECKING:
+    import pyvista as pv
     from matplotlib.figure import Figure
+
+    from bvhlab.tlas import TLAS
 
 log = logging.getLogger(__name__)
 
@@ -167,7 +170,9 @@ def traversal_heatmap(
     return heatmap_image(counts, width, height, vmax=vmax, label=MEASURES[what]), counts
 
 
-def level_lines(bvh, depths: Iterable[int] | None = None, leaves_only: bool = False, nodes=None):
+def level_lines(
+    bvh: BVH | TLAS, depths: Iterable[int] | None = None, leaves_only: bool = False, nodes=None
+) -> pv.PolyData:
     """The boxes of the nodes at ``depths`` (default: all) as one pyvista line dataset with a
     ``depth`` cell array; the padding node is skipped. ``leaves_only`` keeps only leaves;
     ``nodes`` (an index array) picks the nodes instead. ``bvh`` may be a BVH or a TLAS."""
@@ -233,7 +238,7 @@ def _frame_camera(plotter, bounds: np.ndarray, size: tuple[int, int], bar_room: 
 
 
 def levels_image(
-    bvh,
+    bvh: BVH | TLAS,
     depths: Iterable[int] | None = None,
     *,
     size: int | tuple[int, int] = 768,
@@ -313,7 +318,7 @@ def _level_plotter(bvh, depths, size, show_mesh, leaves_only, nodes, ray, off_sc
 
 
 def plot_levels(
-    bvh,
+    bvh: BVH | TLAS,
     depths: Iterable[int] | None = None,
     out: str | os.PathLike | None = None,
     size: int = 768,
@@ -321,7 +326,7 @@ def plot_levels(
     leaves_only: bool = False,
     nodes=None,
     ray=None,
-):
+) -> pv.Plotter:
     """Draw node boxes coloured by depth (and the mesh): those at ``depths``, only leaves, or the
     given ``nodes`` (for example ``traverse.visited_nodes(bvh, rays)[0]``, with ``ray`` = that
     ray's (origin, end) drawn as a line). Off screen to ``out`` (PNG) when given, else an
