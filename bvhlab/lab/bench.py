@@ -27,10 +27,11 @@ from bvhlab import refit, scenes, tlas
 from bvhlab.backends.warp_trace import InstancedLaunch, Launch, _warp, cuda_available
 from bvhlab.builders import build_bvh
 from bvhlab.core.bvh import sah_cost
+from bvhlab.core.io import write_bytes
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 from bvhlab.lab import peers
-from bvhlab.lab.plots import scatter_svg
+from bvhlab.lab import plots
 from bvhlab.lab.raysets import incoherent_rays, shadow_rays
 from bvhlab.oracle import agreement, intersect_brute
 from bvhlab.render import render
@@ -638,15 +639,18 @@ def whitted_error_svg(
         )
         for far in placements
     ]
-    return scatter_svg(
+    figure = plots.scatter(
         panels,
-        path,
-        "seconds per frame (log)",
-        f"PSNR (dB, capped at {PSNR_CAP_DB:g})",
-        f"Whitted scene {width}x{height}, depth {depth}: error against "
+        xlabel="seconds per frame (log)",
+        ylabel=f"PSNR (dB, capped at {PSNR_CAP_DB:g})",
+        title=f"Whitted scene {width}x{height}, depth {depth}: error against "
         f"numpy float64 with the default offset",
         log_x=True,
     )
+    svg = plots.figure_bytes(figure, "svg")
+    if path is not None:
+        write_bytes(path, svg)
+    return svg.decode("utf-8")
 
 
 def _oiio_rms(a: np.ndarray, b: np.ndarray) -> float:
