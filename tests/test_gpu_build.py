@@ -1,0 +1,80 @@
+import numpy as np
+import pytest
+from conftest import SCENES, mesh_named, oracle_answers
+
+warp = pytest.importorskip("warp")
+
+from bvhlab import binned, gpu_build, oracle, tlas, traverse  # noqa: E402
+from bvhlab.backends import warp_build, warp_trace  # noqa: E402
+from bvhlab.core.bvh import check, sah_cost  # noqa: E402
+from bvhlab.scenes import worlds  # noqa: E402
+
+MESHES = [*SCENES, "armadillo.tri"]
+
+
+@pytest.mark.parametrize("method", gpu_build.METHODS)
+@pytest.mark.parametrize("name", MESHES)
+def test_gpu_builders_make_valid_trees_that_agree_with_the_oracle(method, name):
+    mesh = mesh_named(name)
+    bvh = getattr(gpu_build, method)(mesh)
+    check(bvh)
+    assert len(bvh.nodes) == 2 * len(mesh)  # one triangle a leaf, sibling pairs, the padding slot
+    assert np.array_equal(np.sort(bvh.tri_index), np.arange(len(mesh)))
+    for key, (rays, t_ref) in oracle_answers(name).items():
+        assert oracle.agreement(traverse.intersect(bvh, rays), t_ref).all(), key
+        assert oracle.agreement(warp_trace.intersect(bvh, rays), t_ref).all(), key
+
+
+def test_morton_order_is_the_interleaved_bits():
+    rng = np.random.default_rng(3)
+    lo = rng.random((500, 3)).astype(np.float32)
+    hi = lo + 0.01
+    nodes, order, _ = warp_build.build_boxes(lo, hi, "lbvh")
+    # the kernel's arithmetic, in float32: centres, the grid over the centres, 10 bits an axis
+    centre = np.float32(0.5) * (lo + hi)
+    inv_extent = np.float32(1) / (centre.max(0) - centre.min(0))
+    q = ((centre - centre.min(0)) * inv_extent * np.float32(1023)).astype(np.int64).clip(0, 1023)
+    code = np.zeros(len(q), np.int64)
+    for b in range(10):  # a loop over code bits
+        code |= (
+            ((q[:, 0] >> b) & 1) << (3 * b + 2)
+            | ((q[:, 1] >> b) & 1) << (3 * b + 1)
+            | ((q[:, 2] >> b) & 1) << (3 * b)
+        )
+    assert np.all(np.diff(code[order]) >= 0)
+
+
+def test_ploc_is_close_to_binned_sah():
+    mesh = mesh_named("armadillo.tri")
+    ratio = sah_cost(gpu_build.ploc(mesh)) / sah_cost(binned.build(mesh))
+    assert ratio <= 1.1, ratio
+
+
+def test_ploc_tlas_traces_like_the_others():
+    inst = worlds.article6(0.3, mesh="icosphere:500", count=64)
+    rays_from = tlas.build(inst, "binned")
+    lo, hi = inst.world_bounds[:, 0].min(0), inst.world_bounds[:, 1].max(0)
+    from bvhlab.core.rays import Rays
+
+    rays = Rays.random(np.stack([lo, hi]), 2000, seed=4)
+    expected = tlas.intersect(rays_from, rays)
+    got = tlas.intersect(tlas.build(inst, "ploc"), rays)
+    assert np.array_equal(got.hit, expected.hit)
+    assert np.allclose(got.t[got.hit], expected.t[got.hit], rtol=1e-6)
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="radius"):
+        gpu_build.ploc("article1", radius=0)
+    with pytest.raises(ValueError, match="run on"):
+        gpu_build.lbvh("article1", backend="numpy")
+
+
+@pytest.mark.skipif(not warp_trace.cuda_available(), reason="no CUDA device")
+@pytest.mark.parametrize("method", gpu_build.METHODS)
+def test_cuda_builds_the_same_tree_as_the_cpu(method):
+    mesh = mesh_named("armadillo.tri")
+    cpu = getattr(gpu_build, method)(mesh)
+    gpu = getattr(gpu_build, method)(mesh, backend="warp-cuda")
+    assert np.array_equal(cpu.tri_index, gpu.tri_index)
+    assert np.array_equal(cpu.nodes, gpu.nodes)
