@@ -17,8 +17,8 @@ Z-order curve where neighbours in the array are (mostly) neighbours in space.
   so every round is parallel, and its trees come close to SAH builds.
 
 Leaves hold one primitive each. The same kernels build a TLAS over instance boxes
-(:func:`bvhlab.tlas.build` with ``method="ploc"``). Runs on ``"warp-cpu"`` or ``"warp-cuda"``;
-``bvhlab.backends.warp_build`` holds the launches.
+(:func:`tlas`). Runs on ``"warp-cpu"`` or ``"warp-cuda"``; :mod:`bvhlab.backends.warp_build`
+holds the launches.
 """
 
 from __future__ import annotations
@@ -27,8 +27,10 @@ import time
 
 import numpy as np
 
+from bvhlab import tlas as tlas_stage
 from bvhlab.backends import warp_build
 from bvhlab.core.bvh import BVH
+from bvhlab.core.instances import Instances
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 
@@ -70,3 +72,25 @@ def ploc(mesh: Mesh | str, *, backend: str = "warp-cpu", radius: int = PLOC_RADI
     ):
         raise ValueError(f"radius must be an integer from 1 to 64, got {radius!r}")
     return _build(mesh, "ploc", backend, {"radius": int(radius)})
+
+
+def tlas(
+    instances: Instances,
+    *,
+    method: str = "ploc",
+    backend: str = "warp-cpu",
+    radius: int = PLOC_RADIUS,
+) -> tlas_stage.TLAS:
+    """A TLAS over the instances' world boxes, built by ``method`` ("ploc" or "lbvh") on
+    ``backend``: article 6's agglomerative idea as parallel rounds (see the module text)."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"the GPU builders run on {', '.join(BACKENDS)}, not {backend!r}")
+    bits = tlas_stage.prim_bits(instances)
+    start = time.perf_counter()
+    lo = instances.world_bounds[:, 0].astype(np.float32)
+    hi = instances.world_bounds[:, 1].astype(np.float32)
+    params = {"radius": int(radius)} if method == "ploc" else {}
+    nodes, index, _ = warp_build.build_boxes(lo, hi, method, backend=backend, **params)
+    return tlas_stage.TLAS(instances, nodes, index, bits, method, time.perf_counter() - start)

@@ -12,10 +12,6 @@ Two builders over the instances' world boxes:
   box centres, and all mutual pairs of one round merge at once, so a round is a few array
   operations and the number of rounds grows like the tree's depth.
 * ``"binned"``: the binned SAH builder of stage 3 over the instance boxes, for comparison.
-* ``"ploc"``: the same best-match idea as warp kernels (:mod:`bvhlab.gpu_build`): clusters keep
-  their Morton order between rounds and search a fixed window, so every round is parallel.
-
-All three make leaves of one instance, so their SAH costs count leaves the same way.
 
 The hit record's ``inst_prim`` packs the instance id above the primitive id; the split is chosen
 from the scene (:func:`prim_bits`), and a scene that cannot fit 32 bits raises ``ValueError``.
@@ -29,7 +25,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from bvhlab import build as _build
-from bvhlab.backends import warp_build
 from bvhlab.core.bvh import MAX_DEPTH, NODE_DTYPE, ROOT, box_area
 from bvhlab.core.instances import Instances, to_object_space
 from bvhlab.core.rays import MISS, Hits, Rays
@@ -38,7 +33,7 @@ from bvhlab.core.rays import MISS, Hits, Rays
 WINDOW = 8
 #: Bits per axis of the Morton code of box centres.
 MORTON_BITS = 10
-METHODS = ("agglomerative", "binned", "ploc")
+METHODS = ("agglomerative", "binned")
 
 
 def prim_bits(instances: Instances) -> int:
@@ -96,11 +91,8 @@ class TLAS:
         return sah_cost(self)
 
 
-def build(
-    instances: Instances, method: str = "agglomerative", *, backend: str = "warp-cpu"
-) -> TLAS:
-    """Build a TLAS over ``instances`` with ``method`` (see the module text); ``backend`` is where
-    ``"ploc"`` runs (:mod:`bvhlab.gpu_build`), ``"warp-cpu"`` or ``"warp-cuda"``."""
+def build(instances: Instances, method: str = "agglomerative") -> TLAS:
+    """Build a TLAS over ``instances`` with ``method`` (see the module text)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     bits = prim_bits(instances)
@@ -111,8 +103,6 @@ def build(
         from bvhlab.binned import choose_split
 
         nodes, index = _build.build_boxes(lo, hi, (lo + hi) / 2, lambda level: choose_split(level))
-    elif method == "ploc":
-        nodes, index, _ = warp_build.build_boxes(lo, hi, "ploc", backend=backend)
     else:
         left, right, box_lo, box_hi = agglomerate(lo, hi)
         nodes, index = flatten(left, right, box_lo, box_hi)

@@ -58,7 +58,7 @@ def test_ploc_tlas_traces_like_the_others():
 
     rays = Rays.random(np.stack([lo, hi]), 2000, seed=4)
     expected = tlas.intersect(rays_from, rays)
-    got = tlas.intersect(tlas.build(inst, "ploc"), rays)
+    got = tlas.intersect(gpu_build.tlas(inst), rays)
     assert np.array_equal(got.hit, expected.hit)
     assert np.allclose(got.t[got.hit], expected.t[got.hit], rtol=1e-6)
 
