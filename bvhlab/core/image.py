@@ -79,23 +79,6 @@ def write_exr(path, rgb: np.ndarray) -> None:
     write_image(path, _as_image(rgb), "float")
 
 
-def write_exr(path, rgb: np.ndarray) -> None:
-    """Write an (H, W, 3) float image (linear, any range) as a float32 OpenEXR file."""
-    import OpenImageIO as oiio
-
-    rgb = np.ascontiguousarray(rgb, np.float32)
-    if rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise ValueError(f"image must be (H, W, 3), got {rgb.shape}")
-    path = os.fspath(path)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    out = oiio.ImageOutput.create(path)
-    if out is None:
-        raise ValueError(f"{path}: OpenImageIO cannot write it: {oiio.geterror()}")
-    out.open(path, oiio.ImageSpec(rgb.shape[1], rgb.shape[0], 3, "float"))
-    out.write_image(rgb)
-    out.close()
-
-
 def read_image(path, with_bits: bool = False):
     """Read any image OpenImageIO reads as an (H, W, C) float32 array (integer formats scaled to
     [0, 1]); with ``with_bits``, also the bits per channel of the file."""
