@@ -15,7 +15,7 @@ from bvhlab.oracle import agreement, intersect_brute
 from bvhlab.scenes import hardcases
 
 
-@pytest.mark.parametrize("method", builders.BUILDERS)
+@pytest.mark.parametrize("method", builders.NUMPY_BUILDERS)
 def test_every_builder_by_name(method):
     tree = builders.build_bvh(load("spiky:800"), method)
     bvh_module.check(tree)
@@ -39,14 +39,14 @@ def test_unknown_method_and_bad_optimize():
 
 
 def test_optimize_on_any_method_records_its_curve():
-    for method in builders.BUILDERS:
+    for method in builders.NUMPY_BUILDERS:
         tree = builders.build_bvh(load("spiky:800"), method, optimize=True)
         bvh_module.check(tree)
         curve = tree.params["optimize_costs"]
         assert curve[-1] == pytest.approx(tree.stats()["sah_cost"]) and curve[-1] <= curve[0]
 
 
-@pytest.mark.parametrize("method", builders.BUILDERS)
+@pytest.mark.parametrize("method", builders.NUMPY_BUILDERS)
 @pytest.mark.parametrize("case", ["one spot", "huge over tiny"])
 def test_hard_cases(method, case):
     mesh = hardcases.builder_cases(20_000)[case]
@@ -67,7 +67,7 @@ def test_sah_areas_do_not_overflow_at_1e19():
     small = rng.uniform(0, 1, (500, 3, 3))
     ground = np.array([[[-1e19, -1, -1e19], [1e19, -1, -1e19], [0, -1, 1e19]]])
     mesh = Mesh.from_triangles(np.concatenate([small, ground]))
-    for method in builders.BUILDERS:
+    for method in builders.NUMPY_BUILDERS:
         tree = builders.build_bvh(mesh, method)
         bvh_module.check(tree)
         assert tree.depths().max() > 3, method  # not one leaf of everything
@@ -76,7 +76,7 @@ def test_sah_areas_do_not_overflow_at_1e19():
 
 def test_leaf_cap_on_identical_triangles():
     mesh = DEGENERATE["identical"]
-    for method in builders.BUILDERS:
+    for method in builders.NUMPY_BUILDERS:
         tree = builders.build_bvh(mesh, method)
         assert tree.nodes["tri_count"].max() <= 16
 
@@ -99,7 +99,7 @@ def test_cli_build_optimize(capsys):
 
 def test_cli_refuses_bins_for_sah(capsys):
     assert main(["build", "article1", "--method", "sah", "--bins", "8"]) != 0
-    assert "does not take bins" in capsys.readouterr().err
+    assert "--bins applies to" in capsys.readouterr().err
 
 
 def test_cli_trace_sbvh_optimized_agrees_with_the_oracle(tmp_path):
@@ -112,3 +112,11 @@ def test_cli_trace_sbvh_optimized_agrees_with_the_oracle(tmp_path):
     _, t_ref = intersect_brute(mesh, rays)
     with np.load(out) as hits:
         assert agreement(hits["t"], t_ref).all()
+
+
+@pytest.mark.parametrize("method", ["lbvh", "ploc"])
+def test_gpu_builders_through_the_registry(method):
+    pytest.importorskip("warp")
+    tree = builders.build_bvh(load("spiky:800"), method, optimize=True)
+    bvh_module.check(tree)
+    assert tree.params["optimize_costs"][-1] <= tree.params["optimize_costs"][0]
