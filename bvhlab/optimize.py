@@ -387,3 +387,26 @@ def optimize(bvh: BVH, *, rounds: int = ROUNDS, progress: bool = False) -> Optim
     reported = sah_cost(result.bvh)
     result.costs[-1] = reported
     return result
+
+
+def plot_costs(curves: dict, path) -> None:
+    """Draw SAH cost per reinsertion round, one line per entry of ``curves`` (label -> costs,
+    as :attr:`Optimized.costs` or ``params["optimize_costs"]``), relative to round 0, and
+    write it to ``path`` (PNG or SVG, by matplotlib)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for label, costs in curves.items():
+        costs = np.asarray(costs, float)
+        ax.plot(np.arange(len(costs)), costs / costs[0], marker=".", label=label)
+    ax.set_xlabel("reinsertion round")
+    ax.set_ylabel("SAH cost / cost before round 1")
+    ax.set_title("Tree optimisation by reinsertion")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -46,7 +46,9 @@ def test_morton_order_is_the_interleaved_bits():
 
 def test_ploc_is_close_to_binned_sah():
     mesh = mesh_named("armadillo.tri")
-    ratio = sah_cost(gpu_build.ploc(mesh)) / sah_cost(binned.build(mesh))
+    # PLOC's leaves hold one primitive: compare with binned under article 3's rule (leaves of
+    # about one triangle); the default rule's leaves of a few triangles cost 5% less again
+    ratio = sah_cost(gpu_build.ploc(mesh)) / sah_cost(binned.build(mesh, rule="article3"))
     assert ratio <= 1.1, ratio
 
 

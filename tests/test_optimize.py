@@ -51,3 +51,11 @@ def test_degenerate_input(name):
 def test_bad_rounds():
     with pytest.raises(ValueError, match="rounds"):
         optimize.optimize(binned.build("article1"), rounds=-1)
+
+
+def test_cost_curve_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    result = optimize.optimize(binned.build(mesh_named("spiky:1000")))
+    path = tmp_path / "curve.png"
+    optimize.plot_costs({"spiky": result.costs}, path)
+    assert path.stat().st_size > 1000 and path.read_bytes()[:4] == b"\x89PNG"

@@ -21,6 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     b.add_argument("--data", default=None, help="folder of the shared meshes")
     b.add_argument("--repeat", type=int, default=3)
+    b.add_argument("--curves", default=None, help="plot the reinsertion cost curves here (.png)")
     b.set_defaults(func=run)
     t = bsub.add_parser("trace", help="Mrays/s of bvhlab and its peers on three ray sets")
     t.add_argument(
@@ -123,7 +124,17 @@ def run_build(args: argparse.Namespace) -> int:
                 f"{d['binned8_cost_ratio']:7.4f} {d['binned32_cost_ratio']:7.4f}"
             )
 
-    bench.build(meshes=args.meshes, data=args.data, repeat=args.repeat, progress=progress)
+    rows = bench.build(meshes=args.meshes, data=args.data, repeat=args.repeat, progress=progress)
+    if getattr(args, "curves", None):
+        from bvhlab.optimize import plot_costs
+
+        curves = {
+            r["mesh"]: r["builders"]["binned+optimize"]["curve"]
+            for r in rows
+            if "binned+optimize" in r.get("builders", {})
+        }
+        plot_costs(curves, args.curves)
+        _print(f"reinsertion cost curves -> {args.curves}")
     return 0
 
 

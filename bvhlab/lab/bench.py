@@ -182,6 +182,7 @@ def _more_builders(mesh, b8, t_embree, progress) -> dict:
             "nodes": st["nodes"],
             "leaves": st["leaves"],
             "rounds": len(curve) - 1 if curve else None,
+            "curve": curve,
         }
         _notify(progress, "builder", out[label])
     return out
