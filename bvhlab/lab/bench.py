@@ -151,7 +151,40 @@ def build(
         }
         rows.append(row)
         _notify(progress, "row", row)
+        if not big:  # the registry's further builders and the optimiser, beside binned 8
+            row["builders"] = _more_builders(mesh, b8, t_embree, progress)
     return rows
+
+
+def _more_builders(mesh, b8, t_embree, progress) -> dict:
+    """The registry's builders past the series (and binned 8 + reinsertion), one event
+    ``"builder"`` each: build time against Embree's, SAH cost against binned 8's, references."""
+    from bvhlab.builders import BUILDERS
+
+    out = {}
+    base = b8.stats()["sah_cost"]
+    extra = [(m, {}) for m in BUILDERS if m not in ("naive", "sah", "binned")]
+    for method, params in extra + [("binned", {"optimize": True})]:
+        label = method + ("+optimize" if params.get("optimize") else "")
+        start = time.perf_counter()
+        tree = build_bvh(mesh, method, **params)
+        seconds = time.perf_counter() - start
+        st = tree.stats()
+        curve = tree.params.get("optimize_costs")
+        out[label] = {
+            "builder": label,
+            "ms": 1e3 * seconds,
+            "x_embree": seconds / t_embree,
+            "sah_cost": st["sah_cost"],
+            "cost_vs_binned8": st["sah_cost"] / base,
+            "references": st["references"],
+            "extra_references": st["duplicated_references"] / len(mesh),
+            "nodes": st["nodes"],
+            "leaves": st["leaves"],
+            "rounds": len(curve) - 1 if curve else None,
+        }
+        _notify(progress, "builder", out[label])
+    return out
 
 
 def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
