@@ -1,34 +1,49 @@
-# Two commands set everything up on a fresh machine:
-#   make demo   creates .venv, installs bvhlab, runs the demo on a built-in scene
-#   make test   creates .venv, installs bvhlab with its test extras, runs the tests
+# Set-up on a fresh machine, each target installing only what it needs:
+#   make demo    creates .venv, installs bvhlab alone (numpy, trimesh, OpenImageIO, tqdm, pooch), runs the demo
+#   make test    installs the `test` extra (pytest, warp, pyvista, matplotlib, ...), runs ruff and the tests
+#   make bench   installs the `bench` extra (Embree, Open3D, rtree), runs the benchmarks
+# The real meshes come from BVHLAB_DATA (default ../shared/data beside the checkout, when present)
+# or from `bvhlab data fetch NAME` (a per-user cache).
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-EXTRAS ?= test,bench
+SHARED_DATA := $(abspath ../shared/data)
+BVHLAB_DATA ?= $(if $(wildcard $(SHARED_DATA)),$(SHARED_DATA),)
+export BVHLAB_DATA
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench data-verify clean
 
-lint: $(VENV)/.installed
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+# one stamp per extra: installing the test extra never pulls in the bench peers
+$(VENV)/.installed-base: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -q -e .
+	touch $@
+
+$(VENV)/.installed-%: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -q -e '.[$*]'
+	touch $@
+
+demo: $(VENV)/.installed-base
+	$(BIN)/bvhlab demo --out out/demo.png
+
+lint: $(VENV)/.installed-test
 	$(BIN)/ruff check --fix .
 	$(BIN)/ruff format .
 
-$(VENV)/.installed: pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[$(EXTRAS)]'
-	touch $@
-
-demo: $(VENV)/.installed
-	$(BIN)/bvhlab demo --out out/demo.png
-
-test: $(VENV)/.installed
+test: $(VENV)/.installed-test
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
 
-bench: $(VENV)/.installed
+bench: $(VENV)/.installed-bench
 	$(BIN)/bvhlab bench build
 	$(BIN)/bvhlab bench trace
+
+data-verify: $(VENV)/.installed-base
+	$(BIN)/bvhlab data verify $(BVHLAB_DATA)
 
 clean:
 	rm -rf $(VENV) out

@@ -5,10 +5,11 @@ Data flows one way: :class:`~bvhlab.core.mesh.Mesh` -> :class:`~bvhlab.core.bvh.
 :class:`~bvhlab.core.rays.Rays` -> :class:`~bvhlab.core.rays.Hits`.
 """
 
+from bvhlab import data
 from bvhlab.core.bvh import BVH, NODE_DTYPE
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import HIT_DTYPE, Hits, Rays
 
 __version__ = "0.1.0"
-__all__ = ["BVH", "NODE_DTYPE", "Mesh", "load", "HIT_DTYPE", "Hits", "Rays", "__version__"]
+__all__ = ["data", "BVH", "NODE_DTYPE", "Mesh", "load", "HIT_DTYPE", "Hits", "Rays", "__version__"]

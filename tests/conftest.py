@@ -1,4 +1,10 @@
-"""Shared fixtures: the meshes of ../shared/data, ray sets, and cached oracle answers."""
+"""Shared fixtures: the registered meshes (:mod:`bvhlab.data`), ray sets, cached oracle answers.
+
+Tests that need a named real mesh go through :func:`shared` / :func:`mesh_named`, which skip with
+the registry's message (naming the command that fetches the file) when it is missing; they never
+download. ``BVHLAB_DATA`` names the mirror; without it, ``../shared/data`` beside the checkout is
+used when it exists.
+"""
 
 from __future__ import annotations
 
@@ -9,33 +15,29 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bvhlab import oracle
+from bvhlab import data, oracle
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays, random_directions
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = Path(os.environ.get("BVHLAB_DATA", ROOT.parent / "shared" / "data"))
-SHARED_MESHES = [
-    "armadillo.tri",
-    "bigben.tri",
-    "unity.tri",
-    "dragon.obj",
-    "teapot.obj",
-    "bunny.obj",
-]
+if not os.environ.get(data.MIRROR_ENV) and (ROOT.parent / "shared" / "data").is_dir():
+    os.environ[data.MIRROR_ENV] = str(ROOT.parent / "shared" / "data")
+#: The registered meshes by file name (armadillo.tri, ...), the registry's order.
+SHARED_MESHES = list(data.MESH_FILES)
 SCENES = ["article1", "soup:3000", "icosphere:2000", "spiky:2000", "terrain:2000"]
 
 
 def shared(name: str) -> Path:
-    path = DATA / name
-    if not path.exists():
-        pytest.skip(f"{path} not present (set BVHLAB_DATA to the folder of the shared meshes)")
+    """The checked local path of registered file ``name``; skips (never downloads) when missing."""
+    path = data.locate(name)
+    if path is None:
+        pytest.skip(data.missing_message(name))
     return path
 
 
 @functools.cache
 def mesh_named(name: str):
-    return load(shared(name) if name in SHARED_MESHES else name)
+    return load(shared(name) if data.is_registered(name) else name)
 
 
 def ray_sets(mesh, n: int = 384, seed: int = 7) -> dict[str, Rays]:

@@ -5,13 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bvhlab.cli import bench, build, compare, demo, render, robustness, trace, viz
+import bvhlab
+from bvhlab.cli import bench, build, compare, data, demo, render, robustness, trace, viz
 
-COMMANDS = (build, trace, demo, bench, render, viz, compare, robustness)
+COMMANDS = (build, trace, demo, bench, render, viz, compare, robustness, data)
 
 
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="bvhlab", description=__doc__)
+    top.add_argument("--version", action="version", version=f"bvhlab {bvhlab.__version__}")
     sub = top.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
         command.register(sub)

@@ -17,6 +17,9 @@ The node is exactly two float4 (min + left_first, max + tri_count), which is how
 
 from __future__ import annotations
 
+import json
+import os
+import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,6 +39,8 @@ C_TRAV = 1.0
 C_INT = 1.0
 #: Index of the root; node ROOT + 1 is the unused padding slot.
 ROOT = 0
+#: Version of the npz layout written by :meth:`BVH.save`; :meth:`BVH.load` refuses others.
+SAVE_FORMAT = 1
 
 
 @dataclass(eq=False)
@@ -100,6 +105,91 @@ class BVH:
                 **{f"mesh.{k}": v for k, v in self.mesh.nbytes.items()},
             },
         }
+
+    def save(self, path) -> None:
+        """Write the tree and its mesh to ``path`` as an uncompressed ``.npz`` of the flat arrays.
+
+        Holds ``nodes`` (the 32-byte NODE_DTYPE records as they are), ``tri_index``, the mesh's
+        ``vertices`` and ``faces`` (and ``uv`` / ``normals`` when present) and a JSON header
+        (method, params, build time, mesh name, :data:`SAVE_FORMAT`). Written to a temporary file
+        in the same folder and renamed, so a failed write never leaves a partial file at ``path``.
+        """
+        path = os.fspath(path)
+        arrays = {
+            "nodes": self.nodes,
+            "tri_index": self.tri_index,
+            "vertices": self.mesh.vertices,
+            "faces": self.mesh.faces,
+        }
+        for key in ("uv", "normals"):
+            if getattr(self.mesh, key) is not None:
+                arrays[key] = getattr(self.mesh, key)
+        header = {
+            "format": SAVE_FORMAT,
+            "method": self.method,
+            "params": self.params,
+            "build_seconds": self.build_seconds,
+            "mesh_name": self.mesh.name,
+        }
+        arrays["header"] = np.array(json.dumps(header, default=_json_scalar))
+        folder = os.path.dirname(os.path.abspath(path))
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".bvh-", suffix=".npz")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+
+    @classmethod
+    def load(cls, path) -> BVH:
+        """Read a tree written by :meth:`save`; the arrays come back bit for bit.
+
+        Raises
+        ------
+        ValueError
+            When the file is not a bvhlab BVH file, has another format version, or its arrays
+            do not fit together (node layout, ``tri_index`` length).
+        """
+        path = os.fspath(path)
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                arrays = {key: f[key] for key in f.files}
+        except (OSError, ValueError) as err:
+            raise ValueError(f"{path}: not a BVH file written by BVH.save: {err}") from None
+        missing = {"header", "nodes", "tri_index", "vertices", "faces"} - set(arrays)
+        if missing:
+            raise ValueError(f"{path}: not a BVH file, missing {', '.join(sorted(missing))}")
+        header = json.loads(str(arrays["header"]))
+        if header.get("format") != SAVE_FORMAT:
+            raise ValueError(
+                f"{path}: BVH file format {header.get('format')}, this bvhlab reads {SAVE_FORMAT}"
+            )
+        if arrays["nodes"].dtype != NODE_DTYPE:
+            raise ValueError(f"{path}: nodes have dtype {arrays['nodes'].dtype}, not NODE_DTYPE")
+        try:
+            mesh = Mesh(
+                arrays["vertices"],
+                arrays["faces"],
+                uv=arrays.get("uv"),
+                normals=arrays.get("normals"),
+                name=header.get("mesh_name", "mesh"),
+            )
+        except ValueError as err:
+            raise ValueError(f"{path}: {err}") from None
+        if len(arrays["tri_index"]) != len(mesh):
+            raise ValueError(
+                f"{path}: tri_index has {len(arrays['tri_index'])} entries for {len(mesh)} triangles"
+            )
+        return cls(
+            mesh,
+            arrays["nodes"],
+            arrays["tri_index"],
+            header["method"],
+            params=header.get("params", {}),
+            build_seconds=float(header.get("build_seconds", 0.0)),
+        )
 
 
 def node_depths(nodes: np.ndarray) -> np.ndarray:
@@ -184,3 +274,10 @@ def check(bvh: BVH) -> None:
     tri_lo, tri_hi = corners.min(axis=1), corners.max(axis=1)
     assert np.all(tri_lo >= nodes["aabb_min"][slot_owner]), "leaf box contains its triangles"
     assert np.all(tri_hi <= nodes["aabb_max"][slot_owner]), "leaf box contains its triangles"
+
+
+def _json_scalar(value):
+    """numpy scalars in builder params (``np.int64(8)``) as plain JSON numbers."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} in BVH params is not JSON-serialisable")

@@ -126,6 +126,81 @@ class Mesh:
             corners.reshape(-1, 3), np.arange(3 * n, dtype=np.int32).reshape(n, 3), name=name
         )
 
+    @classmethod
+    def from_trimesh(cls, tm, *, normals: bool = False, name: str | None = None) -> Mesh:
+        """A :class:`Mesh` from a ``trimesh.Trimesh`` (vertices and faces as they are).
+
+        Parameters
+        ----------
+        tm : trimesh.Trimesh
+            The mesh; a ``trimesh.Scene`` is flattened by its transforms first.
+        normals : bool, optional
+            Keep ``tm.vertex_normals``. trimesh computes them on demand when the source had none, so
+            the default stores none (a public Trimesh cannot tell file normals from computed ones):
+            pass ``True`` to store trimesh's ``vertex_normals``.
+        name : str, optional
+            Default: ``tm.metadata["file_name"]`` or ``"trimesh"``.
+        """
+        import trimesh
+
+        if isinstance(tm, trimesh.Scene):
+            geoms = [g for g in tm.dump() if isinstance(g, trimesh.Trimesh)]
+            if not geoms:
+                raise ValueError("the trimesh.Scene holds no triangle mesh")
+            tm = geoms[0] if len(geoms) == 1 else trimesh.util.concatenate(geoms)
+        if not isinstance(tm, trimesh.Trimesh):
+            raise ValueError(f"expected a trimesh.Trimesh, got {type(tm).__name__}")
+        uv = getattr(tm.visual, "uv", None)
+        label = name or tm.metadata.get("file_name") or "trimesh"
+        return cls(
+            np.asarray(tm.vertices),
+            np.asarray(tm.faces),
+            uv=None if uv is None or len(uv) != len(tm.vertices) else np.asarray(uv),
+            normals=np.asarray(tm.vertex_normals) if normals else None,
+            name=str(label),
+        )
+
+    @classmethod
+    def from_pyvista(cls, poly, *, name: str = "pyvista") -> Mesh:
+        """A :class:`Mesh` from a triangulated ``pyvista.PolyData``.
+
+        Point normals (``poly.point_data["Normals"]``) and texture coordinates
+        (``poly.active_texture_coordinates``) are kept when present.
+
+        Raises
+        ------
+        ValueError
+            When the PolyData holds cells other than triangles (run ``poly.triangulate()`` first),
+            or no cells at all.
+        """
+        import pyvista as pv
+
+        if not isinstance(poly, pv.PolyData):
+            raise ValueError(f"expected a pyvista.PolyData, got {type(poly).__name__}")
+        if poly.n_cells == 0:
+            raise ValueError("the PolyData holds no cells: a mesh needs at least one triangle")
+        if poly.n_verts or poly.n_lines or poly.n_strips:
+            raise ValueError(
+                f"the PolyData holds {poly.n_verts} vertex, {poly.n_lines} line and {poly.n_strips} "
+                "strip cells besides its faces; bvhlab needs triangles only (use "
+                "poly.extract_surface().triangulate())"
+            )
+        if not poly.is_all_triangles:
+            raise ValueError(
+                "the PolyData holds faces that are not triangles; triangulate it first: "
+                "poly.triangulate()"
+            )
+        faces = np.asarray(poly.faces).reshape(-1, 4)[:, 1:]
+        uv = poly.active_texture_coordinates
+        point_normals = poly.point_data.get("Normals")
+        return cls(
+            np.asarray(poly.points),
+            faces,
+            uv=None if uv is None else np.asarray(uv),
+            normals=None if point_normals is None else np.asarray(point_normals),
+            name=name,
+        )
+
 
 def _check_float_array(a, width: int, what: str, rows: int | None = None) -> np.ndarray:
     a = np.asarray(a)

@@ -13,18 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from bvhlab import data
 from bvhlab.builders import build_bvh
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 
-SHARED_MESHES = (
-    "armadillo.tri",
-    "bigben.tri",
-    "unity.tri",
-    "dragon.obj",
-    "teapot.obj",
-    "bunny.obj",
-)
+SHARED_MESHES = data.MESH_FILES
 BIG_SCENE = "icosphere:1300000"
 
 

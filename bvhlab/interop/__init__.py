@@ -1,0 +1,1 @@
+"""bvhlab behind other libraries' interfaces (``bvhlab.interop.trimesh``: a ray intersector)."""

@@ -1,0 +1,149 @@
+"""Meshes in and out: files (fixtures), registry names, trimesh / pyvista / arrays, BVH.save/load."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import mesh_named, shared
+
+import bvhlab
+from bvhlab import binned, data, traverse
+from bvhlab.core.bvh import BVH, check
+from bvhlab.core.loaders import load, read_trimesh
+from bvhlab.core.mesh import Mesh
+from bvhlab.core.rays import Rays
+
+FIX = data.FIXTURES
+
+
+def test_relative_obj_indices_read_by_the_format_rules():
+    mesh = load(FIX / "relative_indices.obj")
+    assert mesh.faces.tolist() == [[0, 1, 2], [3, 4, 5], [0, 1, 5]]
+
+
+def test_relative_obj_indices_after_more_vertices_are_refused():
+    # by the format these are two different triangles; trimesh reads one triangle twice
+    with pytest.raises(ValueError, match=r"relative_indices_interleaved.obj, line 6: relative"):
+        load(FIX / "relative_indices_interleaved.obj")
+
+
+@pytest.mark.parametrize("name, line", [("zero_index.obj", 5), ("zero_index_slashes.obj", 8)])
+def test_obj_index_zero_is_refused(name, line):
+    with pytest.raises(ValueError, match=rf"{name}, line {line}: face index 0"):
+        load(FIX / name)
+
+
+def test_obj_index_out_of_range_is_refused():
+    with pytest.raises(ValueError, match="out_of_range.obj"):
+        load(FIX / "out_of_range.obj")
+
+
+def test_tri_fixtures():
+    assert len(load(FIX / "two_triangles.tri")) == 2
+    for name, message in [
+        ("short_line.tri", "short_line.tri"),
+        ("sentinel_only.tri", "only the 999 sentinel"),
+        ("nan_vertex.tri", "NaN"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            load(FIX / name)
+
+
+def test_registry_names_load():
+    shared("armadillo.tri")  # skips with the fetch command when missing
+    a, b = load("armadillo"), load("armadillo.tri")
+    assert len(a) == 30_000 and np.array_equal(a.vertices, b.vertices)
+
+
+def test_file_normals_only_when_the_file_has_them(tmp_path):
+    teapot = load(shared("teapot.obj"))
+    assert teapot.normals is not None and teapot.uv is not None
+    bunny = load(shared("bunny.obj"))
+    assert bunny.normals is None and bunny.uv is None
+    # a PLY written without normals stays without; one with them keeps them
+    import trimesh
+
+    box = trimesh.creation.box()
+    plain = tmp_path / "plain.ply"
+    plain.write_bytes(trimesh.exchange.ply.export_ply(box, include_attributes=False))
+    assert read_trimesh(plain).normals is None
+    with_normals = tmp_path / "normals.ply"
+    with_normals.write_bytes(
+        trimesh.exchange.ply.export_ply(box, vertex_normal=True, include_attributes=False)
+    )
+    got = read_trimesh(with_normals)
+    assert got.normals is not None
+    np.testing.assert_allclose(got.normals, box.vertex_normals, atol=1e-6)
+
+
+def test_trimesh_goes_in_as_is():
+    import trimesh
+
+    tm = trimesh.creation.icosphere(subdivisions=2)
+    mesh = load(tm)
+    assert np.array_equal(mesh.vertices, tm.vertices.astype(np.float32))
+    assert np.array_equal(mesh.faces, tm.faces) and mesh.normals is None
+    with_normals = Mesh.from_trimesh(tm, normals=True)
+    np.testing.assert_allclose(with_normals.normals, tm.vertex_normals, rtol=1e-6)
+    scene = trimesh.Scene([tm, trimesh.creation.box().apply_translation([5, 0, 0])])
+    assert len(load(scene)) == len(tm.faces) + 12
+
+
+def test_pyvista_polydata_in():
+    pv = pytest.importorskip("pyvista")
+    sphere = pv.Sphere(theta_resolution=12, phi_resolution=8)
+    mesh = load(sphere)
+    assert len(mesh) == sphere.n_cells
+    assert np.array_equal(mesh.faces, sphere.faces.reshape(-1, 4)[:, 1:])
+    assert mesh.normals is not None  # pyvista's sphere carries point normals
+    with pytest.raises(ValueError, match="not triangles.*triangulate"):
+        load(pv.Plane(i_resolution=2, j_resolution=2))  # quads
+    assert len(load(pv.Plane(i_resolution=2, j_resolution=2).triangulate())) == 8
+    with pytest.raises(ValueError, match="line"):
+        load(pv.Line())
+    with pytest.raises(ValueError, match="no cells"):
+        load(pv.PolyData())
+
+
+def test_vertices_faces_pair_in():
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float64)
+    mesh = load((vertices, [[0, 1, 2]]))
+    assert len(mesh) == 1 and mesh.vertices.dtype == np.float32
+    with pytest.raises(ValueError, match="out of range"):
+        load((vertices, [[0, 1, 3]]))
+    with pytest.raises(ValueError, match="cannot load a mesh from dict"):
+        load({"vertices": vertices})
+
+
+def test_bvh_save_load_round_trip(tmp_path):
+    tree = binned.build(mesh_named("teapot.obj") if data.locate("teapot") else "spiky:2000")
+    path = tmp_path / "tree.npz"
+    tree.save(path)
+    back = BVH.load(path)
+    assert back.nodes.dtype == tree.nodes.dtype and back.nodes.tobytes() == tree.nodes.tobytes()
+    assert np.array_equal(back.tri_index, tree.tri_index)
+    assert back.tri_index.dtype == tree.tri_index.dtype
+    assert np.array_equal(back.mesh.tri, tree.mesh.tri)
+    assert (back.mesh.tri_ex is None) == (tree.mesh.tri_ex is None)
+    assert back.method == tree.method and back.params == tree.params
+    check(back)
+    rays = Rays.looking_at(tree.mesh.bounds, 16, 16)
+    a, b = traverse.intersect(tree, rays), traverse.intersect(back, rays)
+    assert np.array_equal(a.t, b.t) and np.array_equal(a.prim, b.prim)
+    assert [p.name for p in tmp_path.iterdir()] == ["tree.npz"]  # no temporary left behind
+
+
+def test_bvh_load_refuses_other_files(tmp_path):
+    other = tmp_path / "other.npz"
+    np.savez(other, a=np.zeros(3))
+    with pytest.raises(ValueError, match="not a BVH file, missing"):
+        BVH.load(other)
+    (tmp_path / "text.npz").write_text("hello")
+    with pytest.raises(ValueError, match="not a BVH file written by BVH.save"):
+        BVH.load(tmp_path / "text.npz")
+
+
+def test_version_has_one_source():
+    from importlib.metadata import version
+
+    assert version("bvhlab") == bvhlab.__version__
