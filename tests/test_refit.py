@@ -37,7 +37,7 @@ def fresh_boxes(tree, mesh):
 
 @pytest.mark.parametrize("animation", ["twist", "wave", "explode"])
 def test_refit_bounds_equal_fresh_and_traversal_matches_oracle(animation):
-    base = mesh_named("bunny.obj")
+    base = mesh_named("spiky:5000")
     if animation == "explode":
         base = refit.explode(base, 0.0)
     tree = binned.build(base)

@@ -32,7 +32,7 @@ def test_thresholds_are_the_series():
 
 
 def test_ordered_visits_fewer_nodes_than_unordered():
-    tree = binned.build(mesh_named("bunny.obj"))
+    tree = binned.build(mesh_named("spiky:5000"))
     rays = Rays.looking_at(tree.mesh.bounds, 48, 48)
     near = traverse.intersect(tree, rays, order="near", counters=True)
     unordered = traverse.intersect(tree, rays, order="unordered", counters=True)
