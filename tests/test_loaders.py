@@ -21,10 +21,45 @@ def test_relative_obj_indices_read_by_the_format_rules():
     assert mesh.faces.tolist() == [[0, 1, 2], [3, 4, 5], [0, 1, 5]]
 
 
-def test_relative_obj_indices_after_more_vertices_are_refused():
-    # by the format these are two different triangles; trimesh reads one triangle twice
-    with pytest.raises(ValueError, match=r"relative_indices_interleaved.obj, line 6: relative"):
-        load(FIX / "relative_indices_interleaved.obj")
+def test_relative_obj_indices_count_back_from_the_current_vertex():
+    # by the format these are two different triangles; trimesh alone reads one triangle twice
+    assert load(FIX / "relative_indices_interleaved.obj").faces.tolist() == [[0, 1, 2], [3, 4, 5]]
+    with pytest.raises(ValueError, match=r"relative_before_first.obj, line 5: .*before the first"):
+        load(FIX / "relative_before_first.obj")
+
+
+def write_obj(path, groups, relative):
+    """An OBJ of vertex blocks each followed by faces (v/vt/vn), absolute or relative indices."""
+    lines, defined = [], 0
+    for positions, uvs, normals, faces in groups:
+        for p, t, n in zip(positions, uvs, normals):
+            lines.append("v " + " ".join(f"{x:.9g}" for x in p))
+            lines.append("vt " + " ".join(f"{x:.9g}" for x in t))
+            lines.append("vn " + " ".join(f"{x:.9g}" for x in n))
+        defined += len(positions)
+        for face in faces:
+            ids = [i - defined if relative[k] else i + 1 for k, i in enumerate(face)]
+            lines.append("f " + " ".join(f"{i}/{i}/{i}" for i in ids))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_relative_obj_indices_match_absolute_ones(tmp_path):
+    rng = np.random.default_rng(4)
+    groups, defined = [], 0
+    for _ in range(6):  # six blocks of vertices, each followed by faces on any earlier vertex
+        m = int(rng.integers(3, 9))
+        defined += m
+        faces = rng.integers(0, defined, (int(rng.integers(1, 12)), 3))
+        normals = rng.normal(size=(m, 3))
+        groups.append((rng.random((m, 3)), rng.random((m, 2)), normals, faces))
+    write_obj(tmp_path / "absolute.obj", groups, relative=[False] * 3)
+    write_obj(tmp_path / "mixed.obj", groups, relative=[True, False, True])
+    write_obj(tmp_path / "relative.obj", groups, relative=[True] * 3)
+    absolute = load(tmp_path / "absolute.obj")
+    for name in ("mixed.obj", "relative.obj"):
+        other = load(tmp_path / name)
+        assert np.array_equal(other.corners, absolute.corners)
+        assert np.array_equal(other.tri_ex, absolute.tri_ex)
 
 
 @pytest.mark.parametrize("name, line", [("zero_index.obj", 5), ("zero_index_slashes.obj", 8)])

@@ -25,7 +25,6 @@ FLAT_FORMATS = ("obj", "ply", "off", "stl")
 # a negative index counts back from the last vertex defined *before* that line).
 _OBJ_ZERO_INDEX = re.compile(rb"^f[ \t][^\n]*?(?<=[ \t/])-?0+(?=[ \t/\r\n]|$)", re.M)
 _OBJ_NEGATIVE_INDEX = re.compile(rb"^f[ \t][^\n]*?(?<=[ \t/])-[0-9]", re.M)
-_OBJ_VERTEX_LINE = re.compile(rb"^v[tn]?[ \t]", re.M)
 
 
 def read_tri(path) -> Mesh:
@@ -61,17 +60,12 @@ def read_tri(path) -> Mesh:
 
 
 def check_obj_indices(text: bytes, path: str = "OBJ") -> None:
-    """Refuse OBJ face indices that trimesh would read as other triangles than the format means.
-
-    * ``0`` (or ``-0``) is no index in OBJ (they start at 1): refused.
-    * A negative index counts back from the last vertex defined before its face line. trimesh
-      counts from the end of the file instead, which is the same only when no ``v``/``vt``/``vn``
-      line follows the first face with a negative index; such files are read, others refused.
+    """Refuse OBJ face index ``0`` (or ``-0``): OBJ indices start at 1.
 
     Raises
     ------
     ValueError
-        Naming the line (1-based) and the rule.
+        Naming the line (1-based) and the face.
     """
     zero = _OBJ_ZERO_INDEX.search(text)
     if zero:
@@ -81,15 +75,79 @@ def check_obj_indices(text: bytes, path: str = "OBJ") -> None:
         raise ValueError(
             f"{path}, line {line}: face index 0 ({face.strip()!r}); OBJ indices start at 1"
         )
-    negative = _OBJ_NEGATIVE_INDEX.search(text)
-    if negative and _OBJ_VERTEX_LINE.search(text, negative.end()):
-        line = text.count(b"\n", 0, negative.start()) + 1
-        raise ValueError(
-            f"{path}, line {line}: relative (negative) face indices followed by more vertices; "
-            "bvhlab reads relative indices only when every vertex is defined before the first "
-            "face that uses them (rewrite the file with absolute indices, e.g. by exporting it "
-            "from trimesh or Blender)"
-        )
+
+
+def _blank(c: np.ndarray) -> np.ndarray:
+    return (c == ord(" ")) | (c == ord("\t"))
+
+
+def resolve_relative_obj_indices(text: bytes, path: str = "OBJ") -> bytes:
+    """``text`` with every relative (negative) face index replaced by the absolute index it means.
+
+    In OBJ, ``-k`` in a face names the k-th last ``v`` (``vt``, ``vn`` for the second and third
+    slot of ``v/vt/vn``) defined *before that line*; trimesh counts from the end of the file
+    instead, so the indices are made absolute before trimesh reads the text. Vectorized over the
+    bytes: line kinds, running counts of ``v``/``vt``/``vn`` lines, and the digits of every
+    negative token, without a Python loop over lines or faces.
+
+    Raises
+    ------
+    ValueError
+        For a relative index that reaches before the first vertex, naming the line.
+    """
+    arr = np.frombuffer(text, np.uint8)
+    padded = np.concatenate([arr, np.zeros(3, np.uint8)])
+    starts = np.concatenate([[0], np.flatnonzero(arr == ord("\n")) + 1])
+    c0, c1, c2 = padded[starts], padded[starts + 1], padded[starts + 2]
+    kinds = np.stack(  # v, vt, vn lines
+        [
+            (c0 == ord("v")) & _blank(c1),
+            (c0 == ord("v")) & (c1 == ord("t")) & _blank(c2),
+            (c0 == ord("v")) & (c1 == ord("n")) & _blank(c2),
+        ]
+    ).astype(np.int64)
+    defined_before = np.cumsum(kinds, axis=1) - kinds
+    is_face = (c0 == ord("f")) & _blank(c1)
+    minus = np.flatnonzero(arr == ord("-"))
+    minus = minus[minus > 0]
+    line = np.searchsorted(starts, minus, side="right") - 1
+    before = padded[minus - 1]
+    keep = is_face[line] & (_blank(before) | (before == ord("/")))
+    minus, line = minus[keep], line[keep]
+    digit = (arr >= ord("0")) & (arr <= ord("9"))
+    stops = np.concatenate([np.flatnonzero(~digit), [len(arr)]])
+    end = stops[np.searchsorted(stops, minus + 1)]
+    length = end - minus - 1
+    keep = length > 0
+    minus, line, end, length = minus[keep], line[keep], end[keep], length[keep]
+    # each token's value: its digits times powers of ten, summed per token
+    token = np.repeat(np.arange(len(minus)), length)
+    pos = minus[token] + 1 + np.arange(length.sum()) - (np.cumsum(length) - length)[token]
+    value = np.zeros(len(minus), np.int64)
+    np.add.at(value, token, (arr[pos] - ord("0")).astype(np.int64) * 10 ** (end[token] - 1 - pos))
+    # the slot (v, vt, vn) is the number of slashes between the corner's start and the token
+    gaps = np.flatnonzero(_blank(arr))
+    corner = gaps[np.searchsorted(gaps, minus) - 1]
+    slashes = np.cumsum(arr == ord("/"))
+    slot = slashes[minus] - slashes[corner]
+    if np.any(slot > 2):
+        bad = int(line[np.argmax(slot > 2)]) + 1
+        raise ValueError(f"{path}, line {bad}: a face corner with more than v/vt/vn")
+    absolute = defined_before[slot, line] - value + 1
+    if np.any(absolute < 1):
+        bad = int(line[np.argmax(absolute < 1)]) + 1
+        raise ValueError(f"{path}, line {bad}: relative face index reaches before the first vertex")
+    # splice the absolute indices in place of the tokens
+    new = np.char.mod("%d", absolute).astype("S20")
+    new_len = np.char.str_len(new)
+    new_bytes = new.view(np.uint8).reshape(len(new), 20)[np.arange(20) < new_len[:, None]]
+    removed = np.zeros(len(arr) + 1, np.int64)
+    np.add.at(removed, minus, 1)
+    np.add.at(removed, end, -1)
+    kept = arr[np.cumsum(removed)[:-1] == 0]
+    old_len = end - minus
+    at = minus - (np.cumsum(old_len) - old_len)
+    return np.insert(kept, np.repeat(at, new_len), new_bytes).tobytes()
 
 
 def _flat_kwargs(path: str, file_type: str) -> dict | None:
@@ -100,6 +158,8 @@ def _flat_kwargs(path: str, file_type: str) -> dict | None:
         raw = f.read()
     if file_type == "obj":
         check_obj_indices(raw, path)
+        if _OBJ_NEGATIVE_INDEX.search(raw):
+            raw = resolve_relative_obj_indices(raw, path)
     loader = trimesh.exchange.load.mesh_loaders[file_type]
     resolver = trimesh.resolvers.FilePathResolver(path)
     result = loader(io.BytesIO(raw), file_type=file_type, resolver=resolver)
@@ -120,7 +180,8 @@ def read_trimesh(path) -> Mesh:
     when the file holds them: for OBJ, PLY, OFF and STL the arrays come from trimesh's exchange
     loaders, which return exactly what the file holds; for scene formats (GLB, glTF, DAE, ...)
     every geometry is placed by its scene transform and per-vertex normals are not read.
-    OBJ indices are checked first (:func:`check_obj_indices`).
+    OBJ face index 0 is refused (:func:`check_obj_indices`); relative (negative) indices are
+    read by the format's rule (:func:`resolve_relative_obj_indices`).
     """
     import trimesh
 
