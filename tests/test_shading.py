@@ -2,9 +2,13 @@ import numpy as np
 import pytest
 from conftest import mesh_named
 
-from bvhlab import binned, shading, traverse
+from bvhlab import binned, shading, tlas, traverse
+from bvhlab.core.image import read_image, write_exr
+from bvhlab.core.instances import Instances, rotation, scaling, translation
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
+from bvhlab.core.shapes import torus
+from bvhlab.scenes.shaded import article7, globe
 
 
 def hits_on(mesh, n=400, seed=0):
@@ -60,9 +64,8 @@ def test_barycentric_mode_colours_sum_to_one(tmp_path):
     np.testing.assert_allclose(rgb[0], [0.5, 0.2, 0.3], atol=1e-6)
     with pytest.raises(ValueError, match="no uv"):
         shading.shade(m, hits, rays, "uv")
-    exr, png = shading.write_images(np.tile(rgb, (4, 1)).reshape(2, 2, 3), str(tmp_path / "x"))
-    from bvhlab.core.image import read_image
-
+    exr = tmp_path / "x.exr"
+    write_exr(exr, np.tile(rgb, (4, 1)).reshape(2, 2, 3))
     np.testing.assert_allclose(read_image(exr)[0, 0], [0.5, 0.2, 0.3], atol=1e-6)
 
 
@@ -79,10 +82,7 @@ def test_textured_teapot_with_the_shared_bricks(tmp_path):
 def test_instanced_normals_follow_the_inverse_transpose_like_trimesh():
     import trimesh
 
-    from bvhlab import tlas
-    from bvhlab.core.instances import Instances, rotation, scaling, translation
-
-    mesh = shading.torus(n_major=24, n_minor=12)
+    mesh = torus(n_major=24, n_minor=12)
     m = translation([0.3, -0.2, 0.5]) @ rotation([1, 2, 0.5], 0.7) @ scaling([2.0, 0.5, 1.0])
     scene = shading.Scene(tlas.build(Instances.of(binned.build(mesh), m)), (1, 1, 1), -1)
     rays = Rays.looking_at(scene.instances.world_bounds[0], 40, 40)
@@ -127,12 +127,51 @@ def test_srgb_textures_decode_to_linear_and_equirect_directions():
 
 
 def test_built_in_shaded_scenes_render_their_textures():
-    for scene in (shading.globe(), shading.article7()):
+    for scene in (globe(), article7()):
         rays = scene.default_rays(48, 32)
-        from bvhlab import tlas
-
         hits = tlas.intersect(scene.tlas, rays)
         rgb = shading.shade_scene(scene, hits, rays, "textured")
         assert 0.1 < hits.hit.mean() < 0.95
         assert rgb[hits.hit].std() > 0.03  # texture detail, not flat albedo
         np.testing.assert_allclose(rgb[~hits.hit], scene.background(rays.directions[~hits.hit]))
+
+
+def test_transform_normals_inverse_transpose_keeps_them_perpendicular_like_trimesh():
+    import trimesh
+
+    mesh = torus(n_major=12, n_minor=8)
+    m = translation([1.0, 2.0, 3.0]) @ rotation([1, 1, 0], 0.5) @ scaling([3.0, 0.3, 1.0])
+    corners = mesh.corners.astype(np.float64)
+    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    right = shading.transform_normals(face, m)
+    wrong = shading.transform_normals(face, m, rule="matrix")
+    np.testing.assert_allclose(np.linalg.norm(right, axis=1), 1, atol=1e-12)
+    # the moved triangle's edges: the inverse transpose stays perpendicular, M itself does not
+    edges = (corners[:, 1:] - corners[:, :1]) @ m[:3, :3].T
+    assert np.abs(np.einsum("tkc,tc->tk", edges, right)).max() < 1e-9
+    assert (
+        np.abs(
+            np.einsum("tkc,tc->tk", edges / np.linalg.norm(edges, axis=2, keepdims=True), wrong)
+        ).max()
+        > 0.3
+    )
+    theirs = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    theirs.apply_transform(m)
+    np.testing.assert_allclose(right, theirs.face_normals, atol=1e-5)
+    # one matrix per normal, or the inverse given, is the same transform
+    per_normal = np.broadcast_to(m, (len(face), 4, 4))
+    np.testing.assert_allclose(shading.transform_normals(face, per_normal), right, atol=1e-12)
+    inverse = np.broadcast_to(np.linalg.inv(m), (len(face), 4, 4))
+    given = shading.transform_normals(face, per_normal, inverse=inverse)
+    np.testing.assert_allclose(given, right, atol=1e-12)
+    # under a rotation and uniform scale the two rules agree
+    rigid = rotation([0.3, 1, 0.2], 1.1) @ scaling(2.0)
+    np.testing.assert_allclose(
+        shading.transform_normals(face, rigid),
+        shading.transform_normals(face, rigid, rule="matrix"),
+        atol=1e-12,
+    )
+    with pytest.raises(ValueError, match="rule"):
+        shading.transform_normals(face, m, rule="transpose")
+    with pytest.raises(ValueError, match="normals"):
+        shading.transform_normals(face[:, :2], m)

@@ -262,14 +262,14 @@ def load(source, *, name: str | None = None) -> Mesh:
         path = os.fspath(source)
         if os.path.isfile(path):
             return read_tri(path) if path.lower().endswith(".tri") else read_trimesh(path)
-        if shapes.is_scene_name(path):
+        if shapes.is_shape_name(path):
             return shapes.make(path)
         local = _registered(path)
         if local is not None:
             return load(local)
         raise ValueError(
             f"{path!r} is neither a mesh file nor a built-in scene nor a registered data file "
-            f"(scenes: {', '.join(shapes.SCENES)}; data: {', '.join(f.name for f in data.FILES)})"
+            f"(scenes: {', '.join(shapes.SHAPES)}; data: {', '.join(f.name for f in data.FILES)})"
         )
     kind = type(source)
     module = kind.__module__.split(".")[0]
