@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bvhlab import refit, scenes, tlas
+from bvhlab import data, refit, scenes, tlas
 from bvhlab.backends.warp_trace import InstancedLaunch, Launch, _warp, cuda_available
 from bvhlab.builders import build_bvh
 from bvhlab.core.bvh import sah_cost
@@ -40,16 +40,8 @@ from bvhlab.traverse import SERIES_DET_EPSILON, intersect
 
 log = logging.getLogger(__name__)
 
-#: The shared meshes (file names in the data folder). The one list in the package until the
-#: data registry (``bvhlab.data``) lands; tests/conftest.py still keeps its own copy.
-SHARED_MESHES = (
-    "armadillo.tri",
-    "bigben.tri",
-    "unity.tri",
-    "dragon.obj",
-    "teapot.obj",
-    "bunny.obj",
-)
+#: The shared meshes (file names), from the data registry (``bvhlab.data``).
+SHARED_MESHES = data.MESH_FILES
 #: The large procedural scene every mesh list ends with.
 BIG_SCENE = "icosphere:1300000"
 #: The shared mesh of the single-mesh benchmarks (numpy, detform).
