@@ -16,7 +16,7 @@ level at a time, with no Python loop over nodes or triangles:
 4. Leaves leave the working arrays (their triangles go to ``tri_index``), so the next level's
    arrays hold only the triangles still to split, in order: the policies read plain slices.
 
-Depth is limited by :data:`bvhlab.core.bvh.MAX_DEPTH`: a node at depth ``MAX_DEPTH - 1`` becomes a
+Depth is limited by :data:`bvhlab.core.bvh.MAX_TREE_DEPTH`: a node at depth ``MAX_TREE_DEPTH - 1`` becomes a
 leaf whatever its size, so the traversal stack never overflows. Splits always leave both children
 non-empty, so the build also ends on degenerate input (all centroids equal, duplicates, slivers);
 there, the policies make leaves of the triangles they cannot separate.
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bvhlab.core.bvh import BVH, MAX_DEPTH, NODE_DTYPE, ROOT
+from bvhlab.core.bvh import BVH, MAX_TREE_DEPTH, NODE_DTYPE, ROOT
 from bvhlab.core.mesh import Mesh
 
 #: Rows of the per-axis payload that travels with each order: the centroid along that axis,
@@ -122,13 +122,13 @@ def build_boxes(box_min, box_max, centroids, choose_split):
     out_first = np.array([0], np.int64)  # in tri_index
     count = np.array([n], np.int64)
     next_free = ROOT + 2  # node 1 stays unused: sibling pairs then share a 64-byte line
-    for depth in range(MAX_DEPTH):
+    for depth in range(MAX_TREE_DEPTH):
         segment = np.repeat(np.arange(len(count)), count)
         box_min, box_max = run_boxes(payload[0], first)
         nodes["aabb_min"][node_id] = box_min
         nodes["aabb_max"][node_id] = box_max
         level = Level(depth, first, count, segment, box_min, box_max, order, payload)
-        if depth < MAX_DEPTH - 1:
+        if depth < MAX_TREE_DEPTH - 1:
             split, axis, n_left = choose_split(level)
             split = split & (n_left >= 1) & (n_left < count)
         else:

@@ -1,18 +1,21 @@
 """The float64 brute-force intersector: the reference every builder and backend is checked against.
 
-Every ray is tested against every triangle with the same Möller–Trumbore predicate as the
-traversal (:func:`bvhlab.traverse.intersect_triangles`, same thresholds) in float64, in chunks
-of rays so that memory stays bounded.
+Every ray is tested against every triangle with the same predicates as the traversal
+(:func:`bvhlab.traverse.intersect_triangles_watertight` or
+:func:`bvhlab.traverse.intersect_triangles`, same thresholds, same ``t_min`` rule) in float64, in
+chunks of rays so that memory stays bounded. Its default is the traversal's default variant.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from bvhlab.core.intersection import DEFAULT_INTERSECTION, intersection_named, interval_start
+from bvhlab.core.intersection import scene_scale as _scene_scale
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import MISS, Hits, Rays
-from bvhlab.traverse import DET_EPSILON, intersect_triangles, intersect_triangles_watertight
+from bvhlab.traverse import intersect_triangles, intersect_triangles_watertight
 
 #: Ray-triangle pairs per chunk (small enough that the float64 temporaries stay in cache).
 PAIRS_PER_CHUNK = 1 << 16
@@ -21,15 +24,26 @@ PAIRS_PER_CHUNK = 1 << 16
 def intersect_brute(
     mesh: Mesh | str,
     rays: Rays,
+    *,
     dtype=np.float64,
-    det_epsilon: float = DET_EPSILON,
-    watertight: bool = False,
+    intersection: str = DEFAULT_INTERSECTION,
 ) -> tuple[Hits, np.ndarray]:
-    """Closest hit of every ray, testing every triangle (same ``det_epsilon`` as the traversal).
+    """Closest hit of every ray, testing every triangle.
 
-    ``watertight`` uses the watertight test in ``dtype`` instead of Möller–Trumbore: the
-    reference for rays aimed at shared edges and vertices, where float64 Möller–Trumbore can
-    slip between two triangles too.
+    Parameters
+    ----------
+    mesh : Mesh or str
+    rays : Rays
+    dtype : numpy float type
+        Precision of the tests (float64: the reference).
+    intersection : str
+        The triangle test of this variant (:data:`bvhlab.core.intersection.INTERSECTIONS`;
+        the slab test plays no part here). The watertight default is the reference for rays
+        aimed at shared edges and vertices, where float64 Möller–Trumbore can slip between two
+        triangles too; a Möller–Trumbore variant keeps its ``det_epsilon``.
+
+    ``t_min`` follows the traversal's rule with the scale of the triangles' corner box (the
+    root box of any BVH over the mesh).
 
     Returns
     -------
@@ -38,8 +52,12 @@ def intersect_brute(
     t : (N,) float64
         The unrounded distance (inf on a miss), for comparisons.
     """
+    variant = intersection_named(intersection)
     mesh = load(mesh)
     tri = mesh.tri
+    corners = mesh.corners
+    scale = _scene_scale(corners.min(axis=(0, 1)), corners.max(axis=(0, 1)))
+    t_min = interval_start(rays.directions, scale).astype(dtype)
     v0, v1, v2 = (tri[k].astype(dtype)[None] for k in ("vertex0", "vertex1", "vertex2"))
     n = len(rays)
     t_out = np.full(n, np.inf)
@@ -49,10 +67,13 @@ def intersect_brute(
         hi = min(n, lo + step)
         o = rays.origins[lo:hi, None].astype(dtype)
         d = rays.directions[lo:hi, None].astype(dtype)
-        if watertight:
-            t, u, v = intersect_triangles_watertight(o, d, v0, v1, v2, dtype=dtype)
+        start = t_min[lo:hi, None]
+        if variant.watertight:
+            t, u, v = intersect_triangles_watertight(o, d, v0, v1, v2, t_min=start, dtype=dtype)
         else:
-            t, u, v = intersect_triangles(o, d, v0, v1, v2, dtype=dtype, det_epsilon=det_epsilon)
+            t, u, v = intersect_triangles(
+                o, d, v0, v1, v2, t_min=start, dtype=dtype, det_epsilon=variant.det_epsilon
+            )
         t = np.where(t < rays.t_max[lo:hi, None], t, np.inf)
         best = np.argmin(t, axis=1)
         rows = np.arange(hi - lo)

@@ -25,9 +25,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from bvhlab import build as _build
-from bvhlab.core.bvh import MAX_DEPTH, NODE_DTYPE, ROOT, box_area
+from bvhlab.binned import choose_split
+from bvhlab.core.bvh import MAX_TREE_DEPTH, NODE_DTYPE, ROOT, box_area, sah_cost
 from bvhlab.core.instances import Instances, to_object_space
+from bvhlab.core.intersection import NO_HIT, TraceOptions, interval_start, options_from
+from bvhlab.core.parallel import run_chunked
 from bvhlab.core.rays import MISS, Hits, Rays
+from bvhlab.traverse import (
+    CHUNK,
+    _traverse,
+    intersect_boxes,
+    inverse_directions,
+    root_scale,
+)
 
 #: Neighbours on either side in Morton order that a cluster considers as its best match.
 WINDOW = 8
@@ -86,8 +96,6 @@ class TLAS:
 
     def sah_cost(self) -> float:
         """The tree's SAH cost over the instance boxes (as :func:`bvhlab.core.bvh.sah_cost`)."""
-        from bvhlab.core.bvh import sah_cost
-
         return sah_cost(self)
 
 
@@ -100,8 +108,6 @@ def build(instances: Instances, method: str = "agglomerative") -> TLAS:
     lo = instances.world_bounds[:, 0].astype(np.float32)
     hi = instances.world_bounds[:, 1].astype(np.float32)
     if method == "binned":
-        from bvhlab.binned import choose_split
-
         nodes, index = _build.build_boxes(lo, hi, (lo + hi) / 2, lambda level: choose_split(level))
     else:
         left, right, box_lo, box_hi = agglomerate(lo, hi)
@@ -173,7 +179,7 @@ def flatten(left, right, box_lo, box_hi):
     """A pointer tree (as from :func:`agglomerate`) in the flat 32-byte layout, level by level:
     root at 0, node 1 unused, children in pairs. Leaves hold one primitive each.
 
-    Returns ``(nodes, index)``. A tree deeper than MAX_DEPTH raises ``ValueError``.
+    Returns ``(nodes, index)``. A tree deeper than MAX_TREE_DEPTH raises ``ValueError``.
     """
     total = len(left)
     n_leaves = (total + 1) // 2
@@ -182,11 +188,11 @@ def flatten(left, right, box_lo, box_hi):
     level = np.array([total - 1])  # the root
     slot = np.array([ROOT])
     next_node, next_leaf = ROOT + 2, 0
-    for depth in range(MAX_DEPTH + 1):  # a loop over levels
+    for depth in range(MAX_TREE_DEPTH + 1):  # a loop over levels
         if not len(level):
             break
-        if depth == MAX_DEPTH:
-            raise ValueError(f"the TLAS is deeper than {MAX_DEPTH} levels")
+        if depth == MAX_TREE_DEPTH:
+            raise ValueError(f"the TLAS is deeper than {MAX_TREE_DEPTH} levels")
         nodes["aabb_min"][slot], nodes["aabb_max"][slot] = box_lo[level], box_hi[level]
         leaf = left[level] < 0
         leaf_slots = next_leaf + np.arange(leaf.sum())
@@ -207,26 +213,26 @@ def flatten(left, right, box_lo, box_hi):
 # traversal (numpy reference)
 
 
-def _candidates(tlas: TLAS, rays: Rays, conservative: bool = False):
+def _candidates(tlas: TLAS, rays: Rays, far_scale=1.0):
     """All (ray, instance, entry distance) whose instance box the ray enters before t_max,
-    found level by level through the TLAS."""
-    from bvhlab.traverse import NO_HIT, intersect_boxes, safe_inverse
-
+    found level by level through the TLAS; also the TLAS nodes each ray visited."""
     nodes = tlas.nodes
-    inv = safe_inverse(rays.directions)
+    inv = inverse_directions(rays.directions)
     box = np.concatenate([nodes["aabb_min"], nodes["aabb_max"]], axis=1)
     ray = np.arange(len(rays))
     node = np.zeros(len(rays), np.int64)
+    visited = np.zeros(len(rays), np.int32)
     out_ray, out_inst, out_t = [], [], []
-    for _ in range(MAX_DEPTH + 1):  # a loop over TLAS levels
+    for _ in range(MAX_TREE_DEPTH + 1):  # a loop over TLAS levels
         if not len(ray):
             break
         b = box[node]
         t = intersect_boxes(
-            rays.origins[ray], inv[ray], rays.t_max[ray], b[:, :3], b[:, 3:], conservative
+            rays.origins[ray], inv[ray], rays.t_max[ray], b[:, :3], b[:, 3:], far_scale
         )
         hit = t < NO_HIT
         ray, node, t = ray[hit], node[hit], t[hit]
+        np.add.at(visited, ray, 1)
         count = nodes["tri_count"][node].astype(np.int64)
         first = nodes["left_first"][node].astype(np.int64)
         leaf = count > 0
@@ -238,39 +244,48 @@ def _candidates(tlas: TLAS, rays: Rays, conservative: bool = False):
         inner = ~leaf
         ray = np.repeat(ray[inner], 2)
         node = (first[inner][:, None] + np.arange(2)).reshape(-1)
-    return np.concatenate(out_ray), np.concatenate(out_inst), np.concatenate(out_t)
+    return np.concatenate(out_ray), np.concatenate(out_inst), np.concatenate(out_t), visited
 
 
 def intersect(
     tlas: TLAS,
     rays: Rays,
-    any_hit: bool = False,
-    threads: int | None = 1,
-    watertight: bool = False,
-    conservative: bool = False,
+    *,
+    options: TraceOptions | None = None,
+    **kwargs,
 ) -> Hits:
-    """Closest (or any) hits of world-space ``rays`` against the instanced scene.
+    """Closest (or any) hits of world-space ``rays`` against the instanced scene: the numpy
+    backend of :func:`bvhlab.trace.trace` for a TLAS.
 
     The TLAS gives every ray its candidate instances, nearest box first; candidates are then
     taken rank by rank (the nearest of every ray, then the second, ...), each ray transformed
     into its instance's object space and traced through the BLAS with ``t_max`` = its closest
-    hit so far, skipping instances whose box starts beyond it.
+    hit so far, skipping instances whose box starts beyond it. ``t_min`` comes from the TLAS's
+    root box and the world direction, the same in every BLAS (directions are not renormalised,
+    so ``t`` keeps its world meaning). Options as in :func:`bvhlab.traverse.intersect`
+    (``order`` applies to the BLAS walks; the counters add the TLAS nodes whose box a ray
+    entered, found breadth first, and the BLAS counters, so they are not the kernels' counts).
 
     Returns
     -------
     Hits
         ``inst_prim`` packs (instance, triangle) with ``tlas.prim_bits`` low bits; ``t`` is in
-        world units. ``watertight`` and ``conservative`` choose the robust tests (see
-    :func:`bvhlab.traverse.intersect`).
+        world units.
     """
-    from bvhlab.traverse import intersect as blas_intersect
-
+    options = options_from(options, kwargs)
+    if not isinstance(tlas, TLAS):
+        raise ValueError(f"expected a TLAS, got {type(tlas).__name__}")
+    if not isinstance(rays, Rays):
+        raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
+    variant = options.variant
     inst = tlas.instances
     n = len(rays)
     record = Hits.empty(n, tlas.prim_bits).record
     best = rays.t_max.copy()
     found = np.zeros(n, bool)
-    ray, cand, entry = _candidates(tlas, rays, conservative)
+    t_min = interval_start(rays.directions, root_scale(tlas.nodes))
+    ray, cand, entry, visited = _candidates(tlas, rays, variant.far_scale)
+    tested = np.zeros(n, np.int32)
     order = np.lexsort((entry, ray))
     ray, cand, entry = ray[order], cand[order], entry[order]
     starts = np.flatnonzero(np.diff(ray, prepend=-1))
@@ -279,7 +294,7 @@ def intersect(
         pick = rank == r
         rr, ii, tt = ray[pick], cand[pick], entry[pick]
         live = tt < best[rr]
-        if any_hit:
+        if options.any_hit:
             live &= ~found[rr]
         rr, ii = rr[live], ii[live]
         for b, tree in enumerate(inst.blas):  # a loop over distinct BLAS
@@ -290,14 +305,9 @@ def intersect(
             local = to_object_space(
                 Rays(rays.origins[r_sel], rays.directions[r_sel], best[r_sel]), inst.inverses[i_sel]
             )
-            hits = blas_intersect(
-                tree,
-                local,
-                any_hit=any_hit,
-                threads=threads,
-                watertight=watertight,
-                conservative=conservative,
-            )
+            hits = _blas_hits(tree, local, t_min[r_sel], options)
+            np.add.at(visited, r_sel, hits.nodes_visited)
+            np.add.at(tested, r_sel, hits.tris_tested)
             got = hits.hit & (hits.t < best[r_sel])
             g = r_sel[got]
             best[g] = hits.t[got]
@@ -306,4 +316,31 @@ def intersect(
             record["inst_prim"][g] = (
                 (i_sel[got].astype(np.uint64) << tlas.prim_bits) | hits.record["inst_prim"][got]
             ).astype(np.uint32)
+    if options.counters:
+        return Hits(record, tlas.prim_bits, nodes_visited=visited, tris_tested=tested)
     return Hits(record, tlas.prim_bits)
+
+
+def _blas_hits(tree, local: Rays, t_min: np.ndarray, options: TraceOptions) -> Hits:
+    """One BLAS walk of object-space rays with the world ``t_min``, on chunks of rays in
+    parallel (as :func:`bvhlab.traverse.intersect`), always with counters."""
+    n = len(local)
+    record = Hits.empty(n).record
+    visited = np.zeros(n, np.int32)
+    tested = np.zeros(n, np.int32)
+
+    def run(lo: int, hi: int) -> None:
+        _traverse(
+            tree,
+            local[lo:hi],
+            t_min[lo:hi],
+            options.variant,
+            options.near_first,
+            options.any_hit,
+            record[lo:hi],
+            visited[lo:hi],
+            tested[lo:hi],
+        )
+
+    run_chunked(run, n, CHUNK, options.threads)
+    return Hits(record, nodes_visited=visited, tris_tested=tested)

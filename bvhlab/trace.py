@@ -1,30 +1,87 @@
-"""One call for closest (or any) hits, whatever the backend.
+"""One call for closest (or any) hits, whatever the target and the backend.
 
-``"numpy"`` is the readable reference (:mod:`bvhlab.traverse`); ``"warp-cpu"`` and
-``"warp-cuda"`` run the kernels of :mod:`bvhlab.kernels` (:mod:`bvhlab.backends.warp_trace`). Every backend
-returns the same hits on the same rays.
+``trace(target, rays, backend=..., options=..., **kwargs)`` takes a :class:`~bvhlab.core.bvh.BVH`
+or a :class:`~bvhlab.tlas.TLAS` over instances. ``"numpy"`` is the readable reference
+(:mod:`bvhlab.traverse`, :func:`bvhlab.tlas.intersect`); ``"warp-cpu"`` and ``"warp-cuda"`` run
+the kernels of :mod:`bvhlab.kernels` (:mod:`bvhlab.backends.warp_trace`). Every backend returns
+the same hits on the same rays, with the same options (:class:`TraceOptions`), robust by default
+(watertight triangles, conservative slab test).
 """
 
 from __future__ import annotations
 
+from bvhlab import tlas as _tlas
+from bvhlab import traverse
+from bvhlab.backends import warp_trace
 from bvhlab.core.bvh import BVH
+from bvhlab.core.intersection import (
+    DEFAULT_INTERSECTION,
+    INTERSECTIONS,
+    ORDERS,
+    TraceOptions,
+    options_from,
+)
 from bvhlab.core.rays import Hits, Rays
 
+#: The backends, by name: the one list the CLI, the benchmarks and the renderer read.
 BACKENDS = ("numpy", "warp-cpu", "warp-cuda")
 
+__all__ = ["BACKENDS", "DEFAULT_INTERSECTION", "INTERSECTIONS", "ORDERS", "TraceOptions", "trace"]
 
-def trace(bvh: BVH, rays: Rays, backend: str = "numpy", **options) -> Hits:
-    """Hits of ``rays`` against ``bvh`` on ``backend``.
 
-    ``options`` go to the backend: ``order``, ``any_hit``, ``counters``, ``threads``,
-    ``det_epsilon`` (see :func:`bvhlab.traverse.intersect`).
+def check_backend(backend: str) -> str:
+    """``backend`` if it is one of :data:`BACKENDS`, else a clear ``ValueError``."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
+    return backend
+
+
+def trace(
+    target: BVH | _tlas.TLAS,
+    rays: Rays,
+    *,
+    backend: str = "numpy",
+    options: TraceOptions | None = None,
+    **kwargs,
+) -> Hits:
+    """Hits of ``rays`` against ``target`` on ``backend``.
+
+    Parameters
+    ----------
+    target : BVH or TLAS
+        One mesh's tree, or a TLAS over instances (``inst_prim`` then packs the instance id).
+    rays : Rays
+    backend : {"numpy", "warp-cpu", "warp-cuda"}
+    options : TraceOptions, optional
+        ``any_hit``, ``order``, ``intersection`` (a name of :data:`INTERSECTIONS`; default
+        ``"watertight-conservative"``, the series' test is ``"mt-series"``), ``counters``,
+        ``threads``.
+    **kwargs
+        The same fields one by one, replacing those of ``options``.
+
+    Returns
+    -------
+    Hits
+        One 16-byte record per ray; with ``counters=True`` also ``nodes_visited`` and
+        ``tris_tested``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown backend or option, a target that is neither BVH nor TLAS, or a warp
+        backend that is not there (no silent fallback).
     """
-    if backend == "numpy":
-        from bvhlab.traverse import intersect
-
-        return intersect(bvh, rays, **options)
-    if backend in ("warp-cpu", "warp-cuda"):
-        from bvhlab.backends.warp_trace import intersect
-
-        return intersect(bvh, rays, backend=backend, **options)
-    raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
+    options = options_from(options, kwargs)
+    check_backend(backend)
+    if isinstance(target, _tlas.TLAS):
+        if backend == "numpy":
+            return _tlas.intersect(target, rays, options=options)
+        return warp_trace.intersect_instanced(target, rays, backend=backend, options=options)
+    if isinstance(target, BVH):
+        if backend == "numpy":
+            return traverse.intersect(target, rays, options=options)
+        return warp_trace.intersect(target, rays, backend=backend, options=options)
+    raise ValueError(
+        f"trace needs a BVH or a TLAS, got {type(target).__name__} "
+        "(build one first, e.g. bvhlab.builders.build_bvh(mesh, 'binned'))"
+    )

@@ -1,57 +1,83 @@
 """Closest-hit traversal in numpy: the readable reference of the warp kernels.
 
-The loop runs once per traversal *step*, for all rays still working at once (a wavefront). In
-every step each ray is at one node:
+Read this beside :mod:`bvhlab.kernels.traverse`: the same steps in the same order, the same names.
+The loop here runs once per traversal *step*, for all rays still working at once (a wavefront);
+a kernel thread walks one ray to the end. In every step each ray is at one node:
 
-* a leaf: test its triangles (Möller–Trumbore), keep the closest hit, pop the next node;
+* a leaf: test its triangles (the intersection variant's test), keep the closest hit, pop;
 * an interior node: slab-test both children against the ray and its current closest ``t``;
-  ``order="near"`` (article 2) descends into the nearer child and pushes the farther one,
-  ``order="unordered"`` (article 1) takes the left child first, whatever the distances;
-  with no child hit, pop.
+  ``near_first`` (``order="near"``, article 2) descends into the nearer child and pushes the
+  farther one, else (``order="unordered"``, article 1) the left child first; with no child hit,
+  pop.
 
 A ray is done when it pops from an empty stack. Each ray has its own stack of
-:data:`bvhlab.core.bvh.MAX_DEPTH` entries, which the builders' depth limit guarantees is enough.
+:data:`bvhlab.core.bvh.MAX_TREE_DEPTH` entries, which the builders' depth cap guarantees is
+enough. A hit counts for ``t_min < t < t_max``, with ``t_min`` from the scene's scale and the
+direction's length (:func:`bvhlab.core.intersection.interval_start`). Memory per step is
+bounded: a step tests at most :data:`PAIRS_PER_STEP` ray-triangle pairs at once, whatever the
+leaf sizes.
+
+The default intersection is watertight + conservative slab (robust); the series' Möller–Trumbore
+is ``intersection="mt-series"`` (see :data:`bvhlab.core.intersection.INTERSECTIONS`).
 """
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 
-from bvhlab.core.bvh import BVH, MAX_DEPTH, ROOT
+from bvhlab.core.bvh import BVH, MAX_TREE_DEPTH, ROOT
+from bvhlab.core.intersection import (
+    CONSERVATIVE_FAR,
+    DEFAULT_INTERSECTION,
+    DET_EPSILON,
+    INTERSECTIONS,
+    NO_HIT,
+    ORDERS,
+    SERIES_DET_EPSILON,
+    T_MIN_RELATIVE,
+    Intersection,
+    TraceOptions,
+    interval_start,
+    options_from,
+    scene_scale,
+)
+from bvhlab.core.parallel import run_chunked
 from bvhlab.core.rays import MISS, Hits, Rays
 
-#: The series' Möller–Trumbore rejects a triangle when ``|det| < 0.0001`` (ray nearly parallel to
-#: its plane). ``det`` is ``-dot(direction, e1 x e2)``: twice the triangle's area times the cosine
-#: to its normal, so this absolute threshold depends on the mesh's scale. On bunny.obj (twice
-#: the median area 2e-5) it rejects almost every triangle; on armadillo.tri every hit steeper
-#: than about 84 degrees. Pass ``det_epsilon=SERIES_DET_EPSILON`` to get the series' test.
-SERIES_DET_EPSILON = 1e-4
-#: The default: reject only ``det == 0`` (a ray exactly parallel to the plane), scale-free.
-DET_EPSILON = 0.0
-#: A hit must lie at ``t > T_MIN`` (the series' 0.0001), which keeps a ray from hitting the
-#: surface it starts on.
-T_MIN = 1e-4
-#: "No hit" distance of the slab test.
-NO_HIT = np.float32(np.inf)
-#: Reciprocal direction components are clamped to +-BIG_INVERSE (the series' 1e30), so that an
-#: axis-parallel ray starting exactly on a slab plane computes ``0 * 1e30 = 0``, not the NaN of
-#: ``0 * inf``: such a ray counts as inside that slab (it touches the box).
-BIG_INVERSE = np.float32(1e30)
-#: Ize's conservative slab test (JCGT 2013) widens each box's exit distance by this factor,
-#: ``1 + 2 gamma(3)`` with ``gamma(n) = n u / (1 - n u)``, ``u = 2**-24``: the worst rounding of
-#: the three float32 operations behind a slab distance, so a box is never missed by rounding.
-CONSERVATIVE_FAR = np.float32(1 + 2 * (3 * 2.0**-24) / (1 - 3 * 2.0**-24))
+__all__ = [
+    "CONSERVATIVE_FAR",
+    "DEFAULT_INTERSECTION",
+    "DET_EPSILON",
+    "INTERSECTIONS",
+    "NO_HIT",
+    "ORDERS",
+    "SERIES_DET_EPSILON",
+    "T_MIN_RELATIVE",
+    "intersect",
+    "intersect_boxes",
+    "intersect_triangles",
+    "intersect_triangles_watertight",
+    "inverse_directions",
+    "visited_nodes",
+]
+
 #: Rays per chunk when traversing on several threads.
 CHUNK = 1 << 16
-
-ORDERS = ("near", "unordered")
+#: Most ray-triangle pairs tested at once in one step (bounds the step's temporaries to some
+#: tens of MB, even for rays in a leaf of millions of triangles).
+PAIRS_PER_STEP = 1 << 17
 
 
 def intersect_triangles(
-    origins, directions, v0, v1, v2, dtype=np.float32, det_epsilon: float = DET_EPSILON
+    origins,
+    directions,
+    v0,
+    v1,
+    v2,
+    *,
+    t_min=0.0,
+    dtype=np.float32,
+    det_epsilon: float = DET_EPSILON,
 ):
     """Möller–Trumbore for pairs of rays and triangles, elementwise.
 
@@ -59,12 +85,14 @@ def intersect_triangles(
     ----------
     origins, directions, v0, v1, v2 : (..., 3) arrays
         Broadcast against each other; computed in ``dtype``.
+    t_min : float or (...) array
+        Start of the ray interval (hits need ``t > t_min``).
 
     Returns
     -------
     t, u, v : (...) arrays of ``dtype``
         ``t`` is inf where the ray misses the triangle (``det == 0`` or ``|det| < det_epsilon``,
-        ``u`` or ``v`` outside the triangle, or ``t <= T_MIN``); edges and corners count as
+        ``u`` or ``v`` outside the triangle, or ``t <= t_min``); edges and corners count as
         inside.
     """
     o, d, a, b, c = (_xyz(x, dtype) for x in (origins, directions, v0, v1, v2))
@@ -79,11 +107,11 @@ def intersect_triangles(
     q = _cross(s, edge1)
     v = f * _dot(d, q)
     t = f * _dot(edge2, q)
-    miss = parallel | (u < 0) | (u > 1) | (v < 0) | (u + v > 1) | ~(t > T_MIN)
+    miss = parallel | (u < 0) | (u > 1) | (v < 0) | (u + v > 1) | ~(t > t_min)
     return np.where(miss, dtype(np.inf), t), u, v
 
 
-def intersect_triangles_watertight(origins, directions, v0, v1, v2, dtype=np.float32):
+def intersect_triangles_watertight(origins, directions, v0, v1, v2, *, t_min=0.0, dtype=np.float32):
     """The watertight ray-triangle test of Woop, Benthin and Wald (JCGT 2013), elementwise.
 
     The triangle is moved into a frame where the ray runs along +z from the origin (a
@@ -92,8 +120,8 @@ def intersect_triangles_watertight(origins, directions, v0, v1, v2, dtype=np.flo
     shared edge or vertex cannot slip between them. The sheared 2D corners are float32, as in
     the paper; the edge functions are evaluated in float64, where the products of float32
     values are exact, so their signs are exact (the paper falls back to double only for exact
-    zeros, which mixes precisions between neighbours). Edges count as inside. Same outputs as
-    :func:`intersect_triangles` (``u``, ``v`` the weights of ``v1``, ``v2``).
+    zeros, which mixes precisions between neighbours). Edges count as inside. Same inputs and
+    outputs as :func:`intersect_triangles` (``u``, ``v`` the weights of ``v1``, ``v2``).
     """
     o, d, a, b, c = (np.asarray(x, dtype) for x in (origins, directions, v0, v1, v2))
     shape = np.broadcast_shapes(o.shape, d.shape, a.shape, b.shape, c.shape)
@@ -126,7 +154,7 @@ def intersect_triangles_watertight(origins, directions, v0, v1, v2, dtype=np.flo
     bad = outside | (det == 0)
     det = np.where(bad, 1, det)
     t = ((U * z[0] + V * z[1] + W * z[2]) / det).astype(dtype)
-    miss = bad | ~(t > T_MIN)
+    miss = bad | ~(t > t_min)
     return (np.where(miss, dtype(np.inf), t), (V / det).astype(dtype), (W / det).astype(dtype))
 
 
@@ -143,126 +171,135 @@ def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def intersect_boxes(origins, inv_directions, t_best, box_min, box_max, conservative=False):
+def intersect_boxes(origins, inv_directions, t_best, box_min, box_max, far_scale=1.0):
     """Slab test of rays against boxes, elementwise (float32, as in article 2).
 
-    ``inv_directions`` come from :func:`safe_inverse`. Returns the entry distance, or
-    :data:`NO_HIT` where the ray misses the box, the box lies behind the ray, or it starts
-    beyond ``t_best``. ``conservative`` multiplies the exit distance by :data:`CONSERVATIVE_FAR`.
+    Parameters
+    ----------
+    origins, inv_directions : (..., 3) float32
+        ``inv_directions`` from :func:`inverse_directions` (``+-inf`` for a zero component).
+    t_best : (...) float32
+        The ray's closest hit so far: a box that starts beyond it is culled.
+    box_min, box_max : (..., 3) float32
+    far_scale : float
+        Factor on the exit distance: 1, or :data:`CONSERVATIVE_FAR` for Ize's conservative test.
+
+    Returns
+    -------
+    (...) float32
+        The entry distance, or :data:`NO_HIT` where the ray misses the box, the box lies behind
+        the ray, or it starts beyond ``t_best``.
+
+    Each slab is entered at the plane on the side the direction's sign bit points away from
+    (``-0.0`` counts as negative) and the distances combine by ``fmax``/``fmin``, which skip a
+    NaN. A ray that lies in a face plane (zero direction component, origin on the plane) gets
+    ``0 * inf = NaN`` for that plane: it is skipped, so the slab is unbounded on that side and
+    the ray counts as inside, for min and max faces and for +0.0 and -0.0 alike. A box whose
+    exit is at ``t = 0`` (the ray starts on it) is hit.
     """
-    t_near, t_far = -NO_HIT, NO_HIT
-    for k in range(3):  # the three slabs
-        t1 = (box_min[..., k] - origins[..., k]) * inv_directions[..., k]
-        t2 = (box_max[..., k] - origins[..., k]) * inv_directions[..., k]
-        t_near = np.maximum(t_near, np.minimum(t1, t2))
-        t_far = np.minimum(t_far, np.maximum(t1, t2))
-    if conservative:
-        t_far = t_far * CONSERVATIVE_FAR
-    hit = (t_far >= t_near) & (t_near < t_best) & (t_far > 0)
-    return np.where(hit, t_near, NO_HIT)
+    t_near = np.full(np.broadcast_shapes(np.shape(t_best), box_min.shape[:-1]), -NO_HIT)
+    t_far = np.full(t_near.shape, NO_HIT)
+    with np.errstate(invalid="ignore"):
+        for k in range(3):  # the three slabs
+            negative = np.signbit(inv_directions[..., k])
+            near_plane = np.where(negative, box_max[..., k], box_min[..., k])
+            far_plane = np.where(negative, box_min[..., k], box_max[..., k])
+            t_near = np.fmax(t_near, (near_plane - origins[..., k]) * inv_directions[..., k])
+            t_far = np.fmin(t_far, (far_plane - origins[..., k]) * inv_directions[..., k])
+    t_far = t_far * np.float32(far_scale)
+    hit = (t_far >= t_near) & (t_near < t_best) & (t_far >= 0)
+    return np.where(hit, t_near, NO_HIT).astype(np.float32)
 
 
-def safe_inverse(directions: np.ndarray) -> np.ndarray:
-    """``1 / directions`` in float32, clamped to ``+-BIG_INVERSE`` (sign of the zero kept)."""
+def inverse_directions(directions: np.ndarray) -> np.ndarray:
+    """``1 / directions`` in float32; a zero component gives ``+inf`` or ``-inf`` by the sign
+    of the zero (the slab test reads that sign)."""
     with np.errstate(divide="ignore", over="ignore"):
-        inv = np.float32(1) / directions.astype(np.float32)
-    big = ~(np.abs(inv) < BIG_INVERSE)
-    return np.where(big, np.copysign(BIG_INVERSE, inv), inv).astype(np.float32)
+        return np.float32(1) / np.asarray(directions, np.float32)
 
 
 def intersect(
     bvh: BVH,
     rays: Rays,
-    order: str = "near",
-    counters: bool = False,
-    threads: int | None = 1,
-    det_epsilon: float = DET_EPSILON,
-    any_hit: bool = False,
-    watertight: bool = False,
-    conservative: bool = False,
-):
-    """Closest hits of ``rays`` against ``bvh``.
+    *,
+    options: TraceOptions | None = None,
+    **kwargs,
+) -> Hits:
+    """Closest (or any) hits of ``rays`` against ``bvh``: the numpy backend of
+    :func:`bvhlab.trace.trace`.
 
     Parameters
     ----------
     bvh : BVH
     rays : Rays
-    order : {"near", "unordered"}
-        Near child first (article 2) or left child first (article 1).
-    counters : bool
-        Also return per-ray counts of nodes visited and triangles tested.
-    threads : int or None
-        Threads over chunks of :data:`CHUNK` rays; ``None`` for one per core. numpy releases the
-        GIL inside its loops, so threads overlap.
-    det_epsilon : float
-        Möller–Trumbore's parallel threshold (see :data:`SERIES_DET_EPSILON`).
-    any_hit : bool
-        Stop a ray after the first leaf that holds a hit (occlusion, shadow rays): the hit is
-        some hit below ``t_max``, not necessarily the closest.
-    watertight : bool
-        Use :func:`intersect_triangles_watertight` instead of Möller–Trumbore
-        (``det_epsilon`` then plays no part).
-    conservative : bool
-        Ize's conservative slab test (:data:`CONSERVATIVE_FAR`).
+    options : TraceOptions, optional
+    **kwargs
+        :class:`~bvhlab.core.intersection.TraceOptions` fields (``any_hit``, ``order``,
+        ``intersection``, ``counters``, ``threads``), replacing those of ``options``. numpy
+        releases the GIL inside its loops, so threads (over chunks of :data:`CHUNK` rays)
+        overlap.
 
     Returns
     -------
     Hits
-        One record per ray.
-    nodes_visited, tris_tested : (N,) int32
-        Only with ``counters=True``.
+        One record per ray; with ``counters=True`` also ``nodes_visited`` and ``tris_tested``.
     """
-    if order not in ORDERS:
-        raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
-    if not isinstance(rays, Rays):
-        raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
+    options = options_from(options, kwargs)
+    _check_inputs(bvh, rays)
     n = len(rays)
     record = Hits.empty(n).record
     visited = np.zeros(n, np.int32)
     tested = np.zeros(n, np.int32)
-    threads = os.cpu_count() if threads is None else int(threads)
-    bounds = list(range(0, n, CHUNK)) + [n]
-    chunks = list(zip(bounds[:-1], bounds[1:]))
+    t_min = interval_start(rays.directions, root_scale(bvh.nodes))
+    variant = options.variant
 
-    def run(chunk):
-        lo, hi = chunk
+    def run(lo: int, hi: int) -> None:
         _traverse(
             bvh,
             rays[lo:hi],
-            order,
-            det_epsilon,
-            any_hit,
-            watertight,
-            conservative,
+            t_min[lo:hi],
+            variant,
+            options.near_first,
+            options.any_hit,
             record[lo:hi],
             visited[lo:hi],
             tested[lo:hi],
         )
 
-    if threads > 1 and len(chunks) > 1:
-        with ThreadPoolExecutor(threads) as pool:
-            list(pool.map(run, chunks))
-    else:
-        for chunk in chunks:
-            run(chunk)
-    hits = Hits(record)
-    return (hits, visited, tested) if counters else hits
+    run_chunked(run, n, CHUNK, options.threads)
+    if options.counters:
+        return Hits(record, nodes_visited=visited, tris_tested=tested)
+    return Hits(record)
 
 
-def visited_nodes(bvh: BVH, rays: Rays, **options) -> list[np.ndarray]:
+def root_scale(nodes: np.ndarray) -> np.float32:
+    """:func:`~bvhlab.core.intersection.scene_scale` of a tree's root box."""
+    return scene_scale(nodes["aabb_min"][ROOT], nodes["aabb_max"][ROOT])
+
+
+def _check_inputs(bvh, rays) -> None:
+    if not isinstance(bvh, BVH):
+        raise ValueError(f"expected a bvhlab BVH, got {type(bvh).__name__}")
+    if not isinstance(rays, Rays):
+        raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
+
+
+def visited_nodes(
+    bvh: BVH, rays: Rays, *, options: TraceOptions | None = None, **kwargs
+) -> list[np.ndarray]:
     """The nodes each ray visits, in order: a list of (k,) int64 arrays, one per ray (for
-    pictures and teaching; ``options`` as in :func:`intersect`)."""
-    log = []
-    record = Hits.empty(len(rays)).record
+    pictures and teaching; options as in :func:`intersect`; one thread)."""
+    options = options_from(options, kwargs)
+    _check_inputs(bvh, rays)
+    log: list[tuple[np.ndarray, np.ndarray]] = []
     _traverse(
         bvh,
         rays,
-        options.get("order", "near"),
-        options.get("det_epsilon", DET_EPSILON),
-        options.get("any_hit", False),
-        options.get("watertight", False),
-        options.get("conservative", False),
-        record,
+        interval_start(rays.directions, root_scale(bvh.nodes)),
+        options.variant,
+        options.near_first,
+        options.any_hit,
+        Hits.empty(len(rays)).record,
         np.zeros(len(rays), np.int32),
         np.zeros(len(rays), np.int32),
         log,
@@ -276,18 +313,68 @@ def visited_nodes(bvh: BVH, rays: Rays, **options) -> list[np.ndarray]:
     return np.split(node, np.searchsorted(ray, np.arange(1, len(rays))))
 
 
+def test_leaf(
+    origins: np.ndarray,
+    directions: np.ndarray,
+    t_min: np.ndarray,
+    v0: np.ndarray,
+    v1: np.ndarray,
+    v2: np.ndarray,
+    first: np.ndarray,
+    count: np.ndarray,
+    variant: Intersection,
+):
+    """Every triangle of one leaf per ray; the closest hit of each ray.
+
+    ``origins``, ``directions`` (K, 3), ``t_min`` (K,): the rays at a leaf; ``first``, ``count``
+    (K,): the leaf's slots (into ``v0``, ``v1``, ``v2``, the corners in leaf order). The pairs
+    are taken :data:`PAIRS_PER_STEP` at a time (a loop over chunks of pairs, for bounded
+    memory). Returns ``(t, u, v, slot)`` (K,) of the first slot that reaches the smallest ``t``
+    (``t`` inf and ``slot`` -1 where nothing is hit), the order the kernels test in.
+    """
+    k = len(first)
+    best_t = np.full(k, NO_HIT)
+    best_u = np.zeros(k, np.float32)
+    best_v = np.zeros(k, np.float32)
+    best_slot = np.full(k, -1, np.int64)
+    ends = np.cumsum(count)
+    starts = ends - count
+    total = int(ends[-1]) if k else 0
+    for lo in range(0, total, PAIRS_PER_STEP):  # chunks of pairs (memory), not of triangles
+        pair = np.arange(lo, min(total, lo + PAIRS_PER_STEP))
+        ray = np.searchsorted(ends, pair, side="right")  # the ray (row) of every pair
+        slot = first[ray] + (pair - starts[ray])
+        args = (origins[ray], directions[ray], v0[slot], v1[slot], v2[slot])
+        if variant.watertight:
+            t, u, v = intersect_triangles_watertight(*args, t_min=t_min[ray])
+        else:
+            t, u, v = intersect_triangles(*args, t_min=t_min[ray], det_epsilon=variant.det_epsilon)
+        # the closest pair of each ray in this chunk (the first on a tie), then against the
+        # closest of the earlier chunks (earlier wins a tie)
+        rows, row_start = np.unique(ray, return_index=True)
+        t_chunk = np.minimum.reduceat(t, row_start)
+        index = np.arange(len(t))
+        at = np.minimum.reduceat(
+            np.where(t == np.repeat(t_chunk, np.diff(np.append(row_start, len(t)))), index, len(t)),
+            row_start,
+        )
+        closer = t_chunk < best_t[rows]
+        rows, at = rows[closer], at[closer]
+        best_t[rows], best_u[rows], best_v[rows], best_slot[rows] = t[at], u[at], v[at], slot[at]
+    return best_t, best_u, best_v, best_slot
+
+
 def _traverse(
     bvh: BVH,
     rays: Rays,
-    order: str,
-    det_epsilon,
-    any_hit,
-    watertight,
-    conservative,
-    record,
-    visited,
-    tested,
-    log=None,
+    t_min: np.ndarray,
+    variant: Intersection,
+    near_first: bool,
+    any_hit: bool,
+    record: np.ndarray,
+    visited: np.ndarray,
+    tested: np.ndarray,
+    log: list | None = None,
 ) -> None:
     nodes, tri_index = bvh.nodes, bvh.tri_index
     # plain arrays of what the loop reads; sibling boxes side by side, fetched as one pair
@@ -302,74 +389,59 @@ def _traverse(
     v0, v1, v2 = (
         np.ascontiguousarray(tri[k][tri_index]) for k in ("vertex0", "vertex1", "vertex2")
     )
+    far_scale = variant.far_scale
     origins, directions = rays.origins, rays.directions
-    inv_directions = safe_inverse(directions)
+    inv_directions = inverse_directions(directions)
     t_best = rays.t_max.copy()
     hit_u = np.zeros(len(rays), np.float32)
     hit_v = np.zeros(len(rays), np.float32)
     hit_slot = np.full(len(rays), -1, np.int64)
-    stack = np.empty((len(rays), MAX_DEPTH), np.uint32)
+    stack = np.empty((len(rays), MAX_TREE_DEPTH), np.uint32)
     depth = np.zeros(len(rays), np.int64)
 
     # start at the root, for the rays that hit its box
     entry = intersect_boxes(
-        origins, inv_directions, t_best, box[ROOT, :3], box[ROOT, 3:], conservative
+        origins, inv_directions, t_best, box[ROOT, :3], box[ROOT, 3:], far_scale
     )
     ray = np.flatnonzero(entry < NO_HIT)
     node = np.full(len(ray), ROOT, np.int64)
-    while len(ray):
+    while len(ray):  # a loop over traversal steps
         visited[ray] += 1
         if log is not None:
             log.append((ray.copy(), node.copy()))
         leaf = is_leaf[node]
         pop = np.zeros(len(ray), bool)
+        done_early = np.zeros(len(ray), bool)
 
-        # leaves: test every triangle, keep the closest
+        # a leaf: test every triangle, keep the closest
         if leaf.any():
             lr, ln = ray[leaf], node[leaf]
             count, first = count_of[ln], first_of[ln]
             tested[lr] += count
-            pair_ray = np.repeat(lr, count)
-            starts = np.cumsum(count) - count
-            slot = np.repeat(first - starts, count) + np.arange(count.sum())
-            if watertight:
-                t, u, v = intersect_triangles_watertight(
-                    origins[pair_ray], directions[pair_ray], v0[slot], v1[slot], v2[slot]
-                )
-            else:
-                t, u, v = intersect_triangles(
-                    origins[pair_ray],
-                    directions[pair_ray],
-                    v0[slot],
-                    v1[slot],
-                    v2[slot],
-                    det_epsilon=det_epsilon,
-                )
-            t_leaf = np.minimum.reduceat(t, starts)
-            closer = t_leaf < t_best[lr]
-            if closer.any():
-                # the first pair of each ray that reaches the minimum
-                at = np.minimum.reduceat(
-                    np.where(t == np.repeat(t_leaf, count), np.arange(len(t)), len(t)), starts
-                )[closer]
-                cr = lr[closer]
-                t_best[cr], hit_u[cr], hit_v[cr], hit_slot[cr] = t[at], u[at], v[at], slot[at]
+            t, u, v, slot = test_leaf(
+                origins[lr], directions[lr], t_min[lr], v0, v1, v2, first, count, variant
+            )
+            closer = t < t_best[lr]
+            cr = lr[closer]
+            t_best[cr], hit_u[cr], hit_v[cr], hit_slot[cr] = (
+                t[closer],
+                u[closer],
+                v[closer],
+                slot[closer],
+            )
             pop[leaf] = True
-            if any_hit:  # a ray with a hit is done: it pops into "empty" below
-                found = np.zeros(len(ray), bool)
-                found[leaf] = hit_slot[lr] >= 0
-                pop &= ~found
-                done_early = found
+            if any_hit:  # a ray with a hit is done
+                done_early[leaf] = hit_slot[lr] >= 0
+                pop &= ~done_early
 
-        # interior nodes: test both children, go to the first hit, push the other
+        # an interior node: test both children, go to the first hit, push the other
         inner = ~leaf
         if inner.any():
             ir, left = ray[inner], first_of[node[inner]]
             o, inv, tb = origins[ir, None], inv_directions[ir, None], t_best[ir, None]
             pair = pair_box[left >> 1]  # (k, 2, 6): both children's boxes
-            dist = intersect_boxes(o, inv, tb, pair[..., :3], pair[..., 3:], conservative)
-            near = np.zeros(len(ir), np.int64)
-            if order == "near":
+            dist = intersect_boxes(o, inv, tb, pair[..., :3], pair[..., 3:], far_scale)
+            if near_first:
                 near = (dist[:, 1] < dist[:, 0]).astype(np.int64)
             else:
                 near = (dist[:, 0] == NO_HIT).astype(np.int64)
@@ -385,9 +457,7 @@ def _traverse(
             pop[inner] = ~go
 
         # pop; rays with an empty stack are done
-        empty = pop & (depth[ray] == 0)
-        if any_hit and leaf.any():
-            empty |= done_early
+        empty = (pop & (depth[ray] == 0)) | done_early
         take = pop & ~empty
         tr = ray[take]
         depth[tr] -= 1

@@ -41,7 +41,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from bvhlab import shading
+from bvhlab.core.parallel import map_threads
 from bvhlab.core.rays import Hits, Rays
+from bvhlab.trace import BACKENDS, trace
 
 #: Largest path depth (reflections + refractions); the kernel's pending-ray stack holds this.
 MAX_DEPTH = 8
@@ -58,7 +60,6 @@ SHADOW_SHORTEN = 1e-4
 #: Pixels per side of a render tile: small for warp-cpu (tiles spread over the cores), larger for
 #: numpy (each tile is one wavefront; bigger ones amortise numpy's per-call cost).
 TILE = {"warp-cpu": 64, "numpy": 256}
-BACKENDS = ("numpy", "warp-cpu", "warp-cuda")
 
 
 @dataclass(eq=False)
@@ -295,11 +296,7 @@ def offset_distance(points: np.ndarray, relative: float, absolute: float) -> np.
 
 
 def _closest(scene: Scene, origins, directions, t_max=None, any_hit=False) -> Hits:
-    from bvhlab.tlas import intersect
-
-    return intersect(
-        scene.shaded.tlas, Rays(origins, directions, t_max), any_hit=any_hit, threads=None
-    )
+    return trace(scene.shaded.tlas, Rays(origins, directions, t_max), any_hit=any_hit)
 
 
 def _dot(a, b):
@@ -567,14 +564,8 @@ def render(
             bar.update(1)
             return n
 
-        if backend == "warp-cpu":
-            import os
-            from concurrent.futures import ThreadPoolExecutor
-
-            with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
-                cast = sum(pool.map(run, parts))
-        else:
-            cast = sum(run(part) for part in parts)  # a loop over tiles
+        # warp-cpu: a tile per thread, one thread per core; numpy: one tile after another
+        cast = sum(map_threads(run, parts, None if backend == "warp-cpu" else 1))
         bar.close()
     # the frame buffer: a float32 RGB accumulator over the samples of each pixel
     image = np.zeros((height, width, 3), np.float32)

@@ -3,33 +3,45 @@
 Read this beside :mod:`bvhlab.traverse`: the same names, the same steps, the same order. The numpy
 reference advances all rays one step at a time; here each thread walks one ray to the end.
 
-* :func:`intersect_box` is the slab test of ``traverse.intersect_boxes``, on reciprocals clamped
-  by :func:`safe_inverse` exactly as ``traverse.safe_inverse`` clamps them;
+* :func:`interval_start` is ``core.intersection.interval_start``, the ray's ``t_min``;
+* :func:`intersect_box` is the slab test of ``traverse.intersect_boxes`` (sign-selected planes,
+  NaN skipped, ``far_scale``), on reciprocals from :func:`inverse_direction`;
 * :func:`intersect_triangle` is ``traverse.intersect_triangles`` (Möller–Trumbore, same
-  ``det_epsilon`` rule, same ``T_MIN``);
-* :func:`closest_hit` is ``traverse._traverse``: root box first, then per node either test the
+  ``det_epsilon`` rule) and :func:`intersect_triangle_watertight` is
+  ``traverse.intersect_triangles_watertight``;
+* :func:`test_leaf` is ``traverse.test_leaf``, :func:`visit_children` the interior step, and
+  :func:`traverse_one` is ``traverse._traverse``: root box first, then per node either test the
   leaf's triangles and pop, or test both children, go to the near (or left) one, push the other.
 
-The stack is a fixed array of :data:`STACK_SIZE` entries; the builders cap the depth at
-``bvhlab.bvh.MAX_DEPTH`` so it cannot overflow, and the kernel still counts any push that would
-(``overflow[0]``), so an overflow is reported, never a silent miss. One source serves CPU and CUDA.
+The constants come from :mod:`bvhlab.core.intersection`, :mod:`bvhlab.core.bvh` and
+:mod:`bvhlab.core.rays`, the one place they are defined. The stack is a fixed array of
+:data:`STACK_SIZE` (``MAX_TREE_DEPTH``) entries; the builders cap the depth so it cannot
+overflow, and the kernel still counts any push that would (``overflow[0]``), so an overflow is
+reported, never a silent miss. One source serves CPU and CUDA.
 """
 
 import warp as wp
 
+from bvhlab.core.bvh import MAX_TREE_DEPTH
+from bvhlab.core.intersection import DEFAULT_INTERSECTION, INTERSECTIONS, T_MIN_RELATIVE
+from bvhlab.core.intersection import NO_HIT as _NO_HIT
+from bvhlab.core.rays import MISS as _MISS
+
 # no gradients through traversal: skip generating the adjoint code (half the compile time)
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
-#: Entries of the per-thread traversal stack (== bvhlab.bvh.MAX_DEPTH).
-STACK_SIZE = 64
-#: The series' "no hit" distance for the slab test.
-NO_HIT = wp.constant(float("inf"))
-#: Smallest accepted hit distance (== bvhlab.traverse.T_MIN).
-T_MIN = wp.constant(1.0e-4)
-#: Largest reciprocal direction component (== bvhlab.traverse.BIG_INVERSE).
-BIG_INVERSE = wp.constant(1.0e30)
-#: ``inst_prim`` of a miss (== bvhlab.rays.MISS).
-MISS = wp.constant(wp.uint32(0xFFFFFFFF))
+#: Entries of the per-thread traversal stack.
+STACK_SIZE = MAX_TREE_DEPTH
+#: The "no hit" distance.
+NO_HIT = wp.constant(float(_NO_HIT))
+#: ``t_min`` as a fraction of the scene's largest coordinate.
+T_MIN_RELATIVE_K = wp.constant(float(T_MIN_RELATIVE))
+#: ``inst_prim`` of a miss.
+MISS = wp.constant(wp.uint32(int(_MISS)))
+_DEFAULT = INTERSECTIONS[DEFAULT_INTERSECTION]
+DEFAULT_WATERTIGHT = wp.constant(int(_DEFAULT.watertight))
+DEFAULT_DET_EPSILON = wp.constant(float(_DEFAULT.det_epsilon))
+DEFAULT_FAR_SCALE = wp.constant(float(_DEFAULT.far_scale))
 
 
 @wp.struct
@@ -62,15 +74,55 @@ class Hit:
     inst_prim: wp.uint32
 
 
+@wp.struct
+class Variant:
+    """``core.intersection.Intersection`` as the kernels read it (``far_scale`` for
+    ``conservative``)."""
+
+    watertight: int
+    det_epsilon: float
+    far_scale: float
+    two_sided: int
+
+
 @wp.func
-def safe_inverse(d: float):
-    # 1/d, clamped to +-BIG_INVERSE: keeps 0 * inf (a NaN) out of the slab test
-    inv = 1.0 / d
-    if not (wp.abs(inv) < BIG_INVERSE):
-        if d < 0.0 or (d == 0.0 and 1.0 / d < 0.0):
-            return -BIG_INVERSE
-        return BIG_INVERSE
-    return inv
+def default_variant():
+    """The default variant (``core.intersection.DEFAULT_INTERSECTION``)."""
+    variant = Variant()
+    variant.watertight = DEFAULT_WATERTIGHT
+    variant.det_epsilon = DEFAULT_DET_EPSILON
+    variant.far_scale = DEFAULT_FAR_SCALE
+    variant.two_sided = 0
+    return variant
+
+
+@wp.func
+def scene_scale(root: Node):
+    """The largest absolute coordinate of the root box (``core.intersection.scene_scale``)."""
+    lo = root.aabb_min
+    hi = root.aabb_max
+    return wp.max(
+        wp.max(wp.max(wp.abs(lo[0]), wp.abs(lo[1])), wp.abs(lo[2])),
+        wp.max(wp.max(wp.abs(hi[0]), wp.abs(hi[1])), wp.abs(hi[2])),
+    )
+
+
+@wp.func
+def interval_start(direction: wp.vec3, scale: float):
+    """``t_min = T_MIN_RELATIVE * scale / |direction|``, the length scaled by the largest
+    component (``core.intersection.interval_start``, same operations)."""
+    m = wp.max(wp.max(wp.abs(direction[0]), wp.abs(direction[1])), wp.abs(direction[2]))
+    x = direction[0] / m
+    y = direction[1] / m
+    z = direction[2] / m
+    length = m * wp.sqrt(x * x + y * y + z * z)
+    return (T_MIN_RELATIVE_K * scale) / length
+
+
+@wp.func
+def inverse_direction(direction: wp.vec3):
+    """``traverse.inverse_directions``: 1/d, +-inf for a zero component by the zero's sign."""
+    return wp.vec3(1.0 / direction[0], 1.0 / direction[1], 1.0 / direction[2])
 
 
 @wp.func
@@ -82,17 +134,24 @@ def intersect_box(
     box_max: wp.vec3,
     far_scale: float,
 ):
-    # the three slabs, written out
-    tx1 = (box_min[0] - origin[0]) * inv_direction[0]
-    tx2 = (box_max[0] - origin[0]) * inv_direction[0]
-    ty1 = (box_min[1] - origin[1]) * inv_direction[1]
-    ty2 = (box_max[1] - origin[1]) * inv_direction[1]
-    tz1 = (box_min[2] - origin[2]) * inv_direction[2]
-    tz2 = (box_max[2] - origin[2]) * inv_direction[2]
-    t_near = wp.max(wp.max(-NO_HIT, wp.min(tx1, tx2)), wp.max(wp.min(ty1, ty2), wp.min(tz1, tz2)))
-    t_far = wp.min(wp.min(NO_HIT, wp.max(tx1, tx2)), wp.min(wp.max(ty1, ty2), wp.max(tz1, tz2)))
-    t_far = t_far * far_scale  # 1, or traverse.CONSERVATIVE_FAR for Ize's conservative test
-    if t_far >= t_near and t_near < t_best and t_far > 0.0:
+    """Entry distance or NO_HIT. ``t > t_near`` and ``t < t_far`` skip a NaN (a ray in a face
+    plane), as numpy's ``fmax``/``fmin`` do: such a ray counts as inside."""
+    t_near = -NO_HIT
+    t_far = NO_HIT
+    for k in range(3):  # the three slabs
+        near_plane = box_min[k]
+        far_plane = box_max[k]
+        if inv_direction[k] < 0.0:
+            near_plane = box_max[k]
+            far_plane = box_min[k]
+        t = (near_plane - origin[k]) * inv_direction[k]
+        if t > t_near:
+            t_near = t
+        t = (far_plane - origin[k]) * inv_direction[k]
+        if t < t_far:
+            t_far = t
+    t_far = t_far * far_scale
+    if t_far >= t_near and t_near < t_best and t_far >= 0.0:
         return t_near
     return NO_HIT
 
@@ -104,6 +163,7 @@ def intersect_triangle(
     a: wp.vec3,
     b: wp.vec3,
     c: wp.vec3,
+    t_min: float,
     det_epsilon: float,
     two_sided: int,
 ):
@@ -125,7 +185,7 @@ def intersect_triangle(
     q = wp.cross(s, edge1)
     v = f * wp.dot(direction, q)
     t = f * wp.dot(edge2, q)
-    if u < 0.0 or u > 1.0 or v < 0.0 or u + v > 1.0 or not (t > T_MIN):
+    if u < 0.0 or u > 1.0 or v < 0.0 or u + v > 1.0 or not (t > t_min):
         return wp.vec3(NO_HIT, u, v)
     return wp.vec3(t, u, v)
 
@@ -142,6 +202,7 @@ def intersect_triangle_watertight(
     a: wp.vec3,
     b: wp.vec3,
     c: wp.vec3,
+    t_min: float,
 ):
     """``traverse.intersect_triangles_watertight``: shear into the ray's frame in float32, edge
     functions in float64 (exact products, exact signs). (t, u, v); t = NO_HIT on a miss."""
@@ -167,7 +228,7 @@ def intersect_triangle_watertight(
     zb = wp.float64(rb[kz] / dz)
     zc = wp.float64(rc[kz] / dz)
     t = wp.float32((U * za + V * zb + W * zc) / det)
-    if not (t > T_MIN):
+    if not (t > t_min):
         return wp.vec3(NO_HIT, 0.0, 0.0)
     return wp.vec3(t, wp.float32(V / det), wp.float32(W / det))
 
@@ -186,6 +247,64 @@ def hit_record(found: bool, t: float, u: float, v: float, inst_prim: wp.uint32):
         hit.v = v
         hit.inst_prim = inst_prim
     return hit
+
+
+@wp.func
+def test_leaf(
+    tris: wp.array(dtype=Tri),
+    tri_base: int,
+    first: int,
+    count: int,
+    origin: wp.vec3,
+    direction: wp.vec3,
+    t_min: float,
+    t_best: float,
+    variant: Variant,
+):
+    """Every triangle of a leaf, in slot order; returns (t, u, v, slot) of the first that gets
+    closer than ``t_best`` the most (slot -1: none)."""
+    # the watertight test's ray frame: kz the dominant axis, kx and ky keeping the winding
+    kz = int(0)
+    if wp.abs(direction[1]) > wp.abs(direction[kz]):
+        kz = 1
+    if wp.abs(direction[2]) > wp.abs(direction[kz]):
+        kz = 2
+    kx = (kz + 1) % 3
+    ky = (kx + 1) % 3
+    if direction[kz] < 0.0:
+        swap = kx
+        kx = ky
+        ky = swap
+    dz = direction[kz]
+    sx = direction[kx] / dz
+    sy = direction[ky] / dz
+    best_u = float(0.0)
+    best_v = float(0.0)
+    best_slot = int(-1)
+    for slot in range(first, first + count):
+        tri = tris[tri_base + slot]
+        tuv = wp.vec3()
+        if variant.watertight != 0:
+            tuv = intersect_triangle_watertight(
+                origin, kx, ky, kz, dz, sx, sy, tri.vertex0, tri.vertex1, tri.vertex2, t_min
+            )
+        else:
+            tuv = intersect_triangle(
+                origin,
+                direction,
+                tri.vertex0,
+                tri.vertex1,
+                tri.vertex2,
+                t_min,
+                variant.det_epsilon,
+                variant.two_sided,
+            )
+        if tuv[0] < t_best:
+            t_best = tuv[0]
+            best_u = tuv[1]
+            best_v = tuv[2]
+            best_slot = slot
+    return t_best, best_u, best_v, best_slot
 
 
 @wp.func
@@ -241,11 +360,9 @@ def traverse_one(
     tri_base: int,
     origin: wp.vec3,
     direction: wp.vec3,
+    t_min: float,
     t_max: float,
-    det_epsilon: float,
-    two_sided: int,
-    watertight: int,
-    far_scale: float,
+    variant: Variant,
     near_first: int,
     any_hit: int,
     overflow: wp.array(dtype=wp.int32),
@@ -253,24 +370,8 @@ def traverse_one(
     """Walk one ray through the tree whose root is ``nodes[node_base]`` (its indices are
     relative to ``node_base`` and ``tri_base``: several BLAS share one array);
     returns (t, u, v, slot, nodes visited, triangles tested), slot relative to ``tri_base``."""
-    inv_direction = wp.vec3(
-        safe_inverse(direction[0]), safe_inverse(direction[1]), safe_inverse(direction[2])
-    )
-    # the watertight test's ray frame: kz the dominant axis, kx and ky keeping the winding
-    kz = int(0)
-    if wp.abs(direction[1]) > wp.abs(direction[kz]):
-        kz = 1
-    if wp.abs(direction[2]) > wp.abs(direction[kz]):
-        kz = 2
-    kx = (kz + 1) % 3
-    ky = (kx + 1) % 3
-    if direction[kz] < 0.0:
-        swap = kx
-        kx = ky
-        ky = swap
-    dz = direction[kz]
-    sx = direction[kx] / dz
-    sy = direction[ky] / dz
+    inv_direction = inverse_direction(direction)
+    far_scale = variant.far_scale
     t_best = t_max
     hit_u = float(0.0)
     hit_v = float(0.0)
@@ -282,54 +383,42 @@ def traverse_one(
 
     # start at the root, if the ray hits its box
     node = int(-1)
+    root = nodes[node_base]
     if (
-        intersect_box(
-            origin,
-            inv_direction,
-            t_best,
-            nodes[node_base].aabb_min,
-            nodes[node_base].aabb_max,
-            far_scale,
-        )
+        intersect_box(origin, inv_direction, t_best, root.aabb_min, root.aabb_max, far_scale)
         < NO_HIT
     ):
         node = 0
-    while node >= 0:
+    while node >= 0:  # a loop over traversal steps
         visited += 1
         current = nodes[node_base + node]
         pop = False
         if current.tri_count > wp.uint32(0):
             # a leaf: test every triangle, keep the closest
-            first = int(current.left_first)
             count = int(current.tri_count)
             tested += count
-            for slot in range(first, first + count):
-                tri = tris[tri_base + slot]
-                tuv = wp.vec3()
-                if watertight != 0:
-                    tuv = intersect_triangle_watertight(
-                        origin, kx, ky, kz, dz, sx, sy, tri.vertex0, tri.vertex1, tri.vertex2
-                    )
-                else:
-                    tuv = intersect_triangle(
-                        origin,
-                        direction,
-                        tri.vertex0,
-                        tri.vertex1,
-                        tri.vertex2,
-                        det_epsilon,
-                        two_sided,
-                    )
-                if tuv[0] < t_best:
-                    t_best = tuv[0]
-                    hit_u = tuv[1]
-                    hit_v = tuv[2]
-                    hit_slot = slot
+            t, u, v, slot = test_leaf(
+                tris,
+                tri_base,
+                int(current.left_first),
+                count,
+                origin,
+                direction,
+                t_min,
+                t_best,
+                variant,
+            )
+            if slot >= 0:
+                t_best = t
+                hit_u = u
+                hit_v = v
+                hit_slot = slot
             pop = True
-            if any_hit != 0 and hit_slot >= 0:
+            if any_hit != 0 and hit_slot >= 0:  # a ray with a hit is done
                 node = -1
                 pop = False
         else:
+            # an interior node: test both children, go to the first hit, push the other
             node, depth, pop = visit_children(
                 nodes,
                 node_base,
@@ -343,6 +432,7 @@ def traverse_one(
                 depth,
                 overflow,
             )
+        # pop; a ray with an empty stack is done
         if pop:
             node, depth = pop_node(stack, depth)
     return t_best, hit_u, hit_v, hit_slot, visited, tested
@@ -356,13 +446,10 @@ def closest_hit(
     origins: wp.array(dtype=wp.vec3),
     directions: wp.array(dtype=wp.vec3),
     t_max: wp.array(dtype=float),
-    det_epsilon: float,
-    two_sided: int,
-    watertight: int,
-    far_scale: float,
+    variant: Variant,
     near_first: int,
     any_hit: int,
-    count: int,
+    counters: int,
     hits: wp.array(dtype=Hit),
     visited: wp.array(dtype=wp.int32),
     tested: wp.array(dtype=wp.int32),
@@ -375,18 +462,18 @@ def closest_hit(
     ``any_hit = 1`` stops at the first hit found (shadow rays).
     """
     i = wp.tid()
+    direction = directions[i]
+    t_min = interval_start(direction, scene_scale(nodes[0]))
     t, u, v, slot, n_visited, n_tested = traverse_one(
         nodes,
         tris,
         0,
         0,
         origins[i],
-        directions[i],
+        direction,
+        t_min,
         t_max[i],
-        det_epsilon,
-        two_sided,
-        watertight,
-        far_scale,
+        variant,
         near_first,
         any_hit,
         overflow,
@@ -395,13 +482,13 @@ def closest_hit(
     if slot >= 0:
         prim = tri_index[slot]
     hits[i] = hit_record(slot >= 0, t, u, v, prim)
-    if count != 0:
+    if counters != 0:
         visited[i] = n_visited
         tested[i] = n_tested
 
 
 @wp.func
-def trace_instanced(
+def trace_instanced_counted(
     tlas: wp.array(dtype=Node),
     inst_index: wp.array(dtype=wp.uint32),
     inst_blas: wp.array(dtype=wp.int32),
@@ -413,37 +500,39 @@ def trace_instanced(
     origin: wp.vec3,
     direction: wp.vec3,
     t_max: float,
-    det_epsilon: float,
-    two_sided: int,
-    watertight: int,
-    far_scale: float,
+    variant: Variant,
     any_hit: int,
     overflow: wp.array(dtype=wp.int32),
 ):
     """TLAS + BLAS (stage 6) for one ray: the TLAS is walked nearest box first; at a leaf every
-    instance gets the ray in its object space (direction not renormalised, so ``t`` stays in
-    world units) and its BLAS is walked with ``t_max`` = the closest hit so far. The BLAS of
-    all instances sit in ``blas_nodes``/``blas_tris`` at offsets ``node_base[b]``,
-    ``tri_base[b]``. Mirrors ``bvhlab.tlas.intersect``.
-    Returns (t, u, v, instance, slot, found); slot is relative to the BLAS's ``tri_base``."""
-    inv_direction = wp.vec3(
-        safe_inverse(direction[0]), safe_inverse(direction[1]), safe_inverse(direction[2])
-    )
+    instance gets the ray in its object space (``wp.transform_point`` / ``wp.transform_vector``
+    with the inverse; the direction not renormalised, so ``t`` and ``t_min`` stay in world
+    units) and its BLAS is walked with ``t_max`` = the closest hit so far. The BLAS of all
+    instances sit in ``blas_nodes``/``blas_tris`` at offsets ``node_base[b]``, ``tri_base[b]``.
+    Mirrors ``bvhlab.tlas.intersect``. Returns (t, u, v, instance, slot, found, nodes visited,
+    triangles tested); slot is relative to the BLAS's ``tri_base``."""
+    inv_direction = inverse_direction(direction)
+    far_scale = variant.far_scale
+    t_min = interval_start(direction, scene_scale(tlas[0]))
     t_best = t_max
     hit_u = float(0.0)
     hit_v = float(0.0)
     hit_inst = int(-1)
     hit_slot = int(-1)
     found = int(0)
+    visited = int(0)
+    tested = int(0)
     stack = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
     depth = int(0)
     node = int(-1)
+    root = tlas[0]
     if (
-        intersect_box(origin, inv_direction, t_best, tlas[0].aabb_min, tlas[0].aabb_max, far_scale)
+        intersect_box(origin, inv_direction, t_best, root.aabb_min, root.aabb_max, far_scale)
         < NO_HIT
     ):
         node = 0
     while node >= 0:
+        visited += 1
         current = tlas[node]
         pop = False
         if current.tri_count > wp.uint32(0):
@@ -451,33 +540,23 @@ def trace_instanced(
             for slot in range(first, first + int(current.tri_count)):
                 inst = int(inst_index[slot])
                 m = inverses[inst]
-                o = wp.vec3(
-                    m[0, 0] * origin[0] + m[0, 1] * origin[1] + m[0, 2] * origin[2] + m[0, 3],
-                    m[1, 0] * origin[0] + m[1, 1] * origin[1] + m[1, 2] * origin[2] + m[1, 3],
-                    m[2, 0] * origin[0] + m[2, 1] * origin[1] + m[2, 2] * origin[2] + m[2, 3],
-                )
-                d = wp.vec3(
-                    m[0, 0] * direction[0] + m[0, 1] * direction[1] + m[0, 2] * direction[2],
-                    m[1, 0] * direction[0] + m[1, 1] * direction[1] + m[1, 2] * direction[2],
-                    m[2, 0] * direction[0] + m[2, 1] * direction[1] + m[2, 2] * direction[2],
-                )
                 b = inst_blas[inst]
                 t, u, v, blas_slot, n_visited, n_tested = traverse_one(
                     blas_nodes,
                     blas_tris,
                     node_base[b],
                     tri_base[b],
-                    o,
-                    d,
+                    wp.transform_point(m, origin),
+                    wp.transform_vector(m, direction),
+                    t_min,
                     t_best,
-                    det_epsilon,
-                    two_sided,
-                    watertight,
-                    far_scale,
+                    variant,
                     1,
                     any_hit,
                     overflow,
                 )
+                visited += n_visited
+                tested += n_tested
                 if blas_slot >= 0 and t < t_best:
                     t_best = t
                     hit_u = u
@@ -505,7 +584,44 @@ def trace_instanced(
             )
         if pop:
             node, depth = pop_node(stack, depth)
-    return t_best, hit_u, hit_v, hit_inst, hit_slot, found
+    return t_best, hit_u, hit_v, hit_inst, hit_slot, found, visited, tested
+
+
+@wp.func
+def trace_instanced(
+    tlas: wp.array(dtype=Node),
+    inst_index: wp.array(dtype=wp.uint32),
+    inst_blas: wp.array(dtype=wp.int32),
+    inverses: wp.array(dtype=wp.mat44),
+    blas_nodes: wp.array(dtype=Node),
+    blas_tris: wp.array(dtype=Tri),
+    node_base: wp.array(dtype=wp.int32),
+    tri_base: wp.array(dtype=wp.int32),
+    origin: wp.vec3,
+    direction: wp.vec3,
+    t_max: float,
+    variant: Variant,
+    any_hit: int,
+    overflow: wp.array(dtype=wp.int32),
+):
+    """:func:`trace_instanced_counted` without the counters: (t, u, v, instance, slot, found)."""
+    t, u, v, inst, slot, found, n_visited, n_tested = trace_instanced_counted(
+        tlas,
+        inst_index,
+        inst_blas,
+        inverses,
+        blas_nodes,
+        blas_tris,
+        node_base,
+        tri_base,
+        origin,
+        direction,
+        t_max,
+        variant,
+        any_hit,
+        overflow,
+    )
+    return t, u, v, inst, slot, found
 
 
 @wp.kernel
@@ -523,18 +639,18 @@ def closest_hit_instanced(
     origins: wp.array(dtype=wp.vec3),
     directions: wp.array(dtype=wp.vec3),
     t_max: wp.array(dtype=float),
-    det_epsilon: float,
-    two_sided: int,
-    watertight: int,
-    far_scale: float,
+    variant: Variant,
     any_hit: int,
+    counters: int,
     hits: wp.array(dtype=Hit),
+    visited: wp.array(dtype=wp.int32),
+    tested: wp.array(dtype=wp.int32),
     overflow: wp.array(dtype=wp.int32),
 ):
-    """One thread per ray through :func:`trace_instanced`; ``inst_prim`` packs the instance id
-    above ``prim_bits`` bits of triangle id."""
+    """One thread per ray through :func:`trace_instanced_counted`; ``inst_prim`` packs the
+    instance id above ``prim_bits`` bits of triangle id."""
     i = wp.tid()
-    t, u, v, inst, slot, found = trace_instanced(
+    t, u, v, inst, slot, found, n_visited, n_tested = trace_instanced_counted(
         tlas,
         inst_index,
         inst_blas,
@@ -546,10 +662,7 @@ def closest_hit_instanced(
         origins[i],
         directions[i],
         t_max[i],
-        det_epsilon,
-        two_sided,
-        watertight,
-        far_scale,
+        variant,
         any_hit,
         overflow,
     )
@@ -558,3 +671,6 @@ def closest_hit_instanced(
         b = inst_blas[inst]
         hit_id = (wp.uint32(inst) << wp.uint32(prim_bits)) | blas_tri_index[tri_base[b] + slot]
     hits[i] = hit_record(found != 0, t, u, v, hit_id)
+    if counters != 0:
+        visited[i] = n_visited
+        tested[i] = n_tested

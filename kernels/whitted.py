@@ -10,7 +10,7 @@ a small stack of :data:`PENDING` entries: each bounce leaves at most one ray wai
 
 import warp as wp
 
-from .traverse import NO_HIT, Node, Tri, trace_instanced
+from .traverse import NO_HIT, Node, Tri, default_variant, trace_instanced
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
@@ -140,10 +140,7 @@ def trace(
         origin,
         direction,
         t_max,
-        0.0,
-        0,
-        0,
-        1.0,
+        default_variant(),
         any_hit,
         overflow,
     )

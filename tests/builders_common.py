@@ -7,7 +7,7 @@ from conftest import mesh_named, oracle_answers
 
 from bvhlab import oracle, traverse
 from bvhlab.core import bvh as bvh_module
-from bvhlab.core.bvh import MAX_DEPTH
+from bvhlab.core.bvh import MAX_TREE_DEPTH
 from bvhlab.core.mesh import Mesh
 
 DEGENERATE = {
@@ -49,7 +49,7 @@ def check_invariants(build, name):
 def check_degenerate(build, name):
     tree = build(DEGENERATE[name])
     bvh_module.check(tree)
-    assert tree.depths().max() < MAX_DEPTH
+    assert tree.depths().max() < MAX_TREE_DEPTH
     return tree
 
 

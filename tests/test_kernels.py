@@ -8,7 +8,12 @@ from bvhlab import binned, naive, oracle, sah, traverse
 from bvhlab.core.rays import Rays
 from bvhlab.trace import trace
 
-warp_trace = pytest.importorskip("bvhlab.backends.warp_trace", reason="warp-lang is not installed")
+pytest.importorskip("warp", reason="warp-lang is not installed")
+from bvhlab.backends import warp_trace  # noqa: E402
+from bvhlab.core import bvh, intersection  # noqa: E402
+from bvhlab.core import rays as rays_module  # noqa: E402
+from bvhlab.kernels import traverse as kernels  # noqa: E402
+
 BUILDERS = {"naive": naive.build, "sah": sah.build, "binned": binned.build}
 _trees = {}
 
@@ -25,10 +30,11 @@ def test_warp_cpu_equals_numpy_and_oracle(name):
         t = tree(name, method)
         for key, (rays, t_ref) in oracle_answers(name).items():
             for order in traverse.ORDERS:
-                ref, ref_visited, _ = traverse.intersect(t, rays, order=order, counters=True)
-                got, visited, _ = warp_trace.intersect(t, rays, order=order, counters=True)
+                ref = traverse.intersect(t, rays, order=order, counters=True)
+                got = warp_trace.intersect(t, rays, order=order, counters=True)
                 assert np.array_equal(got.record, ref.record), f"{name}/{method}/{key}/{order}"
-                assert np.array_equal(visited, ref_visited), "same steps as the reference"
+                assert np.array_equal(got.nodes_visited, ref.nodes_visited), "same steps"
+                assert np.array_equal(got.tris_tested, ref.tris_tested), "same tests"
                 assert oracle.agreement(got, t_ref).all(), f"{name}/{method}/{key}/{order}"
 
 
@@ -104,3 +110,44 @@ def test_warp_cuda_equals_numpy():
             np.testing.assert_allclose(
                 got.t[ref.hit], ref.t[ref.hit], rtol=1e-5, atol=1e-6, err_msg=f"{name}/{key}"
             )
+
+
+def test_kernel_constants_are_the_numpy_ones():
+    assert kernels.STACK_SIZE == bvh.MAX_TREE_DEPTH
+    assert float(kernels.NO_HIT) == float(intersection.NO_HIT)
+    assert np.float32(kernels.T_MIN_RELATIVE_K) == np.float32(intersection.T_MIN_RELATIVE)
+    assert int(kernels.MISS) == int(rays_module.MISS)
+    default = intersection.INTERSECTIONS[intersection.DEFAULT_INTERSECTION]
+    assert int(kernels.DEFAULT_WATERTIGHT) == int(default.watertight)
+    assert (
+        np.float32(kernels.DEFAULT_FAR_SCALE) == default.far_scale == intersection.CONSERVATIVE_FAR
+    )
+    assert float(kernels.DEFAULT_DET_EPSILON) == default.det_epsilon
+    # the hit record and node layouts: the same bytes
+    assert (
+        warp_trace._warp().types.type_size_in_bytes(kernels.Hit) == rays_module.HIT_DTYPE.itemsize
+    )
+    assert warp_trace._warp().types.type_size_in_bytes(kernels.Node) == bvh.NODE_DTYPE.itemsize
+
+
+@pytest.mark.parametrize("name", list(intersection.INTERSECTIONS))
+def test_every_variant_is_bit_identical_to_numpy(name):
+    t = tree("spiky:2000")
+    for key, (rays, _) in oracle_answers("spiky:2000").items():
+        ref = traverse.intersect(t, rays, intersection=name, counters=True)
+        got = trace(t, rays, backend="warp-cpu", intersection=name, counters=True)
+        assert np.array_equal(got.record, ref.record), key
+        assert np.array_equal(got.nodes_visited, ref.nodes_visited), key
+
+
+def test_importing_the_kernels_leaves_warp_settings_alone():
+    import subprocess
+    import sys
+
+    code = (
+        "import warp as wp; before = (getattr(wp.config, 'quiet', None), getattr(wp.config, 'log_level', None)); "
+        "import bvhlab.kernels.traverse, bvhlab.kernels.whitted; "
+        "after = (getattr(wp.config, 'quiet', None), getattr(wp.config, 'log_level', None)); "
+        "assert before == after, (before, after)"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

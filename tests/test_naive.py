@@ -29,7 +29,8 @@ def test_leaves_hold_at_most_two_unless_inseparable():
 
 
 def test_depth_is_capped_by_the_stack():
-    from bvhlab.core.bvh import MAX_DEPTH
+    from bvhlab.core.bvh import MAX_TREE_DEPTH
 
     tree = naive.build(DEGENERATE["exponential"])
-    assert tree.depths().max() == MAX_DEPTH - 1  # the cap, not the 120 levels the data asks for
+    # the cap, not the 120 levels the data asks for
+    assert tree.depths().max() == MAX_TREE_DEPTH - 1

@@ -1,7 +1,8 @@
 import numpy as np
-from conftest import mesh_named
+import pytest
+from conftest import mesh_named, ray_sets
 
-from bvhlab import oracle, traverse
+from bvhlab import binned, oracle, traverse
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
 
@@ -33,4 +34,17 @@ def test_series_epsilon_option_is_passed_through():
     small = Mesh([[0, 0, 0], [0.005, 0, 0], [0, 0.005, 0]], [[0, 1, 2]])
     ray = Rays([[0.001, 0.001, 1]], [[0, 0, -1]])
     assert oracle.intersect_brute(small, ray)[0].hit[0]
-    assert not oracle.intersect_brute(small, ray, det_epsilon=traverse.SERIES_DET_EPSILON)[0].hit[0]
+    assert oracle.intersect_brute(small, ray, intersection="mt")[0].hit[0]
+    assert not oracle.intersect_brute(small, ray, intersection="mt-series")[0].hit[0]
+    with pytest.raises(ValueError, match="unknown intersection"):
+        oracle.intersect_brute(small, ray, intersection="series")
+
+
+@pytest.mark.parametrize("intersection", ["mt", "mt-conservative", "watertight"])
+def test_every_variant_agrees_with_the_oracle_of_its_test(intersection):
+    m = mesh_named("spiky:2000")
+    tree = binned.build(m)
+    for key, rays in ray_sets(m, n=300).items():
+        _, t_ref = oracle.intersect_brute(m, rays, intersection=intersection)
+        hits = traverse.intersect(tree, rays, intersection=intersection)
+        assert oracle.agreement(hits, t_ref).all(), key

@@ -17,7 +17,7 @@ from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
 
 BUILDS = {"naive": naive.build, "sah": sah.build, "binned": binned.build}
-VARIANTS = [{"conservative": True}, {"watertight": True, "conservative": True}]
+VARIANTS = ["mt-conservative", "watertight-conservative"]
 
 
 @st.composite
@@ -44,14 +44,15 @@ def test_traversal_equals_oracle_and_invariants_hold(scene, method, variant):
     mesh, rays = scene
     tree = BUILDS[method](mesh)
     bvh_module.check(tree)
-    options = VARIANTS[variant]
-    _, t_ref = oracle.intersect_brute(
-        mesh, rays, dtype=np.float32, watertight=options.get("watertight", False)
-    )
-    hits = traverse.intersect(tree, rays, **options)
+    intersection = VARIANTS[variant]
+    _, t_ref = oracle.intersect_brute(mesh, rays, dtype=np.float32, intersection=intersection)
+    hits = traverse.intersect(tree, rays, intersection=intersection)
     np.testing.assert_array_equal(hits.t, t_ref.astype(np.float32))
     try:
-        from bvhlab.backends import warp_trace
+        import warp  # noqa: F401
     except ImportError:
         return
-    np.testing.assert_array_equal(warp_trace.intersect(tree, rays, **options).record, hits.record)
+    from bvhlab.backends import warp_trace
+
+    got = warp_trace.intersect(tree, rays, intersection=intersection)
+    np.testing.assert_array_equal(got.record, hits.record)

@@ -7,6 +7,7 @@ from bvhlab import binned, oracle, traverse
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
+from bvhlab.trace import trace as trace_on
 
 BACKENDS = ["numpy", "warp-cpu"]
 
@@ -25,12 +26,9 @@ def aimed_rays(mesh, at="vertices"):
 
 
 def trace(tree, rays, backend, **kw):
-    if backend == "numpy":
-        return traverse.intersect(tree, rays, **kw)
-    warp_trace = pytest.importorskip(
-        "bvhlab.backends.warp_trace", reason="warp-lang is not installed"
-    )
-    return warp_trace.intersect(tree, rays, **kw)
+    if backend != "numpy":
+        pytest.importorskip("warp", reason="warp-lang is not installed")
+    return trace_on(tree, rays, backend=backend, **kw)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -40,15 +38,17 @@ def test_watertight_and_conservative_never_leak(backend, name, at):
     mesh = load(name)
     tree = binned.build(mesh)
     rays = aimed_rays(mesh, at)
-    hits = trace(tree, rays, backend, watertight=True, conservative=True)
+    hits = trace(tree, rays, backend, intersection="watertight-conservative")
     assert hits.hit.all(), f"{int((~hits.hit).sum())} leaks"
+    # and it is the default
+    np.testing.assert_array_equal(trace(tree, rays, backend).record, hits.record)
 
 
 def test_moller_trumbore_leaks_where_watertight_does_not():
     mesh = load("sphere:20000")
     tree = binned.build(mesh)
     rays = aimed_rays(mesh, "vertices")
-    leaks = int((~traverse.intersect(tree, rays).hit).sum())
+    leaks = int((~traverse.intersect(tree, rays, intersection="mt").hit).sum())
     assert leaks > 0  # the float32 test slips between triangles at shared vertices
 
 
@@ -58,9 +58,9 @@ def test_watertight_agrees_with_oracle_and_backends_agree(backend):
     tree = binned.build(mesh)
     rays = Rays.random(mesh.bounds, 1500, seed=8)
     _, t_ref = oracle.intersect_brute(mesh, rays)
-    hits = trace(tree, rays, backend, watertight=True, conservative=True)
+    hits = trace(tree, rays, backend, intersection="watertight-conservative")
     assert oracle.agreement(hits, t_ref).all()
-    ref = traverse.intersect(tree, rays, watertight=True, conservative=True)
+    ref = traverse.intersect(tree, rays, intersection="watertight-conservative")
     np.testing.assert_array_equal(hits.record, ref.record)
 
 
@@ -90,22 +90,19 @@ def test_robustness_report_runs_and_targets_hold(tmp_path):
             "max_rel_t_error",
         }
     robust_rows = [
-        r for r in rows if r["variant"] == "watertight + conservative" and "1e+07" not in r["case"]
+        r for r in rows if r["variant"] == "watertight-conservative" and "1e+07" not in r["case"]
     ]
     assert robust_rows and all(r["leak_rate"] == 0 for r in robust_rows)
-    series = [r for r in rows if r["variant"].startswith("mt series") and "x0.001" in r["case"]]
+    series = [r for r in rows if r["variant"].startswith("mt-series") and "x0.001" in r["case"]]
     assert series[0]["leak_rate"] == 1.0  # the absolute epsilon rejects every tiny triangle
 
 
 def test_two_sided_parallel_test_is_the_same_predicate():
-    warp_trace = pytest.importorskip(
-        "bvhlab.backends.warp_trace", reason="warp-lang is not installed"
-    )
     mesh = load("spiky:2000")
     tree = binned.build(mesh)
     rays = Rays.random(mesh.bounds, 2000, seed=5)
-    a = warp_trace.intersect(tree, rays, det_epsilon=traverse.SERIES_DET_EPSILON)
-    b = warp_trace.intersect(tree, rays, det_epsilon=traverse.SERIES_DET_EPSILON, two_sided=True)
+    a = trace(tree, rays, "warp-cpu", intersection="mt-series")
+    b = trace(tree, rays, "warp-cpu", intersection="mt-series-two-sided")
     np.testing.assert_array_equal(a.record, b.record)
 
 
@@ -113,11 +110,11 @@ def test_two_sided_parallel_test_is_the_same_predicate():
 def test_adversarial_builder_inputs_give_valid_shallow_trees(case):
     from bvhlab import naive, sah
     from bvhlab.core import bvh as bvh_module
-    from bvhlab.core.bvh import MAX_DEPTH
+    from bvhlab.core.bvh import MAX_TREE_DEPTH
     from bvhlab.scenes import hardcases
 
     mesh = hardcases.builder_cases()[case]
     for build in (naive.build, binned.build, sah.build):
         tree = build(mesh)
         bvh_module.check(tree)  # every triangle in one leaf, boxes nested
-        assert tree.depths().max() < MAX_DEPTH
+        assert tree.depths().max() < MAX_TREE_DEPTH

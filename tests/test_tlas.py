@@ -114,3 +114,22 @@ def test_warp_instanced_matches_numpy_and_oracle():
     assert np.mean(got.record["inst_prim"] == ref.record["inst_prim"]) > 0.99
     occluded = warp_trace.intersect_instanced(t, rays, any_hit=True).hit
     assert np.array_equal(occluded, np.isfinite(t_ref))
+
+
+@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+@pytest.mark.parametrize("intersection", ["watertight-conservative", "mt", "mt-conservative"])
+def test_trace_takes_a_tlas_on_every_backend_with_counters(backend, intersection):
+    if backend != "numpy":
+        pytest.importorskip("warp", reason="warp-lang is not installed")
+    from bvhlab.trace import trace
+
+    inst = random_scene(25)
+    t = tlas.build(inst)
+    rays = scene_rays(inst)
+    _, t_ref = oracle.intersect_brute(inst.flatten(), rays, intersection=intersection)
+    hits = trace(t, rays, backend=backend, intersection=intersection, counters=True)
+    assert oracle.agreement(hits, t_ref).all()
+    assert hits.prim_bits == t.prim_bits
+    # the counters: at least the TLAS root a ray enters, a triangle test for every hit
+    assert hits.nodes_visited.shape == (len(rays),) and hits.tris_tested.shape == (len(rays),)
+    assert np.all(hits.nodes_visited[hits.hit] >= 2) and np.all(hits.tris_tested[hits.hit] >= 1)

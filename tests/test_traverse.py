@@ -17,18 +17,36 @@ def test_single_triangle_hit_and_barycentrics():
 
 
 def test_thresholds_are_the_series():
-    assert traverse.SERIES_DET_EPSILON == 1e-4 and traverse.T_MIN == 1e-4
+    assert traverse.SERIES_DET_EPSILON == 1e-4
     # the series' absolute det threshold misses a small triangle that det == 0 keeps
     small = Mesh([[0, 0, 0], [0.005, 0, 0], [0, 0.005, 0]], [[0, 1, 2]])
     ray = Rays([[0.001, 0.001, 1]], [[0, 0, -1]])
-    assert traverse.intersect(binned.build(small), ray).hit[0]
-    assert not traverse.intersect(
-        binned.build(small), ray, det_epsilon=traverse.SERIES_DET_EPSILON
-    ).hit[0]
-    # a hit closer than T_MIN is ignored
-    m = Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
-    h = traverse.intersect(binned.build(m), Rays([[0.2, 0.2, 5e-5]], [[0, 0, -1]]))
-    assert not h.hit[0]
+    for name in ("mt", "watertight", "watertight-conservative"):
+        assert traverse.intersect(binned.build(small), ray, intersection=name).hit[0]
+    assert not traverse.intersect(binned.build(small), ray, intersection="mt-series").hit[0]
+
+
+SCALE_FREE = [k for k, v in traverse.INTERSECTIONS.items() if v.det_epsilon == 0]
+
+
+@pytest.mark.parametrize("intersection", SCALE_FREE)
+def test_t_min_follows_scene_scale_and_direction_length(intersection):
+    # t_min = T_MIN_RELATIVE * (largest coordinate of the root box) / |direction|
+    for scale in (1e-6, 1.0, 1e6):
+        m = Mesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]]) * scale, [[0, 1, 2]])
+        tree = binned.build(m)
+        for length in (1e-3, 1.0, 1e3):
+            below, above = 0.5 * traverse.T_MIN_RELATIVE, 2 * traverse.T_MIN_RELATIVE
+            rays = Rays(
+                [
+                    [0.2 * scale, 0.2 * scale, below * scale],
+                    [0.2 * scale, 0.2 * scale, above * scale],
+                ],
+                [[0, 0, -length]] * 2,
+            )
+            h = traverse.intersect(tree, rays, intersection=intersection)
+            assert list(h.hit) == [False, True], (scale, length)
+            assert h.t[1] == pytest.approx(above * scale / length, rel=1e-3)
 
 
 def test_ordered_visits_fewer_nodes_than_unordered():
@@ -36,9 +54,10 @@ def test_ordered_visits_fewer_nodes_than_unordered():
     rays = Rays.looking_at(tree.mesh.bounds, 48, 48)
     near = traverse.intersect(tree, rays, order="near", counters=True)
     unordered = traverse.intersect(tree, rays, order="unordered", counters=True)
-    np.testing.assert_array_equal(near[0].t, unordered[0].t)
-    assert near[1].sum() < unordered[1].sum()
-    assert near[2].sum() < unordered[2].sum()
+    np.testing.assert_array_equal(near.t, unordered.t)
+    assert near.nodes_visited.sum() < unordered.nodes_visited.sum()
+    assert near.tris_tested.sum() < unordered.tris_tested.sum()
+    assert traverse.intersect(tree, rays).nodes_visited is None  # counters only when asked
 
 
 def test_threads_give_identical_hits():
@@ -68,6 +87,14 @@ def test_bad_arguments():
         traverse.intersect(tree, Rays([[0, 0, 0]], [[1, 0, 0]]), order="sideways")
     with pytest.raises(ValueError, match="Rays"):
         traverse.intersect(tree, np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="unknown intersection"):
+        traverse.intersect(tree, Rays([[0, 0, 0]], [[1, 0, 0]]), intersection="fast")
+    with pytest.raises(ValueError, match="unknown trace option"):
+        traverse.intersect(tree, Rays([[0, 0, 0]], [[1, 0, 0]]), watertight=True)
+    with pytest.raises(ValueError, match="threads"):
+        traverse.intersect(tree, Rays([[0, 0, 0]], [[1, 0, 0]]), threads=0)
+    with pytest.raises(ValueError, match="BVH"):
+        traverse.intersect(tree.mesh, Rays([[0, 0, 0]], [[1, 0, 0]]))
 
 
 def test_oracle_agreement_helper_compares_distance_not_id():

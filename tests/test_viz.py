@@ -69,7 +69,7 @@ def test_single_ray_visits_and_views_of_leaves_and_tlas(tmp_path):
     tree = binned.build(mesh_named("bunny.obj"))
     rays = Rays.looking_at(tree.mesh.bounds, 8, 8)
     visits = traverse.visited_nodes(tree, rays)
-    _, counted, _ = traverse.intersect(tree, rays, counters=True)
+    counted = traverse.intersect(tree, rays, counters=True).nodes_visited
     assert [len(v) for v in visits] == list(counted)
     assert all(v[0] == 0 for v in visits if len(v))  # every walk starts at the root
     lines = viz.level_lines(tree, nodes=visits[27])

@@ -4,8 +4,9 @@ The kernels live in :mod:`bvhlab.kernels.traverse`; this module moves bvhlab's a
 device (once per BVH and device, then cached), launches, and hands back :class:`Hits`.
 
 warp runs one CPU launch on one thread, so the CPU path cuts the rays into chunks and launches
-them from a thread pool; warp releases the GIL during a launch, so the chunks run in parallel.
-The chunks write disjoint slices of one output, so the result is bit-identical to one launch.
+them through :func:`bvhlab.core.parallel.run_chunked`; warp releases the GIL during a launch, so
+the chunks run in parallel. The chunks write disjoint slices of one output, so the result is
+bit-identical to one launch.
 
 warp compiles the kernels on first use and caches them on disk (``~/.cache/warp``): the first
 call on a machine pays the compile, later calls and processes do not.
@@ -13,37 +14,46 @@ call on a machine pays the compile, later calls and processes do not.
 
 from __future__ import annotations
 
-import os
+import logging
 import weakref
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from bvhlab.core.bvh import BVH, MAX_DEPTH
+from bvhlab.core.bvh import BVH, MAX_TREE_DEPTH
+from bvhlab.core.intersection import Intersection, TraceOptions, options_from
+from bvhlab.core.parallel import run_chunked
 from bvhlab.core.rays import HIT_DTYPE, Hits, Rays
-from bvhlab.traverse import CONSERVATIVE_FAR, DET_EPSILON, ORDERS
 
 #: Rays per CPU launch when several threads share the work.
 CPU_CHUNK = 1 << 14
+WARP_BACKENDS = ("warp-cpu", "warp-cuda")
 
+log = logging.getLogger(__name__)
 _device_arrays: weakref.WeakKeyDictionary[BVH, dict] = weakref.WeakKeyDictionary()
+_started = False
 
 
 def _warp():
+    """warp, started once with its banner and per-module load lines kept quiet."""
+    global _started
     try:
         import warp as wp
     except ImportError:
         raise ValueError("the warp backends need warp-lang: pip install 'bvhlab[warp]'") from None
-    from bvhlab import kernels  # noqa: F401  (sets warp's log level before it starts)
-
-    wp.init()
+    if not _started:
+        # warp >= 1.10 reads log_level, older releases read quiet
+        wp.config.quiet = True
+        if hasattr(wp, "LOG_WARNING"):
+            wp.config.log_level = wp.LOG_WARNING
+        wp.init()
+        _started = True
     return wp
 
 
 def _kernels():
     from bvhlab.kernels import traverse as kernels
 
-    assert kernels.STACK_SIZE >= MAX_DEPTH
+    assert kernels.STACK_SIZE >= MAX_TREE_DEPTH
     return kernels
 
 
@@ -59,6 +69,7 @@ def cuda_available() -> bool:
 def device_name(backend: str) -> str:
     """The warp device for ``backend``; a clear error when CUDA is asked for but absent."""
     if backend == "warp-cpu":
+        _warp()
         return "cpu"
     if backend == "warp-cuda":
         wp = _warp()
@@ -68,7 +79,18 @@ def device_name(backend: str) -> str:
                 "machine; use backend='warp-cpu'"
             )
         return "cuda:0"
-    raise ValueError(f"not a warp backend: {backend!r}")
+    raise ValueError(f"not a warp backend: {backend!r}; choose from {', '.join(WARP_BACKENDS)}")
+
+
+def kernel_variant(variant: Intersection):
+    """The kernels' ``Variant`` struct for an :class:`Intersection`."""
+    k = _kernels()
+    out = k.Variant()
+    out.watertight = int(variant.watertight)
+    out.det_epsilon = float(variant.det_epsilon)
+    out.far_scale = float(variant.far_scale)
+    out.two_sided = int(variant.two_sided)
+    return out
 
 
 def bvh_arrays(bvh: BVH, device: str) -> dict:
@@ -85,94 +107,38 @@ def bvh_arrays(bvh: BVH, device: str) -> dict:
     return per_device[device]
 
 
-class Launch:
-    """Device arrays for one batch of rays, ready to launch again and again (for benchmarks).
+class _RayBuffers:
+    """Rays, hit records and counters on a device (aliasing the numpy buffers on the CPU)."""
 
-    ``Launch(bvh, rays, backend, ...)()`` traverses; :meth:`result` returns the hits. On the
-    CPU the arrays alias the numpy buffers; on CUDA the rays are uploaded once, here.
-    """
-
-    def __init__(
-        self,
-        bvh: BVH,
-        rays: Rays,
-        backend: str = "warp-cpu",
-        order: str = "near",
-        any_hit: bool = False,
-        counters: bool = False,
-        det_epsilon: float = DET_EPSILON,
-        watertight: bool = False,
-        conservative: bool = False,
-        two_sided: bool = False,
-    ):
-        if order not in ORDERS:
-            raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
+    def __init__(self, rays: Rays, device: str, counters: bool, hit_dtype):
         if not isinstance(rays, Rays):
             raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
-        self.device = device = device_name(backend)
-        wp, k = _warp(), _kernels()
-        self._wp, self._k = wp, k
-        self.arrays = bvh_arrays(bvh, device)
+        wp = _warp()
         self.n = n = len(rays)
-        self.counters = counters
         copy = device != "cpu"  # on the CPU, warp arrays alias the numpy buffers
         self.origins = wp.array(rays.origins, dtype=wp.vec3, device=device, copy=copy)
         self.directions = wp.array(rays.directions, dtype=wp.vec3, device=device, copy=copy)
         self.t_max = wp.array(rays.t_max, dtype=wp.float32, device=device, copy=copy)
         self.record = np.empty(n, HIT_DTYPE)
-        self.hits = wp.array(self.record, dtype=k.Hit, device=device, copy=copy)
+        self.hits = wp.array(self.record, dtype=hit_dtype, device=device, copy=copy)
         self.visited_np = np.zeros(n if counters else 1, np.int32)
         self.tested_np = np.zeros(n if counters else 1, np.int32)
         self.visited = wp.array(self.visited_np, dtype=wp.int32, device=device, copy=copy)
         self.tested = wp.array(self.tested_np, dtype=wp.int32, device=device, copy=copy)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
-        self.flags = [
-            float(det_epsilon),
-            int(two_sided),
-            int(watertight),
-            float(CONSERVATIVE_FAR) if conservative else 1.0,
-            int(order == "near"),
-            int(any_hit),
-            int(counters),
-        ]
+        self.counters = counters
+        self.device = device
 
-    def _launch(self, lo: int, hi: int) -> None:
-        if hi <= lo:
-            return
-        a, c = self.arrays, self.counters
-        self._wp.launch(
-            self._k.closest_hit,
-            dim=hi - lo,
-            device=self.device,
-            inputs=[
-                a["nodes"],
-                a["tris"],
-                a["tri_index"],
-                self.origins[lo:hi],
-                self.directions[lo:hi],
-                self.t_max[lo:hi],
-                *self.flags,
-                self.hits[lo:hi],
-                self.visited[lo:hi] if c else self.visited,
-                self.tested[lo:hi] if c else self.tested,
-                self.overflow,
-            ],
+    def slices(self, lo: int, hi: int) -> tuple:
+        c = self.counters
+        return (
+            self.hits[lo:hi],
+            self.visited[lo:hi] if c else self.visited,
+            self.tested[lo:hi] if c else self.tested,
+            self.overflow,
         )
 
-    def __call__(self, threads: int | None = None) -> Launch:
-        """Traverse all rays (CPU: on ``threads`` threads, None for one per core); waits."""
-        threads = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
-        if self.device == "cpu" and threads > 1 and self.n > CPU_CHUNK:
-            bounds = list(range(0, self.n, CPU_CHUNK)) + [self.n]
-            with ThreadPoolExecutor(threads) as pool:
-                list(pool.map(lambda b: self._launch(*b), zip(bounds[:-1], bounds[1:])))
-        else:
-            self._launch(0, self.n)
-            self._wp.synchronize_device(self.device)
-        return self
-
-    def result(self):
-        """Hits (and the counters, if asked for) of the last launch."""
+    def result(self, prim_bits: int, stack_size: int) -> Hits:
         record, visited, tested = self.record, self.visited_np, self.tested_np
         if self.device != "cpu":
             record = self.hits.numpy().view(HIT_DTYPE).copy()
@@ -181,36 +147,94 @@ class Launch:
         if overflow:
             raise RuntimeError(
                 f"traversal stack overflow on {overflow} pushes: the tree is "
-                f"deeper than the kernel's stack ({self._k.STACK_SIZE})"
+                f"deeper than the kernel's stack ({stack_size})"
             )
-        hits = Hits(record)
-        return (hits, visited, tested) if self.counters else hits
+        if self.counters:
+            return Hits(record, prim_bits, nodes_visited=visited, tris_tested=tested)
+        return Hits(record, prim_bits)
+
+
+class Launch:
+    """Device arrays for one batch of rays, ready to launch again and again (for benchmarks).
+
+    ``Launch(bvh, rays, backend=..., options=..., **kwargs)()`` traverses; :meth:`result`
+    returns the hits. On the CPU the arrays alias the numpy buffers; on CUDA the rays are
+    uploaded once, here. Options as in :func:`intersect`.
+    """
+
+    def __init__(
+        self,
+        bvh: BVH,
+        rays: Rays,
+        *,
+        backend: str = "warp-cpu",
+        options: TraceOptions | None = None,
+        **kwargs,
+    ):
+        self.options = options = options_from(options, kwargs)
+        if not isinstance(bvh, BVH):
+            raise ValueError(f"expected a bvhlab BVH, got {type(bvh).__name__}")
+        self.device = device = device_name(backend)
+        wp, k = _warp(), _kernels()
+        self._wp, self._k = wp, k
+        self.arrays = bvh_arrays(bvh, device)
+        self.buffers = _RayBuffers(rays, device, options.counters, k.Hit)
+        self.n = self.buffers.n
+        self.variant = kernel_variant(options.variant)
+
+    def _launch(self, lo: int, hi: int) -> None:
+        a, b, o = self.arrays, self.buffers, self.options
+        self._wp.launch(
+            self._k.closest_hit,
+            dim=hi - lo,
+            device=self.device,
+            inputs=[
+                a["nodes"],
+                a["tris"],
+                a["tri_index"],
+                b.origins[lo:hi],
+                b.directions[lo:hi],
+                b.t_max[lo:hi],
+                self.variant,
+                int(o.near_first),
+                int(o.any_hit),
+                int(o.counters),
+                *b.slices(lo, hi),
+            ],
+        )
+
+    def __call__(self, threads: int | None = None) -> Launch:
+        """Traverse all rays (CPU: on ``threads`` threads, default the options'); waits."""
+        threads = self.options.threads if threads is None else threads
+        if self.device == "cpu":
+            run_chunked(self._launch, self.n, CPU_CHUNK, threads)
+        elif self.n:
+            self._launch(0, self.n)
+            self._wp.synchronize_device(self.device)
+        return self
+
+    def result(self) -> Hits:
+        """Hits (with the counters, if asked for) of the last launch."""
+        return self.buffers.result(32, self._k.STACK_SIZE)
 
 
 def intersect(
     bvh: BVH,
     rays: Rays,
+    *,
     backend: str = "warp-cpu",
-    order: str = "near",
-    any_hit: bool = False,
-    counters: bool = False,
-    threads: int | None = None,
-    det_epsilon: float = DET_EPSILON,
-    watertight: bool = False,
-    conservative: bool = False,
-    two_sided: bool = False,
-):
-    """Closest (or any) hits on a warp device; the same results as :func:`bvhlab.traverse.intersect`.
+    options: TraceOptions | None = None,
+    **kwargs,
+) -> Hits:
+    """Closest (or any) hits on a warp device: the warp backends of :func:`bvhlab.trace.trace`,
+    the same results as :func:`bvhlab.traverse.intersect`.
 
     Parameters
     ----------
     backend : {"warp-cpu", "warp-cuda"}
-    threads : int or None
-        CPU threads (``None``: one per core); ignored on CUDA.
-    two_sided : bool
-        The series' two-sided form of the parallel test (same predicate, other branches; see
-        ``kernels.traverse.intersect_triangle``); numpy has no branches to differ in.
-    Other parameters as in :func:`bvhlab.traverse.intersect`.
+    options : TraceOptions, optional
+    **kwargs
+        TraceOptions fields, replacing those of ``options``; ``threads`` is ignored on CUDA.
 
     Raises
     ------
@@ -219,19 +243,7 @@ def intersect(
     RuntimeError
         If a traversal stack overflowed (cannot happen for trees from bvhlab's builders).
     """
-    launch = Launch(
-        bvh,
-        rays,
-        backend,
-        order,
-        any_hit,
-        counters,
-        det_epsilon,
-        watertight,
-        conservative,
-        two_sided,
-    )
-    return launch(threads).result()
+    return Launch(bvh, rays, backend=backend, options=options, **kwargs)().result()
 
 
 _scene_arrays: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -272,44 +284,31 @@ def tlas_arrays(tlas, device: str) -> dict:
 
 
 class InstancedLaunch:
-    """Like :class:`Launch`, for a TLAS over instances (``bvhlab.tlas.TLAS``)."""
+    """Like :class:`Launch`, for a TLAS over instances (``bvhlab.tlas.TLAS``).
+
+    ``order`` plays no part: the kernel walks the TLAS and every BLAS near child first.
+    """
 
     def __init__(
         self,
         tlas,
         rays: Rays,
+        *,
         backend: str = "warp-cpu",
-        any_hit: bool = False,
-        det_epsilon: float = DET_EPSILON,
-        watertight: bool = False,
-        conservative: bool = False,
+        options: TraceOptions | None = None,
+        **kwargs,
     ):
-        if not isinstance(rays, Rays):
-            raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
+        self.options = options = options_from(options, kwargs)
         self.device = device = device_name(backend)
         wp, k = _warp(), _kernels()
         self._wp, self._k, self.tlas = wp, k, tlas
         self.arrays = tlas_arrays(tlas, device)
-        self.n = len(rays)
-        copy = device != "cpu"
-        self.origins = wp.array(rays.origins, dtype=wp.vec3, device=device, copy=copy)
-        self.directions = wp.array(rays.directions, dtype=wp.vec3, device=device, copy=copy)
-        self.t_max = wp.array(rays.t_max, dtype=wp.float32, device=device, copy=copy)
-        self.record = np.empty(self.n, HIT_DTYPE)
-        self.hits = wp.array(self.record, dtype=k.Hit, device=device, copy=copy)
-        self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
-        self.flags = [
-            float(det_epsilon),
-            0,
-            int(watertight),
-            float(CONSERVATIVE_FAR) if conservative else 1.0,
-            int(any_hit),
-        ]
+        self.buffers = _RayBuffers(rays, device, options.counters, k.Hit)
+        self.n = self.buffers.n
+        self.variant = kernel_variant(options.variant)
 
     def _launch(self, lo: int, hi: int) -> None:
-        if hi <= lo:
-            return
-        a = self.arrays
+        a, b, o = self.arrays, self.buffers, self.options
         self._wp.launch(
             self._k.closest_hit_instanced,
             dim=hi - lo,
@@ -325,36 +324,32 @@ class InstancedLaunch:
                 a["node_base"],
                 a["tri_base"],
                 int(self.tlas.prim_bits),
-                self.origins[lo:hi],
-                self.directions[lo:hi],
-                self.t_max[lo:hi],
-                *self.flags,
-                self.hits[lo:hi],
-                self.overflow,
+                b.origins[lo:hi],
+                b.directions[lo:hi],
+                b.t_max[lo:hi],
+                self.variant,
+                int(o.any_hit),
+                int(o.counters),
+                *b.slices(lo, hi),
             ],
         )
 
     __call__ = Launch.__call__
 
-    def result(self):
-        record = self.record if self.device == "cpu" else self.hits.numpy().view(HIT_DTYPE).copy()
-        if int(self.overflow.numpy()[0]):
-            raise RuntimeError("traversal stack overflow in the instanced kernel")
-        return Hits(record, self.tlas.prim_bits)
+    def result(self) -> Hits:
+        """Hits (with the counters, if asked for) of the last launch."""
+        return self.buffers.result(self.tlas.prim_bits, self._k.STACK_SIZE)
 
 
 def intersect_instanced(
     tlas,
     rays: Rays,
+    *,
     backend: str = "warp-cpu",
-    any_hit: bool = False,
-    threads: int | None = None,
-    det_epsilon: float = DET_EPSILON,
-    watertight: bool = False,
-    conservative: bool = False,
+    options: TraceOptions | None = None,
+    **kwargs,
 ) -> Hits:
     """Closest (or any) hits against an instanced scene on a warp device; the same hits as
-    :func:`bvhlab.tlas.intersect` (``t`` to float32 rounding of the object-space rays)."""
-    return InstancedLaunch(tlas, rays, backend, any_hit, det_epsilon, watertight, conservative)(
-        threads
-    ).result()
+    :func:`bvhlab.tlas.intersect` (``t`` to float32 rounding of the object-space rays).
+    Options as in :func:`intersect`; the counters add the TLAS nodes and the BLAS nodes."""
+    return InstancedLaunch(tlas, rays, backend=backend, options=options, **kwargs)().result()

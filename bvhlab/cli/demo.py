@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from bvhlab.cli.common import add_intersect_arg
 from bvhlab.trace import BACKENDS
 
 
@@ -18,6 +19,7 @@ def register(sub) -> None:
     )
     p.add_argument("--count", type=int, default=None, help="instances (article6, article10)")
     p.add_argument("--backend", choices=BACKENDS, default="warp-cpu", help="for --world")
+    add_intersect_arg(p)
     p.set_defaults(func=run)
 
 
@@ -25,7 +27,14 @@ def run(args) -> int:
     from bvhlab.lab.demo import run, run_world
 
     if args.world:
-        run_world(args.world, out=args.out, size=args.size, backend=args.backend, count=args.count)
+        run_world(
+            args.world,
+            out=args.out,
+            size=args.size,
+            backend=args.backend,
+            count=args.count,
+            intersection=args.intersect,
+        )
     else:
-        run(scene=args.scene, out=args.out, size=args.size)
+        run(scene=args.scene, out=args.out, size=args.size, intersection=args.intersect)
     return 0

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from bvhlab.cli.common import add_intersect_arg
 from bvhlab.trace import BACKENDS
 
 
@@ -25,6 +26,7 @@ def register(sub) -> None:
     p.add_argument("--spp", type=int, default=1, help="jittered samples per pixel")
     p.add_argument("--depth", type=int, default=4, help="reflections + refractions per path")
     p.add_argument("--backend", choices=BACKENDS, default="warp-cpu")
+    add_intersect_arg(p, " of the shading modes other than whitted")
     p.add_argument(
         "--mode",
         default="whitted",
@@ -81,11 +83,11 @@ def run(args) -> int:
             ),
         )
     else:
-        from bvhlab.tlas import intersect
+        from bvhlab.trace import trace
 
         rays = scene.shaded.default_rays(args.width, args.height)
         start = time.perf_counter()
-        hits = intersect(scene.shaded.tlas, rays, threads=None)
+        hits = trace(scene.shaded.tlas, rays, intersection=args.intersect)
         image = shading.shade_scene(scene.shaded, hits, rays, args.mode).reshape(
             args.height, args.width, 3
         )

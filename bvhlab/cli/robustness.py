@@ -15,8 +15,12 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    import logging
+
     from bvhlab.lab.robust import run
 
+    # the report's rows are progress lines of the lab's logger: show them
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
     run(quick=args.quick, backends=args.backends, json_path=args.json, svg_path=args.svg)
     if args.svg:
         print(f"plot -> {args.svg}")

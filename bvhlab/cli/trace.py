@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from bvhlab.builders import build_bvh
-from bvhlab.cli.common import add_build_args
+from bvhlab.cli.common import add_build_args, add_intersect_arg
 from bvhlab.trace import BACKENDS
 
 
@@ -17,6 +17,7 @@ def register(sub) -> None:
     p.add_argument("--rays", required=True, help=".npz with origins, directions (N, 3), tmax (N,)")
     p.add_argument("--out", required=True, help=".npz to write t, prim, u, v")
     p.add_argument("--backend", choices=BACKENDS, default="numpy")
+    add_intersect_arg(p)
     p.set_defaults(func=run)
 
 
@@ -36,11 +37,12 @@ def run(args) -> int:
         raise ValueError(f"{args.rays}: cannot read rays: {err}") from None
     bvh = build_bvh(load(args.mesh), args.method, args.bins)
     start = time.perf_counter()
-    hits = trace(bvh, rays, backend=args.backend)
+    hits = trace(bvh, rays, backend=args.backend, intersection=args.intersect)
     seconds = time.perf_counter() - start
     np.savez(args.out, t=hits.t, prim=hits.prim, u=hits.u, v=hits.v)
     print(
         f"{len(rays)} rays, {int(hits.hit.sum())} hits, {seconds * 1e3:.1f} ms "
-        f"({len(rays) / max(seconds, 1e-9) / 1e6:.3f} Mrays/s, {args.backend}) -> {args.out}"
+        f"({len(rays) / max(seconds, 1e-9) / 1e6:.3f} Mrays/s, {args.backend}, "
+        f"{args.intersect}) -> {args.out}"
     )
     return 0

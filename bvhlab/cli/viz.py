@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from bvhlab.builders import build_bvh
-from bvhlab.cli.common import add_build_args
+from bvhlab.cli.common import add_build_args, add_intersect_arg
 
 
 def register(sub) -> None:
@@ -18,6 +18,7 @@ def register(sub) -> None:
     p.add_argument("--size", type=int, default=512)
     p.add_argument("--vmax", type=float, default=None, help="top of the heat map's colour bar")
     p.add_argument("--out", default="bvh.png")
+    add_intersect_arg(p, " of the heat maps")
     p.set_defaults(func=run)
 
 
@@ -36,7 +37,9 @@ def run(args) -> int:
     else:
         from bvhlab.core.image import write_png
 
-        img, counts = viz.traversal_heatmap(bvh, args.size, args.size, args.what, vmax=args.vmax)
+        img, counts = viz.traversal_heatmap(
+            bvh, args.size, args.size, args.what, vmax=args.vmax, intersection=args.intersect
+        )
         write_png(args.out, img, srgb=False)
         print(f"{args.what} per ray: mean {counts.mean():.1f}, max {counts.max()}")
     print(f"picture -> {args.out}")

@@ -28,9 +28,10 @@ NODE_DTYPE = np.dtype(
 )
 assert NODE_DTYPE.itemsize == 32
 
-#: Builders turn a node at this depth into a leaf, whatever its size: the traversal stack of the
-#: kernels holds MAX_DEPTH entries, and a near-first traversal never holds more than the depth.
-MAX_DEPTH = 64
+#: Tree depth cap: builders turn a node at this depth into a leaf, whatever its size. The
+#: traversal stack (numpy and kernels) holds MAX_TREE_DEPTH entries, and a traversal never holds
+#: more than the tree's depth. (Not the path depth of :mod:`bvhlab.whitted`.)
+MAX_TREE_DEPTH = 64
 #: Cost of one traversal step and of one triangle test in the tree's SAH cost (tinybvh's defaults).
 C_TRAV = 1.0
 C_INT = 1.0
@@ -160,7 +161,7 @@ def check(bvh: BVH) -> None:
     if len(nodes) > 1:
         assert not reached[ROOT + 1], "padding node 1 is unused"
         assert reached[ROOT + 2 :].all(), "every node but 1 reachable"
-    assert depth.max() < MAX_DEPTH, f"depth {depth.max()} fits the traversal stack"
+    assert depth.max() < MAX_TREE_DEPTH, f"depth {depth.max()} fits the traversal stack"
     leaf = bvh.leaf_mask
     interior = reached & ~leaf
     kids = nodes["left_first"][interior].astype(np.int64)

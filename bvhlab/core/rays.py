@@ -22,13 +22,15 @@ MISS = np.uint32(0xFFFFFFFF)
 
 @dataclass(eq=False)
 class Rays:
-    """A batch of rays ``origin + t * direction`` for ``0 < t < t_max``.
+    """A batch of rays ``origin + t * direction`` for ``t_min < t < t_max``.
 
     Parameters
     ----------
     origins : (N, 3) float array
     directions : (N, 3) float array
-        Need not be unit length; ``t`` is measured in units of the direction's length.
+        Need not be unit length; ``t`` is measured in units of the direction's length. The
+        interval's start ``t_min`` follows the direction's length and the scene's scale (the
+        rule is in :mod:`bvhlab.core.intersection`), so any length gives the same hits.
     t_max : (N,) float array or float, optional
         Upper bound on ``t`` (exclusive); ``inf`` (the default) for an unbounded ray.
 
@@ -208,15 +210,30 @@ class Hits:
     prim_bits : int
         How many low bits of ``inst_prim`` hold the primitive id; the rest hold the instance id.
         32 for a single mesh.
+    nodes_visited, tris_tested : (N,) int32, optional
+        Per-ray counters of a trace with ``counters=True`` (nodes whose box was entered, ray-
+        triangle tests); ``None`` otherwise. They live beside the 16-byte record, not in it.
     """
 
-    def __init__(self, record: np.ndarray, prim_bits: int = 32):
+    def __init__(
+        self,
+        record: np.ndarray,
+        prim_bits: int = 32,
+        *,
+        nodes_visited: np.ndarray | None = None,
+        tris_tested: np.ndarray | None = None,
+    ):
         if record.dtype != HIT_DTYPE:
             raise ValueError(f"hit records must have dtype HIT_DTYPE, got {record.dtype}")
         if not 1 <= prim_bits <= 32:
             raise ValueError(f"prim_bits must be 1..32, got {prim_bits}")
+        for name, counter in (("nodes_visited", nodes_visited), ("tris_tested", tris_tested)):
+            if counter is not None and np.shape(counter) != record.shape:
+                raise ValueError(f"{name} must have shape {record.shape}, got {np.shape(counter)}")
         self.record = record
         self.prim_bits = int(prim_bits)
+        self.nodes_visited = None if nodes_visited is None else np.asarray(nodes_visited, np.int32)
+        self.tris_tested = None if tris_tested is None else np.asarray(tris_tested, np.int32)
 
     @classmethod
     def empty(cls, n: int, prim_bits: int = 32) -> Hits:

@@ -163,7 +163,7 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
                     last["t"] = intersect(tree, rays, any_hit=any_hit, threads=n_threads).t
 
                 return run, lambda: last["t"]
-            launch = Launch(tree, rays, backend, any_hit=any_hit)
+            launch = Launch(tree, rays, backend=backend, any_hit=any_hit)
             return (lambda: launch(n_threads)), (lambda: launch.result().t)
 
         return prepare
@@ -324,9 +324,10 @@ def bench_numpy(args) -> int:
     for method in ("naive", "sah", "binned"):
         bvh = build_bvh(mesh, method)
         for order in ("near", "unordered"):
-            seconds, (hits, visited, tested) = _best_of(
+            seconds, hits = _best_of(
                 lambda: intersect(bvh, rays, order=order, counters=True, threads=threads), 1
             )
+            visited, tested = hits.nodes_visited, hits.tris_tested
             print(
                 f"{method:8s} {order:10s} {len(rays) / seconds / 1e6:8.3f} {visited.mean():9.1f} "
                 f"{tested.mean():8.2f} {100 * hits.hit.mean():6.1f} "
@@ -401,7 +402,7 @@ def bench_animate(args) -> int:
                     [scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)]
                 )
                 rays = Rays.looking_at(bounds, args.size, args.size, direction=(0.3, 1.0, 0.8))
-                InstancedLaunch(top, rays, backend)(None).result()
+                InstancedLaunch(top, rays, backend=backend)(None).result()
                 if frame:
                     times.append(time.perf_counter() - start)
                     builds.append(top.build_seconds)
@@ -420,7 +421,6 @@ def bench_detform(args) -> int:
     """The series' parallel test written as one branch (``abs(det) < eps``) or two
     (``det > -eps and det < eps``), warp-cpu on one thread, alternating runs, best of each."""
     from bvhlab.backends.warp_trace import Launch
-    from bvhlab.traverse import SERIES_DET_EPSILON
 
     folder = data_dir(args.data)
     mesh = load(args.mesh or (str(folder / "armadillo.tri") if folder else "spiky:30000"))
@@ -428,7 +428,10 @@ def bench_detform(args) -> int:
     rays = Rays.looking_at(mesh.bounds, args.size, args.size)
     launches = {
         form: Launch(
-            tree, rays, "warp-cpu", det_epsilon=SERIES_DET_EPSILON, two_sided=form == "two-sided"
+            tree,
+            rays,
+            backend="warp-cpu",
+            intersection="mt-series-two-sided" if form == "two-sided" else "mt-series",
         )
         for form in ("abs", "two-sided")
     }

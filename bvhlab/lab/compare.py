@@ -105,9 +105,8 @@ def run(
             moved = tree.mesh is not mesh
             stats = tree.stats()
             rr = Rays.looking_at(tree.mesh.bounds, size, size) if moved else rays
-            from bvhlab.traverse import intersect
-
-            hits, visited, tested = intersect(tree, rr, counters=True, threads=None)
+            hits = trace(tree, rr, counters=True)
+            visited, tested = hits.nodes_visited, hits.tris_tested
             speeds = {}
             for backend in backends:
                 try:

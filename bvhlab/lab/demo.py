@@ -7,9 +7,10 @@ import time
 import numpy as np
 
 from bvhlab.builders import build_bvh
+from bvhlab.core.intersection import DEFAULT_INTERSECTION
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
-from bvhlab.traverse import intersect
+from bvhlab.trace import trace
 
 #: Direction towards the light of the demo's diffuse shading.
 LIGHT = np.array([0.5, 0.8, 0.6]) / np.linalg.norm([0.5, 0.8, 0.6])
@@ -25,7 +26,12 @@ def shade_normals(mesh, hits, rays) -> np.ndarray:
     return rgb
 
 
-def run(scene: str = "spiky:100000", out: str = "demo.png", size: int = 512) -> list[dict]:
+def run(
+    scene: str = "spiky:100000",
+    out: str = "demo.png",
+    size: int = 512,
+    intersection: str = DEFAULT_INTERSECTION,
+) -> list[dict]:
     """Build the scene with every builder, trace ``size`` x ``size`` camera rays, print a table,
     write the render of the last builder to ``out``; returns the table rows."""
     mesh = load(scene)
@@ -40,7 +46,8 @@ def run(scene: str = "spiky:100000", out: str = "demo.png", size: int = 512) -> 
         bvh = build_bvh(mesh, method)
         stats = bvh.stats()
         start = time.perf_counter()
-        hits, visited, tested = intersect(bvh, rays, counters=True, threads=None)
+        hits = trace(bvh, rays, counters=True, intersection=intersection)
+        visited, tested = hits.nodes_visited, hits.tris_tested
         seconds = time.perf_counter() - start
         row = {
             "method": method,
@@ -72,6 +79,7 @@ def run_world(
     size: int = 512,
     backend: str = "warp-cpu",
     count: int | None = None,
+    intersection: str = DEFAULT_INTERSECTION,
 ) -> dict:
     """Render one of :mod:`bvhlab.scenes.worlds` (TLAS + BLAS) with diffuse grey shading."""
     from bvhlab import tlas
@@ -85,12 +93,7 @@ def run_world(
     bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])
     rays = Rays.looking_at(bounds, size, size, direction=(0.3, 1.0, 0.8))
     start = time.perf_counter()
-    if backend == "numpy":
-        hits = tlas.intersect(top, rays, threads=None)
-    else:
-        from bvhlab.backends.warp_trace import intersect_instanced
-
-        hits = intersect_instanced(top, rays, backend=backend)
+    hits = trace(top, rays, backend=backend, intersection=intersection)
     seconds = time.perf_counter() - start
     print(
         f"{name}: {len(scene)} instances, {scene.triangle_count} instanced triangles; TLAS "

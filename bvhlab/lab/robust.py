@@ -11,52 +11,55 @@ SVG plot of speed against error (no plotting library needed).
 from __future__ import annotations
 
 import json
+import logging
 import time
 
 import numpy as np
 
+from bvhlab.backends.warp_trace import Launch
 from bvhlab.builders import build_bvh
+from bvhlab.core.intersection import DEFAULT_INTERSECTION, INTERSECTIONS
 from bvhlab.oracle import intersect_brute
-from bvhlab.traverse import SERIES_DET_EPSILON
+from bvhlab.scenes.hardcases import cases
+from bvhlab.traverse import intersect
 
-#: name -> options for the traversal call.
-VARIANTS = {
-    "mt (det == 0)": {},
-    "mt series (|det| < 1e-4)": {"det_epsilon": SERIES_DET_EPSILON},
-    "mt series, two-sided test": {"det_epsilon": SERIES_DET_EPSILON, "two_sided": True},
-    "mt + conservative slab": {"conservative": True},
-    "watertight": {"watertight": True},
-    "watertight + conservative": {"watertight": True, "conservative": True},
-}
+log = logging.getLogger(__name__)
+
+#: The variants of the report: every name of :data:`bvhlab.core.intersection.INTERSECTIONS`.
+VARIANTS = tuple(INTERSECTIONS)
 
 
-def _trace(tree, rays, backend, options):
+def _trace(tree, rays, backend: str, intersection: str):
     if backend == "numpy":
-        from bvhlab.traverse import intersect
-
-        options = {k: v for k, v in options.items() if k != "two_sided"}  # same math in numpy
-        return lambda: intersect(tree, rays, threads=None, **options)
-    from bvhlab.backends.warp_trace import Launch
-
-    launch = Launch(tree, rays, backend, **options)
+        return lambda: intersect(tree, rays, intersection=intersection)
+    launch = Launch(tree, rays, backend=backend, intersection=intersection)
     return lambda: launch(None).result()
 
 
-def run(quick: bool = False, backends=("numpy", "warp-cpu"), json_path=None, svg_path=None):
-    from bvhlab.scenes.hardcases import cases
+def run(
+    quick: bool = False,
+    backends=("numpy", "warp-cpu"),
+    json_path=None,
+    svg_path=None,
+    variants=VARIANTS,
+) -> list[dict]:
+    """Measure every hard case x variant x backend; returns the rows (and writes JSON / SVG).
 
+    The float64 oracle with the default (watertight) test is the reference. Progress goes to
+    the ``bvhlab.lab.robust`` logger, one line a row.
+    """
     rows = []
-    print(
+    log.info(
         f"{'case':52s} {'variant':26s} {'backend':9s} {'Mrays/s':>8s} {'leaks':>8s} "
         f"{'false':>8s} {'max rel t err':>13s}"
     )
     for case in cases(quick):
         tree = build_bvh(case.mesh, "binned")
-        _, t_ref = intersect_brute(case.mesh, case.rays, watertight=True)
+        _, t_ref = intersect_brute(case.mesh, case.rays, intersection=DEFAULT_INTERSECTION)
         must = np.isfinite(t_ref) if case.must_hit is None else case.must_hit
-        for name, options in VARIANTS.items():
+        for name in variants:
             for backend in backends:
-                run_once = _trace(tree, case.rays, backend, options)
+                run_once = _trace(tree, case.rays, backend, name)
                 run_once()  # warm-up
                 start = time.perf_counter()
                 hits = run_once()
@@ -75,11 +78,10 @@ def run(quick: bool = False, backends=("numpy", "warp-cpu"), json_path=None, svg
                     "max_rel_t_error": float(rel.max()) if len(rel) else 0.0,
                 }
                 rows.append(row)
-                print(
+                log.info(
                     f"{case.name[:52]:52s} {name[:26]:26s} {backend:9s} {row['mrays_per_s']:8.3f} "
                     f"{row['leak_rate']:8.2%} {row['false_hit_rate']:8.2%} "
-                    f"{row['max_rel_t_error']:13.2e}",
-                    flush=True,
+                    f"{row['max_rel_t_error']:13.2e}"
                 )
     if json_path:
         with open(json_path, "w") as f:

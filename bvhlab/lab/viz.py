@@ -12,6 +12,7 @@ import numpy as np
 
 from bvhlab.core.bvh import BVH
 from bvhlab.core.rays import Rays
+from bvhlab.trace import trace
 
 #: Anchor colours of the heat map ramp (dark blue, purple, orange, pale yellow), linear RGB.
 RAMP = np.array([[0.02, 0.02, 0.12], [0.35, 0.05, 0.45], [0.85, 0.25, 0.15], [1.0, 0.95, 0.6]])
@@ -80,13 +81,12 @@ def traversal_heatmap(
     **options,
 ):
     """Heat map of nodes visited (``what="nodes"``) or triangles tested (``"tris"``) per primary
-    ray; returns ``(image, counts)``. ``options`` go to :func:`bvhlab.traverse.intersect`."""
-    from bvhlab.traverse import intersect
-
+    ray; returns ``(image, counts)``. ``options`` go to :func:`bvhlab.trace.trace` (numpy)."""
     if what not in ("nodes", "tris"):
         raise ValueError(f"what must be 'nodes' or 'tris', got {what!r}")
     rays = rays or Rays.looking_at(bvh.mesh.bounds, width, height)
-    _, visited, tested = intersect(bvh, rays, counters=True, threads=None, **options)
+    hits = trace(bvh, rays, counters=True, **options)
+    visited, tested = hits.nodes_visited, hits.tris_tested
     counts = visited if what == "nodes" else tested
     return heatmap_image(counts, width, height, vmax), counts
 

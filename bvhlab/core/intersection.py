@@ -1,0 +1,188 @@
+"""Intersection variants, their constants, the ray interval rule and the trace options.
+
+Everything that the numpy reference (:mod:`bvhlab.traverse`) and the warp kernels
+(:mod:`bvhlab.kernels.traverse`) must agree on is defined here, once; the kernels import these
+values (``tests/test_kernels.py`` checks that they do).
+
+Ray intervals (scale-free)
+--------------------------
+A hit counts when ``t_min < t < t_max``. ``t_max`` belongs to the ray (:class:`bvhlab.core.rays.Rays`);
+``t_min`` follows the direction's length and the scene's scale::
+
+    t_min = T_MIN_RELATIVE * scene_scale / |direction|
+
+with ``scene_scale`` the largest absolute coordinate of the scene's root box (a BVH's root node,
+a TLAS's root node, the oracle's triangle corners). So ``t_min`` is always the same *distance*,
+a fixed fraction of the scene's coordinate magnitude (which is also what float32 rounding of a
+point scales with): directions scaled by any factor give the same hits with ``t`` divided by
+that factor, and a scene scaled by any factor gives the same hits with ``t`` scaled. (The series
+uses an absolute ``t > 0.0001``, which loses hits on small meshes and on long directions.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: The series' Möller–Trumbore rejects a triangle when ``|det| < 0.0001`` (ray nearly parallel to
+#: its plane). ``det`` is ``-dot(direction, e1 x e2)``: twice the triangle's area times the cosine
+#: to its normal, so this absolute threshold depends on the mesh's scale. On bunny.obj (twice
+#: the median area 2e-5) it rejects almost every triangle; on armadillo.tri every hit steeper
+#: than about 84 degrees. The ``"mt-series"`` variants use it.
+SERIES_DET_EPSILON = 1e-4
+#: The other Möller–Trumbore variants reject only ``det == 0`` (exactly parallel), scale-free.
+DET_EPSILON = 0.0
+#: ``t_min`` as a fraction of the scene's largest coordinate (see the module text): about 170
+#: float32 ulps, so a ray restarted from a rounded hit point does not hit its own surface.
+T_MIN_RELATIVE = 1e-5
+#: Ize's conservative slab test (JCGT 2013) widens each box's exit distance by this factor,
+#: ``1 + 2 gamma(3)`` with ``gamma(n) = n u / (1 - n u)``, ``u = 2**-24``: the worst rounding of
+#: the three float32 operations behind a slab distance, so a box is never missed by rounding.
+CONSERVATIVE_FAR = np.float32(1 + 2 * (3 * 2.0**-24) / (1 - 3 * 2.0**-24))
+#: "No hit" distance of the slab test and of a missed triangle.
+NO_HIT = np.float32(np.inf)
+#: Traversal orders: near child first (article 2, ``near_first``) or left child first (article 1).
+ORDERS = ("near", "unordered")
+
+
+@dataclass(frozen=True)
+class Intersection:
+    """One ray-triangle test with one slab test.
+
+    Attributes
+    ----------
+    watertight : bool
+        Woop, Benthin and Wald's watertight test; else Möller–Trumbore.
+    det_epsilon : float
+        Möller–Trumbore's parallel threshold (``|det| < det_epsilon`` or ``det == 0`` rejects).
+    conservative : bool
+        Ize's conservative slab test: exit distances times :data:`CONSERVATIVE_FAR`.
+    two_sided : bool
+        The kernels write the parallel test as article 1 does (``det > -eps and det < eps``):
+        the same predicate with other branches (numpy has no branches to differ in).
+    """
+
+    watertight: bool
+    det_epsilon: float = DET_EPSILON
+    conservative: bool = False
+    two_sided: bool = False
+
+    @property
+    def far_scale(self) -> np.float32:
+        """Factor on the slab test's exit distance: :data:`CONSERVATIVE_FAR` or 1."""
+        return CONSERVATIVE_FAR if self.conservative else np.float32(1)
+
+
+#: The intersection variants by name. The default is robust: watertight triangles (no ray slips
+#: between two triangles that share an edge) and the conservative slab test (no box is culled by
+#: rounding). ``"mt-series"`` is the series' test.
+INTERSECTIONS: dict[str, Intersection] = {
+    "watertight-conservative": Intersection(watertight=True, conservative=True),
+    "watertight": Intersection(watertight=True),
+    "mt": Intersection(watertight=False),
+    "mt-conservative": Intersection(watertight=False, conservative=True),
+    "mt-series": Intersection(watertight=False, det_epsilon=SERIES_DET_EPSILON),
+    "mt-series-two-sided": Intersection(
+        watertight=False, det_epsilon=SERIES_DET_EPSILON, two_sided=True
+    ),
+}
+DEFAULT_INTERSECTION = "watertight-conservative"
+
+
+def intersection_named(name: str) -> Intersection:
+    """The variant called ``name``; a clear error for an unknown one."""
+    try:
+        return INTERSECTIONS[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"unknown intersection {name!r}; choose from {', '.join(INTERSECTIONS)}"
+        ) from None
+
+
+@dataclass(frozen=True)
+class TraceOptions:
+    """How :func:`bvhlab.trace.trace` traces, the same on every backend.
+
+    Attributes
+    ----------
+    any_hit : bool
+        Stop a ray at the first leaf that holds a hit (occlusion, shadow rays): the hit is some
+        hit below ``t_max``, not necessarily the closest.
+    order : {"near", "unordered"}
+        Near child first (article 2) or left child first (article 1).
+    intersection : str
+        A name of :data:`INTERSECTIONS` (default :data:`DEFAULT_INTERSECTION`).
+    counters : bool
+        Fill ``Hits.nodes_visited`` and ``Hits.tris_tested`` (per ray).
+    threads : int or None
+        CPU threads (``None``: one per core); CUDA ignores it.
+    """
+
+    any_hit: bool = False
+    order: str = "near"
+    intersection: str = DEFAULT_INTERSECTION
+    counters: bool = False
+    threads: int | None = None
+
+    def __post_init__(self):
+        for flag in ("any_hit", "counters"):
+            if not isinstance(getattr(self, flag), (bool, np.bool_)):
+                raise ValueError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
+        if self.order not in ORDERS:
+            raise ValueError(f"order must be one of {ORDERS}, got {self.order!r}")
+        intersection_named(self.intersection)
+        threads = self.threads
+        if threads is not None and (
+            isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1
+        ):
+            raise ValueError(f"threads must be a positive integer or None, got {threads!r}")
+
+    @property
+    def variant(self) -> Intersection:
+        """The :class:`Intersection` named by ``intersection``."""
+        return INTERSECTIONS[self.intersection]
+
+    @property
+    def near_first(self) -> bool:
+        """``order == "near"``, the kernels' name for it."""
+        return self.order == "near"
+
+
+def options_from(options: TraceOptions | None, kwargs: dict) -> TraceOptions:
+    """``options`` with ``kwargs`` (TraceOptions field names) replaced; a clear error for an
+    unknown name."""
+    base = TraceOptions() if options is None else options
+    if not isinstance(base, TraceOptions):
+        raise ValueError(f"options must be a TraceOptions, got {type(base).__name__}")
+    fields = TraceOptions.__dataclass_fields__
+    unknown = sorted(set(kwargs) - set(fields))
+    if unknown:
+        raise ValueError(
+            f"unknown trace option {', '.join(unknown)}; the options are {', '.join(fields)}"
+        )
+    if not kwargs:
+        return base
+    return TraceOptions(**{**{k: getattr(base, k) for k in fields}, **kwargs})
+
+
+def scene_scale(box_min, box_max) -> np.float32:
+    """The largest absolute coordinate of a box (float32): the scale of the ``t_min`` rule."""
+    lo = np.abs(np.asarray(box_min, np.float32))
+    hi = np.abs(np.asarray(box_max, np.float32))
+    return np.float32(max(lo.max(), hi.max()))
+
+
+def interval_start(directions: np.ndarray, scale) -> np.ndarray:
+    """(N,) float32 ``t_min`` of rays with (N, 3) ``directions`` in a scene of ``scale``
+    (:func:`scene_scale`): ``T_MIN_RELATIVE * scale / |direction|``.
+
+    The length is taken as ``m * sqrt(sum((d / m)**2))`` with ``m`` the largest component, so
+    that neither tiny nor huge directions underflow or overflow in float32; the kernels'
+    ``interval_start`` does the same operations in the same order.
+    """
+    d = np.asarray(directions, np.float32)
+    m = np.abs(d).max(axis=1)
+    x, y, z = d[:, 0] / m, d[:, 1] / m, d[:, 2] / m
+    length = m * np.sqrt(x * x + y * y + z * z)
+    return (np.float32(T_MIN_RELATIVE) * np.float32(scale)) / length
