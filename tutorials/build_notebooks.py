@@ -451,7 +451,7 @@ step for step. `backend="warp-cuda"` runs them on an NVIDIA GPU; this notebook f
         ),
         (
             "md",
-            "## Exercise\n\nCompare `intersection="mt"` (plain Möller–Trumbore) against the default (watertight + conservative slab): what does robustness cost in Mrays/s?",
+            "## Exercise\n\nCompare `intersection='mt'` (plain Möller–Trumbore) against the default (watertight + conservative slab): what does robustness cost in Mrays/s?",
         ),
     ],
 }
