@@ -45,7 +45,7 @@ def test_degenerate_input(name):
     tree = binned.build(DEGENERATE[name])
     new = optimize.optimize(tree).bvh
     bvh_module.check(new)
-    assert new.depths().max() < bvh_module.MAX_DEPTH
+    assert new.depths().max() < bvh_module.MAX_TREE_DEPTH
 
 
 def test_bad_rounds():

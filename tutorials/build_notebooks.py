@@ -64,8 +64,8 @@ its distance (`order="unordered"`); the triangle test is Möller–Trumbore.""",
         (
             "code",
             "rays = bvhlab.Rays.looking_at(mesh.bounds, 160, 160)\n"
-            'hits, visited, tested = traverse.intersect(bvh, rays, order="unordered", counters=True)\n'
-            'print("hit", hits.hit.mean(), "nodes per ray", visited.mean())\n'
+            'hits = traverse.intersect(bvh, rays, order="unordered", intersection="mt", counters=True)\n'
+            'print("hit", hits.hit.mean(), "nodes per ray", hits.nodes_visited.mean())\n'
             "shade = np.where(hits.hit, 0.3 + 0.7 * (hits.prim % 7) / 6, 0).reshape(160, 160)\n"
             'show(np.repeat(shade[..., None], 3, axis=2), "basics")',
         ),
@@ -123,8 +123,8 @@ and push the other. Closer hits found early cull the far boxes.""",
             "code",
             "rays = bvhlab.Rays.looking_at(mesh.bounds, 128, 128)\n"
             'for order in ("unordered", "near"):\n'
-            '    _, visited, tested = traverse.intersect(trees["sah"], rays, order=order, counters=True)\n'
-            '    print(order, "nodes/ray", visited.mean().round(1), "triangles/ray", tested.mean().round(2))',
+            '    h = traverse.intersect(trees["sah"], rays, order=order, counters=True)\n'
+            '    print(order, "nodes/ray", h.nodes_visited.mean().round(1), "triangles/ray", h.tris_tested.mean().round(2))',
         ),
         ("md", "Heat maps of nodes visited per ray (same colour scale): the SAH tree is cooler."),
         (
@@ -266,11 +266,11 @@ neighbours in Morton order and merges all mutual pairs of a round at once.""",
         ),
         (
             "code",
-            "from bvhlab.backends.warp_trace import intersect_instanced\n"
+            "from bvhlab.trace import trace\n"
             "scene = worlds.article6(0.5, blas=blas)\ntop = tlas.build(scene)\n"
             "bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])\n"
             "rays = bvhlab.Rays.looking_at(bounds, 256, 256, direction=(0.3, 1.0, 0.8))\n"
-            "hits = intersect_instanced(top, rays)   # warp kernels on the CPU\n"
+            'hits = trace(top, rays, backend="warp-cpu")   # warp kernels on the CPU\n'
             "img = np.where(hits.hit, 0.3 + 0.7 * (hits.inst % 5) / 4, 0).reshape(256, 256)\n"
             'show(np.repeat(img[..., None], 3, axis=2), "tlas")',
         ),
@@ -451,7 +451,7 @@ step for step. `backend="warp-cuda"` runs them on an NVIDIA GPU; this notebook f
         ),
         (
             "md",
-            "## Exercise\n\nCompare `watertight=True, conservative=True` against the default: what does robustness cost in Mrays/s?",
+            "## Exercise\n\nCompare `intersection='mt'` (plain Möller–Trumbore) against the default (watertight + conservative slab): what does robustness cost in Mrays/s?",
         ),
     ],
 }

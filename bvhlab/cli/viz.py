@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from bvhlab.cli.common import add_build_args, build_from_args, check_build_args, refuse
+from bvhlab.cli.common import (
+    add_build_args,
+    add_intersect_arg,
+    build_from_args,
+    check_build_args,
+    refuse,
+)
 from bvhlab.core.image import write_png
 from bvhlab.core.io import atomic_path, prepare_output
 from bvhlab.lab import viz
@@ -27,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--size", type=int, default=512)
     p.add_argument("--vmax", type=float, default=None, help="top of the heat map's colour bar")
     p.add_argument("--out", default="bvh.png")
+    add_intersect_arg(p, " of the heat maps")
     p.set_defaults(func=run)
 
 
@@ -63,7 +70,9 @@ def run(args: argparse.Namespace) -> int:
         with atomic_path(args.out) as temp:
             viz.plot_levels(bvh, depths, out=temp, size=args.size)
     else:
-        img, counts = viz.traversal_heatmap(bvh, args.size, args.size, args.what, vmax=args.vmax)
+        img, counts = viz.traversal_heatmap(
+            bvh, args.size, args.size, args.what, vmax=args.vmax, intersection=args.intersect
+        )
         write_png(args.out, img, srgb=False)
         print(f"{args.what} per ray: mean {counts.mean():.1f}, max {counts.max()}")
     print(f"picture -> {args.out}")

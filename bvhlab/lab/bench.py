@@ -36,7 +36,7 @@ from bvhlab.oracle import agreement, intersect_brute
 from bvhlab.render import render
 from bvhlab.scenes import worlds
 from bvhlab.scenes.shaded import whitted_scene
-from bvhlab.traverse import SERIES_DET_EPSILON, intersect
+from bvhlab.traverse import intersect
 
 log = logging.getLogger(__name__)
 
@@ -195,7 +195,7 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
                     last["t"] = intersect(tree, rays, any_hit=any_hit, threads=n_threads).t
 
                 return run, lambda: last["t"]
-            launch = Launch(tree, rays, backend, any_hit=any_hit)
+            launch = Launch(tree, rays, backend=backend, any_hit=any_hit)
             return (lambda: launch(n_threads)), (lambda: launch.result().t)
 
         return prepare
@@ -362,9 +362,10 @@ def numpy_traversal(
     for method in ("naive", "sah", "binned"):
         bvh = build_bvh(mesh, method)
         for order in ("near", "unordered"):
-            seconds, (hits, visited, tested) = _best_of(
+            seconds, hits = _best_of(
                 lambda: intersect(bvh, rays, order=order, counters=True, threads=threads), 1
             )
+            visited, tested = hits.nodes_visited, hits.tris_tested
             row = {
                 "mesh": mesh.name,
                 "method": method,
@@ -458,7 +459,7 @@ def animate(
                     [scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)]
                 )
                 rays = Rays.looking_at(bounds, size, size, direction=(0.3, 1.0, 0.8))
-                InstancedLaunch(top, rays, backend)(None).result()
+                InstancedLaunch(top, rays, backend=backend)(None).result()
                 if frame:
                     times.append(time.perf_counter() - start)
                     builds.append(top.build_seconds)
@@ -491,7 +492,10 @@ def detform(
     rays = Rays.looking_at(model.bounds, size, size)
     launches = {
         form: Launch(
-            tree, rays, "warp-cpu", det_epsilon=SERIES_DET_EPSILON, two_sided=form == "two-sided"
+            tree,
+            rays,
+            backend="warp-cpu",
+            intersection="mt-series-two-sided" if form == "two-sided" else "mt-series",
         )
         for form in ("abs", "two-sided")
     }

@@ -186,7 +186,8 @@ def untimed_job(
     sample = _sample(len(rays))
     if tree.mesh is not mesh:  # refitted: the oracle of the moved mesh
         _, t_ref = intersect_brute(tree.mesh, rays[sample])
-    _, visited, tested = intersect(tree, rays, counters=True, threads=1)
+    counted = intersect(tree, rays, counters=True, threads=1)
+    visited, tested = counted.nodes_visited, counted.tris_tested
     stats = tree.stats()
     agree, error = {}, {}
     for backend in backends:
