@@ -54,7 +54,11 @@ def test_hard_cases(method, case):
     bvh_module.check(tree)
     assert tree.nodes["tri_count"].max() <= 16
     rays = Rays.random(mesh.bounds, 200, seed=2)
-    _, t_ref = intersect_brute(mesh, rays)
+    # float64 Moller-Trumbore as the reference: the tiny triangles here shrink to 1e-18, and the
+    # watertight test, which moves every vertex to the ray origin first, cannot resolve a
+    # triangle that small seen from a few units away even in float64 (its edge functions
+    # round to noise and report hits no ray makes)
+    _, t_ref = intersect_brute(mesh, rays, intersection="mt")
     from bvhlab import traverse
 
     assert agreement(traverse.intersect(tree, rays), t_ref).all()
