@@ -118,15 +118,15 @@ def test_float32_path_is_close_to_the_float64_reference():
     assert 40 < peak_signal_noise_ratio(ref, got, data_range=1.0) < np.inf
 
 
-def test_scaled_offset_avoids_the_self_hits_of_a_fixed_one_far_from_the_origin():
+def test_far_from_the_origin_rays_do_not_meet_the_surface_they_leave():
+    # t_min follows the scene's scale (bvhlab.core.intersection.interval_start): 10,000 units
+    # out, a fixed offset or none at all used to give thousands of self-hits (acne); now the
+    # ray interval alone keeps them away, and the scaled offset does not add any
     scene = whitted_scene(far=10_000.0)
-    counts = {}
-    for label, offset in (("none", 0.0), ("fixed", 1e-4), ("scaled", "scaled")):
+    for offset in (0.0, 1e-4, "scaled"):
         stats = {}
         render(scene, 48, 27, offset=offset, progress=False, stats=stats)
-        counts[label] = stats["self_hits"]
-    assert counts["none"] > 20 * max(counts["scaled"], 1)
-    assert counts["fixed"] > 10 * max(counts["scaled"], 1)
+        assert stats["self_hits"] <= 2, (offset, stats["self_hits"])
 
 
 def test_jittered_samples_stay_in_their_pixel_and_average():
