@@ -1,21 +1,149 @@
-"""Every tutorial notebook runs top to bottom, each within 60 seconds here."""
+"""The tutorial notebooks: each .py source and its .ipynb agree, every notebook runs top to bottom
+within its time budget, and every check cell passes with the reference solution and fails with a
+wrong answer."""
 
+import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "tutorials").glob("*.ipynb"))
+TUTORIALS = Path(__file__).resolve().parents[1] / "tutorials"
+sys.path.insert(0, str(TUTORIALS))
+
+import checks  # noqa: E402
+import run  # noqa: E402
+import solutions  # noqa: E402
+
+SOURCES = run.sources()
+#: The issue's budget is 60 s a notebook on 2 cores; margin for a machine shared with others.
+BUDGET_S = 90
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_runs(path, tmp_path):
-    nbformat = pytest.importorskip("nbformat")
+@pytest.mark.parametrize("path", SOURCES, ids=[p.stem for p in SOURCES])
+def test_source_and_notebook_in_sync(path):
+    assert path.with_suffix(".ipynb").exists(), f"{path.name} has no .ipynb: run make tutorials"
+    assert run.in_sync(path), f"{path.name} and its .ipynb differ: run make tutorials"
+
+
+@pytest.mark.parametrize("path", SOURCES, ids=[p.stem for p in SOURCES])
+def test_notebook_runs(path, tmp_path, monkeypatch):
+    pytest.importorskip("jupytext")
     nbclient = pytest.importorskip("nbclient")
-    nb = nbformat.read(path, as_version=4)
-    (tmp_path / "out").mkdir()
+    import jupytext
+
+    notebook = jupytext.read(path)
     start = time.perf_counter()
     nbclient.NotebookClient(
-        nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+        notebook,
+        timeout=run.CELL_TIMEOUT,
+        kernel_name="python3",
+        resources={"metadata": {"path": str(TUTORIALS)}},
     ).execute()
-    assert time.perf_counter() - start < 90  # the budget is 60 s; margin for a busy machine
+    assert time.perf_counter() - start < BUDGET_S
+    # a check cell run on a reference solution (``check(..., solutions.X)``) must say right
+    for cell in notebook.cells:
+        if cell.cell_type == "code" and "check(" in cell.source and "solutions." in cell.source:
+            text = "".join(o.get("text", "") for o in cell.get("outputs", []))
+            assert "✘" not in text, f"{path.name}: a check of a reference solution failed: {text}"
+
+
+def _wrong_slab(o, inv, t_best, lo, hi):
+    t1, t2 = (lo - o) * inv, (hi - o) * inv
+    t_near, t_far = np.minimum(t1, t2).max(axis=1), np.maximum(t1, t2).min(axis=1)
+    return np.where(t_far >= t_near, t_near, np.inf)  # forgets boxes behind and beyond t_best
+
+
+def _wrong_sweep(lo, hi):
+    cost = solutions.sweep_costs(lo, hi)
+    n = len(lo)
+    return cost / np.arange(1, n)  # divided by n_L: no longer the SAH
+
+
+def _wrong_plane_cost(c, lo, hi, axis, pos):
+    left = c[:, axis] <= pos  # <= instead of <: the plane's own triangle goes left
+    if left.all() or not left.any():
+        return np.inf
+    return left.sum() * float(solutions.area32(lo[left].min(0), hi[left].max(0))) + (
+        ~left
+    ).sum() * float(solutions.area32(lo[~left].min(0), hi[~left].max(0)))
+
+
+def _wrong_bin_costs(c, lo, hi, bins):
+    # the bin index without the clamp to B - 1 wraps the largest centroid into bin 0
+    extent = c.max() - c.min()
+    b = ((c - c.min()) * (bins / extent)).astype(np.int64) % bins
+    count = np.bincount(b, minlength=bins)
+    cost, _ = solutions.bin_costs(c, lo, hi, bins)
+    return cost, np.cumsum(count)[:-1]
+
+
+def _wrong_refit(nodes, tri_index, corners):
+    nodes = nodes.copy()
+    for i in range(2, len(nodes)):  # forward order: parents before their children
+        n, f = int(nodes["tri_count"][i]), int(nodes["left_first"][i])
+        if n:
+            tris = corners[tri_index[f : f + n]].reshape(-1, 3)
+            nodes["aabb_min"][i], nodes["aabb_max"][i] = tris.min(0), tris.max(0)
+        else:
+            nodes["aabb_min"][i] = np.minimum(nodes["aabb_min"][f], nodes["aabb_min"][f + 1])
+            nodes["aabb_max"][i] = np.maximum(nodes["aabb_max"][f], nodes["aabb_max"][f + 1])
+    return nodes
+
+
+def _wrong_to_object(o, d, inv):
+    o2, d2 = solutions.to_object(o, d, inv)
+    return o2, d2 / np.linalg.norm(d2, axis=1, keepdims=True)  # renormalised: t changes meaning
+
+
+def _wrong_world_box(lo, hi, m):
+    a = lo @ m[:3, :3].T + m[:3, 3]
+    b = hi @ m[:3, :3].T + m[:3, 3]
+    return np.minimum(a, b), np.maximum(a, b)  # only two corners
+
+
+#: name -> (reference, a wrong answer); every check in checks.CHECKS must appear here
+CASES = {
+    "slab_test": (solutions.slab_test, _wrong_slab),
+    "closest_t_brute": (
+        solutions.closest_t_brute,
+        lambda mesh, rays: solutions.closest_t_brute(mesh, rays) * 1.01,
+    ),
+    "sweep_costs": (solutions.sweep_costs, _wrong_sweep),
+    "child_probability": (None, lambda right: 2 * right),  # values: the right one is computed
+    "plane_cost": (solutions.plane_cost, _wrong_plane_cost),
+    "bin_costs": (solutions.bin_costs, _wrong_bin_costs),
+    "fewest_bins": (None, lambda right: 2 * right),
+    "refit_loop": (solutions.refit_loop, _wrong_refit),
+    "explode_over_2x": (None, lambda right: right - 1),
+    "to_object": (solutions.to_object, _wrong_to_object),
+    "world_box": (solutions.world_box, _wrong_world_box),
+}
+
+
+def test_every_check_has_cases():
+    assert set(CASES) == set(checks.CHECKS)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_check_passes_right_and_fails_wrong(name):
+    right, wrong = CASES[name]
+    if right is None:  # a check of a value: the right value is computed, the wrong one from it
+        right = checks.reference_answer(name)
+        wrong = wrong(right)
+    assert checks.check(name, right).ok, f"{name}: the reference solution fails its check"
+    assert not checks.check(name, wrong).ok, f"{name}: a wrong answer passes its check"
+    assert not checks.check(name, None).ok
+
+
+def test_site_builds(tmp_path):
+    """The docs site (executed notebooks + API reference) builds with warnings as errors."""
+    pytest.importorskip("myst_nb")
+    pytest.importorskip("numpydoc")
+    sphinx_cmd = pytest.importorskip("sphinx.cmd.build")
+    docs = TUTORIALS.parent / "docs"
+    out = tmp_path / "html"
+    assert sphinx_cmd.build_main(["-W", "-q", "-b", "html", str(docs), str(out)]) == 0
+    page = (out / "tutorials" / "01_basics.html").read_text()
+    assert "<img" in page, "the executed notebook's figures are on its page"

@@ -1,0 +1,314 @@
+# %% [markdown]
+# # 1. Basics: a first BVH, the slab test and Möller–Trumbore
+#
+# *After part 1 of Jacco Bikker's "How to build a BVH". You will write the slab test yourself and
+# check it against bvhlab's; the exercise at the end has you write a brute-force ray caster that
+# the BVH must agree with.*
+#
+# A ray tracer spends its time answering one question: which triangle does this ray hit first?
+# Testing every triangle answers it, at a cost that grows with the scene: a million triangles,
+# a million tests per ray. A **bounding volume hierarchy** (BVH) cuts that down by grouping
+# triangles that lie close together and wrapping each group in an axis-aligned box. A ray that
+# misses a box cannot hit anything inside it, so one cheap box test can rule out thousands of
+# triangles. Groups are split again into smaller groups, and so on, until each group (a *leaf*)
+# holds only a couple of triangles. The boxes form a binary tree: the root box holds the whole
+# scene, each interior node has two children, and the leaves hold the triangles.
+#
+# ## The node: 32 bytes
+#
+# The series stores the tree as one flat array of nodes of exactly 32 bytes, and so does
+# bvhlab (`bvhlab.NODE_DTYPE`):
+#
+# | field | type | meaning |
+# | --- | --- | --- |
+# | `aabb_min` | 3 × float32 | the box's minimum corner |
+# | `left_first` | uint32 | interior node: index of the left child; leaf: first triangle slot |
+# | `aabb_max` | 3 × float32 | the box's maximum corner |
+# | `tri_count` | uint32 | 0 for an interior node, else the number of triangles in the leaf |
+#
+# One field does two jobs: an interior node needs a child index and no triangle range, a leaf
+# the reverse, and `tri_count > 0` tells them apart. The right child is always `left_first + 1`,
+# so it needs no field of its own. Node 0 is the root and node 1 is left unused, so every pair
+# of siblings starts at an even index and the two 32-byte nodes share one 64-byte cache line:
+# a traversal that reads one child reads its sibling for free.
+
+# %%
+import helpers
+import matplotlib.pyplot as plt
+import numpy as np
+import solutions
+from checks import check
+from helpers import show, show_source
+
+import bvhlab
+from bvhlab import naive, traverse
+from bvhlab.core.bvh import box_area
+
+print(bvhlab.NODE_DTYPE.itemsize, "bytes a node")
+
+# %% [markdown]
+# ## Building: split at the middle of the longest axis
+#
+# Article 1 builds the tree top-down with the simplest rule that works. For a node, take its
+# box, pick the **longest axis**, and put a plane through the middle of the box along that axis.
+# Every triangle whose *centroid* $c = (v_0 + v_1 + v_2)/3$ lies below the plane goes left, the
+# others go right; then recurse into both halves. A node with at most two triangles becomes a
+# leaf, and so does a node whose triangles all land on one side (all centroids on one side of
+# the plane: splitting would make an empty child and recurse forever).
+#
+# The scene is the article's: 64 random triangles, each with a first corner uniform in the cube
+# $[-5, 4]^3$ and the other two within one unit of it.
+
+# %%
+mesh = bvhlab.load("article1")
+tree = naive.build(mesh)
+stats = tree.stats()
+print(
+    f"{len(mesh)} triangles, {stats['nodes']} nodes, {stats['leaves']} leaves, depth {stats['depth']}"
+)
+print("leaf sizes (count of leaves with 0, 1, 2 triangles):", stats["leaf_size_histogram"])
+tree.nodes[:6]
+
+# %% [markdown]
+# Node 1 is all zeros: the padding slot. Node 0's `left_first` is 2, so its children are nodes
+# 2 and 3. The levels of the tree, drawn: each colour is one depth; the grey triangles are the
+# mesh. Boxes of one level may overlap (a BVH partitions the *triangles*, not space), and deeper
+# boxes are tighter around fewer triangles.
+
+# %%
+helpers.level_view(tree, depths=[1, 2, 3], title="naive BVH, depths 1-3 (colour: depth)")
+
+# %% [markdown]
+# ## The slab test
+#
+# A ray is $p(t) = o + t\,d$ for $t > 0$. An axis-aligned box is the intersection of three
+# *slabs*, one per axis: the region between two parallel planes, $b_{\min,k} \le p_k \le
+# b_{\max,k}$. Along the ray, slab $k$ is crossed between the two distances
+#
+# $$t_{1,k} = \frac{b_{\min,k} - o_k}{d_k}, \qquad t_{2,k} = \frac{b_{\max,k} - o_k}{d_k},$$
+#
+# entering at the smaller and leaving at the larger (which one is which depends on the sign of
+# $d_k$). The ray is inside the box exactly where it is inside all three slabs at once, so
+#
+# $$t_{\text{near}} = \max_k \min(t_{1,k}, t_{2,k}), \qquad
+#   t_{\text{far}} = \min_k \max(t_{1,k}, t_{2,k}),$$
+#
+# and the ray hits the box when $t_{\text{far}} \ge t_{\text{near}}$ (the three intervals
+# overlap), $t_{\text{far}} > 0$ (the box is not behind the origin) and $t_{\text{near}} <
+# t_{\text{best}}$ (the box does not start beyond the closest triangle hit so far: nothing in
+# it can be closer). The divisions become multiplications by $1/d_k$, computed once per ray.
+# An axis-parallel ray has $d_k = 0$: bvhlab clamps $1/d_k$ to $\pm 10^{30}$ (the series' value)
+# so the slab distances become huge numbers of the right sign instead of NaN.
+#
+# The picture shows it in 2D: the ray crosses the x slab (blue) and the y slab (orange); the
+# box is where both intervals overlap, from the later entry to the earlier exit.
+
+# %%
+o, d = np.array([0.2, 0.5]), np.array([1.0, 0.45])
+lo, hi = np.array([1.5, 0.9]), np.array([3.5, 2.2])
+t1, t2 = (lo - o) / d, (hi - o) / d
+t_near, t_far = np.minimum(t1, t2).max(), np.maximum(t1, t2).min()
+fig, ax = plt.subplots(figsize=(7, 4))
+ax.axvspan(lo[0], hi[0], color="tab:blue", alpha=0.12, label="x slab")
+ax.axhspan(lo[1], hi[1], color="tab:orange", alpha=0.15, label="y slab")
+ax.add_patch(plt.Rectangle(lo, *(hi - lo), fill=False, lw=2, label="box"))
+ts = np.linspace(0, 4.5, 2)
+ax.plot(o[0] + ts * d[0], o[1] + ts * d[1], "k-", lw=1)
+for t, name in [
+    (t1[0], "$t_{1,x}$"),
+    (t2[0], "$t_{2,x}$"),
+    (t1[1], "$t_{1,y}$"),
+    (t2[1], "$t_{2,y}$"),
+]:
+    p = o + t * d
+    ax.plot(*p, "|", ms=14, mew=2, color="tab:blue" if "x" in name else "tab:orange")
+    ax.annotate(name, p, textcoords="offset points", xytext=(-4, 10))
+seg = o + np.array([t_near, t_far])[:, None] * d
+ax.plot(seg[:, 0], seg[:, 1], "r-", lw=4, label=r"inside: $t_{near}..t_{far}$")
+ax.plot(*o, "ko")
+ax.annotate("o", o, xytext=(-12, -4), textcoords="offset points")
+ax.set(
+    xlim=(0, 4.6),
+    ylim=(0, 2.8),
+    aspect="equal",
+    xlabel="x",
+    ylabel="y",
+    title=f"slab test: t_near = {t_near:.2f}, t_far = {t_far:.2f}",
+)
+ax.legend(loc="upper left", fontsize=8)
+plt.show()
+
+# %% [markdown]
+# ### Your turn: write the slab test
+#
+# Write `slab_test` for many rays and boxes at once: row $i$ of each array is one ray and the box
+# it is tested against. Return the entry distance $t_{\text{near}}$ where the ray hits the box and
+# `inf` where it does not. About five lines of numpy: two arrays of slab distances, a `min`/`max`
+# across the axes, the three conditions. The check compares yours with
+# `bvhlab.traverse.intersect_boxes` on 4,000 cases, including boxes behind the ray, boxes beyond
+# `t_best` and axis-parallel rays.
+
+
+# %%
+def slab_test(origins, inv_directions, t_best, box_min, box_max):
+    """(N,) entry distances of rays into boxes, inf on a miss. All (N, 3) float32 but t_best (N,)."""
+    # your code here
+    return None
+
+
+check("slab_test", slab_test)
+
+# %% [markdown]
+# The reference solution (expand to read it):
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.slab_test)
+
+# %%
+check("slab_test", solutions.slab_test)
+
+# %% [markdown]
+# ## Traversal, and the ray triangle test
+#
+# Traversal starts at the root. At an interior node, test both children's boxes; descend into a
+# child that is hit and remember (push on a stack) the other if it is hit too. At a leaf, test
+# its triangles and keep the closest hit, shrinking $t_{\text{best}}$; then take the next node
+# from the stack. When the stack is empty the ray is done. Article 1 visits the left child first
+# whatever the distances (`order="unordered"`); article 2 improves that.
+#
+# The triangle test is **Möller–Trumbore**. Write the hit point in barycentric form
+# $p = (1-u-v)\,v_0 + u\,v_1 + v\,v_2$ and set it equal to $o + t\,d$: three equations in $t, u,
+# v$. With the edges $e_1 = v_1 - v_0$, $e_2 = v_2 - v_0$ and $s = o - v_0$, Cramer's rule
+# solves them with two cross products:
+#
+# $$h = d \times e_2,\quad a = e_1 \cdot h,\quad q = s \times e_1,\qquad
+#   u = \frac{s\cdot h}{a},\quad v = \frac{d \cdot q}{a},\quad t = \frac{e_2 \cdot q}{a}.$$
+#
+# The ray hits when $u \ge 0$, $v \ge 0$, $u + v \le 1$ (inside the triangle) and $t > t_{\min}$.
+# $a$ is the determinant: zero when the ray runs parallel to the triangle's plane. The series
+# rejects $|a| < 10^{-4}$; that threshold is absolute, so it depends on the mesh's size (on a
+# small mesh it rejects almost everything), which is why `bvhlab.traverse.intersect` rejects only
+# $a = 0$ by default and keeps the series' value as `traverse.SERIES_DET_EPSILON`.
+#
+# One more difference: bvhlab's one entry point `bvhlab.trace.trace` defaults to the
+# *watertight* test of Woop, Benthin and Wald. Möller–Trumbore computes $u$ and $v$ of two
+# triangles that share an edge with different rounding, so a ray through the edge can slip
+# between both; the watertight test computes each edge function once, the same way for both
+# neighbours. The tutorials follow the article's Möller–Trumbore; the cell below counts how
+# often the two disagree on this view (on 64 scattered triangles, shared edges do not exist, so
+# expect no difference at all).
+
+# %%
+eye, target = np.array([0.0, 0.0, -18.0]), np.zeros(3)  # the article's camera position
+size = 160
+rays = bvhlab.Rays.camera(eye, target, size, size, fov=2 * np.degrees(np.arctan(1 / 3)))
+hits, visited, tested = traverse.intersect(tree, rays, order="unordered", counters=True)
+watertight = traverse.intersect(tree, rays, order="unordered", watertight=True)
+print(
+    f"{hits.hit.mean():.1%} of the rays hit; Möller–Trumbore and watertight disagree on "
+    f"{int((hits.prim != watertight.prim).sum())} rays"
+)
+shade = np.where(hits.hit, 0.25 + 0.75 * (hits.prim % 8) / 7, 0.0).reshape(size, size)
+show(np.repeat(shade[..., None], 3, axis=2), "the article's view: hits, grey by triangle id mod 8")
+_, visited_near, tested_near = traverse.intersect(tree, rays, order="near", counters=True)
+print(
+    f"nodes visited per ray: {visited.mean():.2f} left child first, {visited_near.mean():.2f} near first; "
+    f"on rays that hit: {visited[hits.hit].mean():.2f} against {visited_near[hits.hit].mean():.2f}"
+)
+show(
+    [visited.reshape(size, size), visited_near.reshape(size, size)],
+    ["nodes visited, left child first", "nodes visited, near child first"],
+    cmap="magma",
+    colorbar="nodes / ray",
+    vmax=int(visited.max()),
+)
+
+# %% [markdown]
+# The first picture is the article's: the 64 triangles as seen from $(0, 0, -18)$. They are
+# small and scattered, so only about one ray in twenty hits anything. The heat maps count the
+# nodes each ray visits (same colour scale), and they show what the hit picture hides: rays that
+# hit nothing still do work, entering the root box and the child boxes they cross before they
+# run out of candidates. The bright rectangles are where many boxes overlap.
+#
+# The two heat maps look the same, which may surprise: visiting the nearer child first should
+# help. It helps only *after a hit*: the hit shrinks $t_{\text{best}}$, and boxes further along
+# the ray then fail $t_{\text{near}} < t_{\text{best}}$. A ray that hits nothing must visit
+# every box it crosses in any order, and here nineteen rays in twenty hit nothing. Even the rays
+# that hit agree to a hundredth (printed above): each meets one small triangle, with hardly a
+# box behind it along the ray left to cull. On a closed mesh, where every ray that hits has a
+# surface's worth of boxes behind its hit, near-first roughly halves the nodes visited; stage 2
+# measures it on the article's car.
+#
+# ## One ray's path through the tree
+#
+# `traverse.visited_nodes` records, per ray, the nodes in the order traversal visits them. Here
+# is the path of the hitting ray nearest the image centre, its boxes coloured by depth and the
+# ray in red up to its hit.
+
+# %%
+hitting = np.flatnonzero(hits.hit)
+centre = hitting[np.argmin(np.abs(hitting - size * size // 2))]  # the hit nearest the centre
+path = traverse.visited_nodes(tree, rays[centre : centre + 1], order="unordered")[0]
+leaves = path[tree.nodes["tri_count"][path] > 0]
+t_hit = hits.t[centre] if hits.hit[centre] else 25.0
+end = rays.origins[centre] + t_hit * rays.directions[centre]
+print(
+    f"visited {len(path)} nodes: {path.tolist()}; {len(leaves)} of them leaves; "
+    f"hit triangle {hits.prim[centre]} at t = {t_hit:.3f}"
+)
+helpers.level_view(
+    tree,
+    nodes=path,
+    ray=(rays.origins[centre], end),
+    title=f"the {len(path)} boxes one ray visits (colour: depth)",
+)
+
+# %% [markdown]
+# Read the printed path: node indices do not simply grow, because the ray backs up the tree
+# (pops the stack) whenever a subtree is done, and it may enter leaves whose boxes it crosses
+# without hitting their triangles. Every such detour is the price of boxes that are larger than
+# they need to be, from a build rule that does not look at where the triangles are; the surface
+# area heuristic of stage 2 is the cure.
+#
+# Why bother? Count the work: the brute-force answer tests all 64 triangles for every ray.
+
+# %%
+print(
+    f"triangles tested per ray: {tested.mean():.2f} with the BVH, {len(mesh)} without; "
+    f"nodes visited per ray: {visited.mean():.2f}"
+)
+area = box_area(tree.nodes["aabb_min"], tree.nodes["aabb_max"])
+print(f"the root box's surface area: {area[0]:.1f}; its two children: {area[2]:.1f}, {area[3]:.1f}")
+
+# %% [markdown]
+# ## Exercise: the brute-force ray caster
+#
+# Every claim about a BVH is checked against the simplest possible answer: test every ray
+# against every triangle and keep the closest. Write `closest_t_brute(mesh, rays)` that returns,
+# per ray, the smallest hit distance over all triangles (`inf` for a miss). Use
+# `traverse.intersect_triangles(origins, directions, v0, v1, v2)`, the Möller–Trumbore test
+# above, which broadcasts: give it the rays as `(N, 1, 3)` and the corners `mesh.tri["vertex0"]`
+# etc. as `(1, F, 3)`. The check runs yours against the BVH on a 24×24 view of this scene.
+
+
+# %%
+def closest_t_brute(mesh, rays):
+    """(N,) closest hit distance of each ray over all triangles of mesh, inf where none."""
+    # your code here
+    return None
+
+
+check("closest_t_brute", closest_t_brute)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.closest_t_brute)
+
+# %%
+check("closest_t_brute", solutions.closest_t_brute)
+
+# %% [markdown]
+# **What to take away.** A BVH is a tree of boxes in a flat array of 32-byte nodes; the slab test
+# decides in a few multiplications whether a whole subtree can be skipped; Möller–Trumbore tests
+# the triangles of the leaves. The midpoint split already saves most of the work on this tiny
+# scene, but it ignores how big the boxes come out. Stage 2 chooses splits by the expected cost
+# of a ray, and on a real mesh that matters far more.

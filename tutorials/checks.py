@@ -1,0 +1,488 @@
+"""Check cells of the tutorials: ``check(name, value)`` says right or wrong, and why.
+
+Every hands-on cell and every exercise ends with ``check("<name>", <the student's answer>)``.
+The answer is a function (a slab test, a split cost, a refit loop, ...) or a value; the check
+compares it with bvhlab's own code on inputs of its own making and returns a :class:`Result`
+(true when right), shown as one line. ``tests/test_tutorials.py`` calls every check twice:
+with the reference in ``solutions.py`` (must pass) and with a wrong answer (must fail).
+
+A check never raises for a wrong answer: an exception inside the student's code is reported as
+"wrong" with the exception's message, and ``None`` (a cell not written yet) as "not done".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+import bvhlab
+from bvhlab import binned, build, refit, sah, traverse
+
+#: name -> (what it checks, checker(value) -> (ok, why))
+CHECKS: dict = {}
+#: name -> answer() for the checks of a value
+ANSWERS: dict = {}
+
+
+@dataclass
+class Result:
+    """Outcome of one check: ``ok`` and the reason, shown as one line."""
+
+    name: str
+    ok: bool
+    why: str
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+    def __repr__(self) -> str:
+        mark = (
+            "✔ right"
+            if self.ok
+            else ("… not done" if self.why.startswith("not done") else "✘ wrong")
+        )
+        return f"{mark} ({self.name}): {self.why}"
+
+
+def check(name: str, value) -> Result:
+    """Check ``value`` against check ``name``; returns the :class:`Result`, which shows as one
+    line (✔ right, ✘ wrong or … not done, and why) as the last expression of a cell."""
+    if name not in CHECKS:
+        raise KeyError(f"no check named {name!r}; known: {', '.join(sorted(CHECKS))}")
+    about, checker = CHECKS[name]
+    not_done = f"not done yet: write {about}, or reveal the reference solution below"
+    if value is None or value is Ellipsis:
+        result = Result(name, False, not_done)
+    else:
+        try:
+            ok, why = checker(_guard(value) if callable(value) else value)
+        except NotDone:
+            ok, why = False, not_done
+        except Exception as err:  # the student's code failed: report it, do not crash the cell
+            ok, why = False, f"your code raised {type(err).__name__}: {err}"
+        result = Result(name, bool(ok), why)
+    return result
+
+
+class NotDone(Exception):
+    """Raised when a student's function returns None (its cell is still the stub)."""
+
+
+def _guard(function):
+    """``function``, raising :class:`NotDone` where it returns None."""
+
+    def guarded(*args, **kwargs):
+        out = function(*args, **kwargs)
+        if out is None:
+            raise NotDone
+        return out
+
+    return guarded
+
+
+def _register(name: str, about: str, answer=None):
+    """Register a check; ``answer()`` computes the right value for checks of a value (an
+    exercise's number), so that the tests can call the check with it."""
+
+    def wrap(checker):
+        CHECKS[name] = (about, checker)
+        if answer is not None:
+            ANSWERS[name] = answer
+        return checker
+
+    return wrap
+
+
+def reference_answer(name: str):
+    """The right answer of a value check (computed with ``solutions``)."""
+    return ANSWERS[name]()
+
+
+def _first_difference(a: np.ndarray, b: np.ndarray) -> str:
+    bad = np.flatnonzero(~np.isclose(a, b, rtol=1e-6, atol=0, equal_nan=True) & ~(a == b))
+    if len(bad) == 0:
+        return "shapes differ" if a.shape != b.shape else "no difference"
+    i = bad[0]
+    return f"{len(bad)} of {a.size} differ; first at {i}: yours {a.flat[i]!r}, bvhlab {b.flat[i]!r}"
+
+
+# ---------------------------------------------------------------------------------------------
+# 01 basics
+
+
+def _slab_cases(n: int = 4000, seed: int = 1):
+    """Rays and boxes that cover the slab test's cases: hits, misses, boxes behind the ray,
+    boxes beyond the closest hit so far, rays starting inside, axis-parallel rays."""
+    rng = np.random.default_rng(seed)
+    o = rng.normal(size=(n, 3)).astype(np.float32)
+    d = rng.normal(size=(n, 3)).astype(np.float32)
+    d[: n // 8, rng.integers(0, 3)] = 0  # axis-parallel components
+    lo = (rng.normal(size=(n, 3)) - 0.5).astype(np.float32)
+    hi = lo + rng.random((n, 3)).astype(np.float32) * 2
+    t_best = np.where(rng.random(n) < 0.3, rng.random(n) * 2, np.inf).astype(np.float32)
+    return o, traverse.safe_inverse(d), t_best, lo, hi
+
+
+@_register("slab_test", "slab_test(origins, inv_directions, t_best, box_min, box_max)")
+def _check_slab(f):
+    o, inv, t_best, lo, hi = _slab_cases()
+    want = traverse.intersect_boxes(o, inv, t_best, lo, hi)
+    got = np.asarray(f(o, inv, t_best, lo, hi), np.float32)
+    if got.shape != want.shape:
+        return False, f"returns shape {got.shape}, expected {want.shape} (one distance per ray)"
+    hit_w, hit_g = want < np.inf, got < np.inf
+    if not np.array_equal(hit_w, hit_g):
+        i = np.flatnonzero(hit_w != hit_g)[0]
+        what = "hits" if hit_g[i] else "misses"
+        reason = (
+            "the box lies behind the ray (t_far <= 0)"
+            if hit_g[i]
+            and want[i] == np.inf
+            and np.maximum((lo[i] - o[i]) * inv[i], (hi[i] - o[i]) * inv[i]).min() <= 0
+            else "check t_far >= t_near, t_near < t_best and t_far > 0"
+        )
+        return (
+            False,
+            f"ray {i}: yours {what}, bvhlab's does not ({reason}); {int((hit_w != hit_g).sum())} rays differ",
+        )
+    if not np.array_equal(got[hit_w], want[hit_w]):
+        return False, "same hits, but entry distances differ: " + _first_difference(got, want)
+    return True, f"same hits and entry distances as traverse.intersect_boxes on {len(o)} cases"
+
+
+@_register("closest_t_brute", "closest_t_brute(mesh, rays) -> (N,) closest t (inf: miss)")
+def _check_brute(f):
+    mesh = bvhlab.load("article1")
+    rays = bvhlab.Rays.looking_at(mesh.bounds, 24, 24)
+    want = traverse.intersect(build_naive(mesh), rays).t
+    got = np.asarray(f(mesh, rays), np.float64)
+    if got.shape != want.shape:
+        return False, f"returns shape {got.shape}, expected {want.shape}"
+    if not np.array_equal(got < np.inf, want < np.inf):
+        return (
+            False,
+            f"{int(((got < np.inf) != (want < np.inf)).sum())} rays hit in one and miss in the other",
+        )
+    if not np.allclose(got[want < np.inf], want[want < np.inf], rtol=1e-6):
+        return False, "hit distances differ (the closest hit is the minimum over all triangles)"
+    return (
+        True,
+        f"brute force and the BVH agree on all {len(rays)} rays ({int((want < np.inf).sum())} hits)",
+    )
+
+
+def build_naive(mesh):
+    from bvhlab import naive
+
+    return naive.build(mesh)
+
+
+# ---------------------------------------------------------------------------------------------
+# 02 SAH
+
+
+def _same_tree(a, b, what: str):
+    if np.array_equal(a.nodes, b.nodes) and np.array_equal(a.tri_index, b.tri_index):
+        return True, f"the same tree as {what}: {a.node_count} nodes, node for node"
+    from bvhlab.core.bvh import sah_cost
+
+    ca, cb = sah_cost(a), sah_cost(b)
+    if len(a.nodes) == len(b.nodes):
+        i = int(np.flatnonzero(a.nodes != b.nodes)[0])
+        where = f"first different node: {i}"
+    else:
+        where = f"{a.node_count} nodes against {b.node_count}"
+    return False, f"a different tree from {what} ({where}; SAH cost {ca:.4f} against {cb:.4f})"
+
+
+@_register("sweep_costs", "sweep_costs(lo, hi) -> (n-1,) costs n_L A_L + n_R A_R")
+def _check_sweep(f):
+    import solutions
+
+    mesh = bvhlab.load("spiky:1500")
+    lo_hi = mesh.corners.min(axis=1), mesh.corners.max(axis=1)
+    order = np.argsort(mesh.tri["centroid"][:, 0], kind="stable")
+    got = np.asarray(f(lo_hi[0][order], lo_hi[1][order]), np.float64)
+    want = solutions.sweep_costs(lo_hi[0][order], lo_hi[1][order])
+    if got.shape != want.shape:
+        return (
+            False,
+            f"returns shape {got.shape}; a node of n triangles has n - 1 splits ({want.shape})",
+        )
+    if not np.allclose(got, want, rtol=1e-5):
+        return False, "costs differ from n_L A_L + n_R A_R: " + _first_difference(got, want)
+    mine = build.build(
+        mesh,
+        solutions.per_node(lambda node: solutions.sah_split_node(node, costs=f)),
+        "student",
+        {},
+    )
+    return _same_tree(mine, sah.build(mesh), "sah.build")
+
+
+def _child_probability_answer():
+    import solutions
+
+    tree = sah.build(bvhlab.load("spiky:1500"))
+    n = tree.nodes
+    left = int(n["left_first"][0])
+    return solutions.child_probability(
+        n["aabb_min"][0], n["aabb_max"][0], n["aabb_min"][left], n["aabb_max"][left]
+    )
+
+
+@_register(
+    "child_probability",
+    "P(hit child | hit parent) for the root's left child of sah.build(bvhlab.load('spiky:1500'))",
+    answer=_child_probability_answer,
+)
+def _check_probability(p):
+    want = _child_probability_answer()
+    p = float(p)
+    if abs(p - want) <= 1e-4 * want:
+        return True, f"A_child / A_parent = {want:.4f}"
+    if abs(p - want / 2) < 1e-3 or abs(p - 2 * want) < 1e-3:
+        return (
+            False,
+            f"{p:.4f}: off by a factor 2; both areas use the same formula, the factor cancels",
+        )
+    return (
+        False,
+        f"{p:.4f}; the surface area ratio of the two boxes is the answer (not volumes, not counts)",
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# 03 binned
+
+
+def _node_data(n: int = 400, seed: int = 3):
+    mesh = bvhlab.load(f"spiky:{n}")
+    c = mesh.tri["centroid"]
+    return c, mesh.corners.min(axis=1), mesh.corners.max(axis=1)
+
+
+@_register("plane_cost", "plane_cost(centroids, lo, hi, axis, position) -> float")
+def _check_plane_cost(f):
+    import solutions
+
+    c, lo, hi = _node_data()
+    rng = np.random.default_rng(5)
+    for k in range(3):
+        for pos in [*rng.choice(c[:, k], 6), c[:, k].min(), c[:, k].max() + 1]:
+            want = solutions.plane_cost(c, lo, hi, k, pos)
+            got = float(f(c, lo, hi, k, pos))
+            if not (
+                got == want or np.isclose(got, want, rtol=1e-5) or (got >= 1e30 and want == np.inf)
+            ):
+                side = (
+                    " (a side with no triangle: the plane is useless, cost inf)"
+                    if want == np.inf
+                    else ""
+                )
+                return (
+                    False,
+                    f"axis {k}, plane at {pos:.4f}: yours {got:.6g}, expected {want:.6g}{side}",
+                )
+    return True, "right on 24 planes (inside, at the ends, beyond the last centroid)"
+
+
+@_register("bin_costs", "bin_costs(centroid, lo, hi, bins) -> (cost, n_left), each (bins-1,)")
+def _check_bin_costs(f):
+    import solutions
+
+    mesh = bvhlab.load("spiky:1500")
+    c, lo, hi = mesh.tri["centroid"], mesh.corners.min(axis=1), mesh.corners.max(axis=1)
+    for bins in (2, 8, 13):
+        got_c, got_n = (np.asarray(x) for x in f(c[:, 0], lo, hi, bins))
+        want_c, want_n = solutions.bin_costs(c[:, 0], lo, hi, bins)
+        if got_c.shape != (bins - 1,):
+            return False, f"{bins} bins give {bins - 1} planes; yours returns {got_c.shape}"
+        if not np.array_equal(got_n, want_n):
+            return (
+                False,
+                f"{bins} bins: left counts differ (bin index min(B-1, (c-min) B/extent)?): "
+                + _first_difference(got_n, want_n),
+            )
+        if not np.allclose(got_c, want_c, rtol=1e-5):
+            return False, f"{bins} bins: costs differ: " + _first_difference(got_c, want_c)
+    mine = build.build(
+        mesh,
+        solutions.per_node(lambda node: solutions.binned_split_node(node, 8, costs=f)),
+        "student",
+        {},
+    )
+    return _same_tree(mine, binned.build(mesh, bins=8), "binned.build(bins=8)")
+
+
+def _fewest_bins_answer():
+    import solutions
+
+    from bvhlab.core.bvh import sah_cost
+
+    mesh = _series("unity", "spiky:12000")
+    sweep = sah_cost(sah.build(mesh))
+    costs = {b: sah_cost(binned.build(mesh, bins=b)) for b in BIN_COUNTS}
+    return solutions.fewest_bins_within(costs, sweep), costs, sweep
+
+
+#: The bin counts of notebook 03's exercise.
+BIN_COUNTS = (2, 4, 8, 16, 32, 64)
+
+
+@_register(
+    "fewest_bins",
+    "the fewest bins (of 2, 4, 8, 16, 32, 64) whose tree costs within 2% "
+    "of the sweep's on unity.tri",
+    answer=lambda: _fewest_bins_answer()[0],
+)
+def _check_fewest_bins(answer):
+    want, costs, sweep = _fewest_bins_answer()
+    if int(answer) == want:
+        return True, f"{want} bins: cost {costs[want] / sweep:.4f} x the sweep's"
+    ratio = costs.get(int(answer))
+    more = f" ({int(answer)} bins cost {ratio / sweep:.4f} x the sweep's)" if ratio else ""
+    return False, f"{answer} is not the fewest bins within 2%{more}"
+
+
+def _series(name, fallback):
+    import helpers
+
+    return helpers.series_mesh(name, fallback)
+
+
+# ---------------------------------------------------------------------------------------------
+# 04 animation
+
+
+@_register("refit_loop", "refit_loop(nodes, tri_index, corners) -> refitted copy of nodes")
+def _check_refit(f):
+    mesh = bvhlab.load("terrain:3000")
+    tree = binned.build(mesh)
+    moved = refit.twist(mesh, 0.8)
+    before = tree.nodes.copy()
+    got = f(tree.nodes, tree.tri_index, moved.corners)
+    if not np.array_equal(tree.nodes, before):
+        return False, "your loop changed the tree's own node array: refit a copy"
+    want = refit.refit(tree, moved).nodes
+    if got.dtype != want.dtype or got.shape != want.shape:
+        return False, "returns a different array: return the node array, same dtype and length"
+    for field in ("left_first", "tri_count"):
+        if not np.array_equal(got[field], want[field]):
+            return False, f"{field} changed: a refit keeps the topology, only boxes move"
+    wrong = np.flatnonzero(
+        (got["aabb_min"] != want["aabb_min"]).any(1) | (got["aabb_max"] != want["aabb_max"]).any(1)
+    )
+    if len(wrong):
+        leaf = bool(want["tri_count"][wrong[0]] > 0)
+        hint = "its triangles' box" if leaf else "the union of its two children (refitted first?)"
+        return (
+            False,
+            f"{len(wrong)} boxes differ; first: node {wrong[0]} ({'leaf' if leaf else 'interior'}), should be {hint}",
+        )
+    return True, f"all {tree.node_count} boxes equal refit.refit's"
+
+
+#: Notebook 04's exercise: explode by this share of the mesh size per frame.
+EXPLODE_STEP = 0.004
+
+
+def _explode_answer():
+    from bvhlab.core.bvh import sah_cost
+
+    mesh = _series("bigben", "terrain:20000")
+    tree = binned.build(refit.explode(mesh, 0.0))
+    for frame in range(1, 50):
+        moved = refit.explode(mesh, EXPLODE_STEP * frame)
+        ratio = sah_cost(refit.refit(tree, moved)) / sah_cost(binned.build(moved))
+        if ratio > 2.0:
+            return frame, ratio
+    return None, ratio
+
+
+@_register(
+    "explode_over_2x",
+    "the first frame of refit.explode(mesh, EXPLODE_STEP * frame) whose "
+    "refitted tree costs over twice a rebuilt one",
+    answer=lambda: _explode_answer()[0],
+)
+def _check_explode(answer):
+    want, ratio = _explode_answer()
+    if answer == want:
+        return True, f"frame {want}: the refitted tree costs {ratio:.2f} x a fresh build"
+    hint = (
+        "too early: the ratio is still below 2 there"
+        if answer is not None and answer < want
+        else "the first frame over 2 comes before"
+    )
+    return False, f"{answer}: {hint}"
+
+
+# ---------------------------------------------------------------------------------------------
+# 05 instances
+
+
+def _instance_case():
+    from bvhlab.core.instances import rotation, scaling, translation
+
+    m = translation([0.3, -0.2, 1.5]) @ rotation([1, 2, 0.5], 0.9) @ scaling([1.5, 0.5, -0.8])
+    return m, np.linalg.inv(m)
+
+
+@_register("to_object", "to_object(origins, directions, inverse) -> (origins', directions')")
+def _check_to_object(f):
+    from bvhlab.core.instances import to_object_space
+
+    transform, inverse = _instance_case()
+    rays = bvhlab.Rays.random([[-1, -1, -1], [1, 1, 1]], 500, seed=2)
+    o, d = (
+        np.asarray(x, np.float64)
+        for x in f(rays.origins.astype(np.float64), rays.directions.astype(np.float64), inverse)
+    )
+    want = to_object_space(rays, inverse)
+    if not np.allclose(o, want.origins, atol=1e-5):
+        return (
+            False,
+            "origins differ: a point takes the whole inverse, M^-1 [o, 1] (rotation and translation)",
+        )
+    if np.allclose(
+        d / np.linalg.norm(d, axis=1, keepdims=True),
+        want.directions / np.linalg.norm(want.directions, axis=1, keepdims=True),
+        atol=1e-5,
+    ) and not np.allclose(d, want.directions, atol=1e-5):
+        return (
+            False,
+            "directions point the right way but have another length: do not renormalise (t must keep its world meaning)",
+        )
+    if not np.allclose(d, want.directions, atol=1e-5):
+        return (
+            False,
+            "directions differ: a direction takes only the 3x3 part, M^-1 [d, 0] (no translation)",
+        )
+    return True, "same object-space rays as instances.to_object_space, t unchanged"
+
+
+@_register("world_box", "world_box(box_min, box_max, transform) -> (lo, hi)")
+def _check_world_box(f):
+    from bvhlab.core.instances import Instances
+
+    tree = binned.build(bvhlab.load("spiky:500"))
+    transform, _ = _instance_case()
+    want = Instances.of(tree, transform).world_bounds[0]
+    lo, hi = (
+        np.asarray(x, np.float64)
+        for x in f(
+            tree.nodes["aabb_min"][0].astype(np.float64),
+            tree.nodes["aabb_max"][0].astype(np.float64),
+            transform,
+        )
+    )
+    if np.allclose(lo, want[0], atol=1e-6) and np.allclose(hi, want[1], atol=1e-6):
+        return True, "the bounds of the 8 transformed corners, as Instances.world_bounds"
+    if np.all(lo >= want[0] - 1e-6) and np.all(hi <= want[1] + 1e-6):
+        return False, "too small: transforming only min and max misses corners; take all 8"
+    return (
+        False,
+        f"yours {lo.round(3)}..{hi.round(3)}, expected {want[0].round(3)}..{want[1].round(3)}",
+    )

@@ -1,0 +1,166 @@
+"""What every tutorial notebook shares: the series' meshes by name, ``show`` for pictures, and
+``show_source`` to reveal a reference solution.
+
+The notebooks run with ``tutorials/`` as their working directory, so ``import helpers`` works
+there; ``tests/test_tutorials.py`` and ``tutorials/run.py`` set that up.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+import bvhlab
+from bvhlab.core.image import linear_to_srgb
+
+#: The repository root (tutorials/ lives directly below it).
+REPO = Path(__file__).resolve().parents[1]
+#: The series' mesh files, by the short names the notebooks use.
+SERIES_FILES = {
+    "unity": "unity.tri",
+    "bigben": "bigben.tri",
+    "armadillo": "armadillo.tri",
+    "dragon": "dragon.obj",
+    "teapot": "teapot.obj",
+    "bunny": "bunny.obj",
+}
+
+
+def data_dir() -> Path:
+    """Folder of the series' meshes: ``$BVHLAB_DATA``, else ``../shared/data`` beside the repo
+    (the convention of ``tests/conftest.py``)."""
+    return Path(os.environ.get("BVHLAB_DATA", REPO.parent / "shared" / "data"))
+
+
+def series_mesh(name: str, fallback: str | None = None):
+    """One of the series' meshes by short name (``"unity"``, ``"bigben"``, ...).
+
+    Where the file is missing, ``fallback`` (a built-in scene name such as ``"spiky:12000"``)
+    is loaded instead, with a note saying so; without a fallback, a missing file raises.
+    """
+    # TODO(data helper): once bvhlab.load("unity") knows the registry names, call it here first.
+    path = data_dir() / SERIES_FILES.get(name, name)
+    if path.exists():
+        return bvhlab.load(path)
+    if fallback is None:
+        raise FileNotFoundError(f"{path} not found: set BVHLAB_DATA to the series' mesh folder")
+    print(f"note: {path} not found, using the built-in scene {fallback!r} instead")
+    return bvhlab.load(fallback)
+
+
+def show(
+    images,
+    titles=None,
+    *,
+    linear: bool = True,
+    cmap=None,
+    colorbar: str | None = None,
+    suptitle: str | None = None,
+    width: float = 4.0,
+    vmax=None,
+):
+    """Show images side by side, each with its title, in a matplotlib figure.
+
+    Parameters
+    ----------
+    images : array or list of arrays
+        (H, W, 3) RGB or (H, W) scalar images.
+    titles : str or list of str
+        One title per image (every panel is labelled).
+    linear : bool
+        RGB values are linear radiance (renders): encode them with the sRGB transfer curve
+        before display, or they look too dark. Pass ``False`` for images already in display
+        values (heat maps, colour ramps).
+    cmap, colorbar, vmax
+        For scalar images: the colour map, a colour bar label (one bar per panel), and a shared
+        upper end of the colour scale.
+    """
+    import matplotlib.pyplot as plt
+
+    images = images if isinstance(images, (list, tuple)) else [images]
+    titles = titles if isinstance(titles, (list, tuple)) else [titles] * len(images)
+    fig, axes = plt.subplots(
+        1, len(images), figsize=(width * len(images), width * 0.85), squeeze=False
+    )
+    for ax, img, title in zip(axes[0], images, titles):
+        img = np.asarray(img)
+        if img.ndim == 3:
+            ax.imshow(linear_to_srgb(img) if linear else np.clip(img, 0, 1))
+        else:
+            im = ax.imshow(img, cmap=cmap or "magma", vmin=0, vmax=vmax)
+            if colorbar:
+                fig.colorbar(im, ax=ax, shrink=0.8, label=colorbar)
+        ax.set_title(title or "")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    if suptitle:
+        fig.suptitle(suptitle)
+    fig.tight_layout()
+    plt.show()
+
+
+def show_source(function) -> None:
+    """Display the source of ``function`` (a reference solution), highlighted."""
+    import inspect
+
+    from IPython.display import Code, display
+
+    display(Code(inspect.getsource(function), language="python"))
+
+
+def table(rows: list[dict], floatfmt: str = ".2f"):
+    """A list of dicts as a Markdown table (displayed in Jupyter and on the site)."""
+    from IPython.display import Markdown
+
+    keys = list(rows[0])
+
+    def cell(v):
+        return format(v, floatfmt) if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    lines += ["| " + " | ".join(cell(r[k]) for k in keys) + " |" for r in rows]
+    return Markdown("\n".join(lines))
+
+
+def level_view(
+    bvh,
+    *,
+    depths=None,
+    nodes=None,
+    ray=None,
+    title: str = "",
+    size: int = 520,
+    leaves_only: bool = False,
+):
+    """A pyvista level view (:func:`bvhlab.lab.viz.plot_levels`) rendered off screen and shown
+    with a title; where pyvista cannot render here, it says so and goes on."""
+    import tempfile
+
+    import matplotlib.pyplot as plt
+
+    from bvhlab.lab import viz
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "levels.png")
+        try:
+            viz.plot_levels(
+                bvh,
+                depths=depths,
+                nodes=nodes,
+                ray=ray,
+                out=out,
+                size=size,
+                leaves_only=leaves_only,
+            )
+            picture = plt.imread(out)
+        except Exception as err:  # no OpenGL here: say so, keep going
+            print(f"(level view skipped: pyvista cannot render here: {err})")
+            return None
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    ax.imshow(picture)
+    ax.set_title(title)
+    ax.axis("off")
+    plt.show()
+    return None

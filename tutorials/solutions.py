@@ -1,0 +1,276 @@
+"""Reference solutions of the tutorials' hands-on cells and exercises.
+
+Each notebook asks the student to write a function, checks it with ``checks.check(name, f)``
+and lets the reader reveal the matching function here (``helpers.show_source``). The functions
+favour clarity over speed; some loop over the nodes of one tree in Python, which is fine for
+the small trees of the exercises (bvhlab's own code never does: it works level by level).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bvhlab import build as engine
+
+# ---------------------------------------------------------------------------------------------
+# 01 basics
+
+
+def slab_test(origins, inv_directions, t_best, box_min, box_max):
+    """Entry distance of each ray into its box, or inf on a miss (article 1's slab test).
+
+    All arrays (N, 3) float32 except ``t_best`` (N,). Per axis the ray is inside the slab for
+    ``t`` between ``(min - o) / d`` and ``(max - o) / d``; it is inside the box where all three
+    intervals overlap.
+    """
+    t1 = (box_min - origins) * inv_directions
+    t2 = (box_max - origins) * inv_directions
+    t_near = np.minimum(t1, t2).max(axis=1)
+    t_far = np.maximum(t1, t2).min(axis=1)
+    hit = (t_far >= t_near) & (t_near < t_best) & (t_far > 0)
+    return np.where(hit, t_near, np.float32(np.inf))
+
+
+def closest_t_brute(mesh, rays):
+    """Closest hit distance of every ray against every triangle (inf where none)."""
+    from bvhlab.traverse import intersect_triangles
+
+    tri = mesh.tri
+    t, _, _ = intersect_triangles(
+        rays.origins[:, None],
+        rays.directions[:, None],
+        tri["vertex0"][None],
+        tri["vertex1"][None],
+        tri["vertex2"][None],
+    )
+    return t.min(axis=1)
+
+
+# ---------------------------------------------------------------------------------------------
+# 02 SAH
+
+
+def area32(lo, hi):
+    """Surface area of boxes (..., 3) in float32, 0 for an empty box (as bvhlab's builders)."""
+    e = np.maximum(hi - lo, np.float32(0))
+    return np.float32(2) * (e[..., 0] * e[..., 1] + e[..., 1] * e[..., 2] + e[..., 2] * e[..., 0])
+
+
+def sweep_costs(lo, hi):
+    """SAH cost ``n_L A_L + n_R A_R`` of the n - 1 splits of triangles sorted along one axis.
+
+    ``lo``, ``hi`` (n, 3) float32: the triangles' boxes in centroid order. Split ``i`` puts
+    triangles ``0..i`` left. One prefix scan and one suffix scan give every box at once.
+    """
+    n = len(lo)
+    left_area = area32(np.minimum.accumulate(lo), np.maximum.accumulate(hi))[:-1]
+    right_area = area32(np.minimum.accumulate(lo[::-1]), np.maximum.accumulate(hi[::-1]))
+    right_area = right_area[::-1][1:]
+    n_left = np.arange(1, n)
+    return n_left * left_area + (n - n_left) * right_area
+
+
+def per_node(split_node):
+    """Turn ``split_node(node) -> (split, axis, n_left)`` (one node) into a policy for the
+    level-by-level engine (all nodes of a level), with a Python loop over the level's nodes.
+
+    ``node`` is a dict: ``"count"``, the node box ``"box_min"``/``"box_max"`` (3,), and per axis
+    ``k`` the triangles in centroid-``k`` order: ``"centroid"[k]`` (n,), ``"lo"[k]``,
+    ``"hi"[k]`` (n, 3).
+    """
+    # TODO(builders): use the engine's public split-policy hook once it lands in main.
+
+    def policy(level):
+        S = len(level.count)
+        split = np.zeros(S, bool)
+        axis = np.zeros(S, np.int64)
+        n_left = np.zeros(S, np.int64)
+        for s in range(S):  # teaching code: a loop over the nodes of one level
+            a, b = level.first[s], level.first[s] + level.count[s]
+            data = [level.payload[k][:, a:b] for k in range(3)]
+            node = {
+                "count": int(level.count[s]),
+                "box_min": level.box_min[s],
+                "box_max": level.box_max[s],
+                "centroid": [d[engine.CENTROID] for d in data],
+                "lo": [d[engine.BOX_MIN].T for d in data],
+                "hi": [d[engine.BOX_MAX].T for d in data],
+            }
+            split[s], axis[s], n_left[s] = split_node(node)
+        return split, axis, n_left
+
+    return policy
+
+
+def sah_split_node(node, costs=sweep_costs, traversal_cost=0.0):
+    """Article 2's choice for one node: the cheapest sorted-order split on any axis; a leaf
+    when even that does not beat ``n * A_node``."""
+    from bvhlab.core.bvh import box_area
+
+    best, best_axis, best_left = np.inf, 0, 0
+    for k in range(3):
+        c = costs(node["lo"][k], node["hi"][k])
+        i = int(np.argmin(c))
+        if c[i] < best:
+            best, best_axis, best_left = c[i], k, i + 1
+    area = box_area(node["box_min"], node["box_max"])
+    return best + traversal_cost * area < node["count"] * area, best_axis, best_left
+
+
+def child_probability(parent_min, parent_max, child_min, child_max):
+    """Chance that a random line through the parent box also crosses the child box."""
+    from bvhlab.core.bvh import box_area
+
+    return float(
+        box_area(np.asarray(child_min), np.asarray(child_max))
+        / box_area(np.asarray(parent_min), np.asarray(parent_max))
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# 03 binned
+
+
+def plane_cost(centroids, lo, hi, axis, position):
+    """Article 2's EvaluateSAH: the cost of one plane, by a pass over all n triangles.
+
+    A triangle goes left when its centroid lies below ``position``; an empty side makes the
+    plane useless (inf, the article's 1e30).
+    """
+    left = centroids[:, axis] < position
+    n_left, n_right = int(left.sum()), int((~left).sum())
+    if n_left == 0 or n_right == 0:
+        return np.inf
+    a_left = area32(lo[left].min(axis=0), hi[left].max(axis=0))
+    a_right = area32(lo[~left].min(axis=0), hi[~left].max(axis=0))
+    return n_left * float(a_left) + n_right * float(a_right)
+
+
+def all_plane_costs(centroids, lo, hi):
+    """(3, n) costs of every candidate plane (each centroid, each axis): O(n^2)."""
+    return np.array([[plane_cost(centroids, lo, hi, k, c[k]) for c in centroids] for k in range(3)])
+
+
+def bin_index(c, c_min, c_max, bins):
+    """Bin of each centroid: ``min(B - 1, floor((c - c_min) * B / (c_max - c_min)))``."""
+    scale = np.float32(bins / (np.float32(c_max) - np.float32(c_min)))
+    b = ((np.asarray(c, np.float32) - np.float32(c_min)) * scale).astype(np.int64)
+    return np.minimum(b, bins - 1)
+
+
+def bin_costs(centroid, lo, hi, bins):
+    """Binned SAH along one axis: ``(cost, n_left)``, each (bins - 1,), for the planes between
+    bins. ``centroid`` (n,) along the axis, ``lo``/``hi`` (n, 3) the triangles' boxes."""
+    c_min, c_max = centroid.min(), centroid.max()
+    if not c_max > c_min:
+        return np.full(bins - 1, np.inf), np.zeros(bins - 1, np.int64)
+    b = bin_index(centroid, c_min, c_max, bins)
+    count = np.bincount(b, minlength=bins)
+    bin_lo = np.full((bins, 3), np.inf, np.float32)
+    bin_hi = np.full((bins, 3), -np.inf, np.float32)
+    np.minimum.at(bin_lo, b, lo)
+    np.maximum.at(bin_hi, b, hi)
+    # the two sweeps over the B - 1 planes: boxes of bins 0..j and of bins j+1..B-1
+    left_n = np.cumsum(count)[:-1]
+    left_a = area32(np.minimum.accumulate(bin_lo), np.maximum.accumulate(bin_hi))[:-1]
+    right_n = np.cumsum(count[::-1])[::-1][1:]
+    right_a = area32(np.minimum.accumulate(bin_lo[::-1]), np.maximum.accumulate(bin_hi[::-1]))[
+        ::-1
+    ][1:]
+    cost = left_n * left_a.astype(np.float64) + right_n * right_a.astype(np.float64)
+    cost[(left_n == 0) | (right_n == 0)] = np.inf
+    return cost, left_n
+
+
+def binned_split_node(node, bins=8, costs=bin_costs):
+    """Article 3's choice for one node: the cheapest bin plane on any axis."""
+    from bvhlab.core.bvh import box_area
+
+    best, best_axis, best_left = np.inf, 0, 0
+    for k in range(3):
+        c, n_left = costs(node["centroid"][k], node["lo"][k], node["hi"][k], bins)
+        j = int(np.argmin(c))
+        if c[j] < best:
+            best, best_axis, best_left = c[j], k, int(n_left[j])
+    area = box_area(node["box_min"], node["box_max"])
+    return best < node["count"] * area, best_axis, best_left
+
+
+def fewest_bins_within(costs_by_bins: dict, sweep_cost: float, tolerance: float = 0.02):
+    """The smallest bin count whose tree costs at most ``1 + tolerance`` times the sweep's."""
+    return min(b for b, c in costs_by_bins.items() if c <= (1 + tolerance) * sweep_cost)
+
+
+# ---------------------------------------------------------------------------------------------
+# 04 animation
+
+
+def refit_loop(nodes, tri_index, corners):
+    """Article 4's refit: walk the nodes from the last to the root, skipping the unused node 1.
+
+    A leaf takes the box of its triangles; an interior node the union of its two children,
+    which are already refitted because children always sit at higher indices than their
+    parent. ``corners`` (F, 3, 3): the moved triangles. Returns a refitted copy of ``nodes``.
+    """
+    nodes = nodes.copy()
+    for i in range(len(nodes) - 1, -1, -1):
+        if i == 1:
+            continue
+        count, first = int(nodes["tri_count"][i]), int(nodes["left_first"][i])
+        if count > 0:
+            tris = corners[tri_index[first : first + count]].reshape(-1, 3)
+            nodes["aabb_min"][i], nodes["aabb_max"][i] = tris.min(axis=0), tris.max(axis=0)
+        else:
+            nodes["aabb_min"][i] = np.minimum(
+                nodes["aabb_min"][first], nodes["aabb_min"][first + 1]
+            )
+            nodes["aabb_max"][i] = np.maximum(
+                nodes["aabb_max"][first], nodes["aabb_max"][first + 1]
+            )
+    return nodes
+
+
+def series_twist(mesh, a):
+    """Article 4's animation: each vertex turns about the z axis by ``s = a (y - 0.2) 0.2``."""
+    from bvhlab.refit import with_vertices
+
+    v = mesh.vertices.astype(np.float64)
+    s = a * (v[:, 1] - 0.2) * 0.2
+    out = v.copy()
+    out[:, 0] = v[:, 0] * np.cos(s) - v[:, 1] * np.sin(s)
+    out[:, 1] = v[:, 0] * np.sin(s) + v[:, 1] * np.cos(s)
+    return with_vertices(mesh, out)
+
+
+def first_frame_over(ratios, threshold):
+    """Index of the first frame whose cost ratio exceeds ``threshold`` (None if none)."""
+    over = np.flatnonzero(np.asarray(ratios) > threshold)
+    return int(over[0]) if len(over) else None
+
+
+# ---------------------------------------------------------------------------------------------
+# 05 instances
+
+
+def to_object(origins, directions, inverse):
+    """A world ray in an instance's object space: ``o' = M^-1 [o, 1]``, ``d' = M^-1 [d, 0]``.
+
+    ``d'`` is not renormalised, so a hit at ``t`` in object space lies at the same ``t`` on
+    the world ray.
+    """
+    inverse = np.asarray(inverse, np.float64)
+    return origins @ inverse[:3, :3].T + inverse[:3, 3], directions @ inverse[:3, :3].T
+
+
+def world_box(box_min, box_max, transform):
+    """The world box of an instance: the bounds of its root box's 8 transformed corners."""
+    corners = np.array(
+        [
+            [x, y, z]
+            for x in (box_min[0], box_max[0])
+            for y in (box_min[1], box_max[1])
+            for z in (box_min[2], box_max[2])
+        ]
+    )
+    world = corners @ np.asarray(transform)[:3, :3].T + np.asarray(transform)[:3, 3]
+    return world.min(axis=0), world.max(axis=0)
