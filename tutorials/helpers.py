@@ -124,43 +124,38 @@ def table(rows: list[dict], floatfmt: str = ".2f"):
     return Markdown("\n".join(lines))
 
 
-def level_view(
-    bvh,
-    *,
-    depths=None,
-    nodes=None,
-    ray=None,
-    title: str = "",
-    size: int = 520,
-    leaves_only: bool = False,
-):
+def level_view(bvh, *, depths=None, nodes=None, ray=None, title: str = "", size: int = 520,
+               leaves_only: bool = False):
     """A pyvista level view (:func:`bvhlab.lab.viz.plot_levels`) rendered off screen and shown
     with a title; where pyvista cannot render here, it says so and goes on."""
+    level_views([(bvh, title)], depths=depths, nodes=nodes, ray=ray, size=size,
+                leaves_only=leaves_only)
+
+
+def level_views(trees, *, depths=None, nodes=None, ray=None, size: int = 520,
+                leaves_only: bool = False):
+    """Level views of several ``(bvh, title)`` side by side, from the same camera."""
     import tempfile
 
     import matplotlib.pyplot as plt
 
     from bvhlab.lab import viz
 
+    pictures = []
     with tempfile.TemporaryDirectory() as tmp:
-        out = os.path.join(tmp, "levels.png")
-        try:
-            viz.plot_levels(
-                bvh,
-                depths=depths,
-                nodes=nodes,
-                ray=ray,
-                out=out,
-                size=size,
-                leaves_only=leaves_only,
-            )
-            picture = plt.imread(out)
-        except Exception as err:  # no OpenGL here: say so, keep going
-            print(f"(level view skipped: pyvista cannot render here: {err})")
-            return None
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
-    ax.imshow(picture)
-    ax.set_title(title)
-    ax.axis("off")
+        for k, (bvh, _) in enumerate(trees):
+            out = os.path.join(tmp, f"levels{k}.png")
+            try:
+                viz.plot_levels(bvh, depths=depths, nodes=nodes, ray=ray, out=out, size=size,
+                                leaves_only=leaves_only)
+                pictures.append(plt.imread(out))
+            except Exception as err:  # no OpenGL here: say so, keep going
+                print(f"(level view skipped: pyvista cannot render here: {err})")
+                return
+    fig, axes = plt.subplots(1, len(trees), figsize=(5.5 * len(trees), 5.5), squeeze=False)
+    for ax, picture, (_, title) in zip(axes[0], pictures, trees):
+        ax.imshow(picture)
+        ax.set_title(title)
+        ax.axis("off")
+    fig.tight_layout()
     plt.show()
-    return None

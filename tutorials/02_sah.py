@@ -1,0 +1,297 @@
+# %% [markdown]
+# # 2. Faster rays: the surface area heuristic and ordered traversal
+#
+# *After part 2 of "How to build a BVH". You will write the sweep that prices every split of a
+# node and let bvhlab's build engine use it; the tree must come out node for node the same as
+# `bvhlab.sah.build`. The article's mesh is the Unity vehicle, `unity.tri` (12,582 triangles).*
+#
+# Stage 1 split every node at the middle of its box. That rule never asks the question that
+# matters: how much work will a ray do in the two children? A good split makes small boxes that
+# few rays enter, around many triangles; a bad one makes two big overlapping boxes that every
+# ray must enter anyway. The **surface area heuristic** (SAH, Goldsmith and Salmon 1987,
+# MacDonald and Booth 1990) turns that intuition into a number we can minimise.
+#
+# ## The cost of a node
+#
+# Price a ray's work in two units: $C_{\text{trav}}$ for one traversal step (a box test and a
+# stack operation) and $C_{\text{int}}$ for one triangle test. A leaf of $n$ triangles costs a ray
+# that enters it $n\,C_{\text{int}}$. An interior node costs one step, plus the cost of each
+# child weighted by the chance that the ray enters that child too:
+#
+# $$C(\text{node}) = C_{\text{trav}} + P(L \mid \text{node})\,C(L) + P(R \mid \text{node})\,C(R).$$
+#
+# We do not know the children's subtrees yet, so the greedy top-down build pretends each child
+# is a leaf: $C(L) \approx n_L C_{\text{int}}$. What remains is the chance $P(L \mid
+# \text{node})$, and here the heuristic gets its name.
+#
+# ## Why $A_{\text{child}} / A_{\text{parent}}$ is a probability
+#
+# Picture rays that come from everywhere and go in every direction, all equally likely (lines
+# uniformly distributed in space). A theorem of integral geometry (Cauchy, Crofton) says that
+# the share of these lines that cross a convex body is proportional to the body's **surface
+# area**. A box seen from direction $d$ covers a shadow of area $A_\perp(d)$; averaged over all
+# directions, that shadow is a quarter of the surface area. A child box lies inside its parent,
+# so every line that crosses the child crosses the parent, and
+#
+# $$P(\text{line crosses child} \mid \text{it crosses parent}) = \frac{A_{\text{child}}}{A_{\text{parent}}}.$$
+#
+# The cost of splitting a node of $n$ triangles with box area $A$ into $(n_L, A_L)$ and $(n_R,
+# A_R)$ is then
+#
+# $$C_{\text{split}} = C_{\text{trav}} + C_{\text{int}}\left(\frac{A_L}{A}\,n_L + \frac{A_R}{A}\,n_R\right),
+# \qquad C_{\text{leaf}} = C_{\text{int}}\,n .$$
+#
+# Split only when $C_{\text{split}} < C_{\text{leaf}}$. Multiply through by $A / C_{\text{int}}$:
+# for a fixed node the best split minimises $n_L A_L + n_R A_R$, and article 2 splits when that
+# is below $n A$. The article sets $C_{\text{trav}} = 0$ (it splits as long as any split helps);
+# `sah.build(mesh, traversal_cost=1)` charges one triangle test per step, as tinybvh does, and
+# stops earlier. Summed over a whole tree, the same weights give the tree's expected cost per
+# ray that enters the root, which `bvhlab.core.bvh.sah_cost` reports:
+#
+# $$C_{\text{tree}} = C_{\text{trav}} \sum_{\text{interior}} \frac{A}{A_{\text{root}}}
+#   + C_{\text{int}} \sum_{\text{leaves}} n \frac{A}{A_{\text{root}}}.$$
+#
+# Let us test the probability claim before we build on it: shoot uniformly distributed lines at
+# a node's box and count how many also cross each child.
+
+# %%
+import time
+
+import helpers
+import matplotlib.pyplot as plt
+import numpy as np
+import solutions
+from checks import check
+from helpers import show, show_source
+
+import bvhlab
+from bvhlab import build, naive, sah, traverse
+from bvhlab.core.bvh import box_area, sah_cost
+from bvhlab.core.rays import random_directions
+
+mesh = helpers.series_mesh("unity", fallback="spiky:12000")
+print(f"{mesh.name}: {len(mesh)} triangles")
+trees = {"naive": naive.build(mesh), "sah": sah.build(mesh)}
+
+# %%
+def line_fractions(tree, nodes, n_lines=200_000, seed=0):
+    """Share of uniformly distributed lines through the root box that also cross each node."""
+    rng = np.random.default_rng(seed)
+    lo, hi = tree.nodes["aabb_min"][0].astype(np.float64), tree.nodes["aabb_max"][0].astype(np.float64)
+    centre, radius = (lo + hi) / 2, np.linalg.norm(hi - lo) / 2
+    d = random_directions(rng, n_lines)
+    # uniform lines through the bounding sphere: a uniform point on the disc across each direction
+    a = np.cross(d, np.where(np.abs(d[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    b = np.cross(d, a)
+    r, phi = radius * np.sqrt(rng.random(n_lines)), 2 * np.pi * rng.random(n_lines)
+    origins = centre + (r * np.cos(phi))[:, None] * a + (r * np.sin(phi))[:, None] * b - 2 * radius * d
+    o, inv = origins.astype(np.float32), traverse.safe_inverse(d)
+    t_best = np.full(n_lines, np.inf, np.float32)
+
+    def crosses(i):
+        box = tree.nodes[i]
+        return traverse.intersect_boxes(o, inv, t_best, box["aabb_min"], box["aabb_max"]) < np.inf
+
+    through_root = crosses(0)
+    return np.array([crosses(i)[through_root].mean() for i in nodes])
+
+
+sah_nodes = trees["sah"].nodes
+depth = trees["sah"].depths()
+sample = np.flatnonzero((depth >= 1) & (depth <= 6))[::7][:40]
+area = box_area(sah_nodes["aabb_min"], sah_nodes["aabb_max"])
+predicted = area[sample] / area[0]
+measured = line_fractions(trees["sah"], sample)
+fig, ax = plt.subplots(figsize=(5, 4.5))
+ax.loglog(predicted, measured, "o", ms=4, label="nodes at depths 1-6")
+ax.loglog([1e-4, 1], [1e-4, 1], "k--", lw=1, label="measured = predicted")
+ax.set(xlabel="A_node / A_root (predicted)", ylabel="share of lines through the root that cross the node",
+       title="surface area ratio = probability")
+ax.legend()
+plt.show()
+print(f"largest relative gap: {np.max(np.abs(measured / predicted - 1)[predicted > 0.01]):.1%} "
+      "(nodes with ratio > 0.01; 200,000 lines)")
+
+# %% [markdown]
+# The points sit on the diagonal: for every node, the share of random lines that cross it is its
+# surface area over the root's. (The smallest nodes scatter more: a node crossed by 0.1% of the
+# lines is crossed by only a couple of hundred of them.) Rays from a camera are not uniformly
+# distributed lines, so the SAH is a model, not a law; but it is the model every fast builder
+# uses, because it is cheap to evaluate and predicts real traversal costs well.
+#
+# ## Choosing the split: every candidate, priced
+#
+# Article 2 considers every triangle's centroid, on every axis, as a candidate plane, and prices
+# each by a pass over the node's triangles: $O(n)$ a plane, $O(n^2)$ a node (stage 3 returns to
+# that). bvhlab gets the same candidates for $O(n)$ a node: its build engine keeps each node's
+# triangles **sorted by centroid** along each axis (sorted once, before the first level, and kept
+# sorted by stable partitions). A split "the first $i$ triangles left" then has a left box that
+# is the running union of the first $i$ triangle boxes: one prefix scan. The right boxes are one
+# suffix scan. Then
+#
+# $$\text{cost}(i) = i \cdot A(\text{box}_{0..i-1}) + (n-i) \cdot A(\text{box}_{i..n-1}), \qquad i = 1, \ldots, n-1.$$
+#
+# The picture shows that cost for the root of the car, over all $n - 1$ splits on each axis, with
+# the chosen split marked and the cost of not splitting ($n A$) as a dashed line.
+
+# %%
+# TODO(builders): sah.plane_costs(...) gives these costs from bvhlab once it lands in main.
+root_lo, root_hi = mesh.corners.min(axis=1), mesh.corners.max(axis=1)
+fig, ax = plt.subplots(figsize=(8, 3.8))
+best = (np.inf, None, None)
+for k, colour in zip(range(3), ["tab:red", "tab:green", "tab:blue"]):
+    order = np.argsort(mesh.tri["centroid"][:, k], kind="stable")
+    costs = solutions.sweep_costs(root_lo[order], root_hi[order])
+    ax.plot(np.arange(1, len(mesh)), costs, color=colour, lw=1, label=f"axis {'xyz'[k]}")
+    if costs.min() < best[0]:
+        best = (costs.min(), k, int(np.argmin(costs)) + 1)
+root_area = box_area(mesh.bounds[0], mesh.bounds[1])
+ax.axhline(len(mesh) * root_area, color="k", ls="--", lw=1, label="leaf: n A")
+ax.plot(best[2], best[0], "k*", ms=14, label=f"chosen: axis {'xyz'[best[1]]}, {best[2]} left")
+ax.set(xlabel="triangles on the left (in centroid order)", ylabel="n_L A_L + n_R A_R",
+       title=f"SAH cost of every split of the root ({len(mesh)} triangles)")
+ax.legend(fontsize=8)
+plt.show()
+left = int(sah_nodes["left_first"][0])
+print(f"the root's children in bvhlab's SAH tree: box areas {area[left] / area[0]:.3f} and "
+      f"{area[left + 1] / area[0]:.3f} of the root's")
+
+# %% [markdown]
+# The curves are far from a simple bowl: a split that cuts the car between two of its parts
+# (wheels, body) makes two tight boxes, while one a little off makes one box span both parts.
+# Note that the two children's areas add up to more than 1: the child boxes overlap, or at least
+# each has its own faces; their probabilities are not exclusive.
+#
+# ### Your turn: the sweep
+#
+# Write `sweep_costs(lo, hi)`: given the boxes of a node's $n$ triangles, sorted by centroid
+# along one axis (`lo`, `hi`: $(n, 3)$ float32), return the $n-1$ costs above. `np.minimum.
+# accumulate` and `np.maximum.accumulate` along axis 0 give the running boxes; reverse the
+# arrays for the right side. Compute the areas in float32, as the builders do
+# (`solutions.area32(lo, hi)`), and the check can compare trees bit for bit: it builds a tree
+# with your costs on `spiky:1500` through the engine (with a slow per-node adapter,
+# `solutions.per_node`) and compares it with `sah.build`.
+
+# %%
+def sweep_costs(lo, hi):
+    """(n-1,) costs n_L A_L + n_R A_R of the splits of n boxes sorted along one axis."""
+    # your code here
+    return None
+
+
+check("sweep_costs", sweep_costs)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.sweep_costs)
+show_source(solutions.sah_split_node)
+
+# %%
+check("sweep_costs", solutions.sweep_costs)
+
+# %% [markdown]
+# ## Ordered traversal
+#
+# The second half of article 2 changes traversal. When a ray hits both children of a node, visit
+# the **nearer** one first (the smaller entry distance $t_{\text{near}}$) and push the farther.
+# Once the near child yields a hit at $t$, the far child's box is tested again when it is popped,
+# and if its entry lies beyond $t$ the whole subtree is skipped. Article 1 took the left child
+# first, whatever the distances. (The article also replaces the recursion by a loop over an
+# explicit stack of 64 entries and the divisions by multiplications with $1/d$; bvhlab does both.)
+#
+# ## The article's number: the car, naive against SAH
+#
+# Now the two builders meet on the article's mesh, traced from a camera that sees the whole car
+# (160×160 rays, `Rays.looking_at`). The table counts the work per ray.
+
+# %%
+size = 160
+rays = bvhlab.Rays.looking_at(mesh.bounds, size, size)
+rows, counts = [], {}
+for name, tree in trees.items():
+    for order in ("unordered", "near"):
+        hits, visited, tested = traverse.intersect(tree, rays, order=order, counters=True)
+        counts[name, order] = visited, tested
+        rows.append({"builder": name, "traversal": order, "nodes / ray": float(visited.mean()),
+                     "triangles / ray": float(tested.mean()), "SAH cost": sah_cost(tree),
+                     "build ms": 1e3 * tree.build_seconds})
+print(f"{hits.hit.mean():.0%} of the rays hit the car")
+helpers.table(rows)
+
+# %% [markdown]
+# With near-first traversal, the naive tree tests about 21 triangles per ray and the SAH tree
+# about 1.2: the issue that asked for this notebook measured 21.5 and 1.25 on the same mesh (with
+# another image size), and the ratio, some seventeen times fewer triangle tests, is the point.
+# The number of *nodes* visited barely changes, which may surprise; it is the leaves that
+# change. The naive tree has leaves far bigger than its two-triangle rule: where all centroids
+# of a node lie on one side of the midpoint (a dense cluster of small triangles beside a few
+# large ones), the split is abandoned and the node becomes a leaf, however many triangles it
+# holds (the next cell counts them). A ray that reaches such a leaf tests all of them. The SAH
+# tree has small leaves in tight boxes. Ordered traversal
+# halves the nodes visited for both trees, and for the SAH tree it cuts triangle tests by almost
+# four. The SAH build is slower (two scans per axis and level instead of one comparison), and
+# still a fraction of a second here.
+#
+# The heat maps show where the work goes: triangles tested per ray, on one colour scale.
+
+# %%
+vmax = int(np.percentile(counts["naive", "near"][1], 99))
+show([counts[name, "near"][1].reshape(size, size) for name in trees],
+     [f"{name}: triangles tested per ray (near first)" for name in trees],
+     cmap="magma", colorbar="triangles / ray", vmax=vmax)
+
+# %% [markdown]
+# The naive tree glows in one block of the car: the rays there reach the abandoned leaves and
+# test hundreds of triangles each. The SAH tree is dark everywhere, at one or two triangles per
+# ray. (Both panels use one colour scale, clipped at the naive tree's 99th percentile.)
+
+# %%
+for name, tree in trees.items():
+    c = tree.nodes["tri_count"]
+    print(f"{name:5s}: largest leaf {c.max()} triangles; {int((c > 2).sum())} leaves over two "
+          f"hold {int(c[c > 2].sum())} of the {len(mesh)} triangles")
+helpers.level_views([(tree, f"{name}: leaf boxes") for name, tree in trees.items()], leaves_only=True)
+
+# %% [markdown]
+# The leaf boxes, drawn (colour: the leaf's depth; each panel has its own scale): the naive
+# tree has big dark boxes in the middle of the car, leaves as shallow as depth 5 over crowded
+# regions (the abandoned splits), while every SAH leaf is small and deep and hugs the part it
+# holds.
+#
+# One more knob: the traversal cost. With $C_{\text{trav}} = 1$ a split must save at least one
+# triangle test's worth, so the tree stops earlier and has bigger leaves.
+
+# %%
+rows = []
+for tc in (0.0, 1.0, 4.0):
+    tree = sah.build(mesh, traversal_cost=tc)
+    s = tree.stats()
+    _, visited, tested = traverse.intersect(tree, rays, counters=True)
+    rows.append({"C_trav": tc, "nodes": s["nodes"], "mean leaf size": s["mean_leaf_size"],
+                 "SAH cost": s["sah_cost"], "nodes / ray": float(visited.mean()),
+                 "triangles / ray": float(tested.mean())})
+helpers.table(rows)
+
+# %% [markdown]
+# Charging for steps trades nodes visited against triangles tested; the tree's SAH cost (which
+# always uses $C_{\text{trav}} = C_{\text{int}} = 1$) is lowest near the value used to build.
+#
+# ## Exercise: the probability of a child
+#
+# Take `sah.build(bvhlab.load("spiky:1500"))`. A ray hits its root box; what is the chance, by
+# the SAH's model, that it also hits the root's **left** child? Compute it from the node array
+# (`left_first` of the root, `aabb_min`, `aabb_max`, and `box_area`) and pass the number.
+
+# %%
+answer = None  # your number here
+
+check("child_probability", answer)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.child_probability)
+
+# %%
+spiky = sah.build(bvhlab.load("spiky:1500")).nodes
+child = int(spiky["left_first"][0])
+check("child_probability", solutions.child_probability(
+    spiky["aabb_min"][0], spiky["aabb_max"][0], spiky["aabb_min"][child], spiky["aabb_max"][child]))
