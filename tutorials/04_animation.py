@@ -1,0 +1,257 @@
+# %% [markdown]
+# # 4. Animation: refit or rebuild
+#
+# *After part 4 of "How to build a BVH". You will write the refit loop of the article and check
+# it against `bvhlab.refit.refit` box for box; the exercise asks when refitting has stopped
+# paying. The mesh is the article's: the Westminster clock tower, `bigben.tri`, 20,944 triangles.*
+#
+# So far the scene stood still. In a game it does not: characters walk, flags wave, a tower
+# bends in the wind. When the vertices of a mesh move, the boxes of its BVH no longer hold their
+# triangles, and a ray could pass through a box that misses a moved triangle. There are two
+# ways to repair the tree for the new frame:
+#
+# * **rebuild** it from scratch with the builder of stage 3: the best tree for this frame, at the
+#   full price of a build;
+# * **refit** it: keep the tree's structure (which triangles share a leaf, which nodes share a
+#   parent) and only recompute the boxes.
+#
+# ## The refit rule
+#
+# A leaf's box must hold its triangles, and an interior node's box must hold its two children:
+#
+# $$\beta(\text{leaf}) = \bigcup_{t \in \text{leaf}} \text{box}(t), \qquad
+#   \beta(N) = \beta(L) \cup \beta(R),$$
+#
+# where the union of two boxes is the componentwise minimum of their minima and maximum of their
+# maxima. The children's boxes must be ready before their parent's, and article 4 gets that order
+# for free from the node array: a builder writes a node's children *after* the node itself, so
+# every child has a larger index than its parent. One loop from the last node down to the root
+# visits every child before its parent:
+#
+# ```
+# for i = last node .. 0, skipping the unused node 1:
+#     if node i is a leaf:  box = bounds of the corners of its triangles
+#     else:                 box = union of the boxes of nodes left_first and left_first + 1
+# ```
+#
+# That is $O(N)$ with tiny constants: no sorting, no cost evaluation, one pass over the nodes and
+# one over the triangles. (bvhlab's `refit.refit` does the same work level by level with arrays,
+# deepest level first, because numpy cannot run a loop over 40,000 nodes quickly; the boxes come
+# out identical.)
+
+# %%
+import time
+
+import helpers
+import matplotlib.pyplot as plt
+import numpy as np
+import solutions
+from checks import check
+from helpers import show, show_source
+
+import bvhlab
+from bvhlab import binned, refit, traverse
+from bvhlab.core.bvh import sah_cost
+
+tower = helpers.series_mesh("bigben", fallback="terrain:20000")
+area = np.linalg.norm(np.cross(tower.corners[:, 1] - tower.corners[:, 0],
+                               tower.corners[:, 2] - tower.corners[:, 0]), axis=1)
+print(f"{tower.name}: {len(tower)} triangles, {int((area == 0).sum())} of zero area; "
+      f"box {tower.bounds[0].round(2)} .. {tower.bounds[1].round(2)}")
+tree = binned.build(tower)
+print(f"binned build: {tree.node_count} nodes, {1e3 * tree.build_seconds:.0f} ms")
+
+# %% [markdown]
+# ### Your turn: the reverse refit loop
+#
+# Write `refit_loop(nodes, tri_index, corners)`: `nodes` the tree's node array (do not change it:
+# work on `nodes.copy()`), `tri_index` its leaf order, `corners` $(F, 3, 3)$ the moved triangles'
+# corners. A leaf's triangles are `tri_index[left_first : left_first + tri_count]`. Return the
+# refitted copy. A Python loop over the nodes is fine here (it takes a few tenths of a second on
+# the tower). The check refits a tree over a twisted terrain and compares every box with
+# `refit.refit`.
+
+# %%
+def refit_loop(nodes, tri_index, corners):
+    """A copy of `nodes` with every box refitted to the moved triangles `corners` (F, 3, 3)."""
+    # your code here
+    return None
+
+
+check("refit_loop", refit_loop)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.refit_loop)
+
+# %%
+check("refit_loop", solutions.refit_loop)
+
+# %% [markdown]
+# ## The article's animation
+#
+# Article 4 bends the tower: every vertex turns about the $z$ axis by an angle that grows with
+# its height,
+#
+# $$s = a\,(y - 0.2) \cdot 0.2, \qquad a = 0.5 \sin r, \quad r \leftarrow r + 0.05 \text{ per frame},$$
+#
+# so the tower sways to and fro, its top (at $y \approx 5.4$) turning by up to half a radian
+# (`solutions.series_twist`). The turn is about the $z$ axis through the origin, at the tower's
+# foot, so a turn of half a radian moves the top sideways by more than two units: a strong
+# sway for a tower 5.3 units tall. Here it is at rest, half way and at the article's largest
+# bend, with the boxes of depth 6 of the tree (built at rest) refitted to each pose; the view
+# looks along $z$.
+
+# %%
+def draw_boxes(ax, nodes, ids, colour, label):
+    for k, i in enumerate(ids):
+        lo, hi = nodes["aabb_min"][i], nodes["aabb_max"][i]
+        ax.add_patch(plt.Rectangle(lo[:2], *(hi - lo)[:2], fill=False, lw=0.6, ec=colour,
+                                   label=label if k == 0 else None))
+
+
+depth = tree.depths()
+level6 = np.flatnonzero(depth == 6)
+fig, axes = plt.subplots(1, 3, figsize=(11, 4.5), sharey=True)
+for ax, a in zip(axes, (0.0, 0.25, 0.5)):
+    moved = solutions.series_twist(tower, a)
+    fitted = refit.refit(tree, moved)
+    v = moved.vertices
+    ax.plot(v[::7, 0], v[::7, 1], ",", color="grey")
+    draw_boxes(ax, fitted.nodes, level6, "tab:red", "refitted boxes, depth 6")
+    ax.set(aspect="equal", xlim=(-3.2, 1.2), ylim=(0, 5.6), xlabel="x", title=f"a = {a}")
+axes[0].set_ylabel("y")
+axes[0].legend(loc="lower left", fontsize=8)
+plt.show()
+
+# %% [markdown]
+# The boxes follow the tower: at rest they are tight storeys; bent, each storey's box tilts
+# with it and grows a little, since an axis-aligned box around a tilted slab is larger than the
+# slab. Now run the article's cycle: 126 frames ($r$ from 0 to $2\pi$), every sixth one here. For each frame,
+# refit the tree built at rest, rebuild a fresh one, and compare their SAH costs (stage 2) and
+# times.
+
+# %%
+rows, ratios = [], []
+for frame in range(0, 126, 6):
+    moved = solutions.series_twist(tower, 0.5 * np.sin(0.05 * frame))
+    fitted, fresh = refit.refit(tree, moved), binned.build(moved)
+    ratios.append(sah_cost(fitted) / sah_cost(fresh))
+    rows.append((frame, fitted.build_seconds, fresh.build_seconds))
+frames = [r[0] for r in rows]
+print(f"refit {1e3 * np.median([r[1] for r in rows]):.1f} ms, rebuild {1e3 * np.median([r[2] for r in rows]):.0f} ms "
+      f"(medians over {len(rows)} frames)")
+fig, ax = plt.subplots(figsize=(7, 3.5))
+ax.plot(frames, ratios, "o-", label="SAH cost: refitted / rebuilt")
+ax.axhline(1.0, color="k", ls="--", lw=1)
+ax2 = ax.twinx()
+ax2.plot(frames, 0.5 * np.sin(0.05 * np.array(frames)), color="tab:grey", lw=1)
+ax2.set_ylabel("bend a (grey)")
+ax.set(xlabel="frame", ylabel="cost ratio", title="the article's sway: refit against rebuild, bigben.tri")
+ax.legend(loc="lower left")
+plt.show()
+
+# %% [markdown]
+# Here is a surprise: the refitted tree is **never worse** than a fresh build, and at the largest
+# bends it is *cheaper*, by up to about a tenth. Is the SAH cost lying? Trace both trees to check.
+
+# %%
+moved = solutions.series_twist(tower, 0.5)
+fitted, fresh = refit.refit(tree, moved), binned.build(moved)
+rays = bvhlab.Rays.looking_at(moved.bounds, 96, 96)
+table = []
+for name, t in (("refitted", fitted), ("rebuilt", fresh)):
+    _, visited, tested = traverse.intersect(t, rays, counters=True)
+    table.append({"tree at a = 0.5": name, "SAH cost": sah_cost(t), "nodes / ray": float(visited.mean()),
+                  "triangles / ray": float(tested.mean()), "ms": 1e3 * t.build_seconds})
+helpers.table(table)
+
+# %% [markdown]
+# The rays agree that the refitted tree is as good or better. Two facts explain it. First, the
+# bend is small and smooth: neighbouring triangles stay neighbours and the storeys stay stacked,
+# so the grouping chosen for the straight tower still fits; its boxes only grow where a storey
+# leans. (The ratio is lowest near the largest bends, $|a| = 0.5$, and jumps from frame to frame:
+# each rebuilt tree is a new set of greedy choices.) Second, a top-down SAH build is **greedy**: each split is chosen as if its children
+# were leaves, and that guess is a heuristic, not the cheapest tree. Built on the straight,
+# axis-aligned tower, the binned builder happened to find a grouping (cut across the height)
+# that stays good; built on the leaning tower, the same rule picks somewhat different splits
+# near the root, and they are no better. So for the article's animation, refitting keeps paying
+# for the whole cycle: a small fraction of a rebuild's time (the printed medians) for a tree of
+# the same quality.
+#
+# ## When refitting stops paying
+#
+# Refitting keeps the topology, so it breaks down when the motion tears neighbours apart. The
+# worst case is an explosion: every triangle flies off in its own direction (`refit.explode`),
+# and a leaf's two triangles end up far apart, its box spanning the empty space between them.
+
+# %%
+soup = refit.explode(tower, 0.0)  # the tower as a soup of separate triangles, unmoved
+soup_tree = binned.build(soup)
+explode_rows = []
+for frame in range(0, 9):
+    moved = refit.explode(tower, 0.004 * frame)
+    fitted, fresh = refit.refit(soup_tree, moved), binned.build(moved)
+    explode_rows.append({"frame": frame, "refit ms": 1e3 * fitted.build_seconds,
+                         "rebuild ms": 1e3 * fresh.build_seconds,
+                         "SAH cost ratio": sah_cost(fitted) / sah_cost(fresh)})
+helpers.table(explode_rows)
+
+# %%
+moved = refit.explode(tower, 0.004 * 8)
+fitted, fresh = refit.refit(soup_tree, moved), binned.build(moved)
+fig, axes = plt.subplots(1, 2, figsize=(8, 6.5), sharey=True)
+for ax, t, name, colour in ((axes[0], fitted, "refitted", "tab:red"), (axes[1], fresh, "rebuilt", "tab:blue")):
+    ids = np.flatnonzero(t.depths() == 8)
+    ax.plot(moved.vertices[::5, 0], moved.vertices[::5, 1], ",", color="grey")
+    draw_boxes(ax, t.nodes, ids, colour, f"{name}: boxes at depth 8")
+    ax.set(aspect="equal", xlabel="x", title=f"{name}, SAH cost {sah_cost(t):.1f}")
+    ax.legend(loc="lower left", fontsize=8)
+axes[0].set_ylabel("y")
+plt.show()
+
+# %% [markdown]
+# After eight frames of explosion, the refitted boxes (left) have swollen: each still holds the
+# triangles it held at rest, now scattered, so the boxes overlap in a thick mass. The rebuilt
+# tree (right) groups the triangles where they are now, and its boxes stay small.
+#
+# The decision is a budget. A frame costs the tree's update plus the rays traced through it,
+# and the rays' work grows with the SAH cost $C$. With $R$ rays a frame and $c$ the time per unit
+# of SAH cost per ray, refit as long as
+#
+# $$t_{\text{refit}} + R\,c\,C_{\text{refit}} \;<\; t_{\text{rebuild}} + R\,c\,C_{\text{rebuilt}}
+#   \quad\Longleftrightarrow\quad \frac{C_{\text{refit}}}{C_{\text{rebuilt}}} - 1 \;<\;
+#   \frac{t_{\text{rebuild}} - t_{\text{refit}}}{R\,c\,C_{\text{rebuilt}}} .$$
+#
+# The more rays a frame, the sooner a rebuild pays. A common policy (`refit.RefitPolicy`)
+# refits every frame and rebuilds when the refitted cost has grown past a threshold over the
+# cost after the last rebuild:
+
+# %%
+policy = refit.RefitPolicy(binned.build, threshold=1.5)
+for frame in range(0, 12):
+    policy.update(refit.explode(tower, 0.004 * frame))
+print(" ".join(f"{e['action']}({e['cost_ratio']:.2f})" for e in policy.log))
+
+# %% [markdown]
+# Each entry is the action and the refitted cost over the cost right after the last rebuild.
+# That reference is not the table's fresh build of the same frame (the policy cannot know that
+# cost without building), and the exploding tower's fresh trees get costlier too, so these
+# ratios run higher than the table's. Every rebuild resets the reference, so while the
+# explosion goes on the tree is rebuilt every few frames: the faster the motion, the shorter
+# the runs of refits.
+#
+# ## Exercise: the frame where refitting has lost
+#
+# In the explosion table above (`explode_rows`), find the first frame whose refitted tree
+# costs more than **twice** a freshly built one, and pass its number.
+
+# %%
+answer = None  # your frame number here
+
+check("explode_over_2x", answer)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.first_frame_over)
+
+# %%
+check("explode_over_2x", solutions.first_frame_over([r["SAH cost ratio"] for r in explode_rows], 2.0))
