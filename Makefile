@@ -29,6 +29,7 @@ test: $(VENV)/.installed
 
 # executes every tutorial (tutorials/NN_name.py, the jupytext source) into its .ipynb
 tutorials: $(VENV)/.installed
+	$(BIN)/ruff format -q tutorials
 	$(BIN)/python tutorials/run.py
 
 # the site (tutorials as executed + API reference) in docs/_build/html; warnings are errors

@@ -55,7 +55,6 @@
 # a node's box and count how many also cross each child.
 
 # %%
-import time
 
 import helpers
 import matplotlib.pyplot as plt
@@ -65,7 +64,7 @@ from checks import check
 from helpers import show, show_source
 
 import bvhlab
-from bvhlab import build, naive, sah, traverse
+from bvhlab import naive, sah, traverse
 from bvhlab.core.bvh import box_area, sah_cost
 from bvhlab.core.rays import random_directions
 
@@ -73,11 +72,15 @@ mesh = helpers.series_mesh("unity", fallback="spiky:12000")
 print(f"{mesh.name}: {len(mesh)} triangles")
 trees = {"naive": naive.build(mesh), "sah": sah.build(mesh)}
 
+
 # %%
 def line_fractions(tree, nodes, n_lines=200_000, seed=0):
     """Share of uniformly distributed lines through the root box that also cross each node."""
     rng = np.random.default_rng(seed)
-    lo, hi = tree.nodes["aabb_min"][0].astype(np.float64), tree.nodes["aabb_max"][0].astype(np.float64)
+    lo, hi = (
+        tree.nodes["aabb_min"][0].astype(np.float64),
+        tree.nodes["aabb_max"][0].astype(np.float64),
+    )
     centre, radius = (lo + hi) / 2, np.linalg.norm(hi - lo) / 2
     d = random_directions(rng, n_lines)
     # uniform lines through the bounding sphere: a uniform point on the disc across each direction
@@ -85,7 +88,9 @@ def line_fractions(tree, nodes, n_lines=200_000, seed=0):
     a /= np.linalg.norm(a, axis=1, keepdims=True)
     b = np.cross(d, a)
     r, phi = radius * np.sqrt(rng.random(n_lines)), 2 * np.pi * rng.random(n_lines)
-    origins = centre + (r * np.cos(phi))[:, None] * a + (r * np.sin(phi))[:, None] * b - 2 * radius * d
+    origins = (
+        centre + (r * np.cos(phi))[:, None] * a + (r * np.sin(phi))[:, None] * b - 2 * radius * d
+    )
     o, inv = origins.astype(np.float32), traverse.safe_inverse(d)
     t_best = np.full(n_lines, np.inf, np.float32)
 
@@ -106,12 +111,17 @@ measured = line_fractions(trees["sah"], sample)
 fig, ax = plt.subplots(figsize=(5, 4.5))
 ax.loglog(predicted, measured, "o", ms=4, label="nodes at depths 1-6")
 ax.loglog([1e-4, 1], [1e-4, 1], "k--", lw=1, label="measured = predicted")
-ax.set(xlabel="A_node / A_root (predicted)", ylabel="share of lines through the root that cross the node",
-       title="surface area ratio = probability")
+ax.set(
+    xlabel="A_node / A_root (predicted)",
+    ylabel="share of lines through the root that cross the node",
+    title="surface area ratio = probability",
+)
 ax.legend()
 plt.show()
-print(f"largest relative gap: {np.max(np.abs(measured / predicted - 1)[predicted > 0.01]):.1%} "
-      "(nodes with ratio > 0.01; 200,000 lines)")
+print(
+    f"largest relative gap: {np.max(np.abs(measured / predicted - 1)[predicted > 0.01]):.1%} "
+    "(nodes with ratio > 0.01; 200,000 lines)"
+)
 
 # %% [markdown]
 # The points sit on the diagonal: for every node, the share of random lines that cross it is its
@@ -149,13 +159,18 @@ for k, colour in zip(range(3), ["tab:red", "tab:green", "tab:blue"]):
 root_area = box_area(mesh.bounds[0], mesh.bounds[1])
 ax.axhline(len(mesh) * root_area, color="k", ls="--", lw=1, label="leaf: n A")
 ax.plot(best[2], best[0], "k*", ms=14, label=f"chosen: axis {'xyz'[best[1]]}, {best[2]} left")
-ax.set(xlabel="triangles on the left (in centroid order)", ylabel="n_L A_L + n_R A_R",
-       title=f"SAH cost of every split of the root ({len(mesh)} triangles)")
+ax.set(
+    xlabel="triangles on the left (in centroid order)",
+    ylabel="n_L A_L + n_R A_R",
+    title=f"SAH cost of every split of the root ({len(mesh)} triangles)",
+)
 ax.legend(fontsize=8)
 plt.show()
 left = int(sah_nodes["left_first"][0])
-print(f"the root's children in bvhlab's SAH tree: box areas {area[left] / area[0]:.3f} and "
-      f"{area[left + 1] / area[0]:.3f} of the root's")
+print(
+    f"the root's children in bvhlab's SAH tree: box areas {area[left] / area[0]:.3f} and "
+    f"{area[left + 1] / area[0]:.3f} of the root's"
+)
 
 # %% [markdown]
 # The curves are far from a simple bowl: a split that cuts the car between two of its parts
@@ -172,6 +187,7 @@ print(f"the root's children in bvhlab's SAH tree: box areas {area[left] / area[0
 # (`solutions.area32(lo, hi)`), and the check can compare trees bit for bit: it builds a tree
 # with your costs on `spiky:1500` through the engine (with a slow per-node adapter,
 # `solutions.per_node`) and compares it with `sah.build`.
+
 
 # %%
 def sweep_costs(lo, hi):
@@ -212,9 +228,16 @@ for name, tree in trees.items():
     for order in ("unordered", "near"):
         hits, visited, tested = traverse.intersect(tree, rays, order=order, counters=True)
         counts[name, order] = visited, tested
-        rows.append({"builder": name, "traversal": order, "nodes / ray": float(visited.mean()),
-                     "triangles / ray": float(tested.mean()), "SAH cost": sah_cost(tree),
-                     "build ms": 1e3 * tree.build_seconds})
+        rows.append(
+            {
+                "builder": name,
+                "traversal": order,
+                "nodes / ray": float(visited.mean()),
+                "triangles / ray": float(tested.mean()),
+                "SAH cost": sah_cost(tree),
+                "build ms": 1e3 * tree.build_seconds,
+            }
+        )
 print(f"{hits.hit.mean():.0%} of the rays hit the car")
 helpers.table(rows)
 
@@ -236,9 +259,13 @@ helpers.table(rows)
 
 # %%
 vmax = int(np.percentile(counts["naive", "near"][1], 99))
-show([counts[name, "near"][1].reshape(size, size) for name in trees],
-     [f"{name}: triangles tested per ray (near first)" for name in trees],
-     cmap="magma", colorbar="triangles / ray", vmax=vmax)
+show(
+    [counts[name, "near"][1].reshape(size, size) for name in trees],
+    [f"{name}: triangles tested per ray (near first)" for name in trees],
+    cmap="magma",
+    colorbar="triangles / ray",
+    vmax=vmax,
+)
 
 # %% [markdown]
 # The naive tree glows in one block of the car: the rays there reach the abandoned leaves and
@@ -248,9 +275,13 @@ show([counts[name, "near"][1].reshape(size, size) for name in trees],
 # %%
 for name, tree in trees.items():
     c = tree.nodes["tri_count"]
-    print(f"{name:5s}: largest leaf {c.max()} triangles; {int((c > 2).sum())} leaves over two "
-          f"hold {int(c[c > 2].sum())} of the {len(mesh)} triangles")
-helpers.level_views([(tree, f"{name}: leaf boxes") for name, tree in trees.items()], leaves_only=True)
+    print(
+        f"{name:5s}: largest leaf {c.max()} triangles; {int((c > 2).sum())} leaves over two "
+        f"hold {int(c[c > 2].sum())} of the {len(mesh)} triangles"
+    )
+helpers.level_views(
+    [(tree, f"{name}: leaf boxes") for name, tree in trees.items()], leaves_only=True
+)
 
 # %% [markdown]
 # The leaf boxes, drawn (colour: the leaf's depth; each panel has its own scale): the naive
@@ -267,9 +298,16 @@ for tc in (0.0, 1.0, 4.0):
     tree = sah.build(mesh, traversal_cost=tc)
     s = tree.stats()
     _, visited, tested = traverse.intersect(tree, rays, counters=True)
-    rows.append({"C_trav": tc, "nodes": s["nodes"], "mean leaf size": s["mean_leaf_size"],
-                 "SAH cost": s["sah_cost"], "nodes / ray": float(visited.mean()),
-                 "triangles / ray": float(tested.mean())})
+    rows.append(
+        {
+            "C_trav": tc,
+            "nodes": s["nodes"],
+            "mean leaf size": s["mean_leaf_size"],
+            "SAH cost": s["sah_cost"],
+            "nodes / ray": float(visited.mean()),
+            "triangles / ray": float(tested.mean()),
+        }
+    )
 helpers.table(rows)
 
 # %% [markdown]
@@ -293,5 +331,12 @@ show_source(solutions.child_probability)
 # %%
 spiky = sah.build(bvhlab.load("spiky:1500")).nodes
 child = int(spiky["left_first"][0])
-check("child_probability", solutions.child_probability(
-    spiky["aabb_min"][0], spiky["aabb_max"][0], spiky["aabb_min"][child], spiky["aabb_max"][child]))
+check(
+    "child_probability",
+    solutions.child_probability(
+        spiky["aabb_min"][0],
+        spiky["aabb_max"][0],
+        spiky["aabb_min"][child],
+        spiky["aabb_max"][child],
+    ),
+)

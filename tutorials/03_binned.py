@@ -38,9 +38,8 @@ import solutions
 from checks import check
 from helpers import show_source
 
-import bvhlab
 from bvhlab import binned, sah
-from bvhlab.core.bvh import box_area, sah_cost
+from bvhlab.core.bvh import sah_cost
 
 mesh = helpers.series_mesh("unity", fallback="spiky:12000")
 print(f"{mesh.name}: {len(mesh)} triangles")
@@ -90,8 +89,10 @@ swept = solutions.sweep_costs(corner_lo[pick][order], corner_hi[pick][order])  #
 full_sorted = full[0][order][1:]  # plane at the (i+1)-th centroid: i + 1 triangles left
 same = np.isclose(full_sorted, swept, rtol=1e-6)
 tied = np.flatnonzero(np.diff(centroids[pick, 0][order]) == 0)  # i where centroid i == i + 1
-print(f"axis x: full evaluation = presorted sweep on {same.sum()} of {len(same)} candidates; "
-      f"they differ at {np.flatnonzero(~same).tolist()}, where two centroids are equal: {tied.tolist()}")
+print(
+    f"axis x: full evaluation = presorted sweep on {same.sum()} of {len(same)} candidates; "
+    f"they differ at {np.flatnonzero(~same).tolist()}, where two centroids are equal: {tied.tolist()}"
+)
 
 
 def seconds(f, repeat=3):
@@ -109,16 +110,23 @@ for n in sizes:
     sel = rng.choice(len(mesh), n, replace=False)
     c, lo, hi = centroids[sel], corner_lo[sel], corner_hi[sel]
     orders = [np.argsort(c[:, k], kind="stable") for k in range(3)]
-    timings["full evaluation, O(n²)"].append(seconds(lambda: solutions.all_plane_costs(c, lo, hi), 1))
+    timings["full evaluation, O(n²)"].append(
+        seconds(lambda: solutions.all_plane_costs(c, lo, hi), 1)
+    )
     timings["presorted sweep, O(n)"].append(
-        seconds(lambda: [solutions.sweep_costs(lo[o], hi[o]) for o in orders]))
+        seconds(lambda: [solutions.sweep_costs(lo[o], hi[o]) for o in orders])
+    )
     timings["8 bins, O(n + B)"].append(
-        seconds(lambda: [solutions.bin_costs(c[:, k], lo, hi, 8) for k in range(3)]))
+        seconds(lambda: [solutions.bin_costs(c[:, k], lo, hi, 8) for k in range(3)])
+    )
 fig, ax = plt.subplots(figsize=(6, 4))
 for name, ts in timings.items():
     ax.loglog(sizes, 1e3 * np.array(ts), "o-", label=name)
-ax.set(xlabel="triangles in the node (n)", ylabel="ms to price all candidates (3 axes)",
-       title="one node, three ways (numpy, this machine)")
+ax.set(
+    xlabel="triangles in the node (n)",
+    ylabel="ms to price all candidates (3 axes)",
+    title="one node, three ways (numpy, this machine)",
+)
 ax.legend()
 plt.show()
 ratio = timings["full evaluation, O(n²)"][-1] / timings["full evaluation, O(n²)"][-2]
@@ -174,21 +182,38 @@ for j in range(bins):
     lo_j, hi_j = corner_lo[inside, axis].min(), corner_hi[inside, axis].max()
     y = 40 + 12 * j
     top.plot([lo_j, hi_j], [y, y], lw=4, color=plt.cm.viridis(j / bins))
-    top.annotate(f"bin {j}: {int(inside.sum())}", (hi_j, y), fontsize=7, xytext=(3, -3),
-                 textcoords="offset points")
+    top.annotate(
+        f"bin {j}: {int(inside.sum())}",
+        (hi_j, y),
+        fontsize=7,
+        xytext=(3, -3),
+        textcoords="offset points",
+    )
 for e in edges[1:-1]:
     top.axvline(e, color="k", lw=0.8, ls=":")
-top.set(xlabel="x", ylabel="triangles", title="the root's 8 bins along x: each bar spans its bin's box")
-bottom.plot(np.arange(1, len(mesh)), sweep, lw=1, color="tab:grey", label="presorted sweep: all splits")
+top.set(
+    xlabel="x", ylabel="triangles", title="the root's 8 bins along x: each bar spans its bin's box"
+)
+bottom.plot(
+    np.arange(1, len(mesh)), sweep, lw=1, color="tab:grey", label="presorted sweep: all splits"
+)
 bottom.plot(bin_left, bin_costs, "o", color="tab:red", label="the 7 bin planes")
 j = int(np.argmin(bin_costs))
 bottom.plot(bin_left[j], bin_costs[j], "k*", ms=14, label=f"best bin plane ({bin_left[j]} left)")
-bottom.plot(np.argmin(sweep) + 1, sweep.min(), "b*", ms=10, label=f"best sweep split ({np.argmin(sweep) + 1} left)")
+bottom.plot(
+    np.argmin(sweep) + 1,
+    sweep.min(),
+    "b*",
+    ms=10,
+    label=f"best sweep split ({np.argmin(sweep) + 1} left)",
+)
 bottom.set(xlabel="triangles on the left", ylabel="n_L A_L + n_R A_R", title="cost along x")
 bottom.legend(fontsize=8)
 fig.tight_layout()
 plt.show()
-print(f"best bin plane costs {bin_costs.min() / sweep.min():.4f} x the best sweep split on this axis")
+print(
+    f"best bin plane costs {bin_costs.min() / sweep.min():.4f} x the best sweep split on this axis"
+)
 
 # %% [markdown]
 # Two things to see. At the top, the bin boxes (bars) reach past their bins' boundaries: a bin
@@ -208,6 +233,7 @@ print(f"best bin plane costs {bin_costs.min() / sweep.min():.4f} x the best swee
 # `np.minimum.at`/`np.maximum.at` for the bin boxes, and `np.minimum.accumulate` for the two
 # sweeps. The check compares your costs with the reference for 2, 8 and 13 bins, then builds a
 # tree with your function and compares it with `binned.build(mesh, bins=8)` node for node.
+
 
 # %%
 def bin_costs(centroid, lo, hi, bins):
@@ -232,6 +258,7 @@ check("bin_costs", solutions.bin_costs)
 # bins (`binned.build`), best of three builds each, and each tree's SAH cost relative to the
 # sweep's.
 
+
 # %%
 def best_build(build, repeat=3):
     trees = [build() for _ in range(repeat)]
@@ -240,24 +267,46 @@ def best_build(build, repeat=3):
 
 sweep_s, sweep_tree = best_build(lambda: sah.build(mesh))
 sweep_cost = sah_cost(sweep_tree)
-rows = [{"builder": "presorted sweep", "build ms": 1e3 * sweep_s, "time / sweep": 1.0, "SAH cost": sweep_cost,
-         "cost / sweep": 1.0}]
+rows = [
+    {
+        "builder": "presorted sweep",
+        "build ms": 1e3 * sweep_s,
+        "time / sweep": 1.0,
+        "SAH cost": sweep_cost,
+        "cost / sweep": 1.0,
+    }
+]
 bin_costs_by_count = {}
 for bins in (2, 4, 8, 16, 32, 64):
     s, tree = best_build(lambda: binned.build(mesh, bins=bins))
     bin_costs_by_count[bins] = sah_cost(tree)
-    rows.append({"builder": f"{bins} bins", "build ms": 1e3 * s, "time / sweep": s / sweep_s,
-                 "SAH cost": sah_cost(tree), "cost / sweep": sah_cost(tree) / sweep_cost})
+    rows.append(
+        {
+            "builder": f"{bins} bins",
+            "build ms": 1e3 * s,
+            "time / sweep": s / sweep_s,
+            "SAH cost": sah_cost(tree),
+            "cost / sweep": sah_cost(tree) / sweep_cost,
+        }
+    )
 helpers.table(rows, floatfmt=".3f")
 
 # %%
 fig, ax = plt.subplots(figsize=(6, 4))
 ax.plot([r["time / sweep"] for r in rows[1:]], [r["cost / sweep"] for r in rows[1:]], "o-")
 for r in rows[1:]:
-    ax.annotate(r["builder"], (r["time / sweep"], r["cost / sweep"]), xytext=(5, 3), textcoords="offset points")
+    ax.annotate(
+        r["builder"],
+        (r["time / sweep"], r["cost / sweep"]),
+        xytext=(5, 3),
+        textcoords="offset points",
+    )
 ax.plot(1, 1, "k*", ms=14, label="presorted sweep")
-ax.set(xlabel="build time / sweep's", ylabel="SAH cost / sweep's",
-       title="binning against bvhlab's sweep (unity.tri)")
+ax.set(
+    xlabel="build time / sweep's",
+    ylabel="SAH cost / sweep's",
+    title="binning against bvhlab's sweep (unity.tri)",
+)
 ax.legend()
 plt.show()
 

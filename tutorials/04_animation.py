@@ -40,24 +40,27 @@
 # out identical.)
 
 # %%
-import time
 
 import helpers
 import matplotlib.pyplot as plt
 import numpy as np
 import solutions
 from checks import check
-from helpers import show, show_source
+from helpers import show_source
 
 import bvhlab
 from bvhlab import binned, refit, traverse
 from bvhlab.core.bvh import sah_cost
 
 tower = helpers.series_mesh("bigben", fallback="terrain:20000")
-area = np.linalg.norm(np.cross(tower.corners[:, 1] - tower.corners[:, 0],
-                               tower.corners[:, 2] - tower.corners[:, 0]), axis=1)
-print(f"{tower.name}: {len(tower)} triangles, {int((area == 0).sum())} of zero area; "
-      f"box {tower.bounds[0].round(2)} .. {tower.bounds[1].round(2)}")
+area = np.linalg.norm(
+    np.cross(tower.corners[:, 1] - tower.corners[:, 0], tower.corners[:, 2] - tower.corners[:, 0]),
+    axis=1,
+)
+print(
+    f"{tower.name}: {len(tower)} triangles, {int((area == 0).sum())} of zero area; "
+    f"box {tower.bounds[0].round(2)} .. {tower.bounds[1].round(2)}"
+)
 tree = binned.build(tower)
 print(f"binned build: {tree.node_count} nodes, {1e3 * tree.build_seconds:.0f} ms")
 
@@ -70,6 +73,7 @@ print(f"binned build: {tree.node_count} nodes, {1e3 * tree.build_seconds:.0f} ms
 # refitted copy. A Python loop over the nodes is fine here (it takes a few tenths of a second on
 # the tower). The check refits a tree over a twisted terrain and compares every box with
 # `refit.refit`.
+
 
 # %%
 def refit_loop(nodes, tri_index, corners):
@@ -101,12 +105,21 @@ check("refit_loop", solutions.refit_loop)
 # bend, with the boxes of depth 6 of the tree (built at rest) refitted to each pose; the view
 # looks along $z$.
 
+
 # %%
 def draw_boxes(ax, nodes, ids, colour, label):
     for k, i in enumerate(ids):
         lo, hi = nodes["aabb_min"][i], nodes["aabb_max"][i]
-        ax.add_patch(plt.Rectangle(lo[:2], *(hi - lo)[:2], fill=False, lw=0.6, ec=colour,
-                                   label=label if k == 0 else None))
+        ax.add_patch(
+            plt.Rectangle(
+                lo[:2],
+                *(hi - lo)[:2],
+                fill=False,
+                lw=0.6,
+                ec=colour,
+                label=label if k == 0 else None,
+            )
+        )
 
 
 depth = tree.depths()
@@ -138,15 +151,21 @@ for frame in range(0, 126, 6):
     ratios.append(sah_cost(fitted) / sah_cost(fresh))
     rows.append((frame, fitted.build_seconds, fresh.build_seconds))
 frames = [r[0] for r in rows]
-print(f"refit {1e3 * np.median([r[1] for r in rows]):.1f} ms, rebuild {1e3 * np.median([r[2] for r in rows]):.0f} ms "
-      f"(medians over {len(rows)} frames)")
+print(
+    f"refit {1e3 * np.median([r[1] for r in rows]):.1f} ms, rebuild {1e3 * np.median([r[2] for r in rows]):.0f} ms "
+    f"(medians over {len(rows)} frames)"
+)
 fig, ax = plt.subplots(figsize=(7, 3.5))
 ax.plot(frames, ratios, "o-", label="SAH cost: refitted / rebuilt")
 ax.axhline(1.0, color="k", ls="--", lw=1)
 ax2 = ax.twinx()
 ax2.plot(frames, 0.5 * np.sin(0.05 * np.array(frames)), color="tab:grey", lw=1)
 ax2.set_ylabel("bend a (grey)")
-ax.set(xlabel="frame", ylabel="cost ratio", title="the article's sway: refit against rebuild, bigben.tri")
+ax.set(
+    xlabel="frame",
+    ylabel="cost ratio",
+    title="the article's sway: refit against rebuild, bigben.tri",
+)
 ax.legend(loc="lower left")
 plt.show()
 
@@ -161,8 +180,15 @@ rays = bvhlab.Rays.looking_at(moved.bounds, 96, 96)
 table = []
 for name, t in (("refitted", fitted), ("rebuilt", fresh)):
     _, visited, tested = traverse.intersect(t, rays, counters=True)
-    table.append({"tree at a = 0.5": name, "SAH cost": sah_cost(t), "nodes / ray": float(visited.mean()),
-                  "triangles / ray": float(tested.mean()), "ms": 1e3 * t.build_seconds})
+    table.append(
+        {
+            "tree at a = 0.5": name,
+            "SAH cost": sah_cost(t),
+            "nodes / ray": float(visited.mean()),
+            "triangles / ray": float(tested.mean()),
+            "ms": 1e3 * t.build_seconds,
+        }
+    )
 helpers.table(table)
 
 # %% [markdown]
@@ -191,16 +217,24 @@ explode_rows = []
 for frame in range(0, 9):
     moved = refit.explode(tower, 0.004 * frame)
     fitted, fresh = refit.refit(soup_tree, moved), binned.build(moved)
-    explode_rows.append({"frame": frame, "refit ms": 1e3 * fitted.build_seconds,
-                         "rebuild ms": 1e3 * fresh.build_seconds,
-                         "SAH cost ratio": sah_cost(fitted) / sah_cost(fresh)})
+    explode_rows.append(
+        {
+            "frame": frame,
+            "refit ms": 1e3 * fitted.build_seconds,
+            "rebuild ms": 1e3 * fresh.build_seconds,
+            "SAH cost ratio": sah_cost(fitted) / sah_cost(fresh),
+        }
+    )
 helpers.table(explode_rows)
 
 # %%
 moved = refit.explode(tower, 0.004 * 8)
 fitted, fresh = refit.refit(soup_tree, moved), binned.build(moved)
 fig, axes = plt.subplots(1, 2, figsize=(8, 6.5), sharey=True)
-for ax, t, name, colour in ((axes[0], fitted, "refitted", "tab:red"), (axes[1], fresh, "rebuilt", "tab:blue")):
+for ax, t, name, colour in (
+    (axes[0], fitted, "refitted", "tab:red"),
+    (axes[1], fresh, "rebuilt", "tab:blue"),
+):
     ids = np.flatnonzero(t.depths() == 8)
     ax.plot(moved.vertices[::5, 0], moved.vertices[::5, 1], ",", color="grey")
     draw_boxes(ax, t.nodes, ids, colour, f"{name}: boxes at depth 8")
@@ -254,4 +288,6 @@ check("explode_over_2x", answer)
 show_source(solutions.first_frame_over)
 
 # %%
-check("explode_over_2x", solutions.first_frame_over([r["SAH cost ratio"] for r in explode_rows], 2.0))
+check(
+    "explode_over_2x", solutions.first_frame_over([r["SAH cost ratio"] for r in explode_rows], 2.0)
+)

@@ -124,16 +124,26 @@ def table(rows: list[dict], floatfmt: str = ".2f"):
     return Markdown("\n".join(lines))
 
 
-def level_view(bvh, *, depths=None, nodes=None, ray=None, title: str = "", size: int = 520,
-               leaves_only: bool = False):
+def level_view(
+    bvh,
+    *,
+    depths=None,
+    nodes=None,
+    ray=None,
+    title: str = "",
+    size: int = 520,
+    leaves_only: bool = False,
+):
     """A pyvista level view (:func:`bvhlab.lab.viz.plot_levels`) rendered off screen and shown
     with a title; where pyvista cannot render here, it says so and goes on."""
-    level_views([(bvh, title)], depths=depths, nodes=nodes, ray=ray, size=size,
-                leaves_only=leaves_only)
+    level_views(
+        [(bvh, title)], depths=depths, nodes=nodes, ray=ray, size=size, leaves_only=leaves_only
+    )
 
 
-def level_views(trees, *, depths=None, nodes=None, ray=None, size: int = 520,
-                leaves_only: bool = False):
+def level_views(
+    trees, *, depths=None, nodes=None, ray=None, size: int = 520, leaves_only: bool = False
+):
     """Level views of several ``(bvh, title)`` side by side, from the same camera."""
     import tempfile
 
@@ -146,8 +156,15 @@ def level_views(trees, *, depths=None, nodes=None, ray=None, size: int = 520,
         for k, (bvh, _) in enumerate(trees):
             out = os.path.join(tmp, f"levels{k}.png")
             try:
-                viz.plot_levels(bvh, depths=depths, nodes=nodes, ray=ray, out=out, size=size,
-                                leaves_only=leaves_only)
+                viz.plot_levels(
+                    bvh,
+                    depths=depths,
+                    nodes=nodes,
+                    ray=ray,
+                    out=out,
+                    size=size,
+                    leaves_only=leaves_only,
+                )
                 pictures.append(plt.imread(out))
             except Exception as err:  # no OpenGL here: say so, keep going
                 print(f"(level view skipped: pyvista cannot render here: {err})")
