@@ -5,14 +5,12 @@
 # check it against bvhlab's; the exercise at the end has you write a brute-force ray caster that
 # the BVH must agree with.*
 #
-# A ray tracer spends its time answering one question: which triangle does this ray hit first?
-# Testing every triangle answers it, at a cost that grows with the scene: a million triangles,
-# a million tests per ray. A **bounding volume hierarchy** (BVH) cuts that down by grouping
-# triangles that lie close together and wrapping each group in an axis-aligned box. A ray that
-# misses a box cannot hit anything inside it, so one cheap box test can rule out thousands of
-# triangles. Groups are split again into smaller groups, and so on, until each group (a *leaf*)
-# holds only a couple of triangles. The boxes form a binary tree: the root box holds the whole
-# scene, each interior node has two children, and the leaves hold the triangles.
+# A ray tracer keeps asking which triangle a ray hits first. Testing every triangle answers it,
+# at a million tests per ray for a million triangles. A **bounding volume hierarchy** (BVH)
+# groups nearby triangles and wraps each group in an axis-aligned box: a ray that misses a box
+# cannot hit anything inside, so one cheap box test rules out the whole group. Groups are split
+# into smaller groups until each *leaf* holds a couple of triangles; the boxes form a binary tree
+# whose root box holds the whole scene.
 #
 # ## The node: 32 bytes
 #
@@ -26,11 +24,9 @@
 # | `aabb_max` | 3 × float32 | the box's maximum corner |
 # | `tri_count` | uint32 | 0 for an interior node, else the number of triangles in the leaf |
 #
-# One field does two jobs: an interior node needs a child index and no triangle range, a leaf
-# the reverse, and `tri_count > 0` tells them apart. The right child is always `left_first + 1`,
-# so it needs no field of its own. Node 0 is the root and node 1 is left unused, so every pair
-# of siblings starts at an even index and the two 32-byte nodes share one 64-byte cache line:
-# a traversal that reads one child reads its sibling for free.
+# `left_first` does two jobs (`tri_count > 0` tells which); the right child is always
+# `left_first + 1`. Node 0 is the root and node 1 stays unused, so siblings start at even
+# indices and share one 64-byte cache line: reading one child reads its sibling for free.
 
 # %%
 import helpers
@@ -185,18 +181,15 @@ check("slab_test", solutions.slab_test)
 #   u = \frac{s\cdot h}{a},\quad v = \frac{d \cdot q}{a},\quad t = \frac{e_2 \cdot q}{a}.$$
 #
 # The ray hits when $u \ge 0$, $v \ge 0$, $u + v \le 1$ (inside the triangle) and $t > t_{\min}$.
-# $a$ is the determinant: zero when the ray runs parallel to the triangle's plane. The series
-# rejects $|a| < 10^{-4}$; that threshold is absolute, so it depends on the mesh's size (on a
-# small mesh it rejects almost everything), which is why `bvhlab.traverse.intersect` rejects only
-# $a = 0$ by default and keeps the series' value as `traverse.SERIES_DET_EPSILON`.
+# $a$ is the determinant, zero for a ray parallel to the triangle's plane. The series rejects
+# $|a| < 10^{-4}$, an absolute threshold that depends on the mesh's scale, so bvhlab rejects only
+# $a = 0$ (the series' value is `traverse.SERIES_DET_EPSILON`).
 #
-# One more difference: bvhlab's one entry point `bvhlab.trace.trace` defaults to the
-# *watertight* test of Woop, Benthin and Wald. Möller–Trumbore computes $u$ and $v$ of two
-# triangles that share an edge with different rounding, so a ray through the edge can slip
-# between both; the watertight test computes each edge function once, the same way for both
-# neighbours. The tutorials follow the article's Möller–Trumbore; the cell below counts how
-# often the two disagree on this view (on 64 scattered triangles, shared edges do not exist, so
-# expect no difference at all).
+# bvhlab's entry point `bvhlab.trace.trace` defaults to the *watertight* test of Woop, Benthin
+# and Wald instead: Möller–Trumbore rounds the $u, v$ of two triangles sharing an edge
+# differently, so a ray through the edge can slip between both. The tutorials follow the
+# article; the cell below counts where the two tests disagree (64 scattered triangles share no
+# edges, so expect no difference).
 
 # %%
 eye, target = np.array([0.0, 0.0, -18.0]), np.zeros(3)  # the article's camera position
@@ -224,20 +217,16 @@ show(
 )
 
 # %% [markdown]
-# The first picture is the article's: the 64 triangles as seen from $(0, 0, -18)$. They are
-# small and scattered, so only about one ray in twenty hits anything. The heat maps count the
-# nodes each ray visits (same colour scale), and they show what the hit picture hides: rays that
-# hit nothing still do work, entering the root box and the child boxes they cross before they
-# run out of candidates. The bright rectangles are where many boxes overlap.
+# The first picture is the article's view from $(0, 0, -18)$: small scattered triangles, hit by
+# one ray in twenty. The heat maps (one colour scale) show what it hides: rays that hit nothing
+# still enter every box they cross; the bright rectangles are where boxes overlap.
 #
-# The two heat maps look the same, which may surprise: visiting the nearer child first should
-# help. It helps only *after a hit*: the hit shrinks $t_{\text{best}}$, and boxes further along
-# the ray then fail $t_{\text{near}} < t_{\text{best}}$. A ray that hits nothing must visit
-# every box it crosses in any order, and here nineteen rays in twenty hit nothing. Even the rays
-# that hit agree to a hundredth (printed above): each meets one small triangle, with hardly a
-# box behind it along the ray left to cull. On a closed mesh, where every ray that hits has a
-# surface's worth of boxes behind its hit, near-first roughly halves the nodes visited; stage 2
-# measures it on the article's car.
+# The two heat maps look the same, which may surprise. Visiting the nearer child first helps
+# only *after a hit*: the hit shrinks $t_{\text{best}}$, and boxes further along the ray then
+# fail $t_{\text{near}} < t_{\text{best}}$. A ray that hits nothing visits the same boxes in
+# any order, and even the hitting rays here (printed above) meet one small triangle with hardly
+# a box behind it. On a closed mesh, with a surface's worth of boxes behind every hit,
+# near-first halves the nodes visited (stage 2, on the article's car).
 #
 # ## One ray's path through the tree
 #
@@ -264,11 +253,10 @@ helpers.level_view(
 )
 
 # %% [markdown]
-# Read the printed path: node indices do not simply grow, because the ray backs up the tree
-# (pops the stack) whenever a subtree is done, and it may enter leaves whose boxes it crosses
-# without hitting their triangles. Every such detour is the price of boxes that are larger than
-# they need to be, from a build rule that does not look at where the triangles are; the surface
-# area heuristic of stage 2 is the cure.
+# The indices in the printed path do not simply grow: after the leaf, the ray backs up the tree
+# (pops the stack) to a sibling it had pushed. Such detours are the price of boxes larger than
+# they need be, from a build rule that ignores where the triangles are; stage 2's surface area
+# heuristic is the cure.
 #
 # Why bother? Count the work: the brute-force answer tests all 64 triangles for every ray.
 

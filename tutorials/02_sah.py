@@ -5,11 +5,10 @@
 # node and let bvhlab's build engine use it; the tree must come out node for node the same as
 # `bvhlab.sah.build`. The article's mesh is the Unity vehicle, `unity.tri` (12,582 triangles).*
 #
-# Stage 1 split every node at the middle of its box. That rule never asks the question that
-# matters: how much work will a ray do in the two children? A good split makes small boxes that
-# few rays enter, around many triangles; a bad one makes two big overlapping boxes that every
-# ray must enter anyway. The **surface area heuristic** (SAH, Goldsmith and Salmon 1987,
-# MacDonald and Booth 1990) turns that intuition into a number we can minimise.
+# Stage 1 split every node at the middle of its box, never asking how much work a ray will do in
+# the two children. A good split makes small boxes that few rays enter; a bad one makes two big
+# overlapping boxes that every ray enters anyway. The **surface area heuristic** (SAH; Goldsmith
+# and Salmon 1987, MacDonald and Booth 1990) turns that into a number to minimise.
 #
 # ## The cost of a node
 #
@@ -124,11 +123,10 @@ print(
 )
 
 # %% [markdown]
-# The points sit on the diagonal: for every node, the share of random lines that cross it is its
-# surface area over the root's. (The smallest nodes scatter more: a node crossed by 0.1% of the
-# lines is crossed by only a couple of hundred of them.) Rays from a camera are not uniformly
-# distributed lines, so the SAH is a model, not a law; but it is the model every fast builder
-# uses, because it is cheap to evaluate and predicts real traversal costs well.
+# The points sit on the diagonal: the share of random lines that cross a node is its surface
+# area over the root's (the smallest nodes scatter more: few lines cross them). Camera rays are
+# not uniform lines, so the SAH is a model, not a law, but a cheap one that predicts traversal
+# costs well.
 #
 # ## Choosing the split: every candidate, priced
 #
@@ -208,12 +206,10 @@ check("sweep_costs", solutions.sweep_costs)
 # %% [markdown]
 # ## Ordered traversal
 #
-# The second half of article 2 changes traversal. When a ray hits both children of a node, visit
-# the **nearer** one first (the smaller entry distance $t_{\text{near}}$) and push the farther.
-# Once the near child yields a hit at $t$, the far child's box is tested again when it is popped,
-# and if its entry lies beyond $t$ the whole subtree is skipped. Article 1 took the left child
-# first, whatever the distances. (The article also replaces the recursion by a loop over an
-# explicit stack of 64 entries and the divisions by multiplications with $1/d$; bvhlab does both.)
+# Article 2 also changes traversal: when a ray hits both children, visit the **nearer** one
+# first (smaller $t_{\text{near}}$) and push the farther. If the near child yields a hit at $t$,
+# the far child, when popped, is skipped when its entry lies beyond $t$. (The article also trades
+# recursion for a 64-entry stack and divisions for multiplications by $1/d$; bvhlab does both.)
 #
 # ## The article's number: the car, naive against SAH
 #
@@ -311,8 +307,9 @@ for tc in (0.0, 1.0, 4.0):
 helpers.table(rows)
 
 # %% [markdown]
-# Charging for steps trades nodes visited against triangles tested; the tree's SAH cost (which
-# always uses $C_{\text{trav}} = C_{\text{int}} = 1$) is lowest near the value used to build.
+# Charging for steps trades nodes visited against triangles tested. The reported SAH cost
+# always uses $C_{\text{trav}} = C_{\text{int}} = 1$, so it is lowest for the tree built with
+# $C_{\text{trav}} = 1$.
 #
 # ## Exercise: the probability of a child
 #

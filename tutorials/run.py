@@ -56,6 +56,7 @@ def execute(source: Path) -> float:
     nbclient.NotebookClient(
         notebook,
         timeout=CELL_TIMEOUT,
+        record_timing=False,  # no timestamps in the committed notebooks
         kernel_name="python3",
         resources={"metadata": {"path": str(HERE)}},
     ).execute()
