@@ -21,13 +21,13 @@ for method in tlas.METHODS:
     print(f"{method:14s} {top.build_seconds * 1e3:.1f} ms, SAH cost {top.sah_cost():.2f}")
 
 # %%
-from bvhlab.backends.warp_trace import intersect_instanced
+from bvhlab.trace import trace
 
 scene = worlds.article6(0.5, blas=blas)
 top = tlas.build(scene)
 bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])
 rays = bvhlab.Rays.looking_at(bounds, 256, 256, direction=(0.3, 1.0, 0.8))
-hits = intersect_instanced(top, rays)  # warp kernels on the CPU
+hits = trace(top, rays, backend="warp-cpu")  # warp kernels on the CPU
 img = np.where(hits.hit, 0.3 + 0.7 * (hits.inst % 5) / 4, 0).reshape(256, 256)
 show(np.repeat(img[..., None], 3, axis=2), "tlas")
 

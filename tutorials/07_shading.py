@@ -19,10 +19,10 @@
 import numpy as np
 from helpers import show  # sRGB, labelled panels (tutorials/helpers.py)
 
-from bvhlab import shading, tlas
+from bvhlab import scenes, shading, tlas
 
 # %%
-globe = shading.globe()  # pyvista's textured globe: ships in its wheel
+globe = scenes.make("globe")  # pyvista's textured globe: ships in its wheel
 rays = globe.default_rays(256, 192)
 hits = tlas.intersect(globe.tlas, rays, threads=None)
 pictures = [
@@ -45,7 +45,7 @@ show(
 # brick and grass), under one TLAS.
 
 # %%
-grid = shading.article7()
+grid = scenes.make("article7")
 rays = grid.default_rays(320, 200)
 hits = tlas.intersect(grid.tlas, rays, threads=None)
 show(shading.shade_scene(grid, hits, rays, "textured").reshape(200, 320, 3), "article7")

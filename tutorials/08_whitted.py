@@ -17,13 +17,14 @@
 import numpy as np
 from helpers import show  # sRGB, labelled panels (tutorials/helpers.py)
 
-from bvhlab import whitted
+from bvhlab import scenes
 from bvhlab.backends.warp_trace import cuda_available
+from bvhlab.render import render
 
 # %%
-scene = whitted.load_scene("whitted")
+scene = scenes.make("whitted")
 backend = "warp-cuda" if cuda_available() else "warp-cpu"
-r = whitted.render(scene, 480, 270, depth=4, backend=backend, progress=False)
+r = render(scene, 480, 270, depth=4, backend=backend, progress=False)
 print(f"{r.rays_cast} rays in {r.seconds:.2f} s on {backend}: {r.mrays_per_s:.2f} Mrays/s")
 show(r.image, "whitted")
 
@@ -32,7 +33,7 @@ show(r.image, "whitted")
 
 # %%
 rows = [
-    whitted.render(scene, 240, 135, depth=d, backend=backend, progress=False).image
+    render(scene, 240, 135, depth=d, backend=backend, progress=False).image
     for d in (0, 1, 2, 4)
 ]
 show(np.concatenate([np.concatenate(rows[:2], 1), np.concatenate(rows[2:], 1)]), "depths")
@@ -44,8 +45,8 @@ show(np.concatenate([np.concatenate(rows[:2], 1), np.concatenate(rows[2:], 1)]),
 # each path depth first. They agree to float rounding:
 
 # %%
-a = whitted.render(scene, 160, 90, backend="numpy", progress=False)
-b = whitted.render(scene, 160, 90, backend=backend, progress=False)
+a = render(scene, 160, 90, backend="numpy", progress=False)
+b = render(scene, 160, 90, backend=backend, progress=False)
 print("max |numpy - warp|", np.abs(a.image - b.image).max(), "| rays", a.rays_cast, b.rays_cast)
 
 # %% [markdown]
@@ -55,11 +56,11 @@ print("max |numpy - warp|", np.abs(a.image - b.image).max(), "| rays", a.rays_ca
 # fixed one, secondary and shadow rays hit the triangle they start on; the scaled offset does not.
 
 # %%
-far = whitted.whitted_scene(far=10_000.0)
+far = scenes.make("whitted+10000")
 images = []
 for offset in (0.0, 1e-4, "scaled"):
     stats = {}
-    images.append(whitted.render(far, 200, 112, offset=offset, progress=False, stats=stats).image)
+    images.append(render(far, 200, 112, offset=offset, progress=False, stats=stats).image)
     print(f"offset {offset!s:7s}: {stats['self_hits']} self-hits")
 show(np.concatenate(images, 1), "offsets")
 

@@ -32,4 +32,4 @@ np.array_equal(trace(bvh, rays, backend="numpy").record, trace(bvh, rays, backen
 # %% [markdown]
 # ## Exercise
 #
-# Compare `watertight=True, conservative=True` against the default: what does robustness cost in Mrays/s?
+# Compare `intersection='mt'` (plain Möller–Trumbore) against the default (watertight + conservative slab): what does robustness cost in Mrays/s?
