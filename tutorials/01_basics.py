@@ -93,8 +93,10 @@ helpers.level_view(tree, depths=[1, 2, 3], title="naive BVH, depths 1-3 (colour:
 # overlap), $t_{\text{far}} > 0$ (the box is not behind the origin) and $t_{\text{near}} <
 # t_{\text{best}}$ (the box does not start beyond the closest triangle hit so far: nothing in
 # it can be closer). The divisions become multiplications by $1/d_k$, computed once per ray.
-# An axis-parallel ray has $d_k = 0$: bvhlab clamps $1/d_k$ to $\pm 10^{30}$ (the series' value)
-# so the slab distances become huge numbers of the right sign instead of NaN.
+# An axis-parallel ray has $d_k = 0$, so $1/d_k = \pm\infty$ (`traverse.inverse_directions`)
+# and its slab distances are infinite: outside the slab it misses, inside the slab never ends.
+# (The series clamps $1/d_k$ to $\pm 10^{30}$; bvhlab's `intersect_boxes` also accepts
+# $t_{\text{far}} = 0$ and a ray lying exactly in a face plane, where $0 \cdot \infty$ is NaN.)
 #
 # The picture shows it in 2D: the ray crosses the x slab (blue) and the y slab (orange); the
 # box is where both intervals overlap, from the later entry to the earlier exit.
@@ -195,15 +197,16 @@ check("slab_test", solutions.slab_test)
 eye, target = np.array([0.0, 0.0, -18.0]), np.zeros(3)  # the article's camera position
 size = 160
 rays = bvhlab.Rays.camera(eye, target, size, size, fov=2 * np.degrees(np.arctan(1 / 3)))
-hits, visited, tested = traverse.intersect(tree, rays, order="unordered", counters=True)
-watertight = traverse.intersect(tree, rays, order="unordered", watertight=True)
+hits = traverse.intersect(tree, rays, order="unordered", intersection="mt", counters=True)
+visited, tested = hits.nodes_visited, hits.tris_tested
+watertight = traverse.intersect(tree, rays, order="unordered", intersection="watertight")
 print(
     f"{hits.hit.mean():.1%} of the rays hit; Möller–Trumbore and watertight disagree on "
     f"{int((hits.prim != watertight.prim).sum())} rays"
 )
 shade = np.where(hits.hit, 0.25 + 0.75 * (hits.prim % 8) / 7, 0.0).reshape(size, size)
 show(np.repeat(shade[..., None], 3, axis=2), "the article's view: hits, grey by triangle id mod 8")
-_, visited_near, tested_near = traverse.intersect(tree, rays, order="near", counters=True)
+visited_near = traverse.intersect(tree, rays, intersection="mt", counters=True).nodes_visited
 print(
     f"nodes visited per ray: {visited.mean():.2f} left child first, {visited_near.mean():.2f} near first; "
     f"on rays that hit: {visited[hits.hit].mean():.2f} against {visited_near[hits.hit].mean():.2f}"
@@ -237,7 +240,9 @@ show(
 # %%
 hitting = np.flatnonzero(hits.hit)
 centre = hitting[np.argmin(np.abs(hitting - size * size // 2))]  # the hit nearest the centre
-path = traverse.visited_nodes(tree, rays[centre : centre + 1], order="unordered")[0]
+path = traverse.visited_nodes(
+    tree, rays[centre : centre + 1], order="unordered", intersection="mt"
+)[0]
 leaves = path[tree.nodes["tri_count"][path] > 0]
 t_hit = hits.t[centre] if hits.hit[centre] else 25.0
 end = rays.origins[centre] + t_hit * rays.directions[centre]

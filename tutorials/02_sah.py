@@ -42,9 +42,9 @@
 #
 # Split only when $C_{\text{split}} < C_{\text{leaf}}$. Multiply through by $A / C_{\text{int}}$:
 # for a fixed node the best split minimises $n_L A_L + n_R A_R$, and article 2 splits when that
-# is below $n A$. The article sets $C_{\text{trav}} = 0$ (it splits as long as any split helps);
-# `sah.build(mesh, traversal_cost=1)` charges one triangle test per step, as tinybvh does, and
-# stops earlier. Summed over a whole tree, the same weights give the tree's expected cost per
+# is below $n A$. The article sets $C_{\text{trav}} = 0$ (it splits as long as any split helps:
+# `sah.build(mesh, rule="article3")`); bvhlab's default rule `"sah"` charges one triangle test
+# per step ($C_{\text{trav}} = C_{\text{int}} = 1$, as tinybvh) and stops earlier. Summed over a whole tree, the same weights give the tree's expected cost per
 # ray that enters the root, which `bvhlab.core.bvh.sah_cost` reports:
 #
 # $$C_{\text{tree}} = C_{\text{trav}} \sum_{\text{interior}} \frac{A}{A_{\text{root}}}
@@ -69,7 +69,11 @@ from bvhlab.core.rays import random_directions
 
 mesh = helpers.series_mesh("unity", fallback="spiky:12000")
 print(f"{mesh.name}: {len(mesh)} triangles")
-trees = {"naive": naive.build(mesh), "sah": sah.build(mesh)}
+trees = {
+    "article 1": solutions.article1_build(mesh),  # the article's midpoint builder, uncapped
+    "naive": naive.build(mesh),  # bvhlab's midpoint builder: leaves of at most 16
+    "sah": sah.build(mesh, rule="article3"),  # article 2's rule: C_trav = 0
+}
 
 
 # %%
@@ -90,7 +94,7 @@ def line_fractions(tree, nodes, n_lines=200_000, seed=0):
     origins = (
         centre + (r * np.cos(phi))[:, None] * a + (r * np.sin(phi))[:, None] * b - 2 * radius * d
     )
-    o, inv = origins.astype(np.float32), traverse.safe_inverse(d)
+    o, inv = origins.astype(np.float32), traverse.inverse_directions(d)
     t_best = np.full(n_lines, np.inf, np.float32)
 
     def crosses(i):
@@ -140,26 +144,28 @@ print(
 #
 # $$\text{cost}(i) = i \cdot A(\text{box}_{0..i-1}) + (n-i) \cdot A(\text{box}_{i..n-1}), \qquad i = 1, \ldots, n-1.$$
 #
-# The picture shows that cost for the root of the car, over all $n - 1$ splits on each axis, with
-# the chosen split marked and the cost of not splitting ($n A$) as a dashed line.
+# `sah.plane_costs(mesh)` gives these costs for the root, divided by the node's area and with
+# the traversal step added, $C_{\text{trav}} + C_{\text{int}}\,\text{cost}(i)/A$, so they
+# compare directly with the leaf's $C_{\text{int}}\,n$. The picture shows them over all $n - 1$
+# splits on each axis, with the split the builder picks marked. (The builder sorts by the
+# centre of each triangle's box, as tinybvh does; article 2 sorts by the centroid.)
 
 # %%
-# TODO(builders): sah.plane_costs(...) gives these costs from bvhlab once it lands in main.
-root_lo, root_hi = mesh.corners.min(axis=1), mesh.corners.max(axis=1)
+pc = sah.plane_costs(mesh, rule="article3")
 fig, ax = plt.subplots(figsize=(8, 3.8))
-best = (np.inf, None, None)
-for k, colour in zip(range(3), ["tab:red", "tab:green", "tab:blue"]):
-    order = np.argsort(mesh.tri["centroid"][:, k], kind="stable")
-    costs = solutions.sweep_costs(root_lo[order], root_hi[order])
-    ax.plot(np.arange(1, len(mesh)), costs, color=colour, lw=1, label=f"axis {'xyz'[k]}")
-    if costs.min() < best[0]:
-        best = (costs.min(), k, int(np.argmin(costs)) + 1)
-root_area = box_area(mesh.bounds[0], mesh.bounds[1])
-ax.axhline(len(mesh) * root_area, color="k", ls="--", lw=1, label="leaf: n A")
-ax.plot(best[2], best[0], "k*", ms=14, label=f"chosen: axis {'xyz'[best[1]]}, {best[2]} left")
+for k, colour in zip(pc.axes, ["tab:red", "tab:green", "tab:blue"]):
+    ax.plot(pc.n_left, pc.cost[k], color=colour, lw=1, label=f"axis {'xyz'[k]}")
+ax.axhline(pc.leaf_cost, color="k", ls="--", lw=1, label=f"leaf: n = {pc.leaf_cost:.0f}")
+ax.plot(
+    pc.best_index + 1,
+    pc.best_cost,
+    "k*",
+    ms=14,
+    label=f"chosen: axis {'xyz'[pc.best_axis]}, {pc.best_index + 1} left",
+)
 ax.set(
     xlabel="triangles on the left (in centroid order)",
-    ylabel="n_L A_L + n_R A_R",
+    ylabel="(n_L A_L + n_R A_R) / A",
     title=f"SAH cost of every split of the root ({len(mesh)} triangles)",
 )
 ax.legend(fontsize=8)
@@ -213,8 +219,12 @@ check("sweep_costs", solutions.sweep_costs)
 #
 # ## The article's number: the car, naive against SAH
 #
-# Now the two builders meet on the article's mesh, traced from a camera that sees the whole car
-# (160×160 rays, `Rays.looking_at`). The table counts the work per ray.
+# Now the builders meet on the article's mesh, traced from a camera that sees the whole car
+# (160×160 rays, `Rays.looking_at`), with the article's Möller–Trumbore. There are two midpoint
+# trees: article 1's builder exactly as the article writes it (`solutions.article1_build`, a
+# Python loop), and bvhlab's `naive.build`, the same rule on the level-by-level engine, which
+# never lets a leaf hold more than 16 triangles (`build.MAX_LEAF_SIZE`). The table counts the
+# work per ray.
 
 # %%
 size = 160
@@ -222,7 +232,8 @@ rays = bvhlab.Rays.looking_at(mesh.bounds, size, size)
 rows, counts = [], {}
 for name, tree in trees.items():
     for order in ("unordered", "near"):
-        hits, visited, tested = traverse.intersect(tree, rays, order=order, counters=True)
+        hits = traverse.intersect(tree, rays, order=order, intersection="mt", counters=True)
+        visited, tested = hits.nodes_visited, hits.tris_tested
         counts[name, order] = visited, tested
         rows.append(
             {
@@ -238,23 +249,22 @@ print(f"{hits.hit.mean():.0%} of the rays hit the car")
 helpers.table(rows)
 
 # %% [markdown]
-# With near-first traversal, the naive tree tests about 21 triangles per ray and the SAH tree
-# about 1.2: the issue that asked for this notebook measured 21.5 and 1.25 on the same mesh (with
-# another image size), and the ratio, some seventeen times fewer triangle tests, is the point.
-# The number of *nodes* visited barely changes, which may surprise; it is the leaves that
-# change. The naive tree has leaves far bigger than its two-triangle rule: where all centroids
-# of a node lie on one side of the midpoint (a dense cluster of small triangles beside a few
-# large ones), the split is abandoned and the node becomes a leaf, however many triangles it
-# holds (the next cell counts them). A ray that reaches such a leaf tests all of them. The SAH
-# tree has small leaves in tight boxes. Ordered traversal
-# halves the nodes visited for both trees, and for the SAH tree it cuts triangle tests by almost
-# four. The SAH build is slower (two scans per axis and level instead of one comparison), and
-# still a fraction of a second here.
+# With near-first traversal, article 1's tree tests about 21.5 triangles per ray and the SAH
+# tree about 1.2: the issue that asked for this notebook measured 21.5 and 1.25 on this mesh,
+# some seventeen times fewer triangle tests. The number of *nodes* visited barely changes, which
+# may surprise; it is the leaves that change. Article 1's tree has leaves far bigger than its
+# two-triangle rule: where all centroids of a node lie on one side of the midpoint (a dense
+# cluster of small triangles beside a few large ones), the split is abandoned and the node
+# becomes a leaf, however many triangles it holds (the next cell counts them), and a ray that
+# reaches it tests them all. bvhlab's naive builder halves such nodes instead, which alone cuts
+# its triangle tests to about 6; the SAH's small leaves in tight boxes do five times better
+# still. Ordered traversal halves the nodes visited for every tree. (The "build ms" of article
+# 1's builder times a Python loop over the nodes and is not comparable with the others.)
 #
 # The heat maps show where the work goes: triangles tested per ray, on one colour scale.
 
 # %%
-vmax = int(np.percentile(counts["naive", "near"][1], 99))
+vmax = int(np.percentile(counts["article 1", "near"][1], 99))
 show(
     [counts[name, "near"][1].reshape(size, size) for name in trees],
     [f"{name}: triangles tested per ray (near first)" for name in trees],
@@ -264,36 +274,38 @@ show(
 )
 
 # %% [markdown]
-# The naive tree glows in one block of the car: the rays there reach the abandoned leaves and
-# test hundreds of triangles each. The SAH tree is dark everywhere, at one or two triangles per
-# ray. (Both panels use one colour scale, clipped at the naive tree's 99th percentile.)
+# Article 1's tree glows in one block of the car: the rays there reach the abandoned leaves and
+# test hundreds of triangles each. bvhlab's capped naive tree still shows the block, dimmer; the
+# SAH tree is dark everywhere, at one or two triangles per ray. (One colour scale, clipped at the
+# 99th percentile of article 1's tree.)
 
 # %%
 for name, tree in trees.items():
     c = tree.nodes["tri_count"]
     print(
-        f"{name:5s}: largest leaf {c.max()} triangles; {int((c > 2).sum())} leaves over two "
+        f"{name:9s}: largest leaf {c.max()} triangles; {int((c > 2).sum())} leaves over two "
         f"hold {int(c[c > 2].sum())} of the {len(mesh)} triangles"
     )
 helpers.level_views(
-    [(tree, f"{name}: leaf boxes") for name, tree in trees.items()], leaves_only=True
+    [(trees[name], f"{name}: leaf boxes") for name in ("article 1", "sah")], leaves_only=True
 )
 
 # %% [markdown]
-# The leaf boxes, drawn (colour: the leaf's depth; each panel has its own scale): the naive
+# The leaf boxes, drawn (colour: the leaf's depth; each panel has its own scale): article 1's
 # tree has big dark boxes in the middle of the car, leaves as shallow as depth 5 over crowded
 # regions (the abandoned splits), while every SAH leaf is small and deep and hugs the part it
 # holds.
 #
-# One more knob: the traversal cost. With $C_{\text{trav}} = 1$ a split must save at least one
-# triangle test's worth, so the tree stops earlier and has bigger leaves.
+# One more knob: the traversal cost. With $C_{\text{trav}} = 1$ (bvhlab's default rule) a split
+# must save at least one triangle test's worth, so the tree stops earlier and has bigger leaves.
 
 # %%
 rows = []
-for tc in (0.0, 1.0, 4.0):
-    tree = sah.build(mesh, traversal_cost=tc)
+for rule, tc in (("article3", 0.0), ("sah", 1.0)):
+    tree = sah.build(mesh, rule=rule)
     s = tree.stats()
-    _, visited, tested = traverse.intersect(tree, rays, counters=True)
+    hits = traverse.intersect(tree, rays, intersection="mt", counters=True)
+    visited, tested = hits.nodes_visited, hits.tris_tested
     rows.append(
         {
             "C_trav": tc,
@@ -308,8 +320,7 @@ helpers.table(rows)
 
 # %% [markdown]
 # Charging for steps trades nodes visited against triangles tested. The reported SAH cost
-# always uses $C_{\text{trav}} = C_{\text{int}} = 1$, so it is lowest for the tree built with
-# $C_{\text{trav}} = 1$.
+# always uses $C_{\text{trav}} = C_{\text{int}} = 1$, the default rule's own weights.
 #
 # ## Exercise: the probability of a child
 #

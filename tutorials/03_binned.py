@@ -38,7 +38,7 @@ import solutions
 from checks import check
 from helpers import show_source
 
-from bvhlab import binned, sah
+from bvhlab import binned, build, sah
 from bvhlab.core.bvh import sah_cost
 
 mesh = helpers.series_mesh("unity", fallback="spiky:12000")
@@ -163,27 +163,28 @@ print(f"doubling n from 400 to 800 multiplies the full evaluation's time by {rat
 #
 # a forward sweep for the left and a backward one for the right, each $B - 1$ steps, and
 # $\text{cost}(j) = n_L(j) A_L(j) + n_R(j) A_R(j)$. The plane sits at $c_{\min} + (j + 1)(c_{\max}
-# - c_{\min}) / B$. The picture shows one node's bins: the car's root along $x$, 8 bins.
+# - c_{\min}) / B$. The picture shows one node's bins as the builder sees them
+# (`binned.node_bins`): the car's root along $x$, 8 bins. bvhlab's builders take the centre of
+# each triangle's box as its "centroid" (as tinybvh and Embree do), and the costs are per unit
+# of the node's area with bvhlab's traversal step: $1 + (n_L A_L + n_R A_R)/A$.
 
 # %%
-# TODO(builders): binned.node_bins(...) returns these bins from bvhlab once it lands in main.
 bins, axis = 8, 0
-c = centroids[:, axis]
-b = solutions.bin_index(c, c.min(), c.max(), bins)
-edges = c.min() + np.arange(bins + 1) * (c.max() - c.min()) / bins
-bin_costs, bin_left = solutions.bin_costs(c, corner_lo, corner_hi, bins)
-order = np.argsort(c, kind="stable")
-sweep = solutions.sweep_costs(corner_lo[order], corner_hi[order])
+nb = binned.node_bins(mesh, 0, bins)  # the root's bins as bvhlab's builder sees them
+pc = sah.plane_costs(mesh, axis=axis)  # every sorted-order split, for comparison
+c = build.root_level(mesh, presorted=False).centroid[axis]  # box centres: the builder's centroids
+edges = np.concatenate([nb.bounds[axis, :1], nb.plane[axis], nb.bounds[axis, 1:]])
+bin_costs, bin_left = nb.cost[axis], nb.n_left[axis]
+sweep = pc.cost[0]
 
 fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5), height_ratios=[1.2, 1])
 top.hist(c, bins=200, color="lightgrey", label="centroids (200-bar histogram)")
 for j in range(bins):
-    inside = b == j
-    lo_j, hi_j = corner_lo[inside, axis].min(), corner_hi[inside, axis].max()
+    lo_j, hi_j = nb.box_min[axis, j, axis], nb.box_max[axis, j, axis]
     y = 40 + 12 * j
     top.plot([lo_j, hi_j], [y, y], lw=4, color=plt.cm.viridis(j / bins))
     top.annotate(
-        f"bin {j}: {int(inside.sum())}",
+        f"bin {j}: {nb.count[axis, j]}",
         (hi_j, y),
         fontsize=7,
         xytext=(3, -3),
@@ -194,9 +195,7 @@ for e in edges[1:-1]:
 top.set(
     xlabel="x", ylabel="triangles", title="the root's 8 bins along x: each bar spans its bin's box"
 )
-bottom.plot(
-    np.arange(1, len(mesh)), sweep, lw=1, color="tab:grey", label="presorted sweep: all splits"
-)
+bottom.plot(pc.n_left, sweep, lw=1, color="tab:grey", label="presorted sweep: all splits")
 bottom.plot(bin_left, bin_costs, "o", color="tab:red", label="the 7 bin planes")
 j = int(np.argmin(bin_costs))
 bottom.plot(bin_left[j], bin_costs[j], "k*", ms=14, label=f"best bin plane ({bin_left[j]} left)")
@@ -207,11 +206,15 @@ bottom.plot(
     ms=10,
     label=f"best sweep split ({np.argmin(sweep) + 1} left)",
 )
-bottom.set(xlabel="triangles on the left", ylabel="n_L A_L + n_R A_R", title="cost along x")
+bottom.set(
+    xlabel="triangles on the left", ylabel="1 + (n_L A_L + n_R A_R) / A", title="cost along x"
+)
 bottom.legend(fontsize=8)
 fig.tight_layout()
 plt.show()
+on_curve = np.allclose(bin_costs, sweep[bin_left - 1], rtol=1e-5)
 print(
+    f"every bin plane's cost equals the sweep's at the same split: {on_curve}; "
     f"best bin plane costs {bin_costs.min() / sweep.min():.4f} x the best sweep split on this axis"
 )
 
@@ -311,29 +314,30 @@ ax.legend()
 plt.show()
 
 # %% [markdown]
-# This is the output that needs explaining, because it seems to contradict the article. More
-# bins make better trees, as expected: the cost falls towards the sweep's, within a few percent
-# from 8 bins on. But binning is **not** "much less work" than the sweep here: with few bins it
-# saves a third of the time at best, and with 32 or 64 bins it is clearly *slower* (timings are
-# noisy on a shared machine; rerun the cell to see the spread, the trend stays).
+# This output needs explaining, because it seems to contradict the article. More bins make
+# better trees, as expected: the cost falls towards the sweep's, within a few percent from 8 bins
+# on. But binning is **not** the "much less work" the article promises: with 8 bins it saves
+# about half the build time, its time grows with $B$, and at 64 bins it is about as slow as the
+# sweep or slower (timings are noisy on a shared machine; rerun the cell to see the spread, the
+# trend stays).
 #
 # The article compares binning with its $O(n^2)$ evaluation, and against that, binning wins by
 # orders of magnitude (the timing figure above). bvhlab's sweep is not that evaluation: the
-# engine sorts the triangles once, so each node costs $O(n)$ a level, just like binning. What is
-# left of binning's advantage is a constant factor, and in numpy the constants go the other way:
+# engine sorts the triangles once, so each node costs $O(n)$ a level, like binning. What is left
+# of binning's advantage is a constant factor:
 #
-# * both builders run on the same level-by-level engine, which keeps the three sorted orders
-#   anyway, so binning does not even save the sort;
-# * the sweep is a fixed handful of whole-array passes per axis and level (two scans, one area,
-#   one segmented minimum), whatever the node sizes;
-# * binning adds, per axis and level, the bin indices, the runs of equal bins, a reduction per
-#   run and a Python loop over the $B$ bins, each step an array over all nodes of the level.
-#   Its work grows with $B$, which is why 64 bins take about twice as long as the sweep.
+# * the sweep pays for one sort up front and then moves three sorted orders (with their boxes)
+#   through every level's partition; binning keeps one unsorted order and moves a third of the
+#   data (`build.build_tree(..., presorted=False)`), which is most of what it saves;
+# * the sweep's cost evaluation is a fixed handful of whole-array passes per axis and level (two
+#   scans, one area, one segmented minimum), whatever the node sizes;
+# * binning's is a counting pass per axis and level (the bin of every triangle, scattered
+#   min/max into the bin boxes) plus a loop over the $B$ bins, each step an array over all the
+#   level's nodes, so its work grows with $B$: 64 bins cost more than they save.
 #
 # In compiled code, on one node at a time, binning's single pass over the triangles with no sort
 # is what makes it the standard fast builder (and it parallelises well); the lesson here is to
-# compare against the right baseline. Article 3's 8 bins give, on this mesh, a tree about 4%
-# costlier than the sweep's.
+# compare against the right baseline, and to measure.
 #
 # ## Exercise: how many bins are enough?
 #

@@ -170,8 +170,9 @@ ax.legend(loc="lower left")
 plt.show()
 
 # %% [markdown]
-# Here is a surprise: the refitted tree is **never worse** than a fresh build, and at the largest
-# bends it is *cheaper*, by up to about a tenth. Is the SAH cost lying? Trace both trees to check.
+# Here is a surprise: over the whole sway the refitted tree stays within a few percent of a
+# fresh build, and at some frames it is even *cheaper*. Is the SAH cost lying? Trace both trees
+# at the largest bend to check.
 
 # %%
 moved = solutions.series_twist(tower, 0.5)
@@ -179,7 +180,8 @@ fitted, fresh = refit.refit(tree, moved), binned.build(moved)
 rays = bvhlab.Rays.looking_at(moved.bounds, 96, 96)
 table = []
 for name, t in (("refitted", fitted), ("rebuilt", fresh)):
-    _, visited, tested = traverse.intersect(t, rays, counters=True)
+    hits = traverse.intersect(t, rays, counters=True)
+    visited, tested = hits.nodes_visited, hits.tris_tested
     table.append(
         {
             "tree at a = 0.5": name,
@@ -192,17 +194,15 @@ for name, t in (("refitted", fitted), ("rebuilt", fresh)):
 helpers.table(table)
 
 # %% [markdown]
-# The rays agree that the refitted tree is as good or better. Two facts explain it. First, the
+# The rays agree: the two trees do about the same work per ray. Two facts explain it. First, the
 # bend is small and smooth: neighbouring triangles stay neighbours and the storeys stay stacked,
 # so the grouping chosen for the straight tower still fits; its boxes only grow where a storey
-# leans. (The ratio is lowest near the largest bends, $|a| = 0.5$, and jumps from frame to frame:
-# each rebuilt tree is a new set of greedy choices.) Second, a top-down SAH build is **greedy**: each split is chosen as if its children
-# were leaves, and that guess is a heuristic, not the cheapest tree. Built on the straight,
-# axis-aligned tower, the binned builder happened to find a grouping (cut across the height)
-# that stays good; built on the leaning tower, the same rule picks somewhat different splits
-# near the root, and they are no better. So for the article's animation, refitting keeps paying
-# for the whole cycle: a small fraction of a rebuild's time (the printed medians) for a tree of
-# the same quality.
+# leans. Second, a top-down SAH build is **greedy**: each split is chosen as if its children
+# were leaves, a heuristic, not the cheapest tree, so a rebuild is not a lower bound. Each
+# rebuilt tree is a new set of greedy choices, which is why the ratio jumps from frame to frame
+# and can drop below 1. So for the article's animation, refitting keeps paying for the whole
+# cycle: a small fraction of a rebuild's time (the printed medians) for a tree of about the
+# same quality.
 #
 # ## When refitting stops paying
 #

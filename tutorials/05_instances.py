@@ -155,7 +155,7 @@ transforms = np.stack(
 scene = Instances.of(blas, transforms)
 top = tlas.build(scene)
 bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])
-width, height = 240, 150
+width, height = 200, 125
 rays = bvhlab.Rays.looking_at(bounds, width, height, direction=(0.0, 0.25, 1.0))
 hits = tlas.intersect(top, rays, threads=None)
 

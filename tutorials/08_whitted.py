@@ -33,8 +33,7 @@ show(r.image, "whitted")
 
 # %%
 rows = [
-    render(scene, 240, 135, depth=d, backend=backend, progress=False).image
-    for d in (0, 1, 2, 4)
+    render(scene, 240, 135, depth=d, backend=backend, progress=False).image for d in (0, 1, 2, 4)
 ]
 show(np.concatenate([np.concatenate(rows[:2], 1), np.concatenate(rows[2:], 1)]), "depths")
 

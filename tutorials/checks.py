@@ -121,7 +121,7 @@ def _slab_cases(n: int = 4000, seed: int = 1):
     lo = (rng.normal(size=(n, 3)) - 0.5).astype(np.float32)
     hi = lo + rng.random((n, 3)).astype(np.float32) * 2
     t_best = np.where(rng.random(n) < 0.3, rng.random(n) * 2, np.inf).astype(np.float32)
-    return o, traverse.safe_inverse(d), t_best, lo, hi
+    return o, traverse.inverse_directions(d), t_best, lo, hi
 
 
 @_register("slab_test", "slab_test(origins, inv_directions, t_best, box_min, box_max)")
@@ -155,7 +155,7 @@ def _check_slab(f):
 def _check_brute(f):
     mesh = bvhlab.load("article1")
     rays = bvhlab.Rays.looking_at(mesh.bounds, 24, 24)
-    want = traverse.intersect(build_naive(mesh), rays).t
+    want = traverse.intersect(build_naive(mesh), rays, intersection="mt").t
     got = np.asarray(f(mesh, rays), np.float64)
     if got.shape != want.shape:
         return False, f"returns shape {got.shape}, expected {want.shape}"
@@ -212,11 +212,8 @@ def _check_sweep(f):
         )
     if not np.allclose(got, want, rtol=1e-5):
         return False, "costs differ from n_L A_L + n_R A_R: " + _first_difference(got, want)
-    mine = build.build(
-        mesh,
-        solutions.per_node(lambda node: solutions.sah_split_node(node, costs=f)),
-        "student",
-        {},
+    mine = build.build_tree(
+        mesh, solutions.per_node(lambda node: solutions.sah_split_node(node, costs=f))
     )
     return _same_tree(mine, sah.build(mesh), "sah.build")
 
@@ -307,11 +304,10 @@ def _check_bin_costs(f):
             )
         if not np.allclose(got_c, want_c, rtol=1e-5):
             return False, f"{bins} bins: costs differ: " + _first_difference(got_c, want_c)
-    mine = build.build(
+    mine = build.build_tree(
         mesh,
         solutions.per_node(lambda node: solutions.binned_split_node(node, 8, costs=f)),
-        "student",
-        {},
+        presorted=False,
     )
     return _same_tree(mine, binned.build(mesh, bins=8), "binned.build(bins=8)")
 

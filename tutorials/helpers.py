@@ -37,17 +37,24 @@ def data_dir() -> Path:
 def series_mesh(name: str, fallback: str | None = None):
     """One of the series' meshes by short name (``"unity"``, ``"bigben"``, ...).
 
-    Where the file is missing, ``fallback`` (a built-in scene name such as ``"spiky:12000"``)
-    is loaded instead, with a note saying so; without a fallback, a missing file raises.
+    Looks in :func:`data_dir` first, then asks the data registry (``bvhlab.load("unity")``:
+    the per-user cache or a download). Where neither has it, ``fallback`` (a built-in scene
+    name such as ``"spiky:12000"``) is loaded instead, with a note saying so; without a
+    fallback, the registry's error is raised.
     """
-    # TODO(data helper): once bvhlab.load("unity") knows the registry names, call it here first.
     path = data_dir() / SERIES_FILES.get(name, name)
     if path.exists():
         return bvhlab.load(path)
-    if fallback is None:
-        raise FileNotFoundError(f"{path} not found: set BVHLAB_DATA to the series' mesh folder")
-    print(f"note: {path} not found, using the built-in scene {fallback!r} instead")
-    return bvhlab.load(fallback)
+    try:  # the data registry: the per-user cache, or a download (bvhlab data fetch NAME)
+        return bvhlab.load(name)
+    except Exception as err:  # bvhlab.data.DataUnavailable, or no network
+        if fallback is None:
+            raise
+        print(
+            f"note: {name} is not available ({type(err).__name__}); using the built-in "
+            f"scene {fallback!r} instead, so the numbers differ from the article's"
+        )
+        return bvhlab.load(fallback)
 
 
 def show(

@@ -71,50 +71,70 @@ def sweep_costs(lo, hi):
 
 
 def per_node(split_node):
-    """Turn ``split_node(node) -> (split, axis, n_left)`` (one node) into a policy for the
-    level-by-level engine (all nodes of a level), with a Python loop over the level's nodes.
+    """Turn ``split_node(node) -> answer`` (one node) into a split policy for bvhlab's build
+    engine (``bvhlab.build.build_tree``), with a Python loop over the nodes of each level.
 
-    ``node`` is a dict: ``"count"``, the node box ``"box_min"``/``"box_max"`` (3,), and per axis
-    ``k`` the triangles in centroid-``k`` order: ``"centroid"[k]`` (n,), ``"lo"[k]``,
-    ``"hi"[k]`` (n, 3).
+    ``node`` is a dict: ``"count"``, the node box ``"box_min"``/``"box_max"`` (3,), and the
+    node's primitives as the engine sees them: ``"centroid"``, ``"lo"``, ``"hi"`` (n, 3) in slot
+    order, and on presorted levels ``"sorted_lo"[k]``, ``"sorted_hi"[k]`` (n, 3) in centroid-``k``
+    order. The answer is ``(split, axis, n_left)`` (presorted levels: the first ``n_left`` in
+    centroid-``axis`` order go left) or ``(split, goes_left)`` with ``goes_left`` (n,) bool in
+    slot order.
     """
-    # TODO(builders): use the engine's public split-policy hook once it lands in main.
 
     def policy(level):
         S = len(level.count)
         split = np.zeros(S, bool)
         axis = np.zeros(S, np.int64)
         n_left = np.zeros(S, np.int64)
+        goes_left = np.zeros(len(level.segment), bool)
+        by_slot = False
         for s in range(S):  # teaching code: a loop over the nodes of one level
-            a, b = level.first[s], level.first[s] + level.count[s]
-            data = [level.payload[k][:, a:b] for k in range(3)]
+            slots = level.node_slots(s)
             node = {
                 "count": int(level.count[s]),
                 "box_min": level.box_min[s],
                 "box_max": level.box_max[s],
-                "centroid": [d[engine.CENTROID] for d in data],
-                "lo": [d[engine.BOX_MIN].T for d in data],
-                "hi": [d[engine.BOX_MAX].T for d in data],
+                "centroid": level.centroid[:, slots].T,
+                "lo": level.lo[:, slots].T,
+                "hi": level.hi[:, slots].T,
             }
-            split[s], axis[s], n_left[s] = split_node(node)
-        return split, axis, n_left
+            if level.presorted:
+                data = [level.payload[k][:, slots] for k in range(3)]
+                node["sorted_lo"] = [d[engine.BOX_MIN].T for d in data]
+                node["sorted_hi"] = [d[engine.BOX_MAX].T for d in data]
+            answer = split_node(node)
+            if len(answer) == 2:
+                by_slot = True
+                split[s], goes_left[slots] = answer
+            else:
+                split[s], axis[s], n_left[s] = answer
+        return (split, goes_left) if by_slot else (split, axis, n_left)
 
     return policy
 
 
-def sah_split_node(node, costs=sweep_costs, traversal_cost=0.0):
-    """Article 2's choice for one node: the cheapest sorted-order split on any axis; a leaf
-    when even that does not beat ``n * A_node``."""
-    from bvhlab.core.bvh import box_area
+def split_test(best_cost, node, rule):
+    """The engine's leaf test: split when ``c_trav A + c_int cost < c_int n A``, computed in the
+    builders' precisions (float32 areas and costs, the right side in float64)."""
+    from bvhlab.core.bvh import cost_rule
 
-    best, best_axis, best_left = np.inf, 0, 0
+    c_trav, c_int = cost_rule(rule)
+    area = area32(node["box_min"], node["box_max"])
+    left = np.float32(c_trav) * area + np.float32(c_int) * np.float32(best_cost)
+    return bool(left < np.float64(c_int * node["count"]) * np.float64(area))
+
+
+def sah_split_node(node, costs=sweep_costs, rule="sah"):
+    """Article 2's choice for one node: the cheapest sorted-order split on any axis, or a leaf
+    when even that does not beat ``n A`` (with ``rule``'s C_trav and C_int)."""
+    best, best_axis, best_left = np.float32(np.inf), 0, 0
     for k in range(3):
-        c = costs(node["lo"][k], node["hi"][k])
+        c = np.asarray(costs(node["sorted_lo"][k], node["sorted_hi"][k]), np.float64)
         i = int(np.argmin(c))
-        if c[i] < best:
-            best, best_axis, best_left = c[i], k, i + 1
-    area = box_area(node["box_min"], node["box_max"])
-    return best + traversal_cost * area < node["count"] * area, best_axis, best_left
+        if c[i] < best:  # the builder keeps the best cost in float32
+            best, best_axis, best_left = np.float32(c[i]), k, i + 1
+    return split_test(best, node, rule), best_axis, best_left
 
 
 def child_probability(parent_min, parent_max, child_min, child_max):
@@ -152,8 +172,9 @@ def all_plane_costs(centroids, lo, hi):
 
 
 def bin_index(c, c_min, c_max, bins):
-    """Bin of each centroid: ``min(B - 1, floor((c - c_min) * B / (c_max - c_min)))``."""
-    scale = np.float32(bins / (np.float32(c_max) - np.float32(c_min)))
+    """Bin of each centroid: ``min(B - 1, floor((c - c_min) * B / (c_max - c_min)))``, in float32
+    as the builder computes it."""
+    scale = np.float32(bins) / (np.float32(c_max) - np.float32(c_min))
     b = ((np.asarray(c, np.float32) - np.float32(c_min)) * scale).astype(np.int64)
     return np.minimum(b, bins - 1)
 
@@ -162,8 +183,8 @@ def bin_costs(centroid, lo, hi, bins):
     """Binned SAH along one axis: ``(cost, n_left)``, each (bins - 1,), for the planes between
     bins. ``centroid`` (n,) along the axis, ``lo``/``hi`` (n, 3) the triangles' boxes."""
     c_min, c_max = centroid.min(), centroid.max()
-    if not c_max > c_min:
-        return np.full(bins - 1, np.inf), np.zeros(bins - 1, np.int64)
+    if not c_max > c_min:  # a flat axis: no useful plane
+        return np.full(bins - 1, np.inf, np.float32), np.zeros(bins - 1, np.int64)
     b = bin_index(centroid, c_min, c_max, bins)
     count = np.bincount(b, minlength=bins)
     bin_lo = np.full((bins, 3), np.inf, np.float32)
@@ -174,26 +195,28 @@ def bin_costs(centroid, lo, hi, bins):
     left_n = np.cumsum(count)[:-1]
     left_a = area32(np.minimum.accumulate(bin_lo), np.maximum.accumulate(bin_hi))[:-1]
     right_n = np.cumsum(count[::-1])[::-1][1:]
-    right_a = area32(np.minimum.accumulate(bin_lo[::-1]), np.maximum.accumulate(bin_hi[::-1]))[
-        ::-1
-    ][1:]
-    cost = left_n * left_a.astype(np.float64) + right_n * right_a.astype(np.float64)
+    right_lo = np.minimum.accumulate(bin_lo[::-1])[::-1][1:]
+    right_hi = np.maximum.accumulate(bin_hi[::-1])[::-1][1:]
+    cost = (left_n * left_a + right_n * area32(right_lo, right_hi)).astype(np.float32)
     cost[(left_n == 0) | (right_n == 0)] = np.inf
     return cost, left_n
 
 
-def binned_split_node(node, bins=8, costs=bin_costs):
-    """Article 3's choice for one node: the cheapest bin plane on any axis."""
-    from bvhlab.core.bvh import box_area
-
-    best, best_axis, best_left = np.inf, 0, 0
+def binned_split_node(node, bins=8, costs=bin_costs, rule="sah"):
+    """Article 3's choice for one node: the cheapest bin plane on any axis; ``(split,
+    goes_left)``. Like bvhlab's builder, a node of fewer than ``bins`` triangles gets the next
+    power of two of bins (at least 2)."""
+    n = node["count"]
+    bins = int(min(bins, 2 ** int(np.ceil(np.log2(max(n, 2))))))
+    best, best_axis, best_plane = np.float32(np.inf), 0, 0
     for k in range(3):
-        c, n_left = costs(node["centroid"][k], node["lo"][k], node["hi"][k], bins)
+        c, _ = costs(node["centroid"][:, k], node["lo"], node["hi"], bins)
         j = int(np.argmin(c))
         if c[j] < best:
-            best, best_axis, best_left = c[j], k, int(n_left[j])
-    area = box_area(node["box_min"], node["box_max"])
-    return best < node["count"] * area, best_axis, best_left
+            best, best_axis, best_plane = c[j], k, j
+    c = node["centroid"][:, best_axis]
+    goes_left = bin_index(c, c.min(), c.max(), bins) <= best_plane
+    return split_test(best, node, rule), goes_left
 
 
 def fewest_bins_within(costs_by_bins: dict, sweep_cost: float, tolerance: float = 0.02):
@@ -274,3 +297,46 @@ def world_box(box_min, box_max, transform):
     )
     world = corners @ np.asarray(transform)[:3, :3].T + np.asarray(transform)[:3, 3]
     return world.min(axis=0), world.max(axis=0)
+
+
+# ---------------------------------------------------------------------------------------------
+# the article's own builder, for reproducing its numbers
+
+
+def article1_build(mesh):
+    """Article 1's builder as the article writes it: depth first, midpoint split on the longest
+    axis, a leaf at two triangles or when one side would be empty, and no cap on leaf size or
+    depth (bvhlab's engine caps leaves at ``build.MAX_LEAF_SIZE`` and halves such nodes).
+
+    Teaching code: a Python loop over the nodes (about a second on the car).
+    """
+    import time
+
+    from bvhlab.core.bvh import BVH, NODE_DTYPE
+
+    start = time.perf_counter()
+    corners = mesh.corners
+    centroid = mesh.tri["centroid"]
+    n = len(mesh)
+    nodes = np.zeros(2 * n, NODE_DTYPE)
+    index = np.arange(n, dtype=np.uint32)
+    used = 2  # node 1 stays unused, as in the article
+    stack = [(0, 0, n)]  # (node, first, count)
+    while stack:
+        i, first, count = stack.pop()
+        tris = index[first : first + count]
+        lo, hi = corners[tris].min(axis=(0, 1)), corners[tris].max(axis=(0, 1))
+        nodes["aabb_min"][i], nodes["aabb_max"][i] = lo, hi
+        axis = int(np.argmax(hi - lo))
+        plane = lo[axis] + 0.5 * (hi[axis] - lo[axis])
+        left = centroid[tris, axis] < plane
+        n_left = int(left.sum())
+        if count <= 2 or n_left == 0 or n_left == count:
+            nodes["left_first"][i], nodes["tri_count"][i] = first, count
+            continue
+        index[first : first + count] = np.concatenate([tris[left], tris[~left]])
+        nodes["left_first"][i] = used
+        stack.append((used + 1, first + n_left, count - n_left))
+        stack.append((used, first, n_left))
+        used += 2
+    return BVH(mesh, nodes[:used], index, "article1", {}, time.perf_counter() - start)
