@@ -187,8 +187,8 @@ check("slab_test", solutions.slab_test)
 # $|a| < 10^{-4}$, an absolute threshold that depends on the mesh's scale, so bvhlab rejects only
 # $a = 0$ (the series' value is `traverse.SERIES_DET_EPSILON`).
 #
-# bvhlab's entry point `bvhlab.trace.trace` defaults to the *watertight* test of Woop, Benthin
-# and Wald instead: Möller–Trumbore rounds the $u, v$ of two triangles sharing an edge
+# bvhlab's traversal defaults to the *watertight* test of Woop, Benthin and Wald instead (with
+# a conservative slab test; the variants are named, `intersection="mt"` is this one): Möller–Trumbore rounds the $u, v$ of two triangles sharing an edge
 # differently, so a ray through the edge can slip between both. The tutorials follow the
 # article; the cell below counts where the two tests disagree (64 scattered triangles share no
 # edges, so expect no difference).
