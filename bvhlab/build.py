@@ -35,8 +35,8 @@ Pass it to :func:`build_tree`; :func:`root_level` gives the root's Level to try 
 Guarantees
 ----------
 A split that would leave a child empty is not made. No leaf holds more than
-:data:`MAX_LEAF_SIZE` primitives and no node is deeper than ``MAX_DEPTH - 1``
-(:data:`bvhlab.core.bvh.MAX_DEPTH`), whatever the policy answers and whatever the input
+:data:`MAX_LEAF_SIZE` primitives and no node is deeper than ``MAX_TREE_DEPTH - 1``
+(:data:`bvhlab.core.bvh.MAX_TREE_DEPTH`), whatever the policy answers and whatever the input
 (duplicates, equal centroids, slivers): where a policy declines to split a node that is too big,
 or its split would leave a child too big for the depth that remains, the engine halves the node
 by slot order instead.
@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bvhlab.core.bvh import BVH, MAX_DEPTH, NODE_DTYPE, ROOT
+from bvhlab.core.bvh import BVH, MAX_TREE_DEPTH, NODE_DTYPE, ROOT
 from bvhlab.core.mesh import Mesh
 
 #: Rows of the per-axis payload that travels with each presorted order: the centroid along that
@@ -315,13 +315,13 @@ def build_boxes(box_min, box_max, centroids, choose_split, *, presorted: bool = 
     node_id = np.array([ROOT])
     out_first = np.array([0], np.int64)  # in tri_index
     next_free = ROOT + 2  # node 1 stays unused: sibling pairs then share a 64-byte line
-    for depth in range(MAX_DEPTH):
+    for depth in range(MAX_TREE_DEPTH):
         count, first = level.count, level.first
         if level.box_min is None:
             level.box_min, level.box_max = _level_boxes(level)
         nodes["aabb_min"][node_id] = level.box_min
         nodes["aabb_max"][node_id] = level.box_max
-        splits_left = MAX_DEPTH - 1 - depth  # splits still allowed on a path through here
+        splits_left = MAX_TREE_DEPTH - 1 - depth  # splits still allowed on a path through here
         if splits_left > 0:
             level.child_boxes = None
             split, goes_left = _ask(level, choose_split)

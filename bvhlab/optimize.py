@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bvhlab.core.bvh import BVH, C_INT, C_TRAV, MAX_DEPTH, NODE_DTYPE, ROOT, box_area, sah_cost
+from bvhlab.core.bvh import BVH, C_INT, C_TRAV, MAX_TREE_DEPTH, NODE_DTYPE, ROOT, box_area, sah_cost
 
 log = logging.getLogger(__name__)
 
@@ -88,11 +88,11 @@ class _Tree:
         return t
 
     def depths(self) -> np.ndarray:
-        """(N,) depth per node (-1 unreachable); stops at 2 * MAX_DEPTH (a cycle guard)."""
+        """(N,) depth per node (-1 unreachable); stops at 2 * MAX_TREE_DEPTH (a cycle guard)."""
         depth = np.full(len(self.left), -1, np.int64)
         level = np.array([ROOT])
         d = 0
-        while len(level) and d < 2 * MAX_DEPTH:  # a loop over depth
+        while len(level) and d < 2 * MAX_TREE_DEPTH:  # a loop over depth
             if np.any(depth[level] >= 0):
                 return None  # a node reached twice: not a tree
             depth[level] = d
@@ -359,7 +359,7 @@ def optimize(bvh: BVH, *, rounds: int = ROUNDS, progress: bool = False) -> Optim
             trial = t.copy()
             _apply(trial, cand, x)
             new_depth = trial.depths()
-            if new_depth is not None and new_depth.max() < MAX_DEPTH:
+            if new_depth is not None and new_depth.max() < MAX_TREE_DEPTH:
                 trial.refit(new_depth)
                 new_cost = trial.cost(new_depth)
                 if new_cost < cost:

@@ -28,7 +28,7 @@ import numpy as np
 
 from bvhlab import binned
 from bvhlab import build as _build
-from bvhlab.core.bvh import BVH, MAX_DEPTH, NODE_DTYPE, ROOT, cost_rule
+from bvhlab.core.bvh import BVH, MAX_TREE_DEPTH, NODE_DTYPE, ROOT, cost_rule
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 
@@ -256,7 +256,7 @@ def _build_sbvh(mesh, bins, spatial_bins, alpha, max_duplicates, rule):
     node_id = np.array([ROOT])
     next_free = ROOT + 2
     out_next = 0
-    for depth in range(MAX_DEPTH):
+    for depth in range(MAX_TREE_DEPTH):
         S = len(count)
         seg = np.repeat(np.arange(S), count)
         level = _build.Level(depth, first, count, seg, None, None, tri, prim_rows, None, None,
@@ -264,7 +264,7 @@ def _build_sbvh(mesh, bins, spatial_bins, alpha, max_duplicates, rule):
         level.box_min, level.box_max = _build.segment_boxes(level.lo, level.hi, seg, S)
         nodes["aabb_min"][node_id] = level.box_min
         nodes["aabb_max"][node_id] = level.box_max
-        splits_left = MAX_DEPTH - 1 - depth
+        splits_left = MAX_TREE_DEPTH - 1 - depth
         many = count >= 2
         split = np.zeros(S, bool)
         goes_left = np.zeros(len(seg), bool)

@@ -7,6 +7,7 @@ import argparse
 from bvhlab.backends.warp_trace import device_name
 from bvhlab.builders import BUILDERS, build_bvh
 from bvhlab.core.bvh import BVH
+from bvhlab.core.intersection import DEFAULT_INTERSECTION, INTERSECTIONS
 from bvhlab.core.loaders import load
 
 #: The builders that take ``--bins`` / ``--alpha``; any other method refuses the option.
@@ -61,3 +62,14 @@ def check_backend(backend: str) -> None:
     backend is used or refused, never replaced by another."""
     if backend != "numpy":
         device_name(backend)
+
+
+def add_intersect_arg(p, what: str = "") -> None:
+    """``--intersect NAME``: the intersection variant (default watertight + conservative)."""
+    p.add_argument(
+        "--intersect",
+        choices=list(INTERSECTIONS),
+        default=DEFAULT_INTERSECTION,
+        help=f"ray-triangle and slab test{what} (default {DEFAULT_INTERSECTION}; the series' "
+        "Möller–Trumbore is mt-series)",
+    )
