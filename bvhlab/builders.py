@@ -11,15 +11,29 @@ from __future__ import annotations
 from bvhlab import binned, naive, sah, sbvh
 from bvhlab.optimize import optimize as _optimize
 
+
+def _gpu(method):
+    """The warp builders (:mod:`bvhlab.gpu_build`), imported when used: warp is optional."""
+
+    def build(mesh, **params):
+        from bvhlab import gpu_build
+
+        return getattr(gpu_build, method)(mesh, **params)
+
+    build.__name__ = method
+    return build
+
+
 #: builder name -> (build function, the keyword options it takes)
 _REGISTRY = {
     "naive": (naive.build, ()),
     "sah": (sah.build, ("rule",)),
     "binned": (binned.build, ("bins", "rule")),
     "sbvh": (sbvh.build, ("bins", "spatial_bins", "alpha", "max_duplicates", "rule")),
+    "lbvh": (_gpu("lbvh"), ("backend",)),
+    "ploc": (_gpu("ploc"), ("backend", "radius")),
 }
-#: The numpy builders (all of them: the warp builders, :mod:`bvhlab.gpu_build`, sit in a later
-#: layer and are not imported here).
+#: The numpy builders (no warp needed).
 NUMPY_BUILDERS = ("naive", "sah", "binned", "sbvh")
 #: The builders' names, in the order the reports list them.
 BUILDERS = tuple(_REGISTRY)

@@ -116,3 +116,11 @@ def test_cli_trace_sbvh_optimized_agrees_with_the_oracle(tmp_path):
     _, t_ref = intersect_brute(mesh, rays)
     with np.load(out) as hits:
         assert agreement(hits["t"], t_ref).all()
+
+
+@pytest.mark.parametrize("method", ["lbvh", "ploc"])
+def test_gpu_builders_through_the_registry(method):
+    pytest.importorskip("warp")
+    tree = builders.build_bvh(load("spiky:800"), method, optimize=True)
+    bvh_module.check(tree)
+    assert tree.params["optimize_costs"][-1] <= tree.params["optimize_costs"][0]
