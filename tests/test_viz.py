@@ -139,3 +139,16 @@ def test_single_ray_visits_and_views_of_leaves_and_tlas(tmp_path):
     top = tlas.build(worlds.article6(0.0, count=16, mesh="icosphere:200"))
     viz.plot_levels(top, out=str(tmp_path / "tlas.png"), size=96)
     assert (tmp_path / "tlas.png").stat().st_size > 0
+
+
+def test_level_view_fits_its_frame():
+    pytest.importorskip("pyvista", reason="pyvista is not installed")
+    tree = binned.build(mesh_named("bunny.obj"))
+    image = viz.levels_image(tree, range(0, 5), size=(200, 160))
+    assert image.shape == (160, 200, 3) and image.dtype == np.uint8
+    drawn = (image < 250).any(axis=2)  # anything not the white background
+    assert drawn.sum() > 0.05 * drawn.size
+    border = np.concatenate([drawn[:3].ravel(), drawn[-3:].ravel(), drawn[:, :3].ravel()])
+    assert not border.any()  # the root box stays inside the top, bottom and left edges
+    # and left of the depth bar's strip, which starts at 84% of the width
+    assert not drawn[:, int(0.80 * 200) : int(0.84 * 200)].any()

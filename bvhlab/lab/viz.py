@@ -277,6 +277,7 @@ def _level_plotter(bvh, depths, size, show_mesh, leaves_only, nodes, ray, off_sc
         faces = np.concatenate([np.full((len(m.faces), 1), 3), m.faces], axis=1).ravel()
         plotter.add_mesh(pv.PolyData(m.vertices, faces), color="lightgrey", opacity=0.35)
     lines = level_lines(bvh, depths, leaves_only, nodes)
+    text_size = int(np.clip(min(window) / 30, 8, 16))  # the bar's words grow with the picture
     shown = np.unique(lines.cell_data["depth"]) if lines.n_cells else np.array([0])
     plotter.add_mesh(
         lines,
@@ -294,14 +295,14 @@ def _level_plotter(bvh, depths, size, show_mesh, leaves_only, nodes, ray, off_sc
             "n_labels": _depth_labels(int(shown.max() - shown.min())),
             "fmt": "%.0f",
             "color": "black",
-            "title_font_size": 14,
-            "label_font_size": 12,
+            "title_font_size": text_size,
+            "label_font_size": text_size,
         },
     )
     plotter.add_text(
         "depth",
-        position=(int(0.845 * window[0]), int(0.88 * window[1])),
-        font_size=9,
+        position=(int(0.845 * window[0]), int(0.865 * window[1])),
+        font_size=max(5, text_size // 2 + 1),
         color="black",
     )
     if ray is not None:
