@@ -53,6 +53,7 @@ from tqdm.auto import tqdm
 from bvhlab import refit
 from bvhlab.builders import build_bvh
 from bvhlab.core.bvh import BVH
+from bvhlab.core.io import write_text
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Rays
@@ -346,40 +347,72 @@ def run(
         One row a cell (and a reference row per ``wp.Mesh`` builder), each with ``host`` and
         ``versions``.
     """
-    from joblib import delayed
-
     if size < 1:
         raise ValueError(f"size must be at least 1, got {size}")
     backends = tuple(backends)
     grid = settings(refit_frames)
     keep_counts = bool(pictures and html_path)
-    with _cluster(scheduler):
-        oracles = _parallel_map(
-            [delayed(oracle_job)(name, size) for name in meshes],
-            n_jobs,
-            scheduler is not None,
-            progress,
-            "oracle",
-        )
-        t_refs = dict(zip(meshes, (o["t_ref"] for o in oracles)))
-        cells = [(name, s) for name in meshes for s in grid]
-        untimed = _parallel_map(
-            [
-                delayed(untimed_job)(
-                    name, s, size, backends, t_refs[name], keep_counts and s.label in PICTURED
-                )
-                for name, s in cells
-            ],
-            n_jobs,
-            scheduler is not None,
-            progress,
-            "cells",
-        )
     host, stamp = socket.gethostname(), versions()
+    _mesh.cache_clear()  # every run loads its meshes afresh
+    meshes = list(meshes)
+    rows, counts, failed = [], {}, None
+    with _cluster(scheduler):
+        for index, name in enumerate(meshes):  # a loop over meshes: a failure keeps the others
+            try:
+                mesh_rows, mesh_counts = _run_mesh(
+                    name,
+                    grid,
+                    size,
+                    backends,
+                    n_jobs,
+                    scheduler is not None,
+                    progress,
+                    keep_counts,
+                    warp_references,
+                    host,
+                    stamp,
+                )
+            except Exception as err:  # reported below, after what finished is written
+                failed = (index, name, err)
+                break
+            rows += mesh_rows
+            counts.update(mesh_counts)
+    if json_path:
+        write_text(json_path, json.dumps(rows, indent=1))
+    if html_path:
+        page = report_page(rows, backends, counts=counts, size=size, level_views=pictures)
+        write_text(html_path, page)
+    if failed is not None:
+        index, name, err = failed
+        raise ValueError(
+            f"mesh {index + 1} of {len(meshes)} ({name}) failed: {type(err).__name__}: {err}; "
+            f"the results of the {index} before it were written"
+        ) from err
+    return rows
+
+
+def _run_mesh(
+    name, grid, size, backends, n_jobs, dask, progress, keep_counts, warp_references, host, stamp
+) -> tuple[list[dict], dict]:
+    """One mesh's rows: pass 1 (oracle, untimed cells) in parallel, then the timings one by one."""
+    from joblib import delayed
+
+    (oracle,) = _parallel_map([delayed(oracle_job)(name, size)], n_jobs, dask, progress, "oracle")
+    t_ref = oracle["t_ref"]
+    untimed = _parallel_map(
+        [
+            delayed(untimed_job)(
+                name, s, size, backends, t_ref, keep_counts and s.label in PICTURED
+            )
+            for s in grid
+        ],
+        n_jobs,
+        dask,
+        progress,
+        "cells",
+    )
     rows, counts = [], {}
-    for (name, setting), row in zip(
-        cells, tqdm(untimed, desc="timings", disable=not progress, leave=False)
-    ):
+    for setting, row in zip(grid, tqdm(untimed, desc="timings", disable=not progress, leave=False)):
         timed = timed_job(name, setting, size, backends)
         if not np.isclose(timed.pop("sah_cost_timed"), row["sah_cost"], rtol=1e-9, atol=0):
             raise RuntimeError(f"{name}, {setting.label}: the rebuilt tree differs from pass 1's")
@@ -387,26 +420,12 @@ def run(
         if picture is not None:
             counts[(row["mesh"], setting.label)] = picture
         rows.append({**row, **timed, "host": host, "versions": stamp})
-        if setting is grid[-1] and warp_references:
-            rows += [
-                {**r, "host": host, "cell_host": host, "versions": stamp}
-                for r in warp_reference(name, size, t_refs[name])
-            ]
-    if json_path:
-        _write_text(json_path, json.dumps(rows, indent=1))
-    if html_path:
-        page = report_page(rows, backends, counts=counts, size=size, level_views=pictures)
-        _write_text(html_path, page)
-    return rows
-
-
-def _write_text(path: str | os.PathLike, text: str) -> None:
-    path = os.fspath(path)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    if warp_references:
+        rows += [
+            {**r, "host": host, "cell_host": host, "versions": stamp}
+            for r in warp_reference(name, size, t_ref)
+        ]
+    return rows, counts
 
 
 def without_timings(rows: Sequence[dict]) -> list[dict]:
