@@ -30,8 +30,7 @@ from bvhlab.core.bvh import sah_cost
 from bvhlab.core.io import write_bytes
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
-from bvhlab.lab import peers
-from bvhlab.lab import plots
+from bvhlab.lab import peers, plots
 from bvhlab.lab.raysets import incoherent_rays, shadow_rays
 from bvhlab.oracle import agreement, intersect_brute
 from bvhlab.render import render

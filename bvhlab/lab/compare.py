@@ -9,19 +9,22 @@ page whose figures are matplotlib's, embedded in memory (inline SVG plots, base6
 
 How the grid runs
 -----------------
-One job a cell (a mesh and a setting), in passes that keep timings apart from everything else:
+Mesh after mesh, one job a cell (a mesh and a setting), in passes that keep timings apart from
+everything else:
 
 1. **untimed, in parallel** through joblib (``n_jobs`` local workers, or every worker of a Dask
-   cluster when ``scheduler`` names one): the float64 oracle of each mesh (one job a mesh), then
-   each cell's tree, SAH cost, traversal counters, agreement and error on every backend, and
-   the counts of its heat map. Nothing here is timed, so sharing cores costs only wall time.
+   cluster when ``scheduler`` names one): the float64 oracle of the mesh, then each cell's tree,
+   SAH cost, traversal counters, agreement and error on every backend, and the counts of its
+   heat map. Nothing here is timed, so sharing cores costs only wall time.
 2. **timed, one cell at a time**, in this process, after pass 1 has finished: each cell's tree
    is built again (the builders are deterministic; the SAH cost is checked to be the same) with
    its build time taken, then traced on every backend after a warm-up (the best of
-   :data:`TIMING_REPEATS` runs). No other job of ours runs
-   meanwhile, so no two timed jobs ever share a core, and every timing of a report comes from
-   one machine (the row's ``host``), whether or not pass 1 ran on a cluster.
-3. **figures**, in this process: plots, heat maps and level views for the page.
+   :data:`TIMING_REPEATS` runs). No other job of ours runs meanwhile, so no two timed jobs ever
+   share a core, and every timing of a report comes from one machine (the row's ``host``),
+   whether or not pass 1 ran on a cluster.
+3. **figures**, in this process once every mesh is done: plots, heat maps and level views.
+
+A mesh that fails stops the run after the rows of the meshes before it are written.
 
 Running the timed pass on the cluster instead would put timings from machines of different
 speeds side by side, and would need the cluster to give each timed job a machine of its own.

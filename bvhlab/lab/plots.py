@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from bvhlab.core.io import write_bytes
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
@@ -354,13 +356,8 @@ def figure_rgb(fig: Figure) -> np.ndarray:
 
 
 def save(fig: Figure, path: str | os.PathLike) -> None:
-    """Write the figure to ``path``; the format follows the suffix (.svg, .png, .pdf)."""
-    path = os.fspath(path)
-    fmt = os.path.splitext(path)[1].lstrip(".").lower() or "png"
-    data = figure_bytes(fig, fmt)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "wb") as f:  # written whole, then moved into place
-        f.write(data)
-    os.replace(tmp, path)
+    """Write the figure to ``path`` (atomically); the format follows the suffix (.svg, .png,
+    .pdf)."""
+    fmt = os.path.splitext(os.fspath(path))[1].lstrip(".").lower() or "png"
+    write_bytes(path, figure_bytes(fig, fmt))
     log.info("figure -> %s", path)
