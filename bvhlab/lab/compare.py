@@ -625,7 +625,8 @@ def _section(
         "front (lower cost, higher speed).",
     )
     if errors:
-        spread = f"{min(errors):.2g} to {max(errors):.2g}"
+        spread = f"{plots.format_tick(float(f'{min(errors):.2g}'))} to "
+        spread += plots.format_tick(float(f"{max(errors):.2g}"))
         why = (
             f"Every tree here gives the same closest hits as the float64 oracle (agreement "
             f"{min(agreements):.3f}), so its distance error ({spread}) is that of the float32 "
@@ -638,7 +639,12 @@ def _section(
             _inline_svg(plot_speed_against_error(rows, backends, style)),
             "Trace speed against the largest relative distance error |t - t64| / t64 on "
             f"{ORACLE_SAMPLE} sampled rays. {why}wp.Mesh, with warp's own triangle test, for "
-            "contrast.",
+            "contrast."
+            + (
+                f" Errors below {plots.format_tick(ERROR_FLOOR)} are drawn at it."
+                if min(errors) < ERROR_FLOOR
+                else ""
+            ),
         )
     pictured = [
         (label, counts[(mesh_name, label)]) for label in PICTURED if (mesh_name, label) in counts
