@@ -13,15 +13,14 @@ neither has to import the other.
 from __future__ import annotations
 
 import logging
-import os
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from bvhlab.backends import warp_render
+from bvhlab.core.parallel import map_threads
 from bvhlab.shading import Scene
 from bvhlab.trace import BACKENDS
 from bvhlab.whitted import trace_paths
@@ -128,11 +127,8 @@ def render(
             bar.update(1)
             return n
 
-        if backend == "warp-cpu":
-            with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
-                cast = sum(pool.map(run, parts))
-        else:
-            cast = sum(run(part) for part in parts)  # a loop over tiles
+        # warp-cpu: a tile per thread, one thread per core; numpy: one tile after another
+        cast = sum(map_threads(run, parts, None if backend == "warp-cpu" else 1))
         bar.close()
     # the frame buffer: a float32 RGB accumulator over the samples of each pixel
     image = np.zeros((height, width, 3), np.float32)

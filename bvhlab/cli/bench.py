@@ -109,6 +109,12 @@ def run_build(args: argparse.Namespace) -> int:
                 f"{'x embree':>8s} {'sah ms':>8s} {'x embree':>8s} {'sah cost':>8s} "
                 f"{'b8/sah':>7s} {'b32/sah':>7s}"
             )
+        elif event == "builder":
+            _print(
+                f"  {d['builder']:16s} {d['ms']:9.0f} ms ({d['x_embree']:.1f}x embree), SAH "
+                f"{d['sah_cost']:.3f} = {d['cost_vs_binned8']:.4f}x binned 8, references "
+                f"+{d['extra_references']:.1%}" + (f", {d['rounds']} rounds" if d["rounds"] else "")
+            )
         else:
             _print(
                 f"{d['mesh'][:18]:18s} {d['triangles']:8d} {d['embree_ms']:9.1f} "

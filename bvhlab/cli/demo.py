@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from bvhlab.cli.common import check_backend, refuse
+from bvhlab.cli.common import add_intersect_arg, check_backend, refuse
 from bvhlab.core.image import write_png
 from bvhlab.core.io import prepare_output
 from bvhlab.lab import demo
@@ -27,6 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="render an instanced scene (TLAS + BLAS) instead",
     )
     p.add_argument("--count", type=int, default=None, help="instances (article6, article10)")
+    add_intersect_arg(p)
     p.add_argument(
         "--backend", choices=BACKENDS, default=None, help=f"for --world ({DEFAULT_WORLD_BACKEND})"
     )
@@ -43,7 +44,13 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         prepare_output(args.out)
     if args.world:
-        r = demo.render_world(name=args.world, size=args.size, backend=backend, count=args.count)
+        r = demo.render_world(
+            name=args.world,
+            size=args.size,
+            backend=backend,
+            count=args.count,
+            intersection=args.intersect,
+        )
         print(
             f"{r['name']}: {r['instances']} instances, {r['triangles']} instanced triangles; "
             f"TLAS {r['tlas_ms']:.1f} ms; {r['rays']} rays in {r['seconds']:.2f} s on {backend}"
@@ -69,7 +76,10 @@ def run(args: argparse.Namespace) -> int:
                 )
 
         r = demo.compare_builders(
-            scene=args.scene or DEFAULT_SCENE, size=args.size, progress=progress
+            intersection=args.intersect,
+            scene=args.scene or DEFAULT_SCENE,
+            size=args.size,
+            progress=progress,
         )
     if args.out:
         write_png(args.out, r["image"])

@@ -9,7 +9,13 @@ import zipfile
 
 import numpy as np
 
-from bvhlab.cli.common import add_build_args, build_from_args, check_backend, check_build_args
+from bvhlab.cli.common import (
+    add_build_args,
+    add_intersect_arg,
+    build_from_args,
+    check_backend,
+    check_build_args,
+)
 from bvhlab.core.bvh import BVH
 from bvhlab.core.io import atomic_write, prepare_output
 from bvhlab.core.rays import Rays
@@ -26,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rays", required=True, help=".npz with origins, directions (N, 3), tmax (N,)")
     p.add_argument("--out", required=True, help=".npz to write t, prim, u, v")
     p.add_argument("--backend", choices=BACKENDS, default="numpy")
+    add_intersect_arg(p)
     p.set_defaults(func=run)
 
 
@@ -76,12 +83,13 @@ def run(args: argparse.Namespace) -> int:
     if not isinstance(bvh, BVH):  # the API's trace() owns this check too (see the arch helper)
         raise ValueError(f"trace needs a BVH, got {type(bvh).__name__}")
     start = time.perf_counter()
-    hits = trace(bvh, rays, backend=args.backend)
+    hits = trace(bvh, rays, backend=args.backend, intersection=args.intersect)
     seconds = time.perf_counter() - start
     with atomic_write(out, "wb") as f:
         np.savez(f, t=hits.t, prim=hits.prim, u=hits.u, v=hits.v)
     print(
         f"{len(rays)} rays, {int(hits.hit.sum())} hits, {seconds * 1e3:.1f} ms "
-        f"({len(rays) / max(seconds, 1e-9) / 1e6:.3f} Mrays/s, {args.backend}) -> {out}"
+        f"({len(rays) / max(seconds, 1e-9) / 1e6:.3f} Mrays/s, {args.backend}, "
+        f"{args.intersect}) -> {out}"
     )
     return 0

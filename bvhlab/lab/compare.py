@@ -54,7 +54,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from bvhlab import refit
-from bvhlab.builders import build_bvh
+from bvhlab.builders import BUILDERS, build_bvh
 from bvhlab.core.bvh import BVH
 from bvhlab.core.io import write_text
 from bvhlab.core.loaders import load
@@ -103,6 +103,7 @@ class Setting:
     method: str
     bins: int | None = None
     refit_frames: int = 0
+    optimize: bool = False
 
 
 def settings(refit_frames: int = 5) -> list[Setting]:
@@ -112,12 +113,17 @@ def settings(refit_frames: int = 5) -> list[Setting]:
     out.append(
         Setting(f"binned 8, refit after {refit_frames} twist frames", "binned", 8, refit_frames)
     )
+    # the registry's further builders, and the reinsertion optimiser on binned 8
+    out += [Setting(name, name) for name in BUILDERS if name not in ("naive", "sah", "binned")]
+    out.append(Setting("binned 8 + reinsertion", "binned", 8, optimize=True))
     return out
 
 
 def make_tree(mesh: Mesh, setting: Setting) -> BVH:
     """The tree of ``setting`` on ``mesh`` (its ``build_seconds`` is the build's or the refit's)."""
     params = {} if setting.bins is None else {"bins": setting.bins}
+    if setting.optimize:
+        params["optimize"] = True
     tree = build_bvh(mesh, setting.method, **params)
     if setting.refit_frames <= 0:
         return tree
@@ -183,7 +189,8 @@ def untimed_job(
     sample = _sample(len(rays))
     if tree.mesh is not mesh:  # refitted: the oracle of the moved mesh
         _, t_ref = intersect_brute(tree.mesh, rays[sample])
-    _, visited, tested = intersect(tree, rays, counters=True, threads=1)
+    counted = intersect(tree, rays, counters=True, threads=1)
+    visited, tested = counted.nodes_visited, counted.tris_tested
     stats = tree.stats()
     agree, error = {}, {}
     for backend in backends:
