@@ -2,6 +2,7 @@
 #   make demo    creates .venv, installs bvhlab alone (numpy, trimesh, OpenImageIO, tqdm, pooch), runs the demo
 #   make test    installs the `test` extra (pytest, warp, pyvista, matplotlib, ...), runs ruff and the tests
 #   make bench   installs the `bench` extra (Embree, Open3D, rtree), runs the benchmarks
+#   make tutorials  executes every tutorial notebook; make docs  builds the site (docs/_build/html)
 # The real meshes come from BVHLAB_DATA (default ../shared/data beside the checkout, when present)
 # or from `bvhlab data fetch NAME` (a per-user cache).
 PYTHON ?= python3
@@ -11,7 +12,7 @@ SHARED_DATA := $(abspath ../shared/data)
 BVHLAB_DATA ?= $(if $(wildcard $(SHARED_DATA)),$(SHARED_DATA),)
 export BVHLAB_DATA
 
-.PHONY: demo test lint bench data-verify clean
+.PHONY: demo test lint bench tutorials docs data-verify clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +38,15 @@ test: $(VENV)/.installed-test
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
+
+# executes every tutorial (tutorials/NN_name.py, the jupytext source) into its .ipynb
+tutorials: $(VENV)/.installed-test
+	$(BIN)/ruff format -q tutorials
+	$(BIN)/python tutorials/run.py
+
+# the site (tutorials as executed + API reference) in docs/_build/html; warnings are errors
+docs: $(VENV)/.installed-docs
+	$(BIN)/python -m sphinx -W -q -b html docs docs/_build/html
 
 bench: $(VENV)/.installed-bench
 	$(BIN)/bvhlab bench build
