@@ -38,7 +38,8 @@ def run(args) -> int:
         for item in data.FILES:
             tris = f"{item.triangles:,}" if item.triangles is not None else "-"
             print(f"{item.name:20s} {item.file:16s} {item.size:>10,} {tris:>10s}  {item.licence}")
-            print(f"{'':60s}{item.url}")
+            parts = ", ".join(map(str, item.articles)) or "none"
+            print(f"{'':60s}series parts: {parts}; {item.url}")
         print(f"mirror (BVHLAB_DATA): {data.mirror_dir() or 'unset'}; cache: {data.cache_dir()}")
         return 0
     if args.action == "fetch":
