@@ -16,10 +16,12 @@ names and return shapes. What differs, on purpose:
   watertight triangle test), so no hit is lost or repeated by moving the origin past a hit the
   way an any-hit loop does. Hits come sorted by ray, then by distance; a ray through a shared
   edge or vertex reports each triangle it touches (like trimesh), and ``intersects_location``
-  keeps one of hits of a ray closer than :data:`SAME_POINT` relative distance (like trimesh's
-  unique locations). ``max_hits`` keeps the nearest that many a ray.
-* Rays are ``origin + t * direction`` for ``t > 0`` (the directions need not be unit length); a
-  zero, NaN or inf direction or origin raises ``ValueError`` instead of being skipped.
+  reports such a point once (like trimesh's unique locations: hits of one ray whose distances
+  differ by less than :data:`SAME_POINT`, relative, are one location). ``max_hits`` keeps the
+  nearest that many hits a ray.
+* Rays are ``origin + t * direction`` for ``t`` above bvhlab's self-intersection bound (the
+  triangle tests' ``t_min``, see :mod:`bvhlab.traverse`); directions need not be unit length.
+  A zero, NaN or inf direction or origin raises ``ValueError`` instead of being skipped.
 """
 
 from __future__ import annotations
