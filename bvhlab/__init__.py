@@ -6,10 +6,10 @@ Data flows one way: :class:`~bvhlab.core.mesh.Mesh` -> :class:`~bvhlab.core.bvh.
 """
 
 from bvhlab import data
+from bvhlab._version import __version__
 from bvhlab.core.bvh import BVH, NODE_DTYPE
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import HIT_DTYPE, Hits, Rays
 
-__version__ = "0.1.0"
 __all__ = ["data", "BVH", "NODE_DTYPE", "Mesh", "load", "HIT_DTYPE", "Hits", "Rays", "__version__"]

@@ -7,7 +7,18 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # the layers, lowest first; a module may import its own layer and those before it
-LAYERS = ["data", "core", "stages", "backends", "front", "scenes", "lab", "cli", "package"]
+LAYERS = [
+    "data",
+    "core",
+    "stages",
+    "backends",
+    "front",
+    "scenes",
+    "interop",
+    "lab",
+    "cli",
+    "package",
+]
 # entry points that choose a backend: above the stages and the backend glue they dispatch to
 FRONT = {"bvhlab.trace", "bvhlab.gpu_build", "bvhlab.render"}
 
@@ -29,7 +40,7 @@ def layer(module: str) -> str:
         return "package"  # bvhlab/__init__ re-exports from any layer
     if module in FRONT:
         return "front"
-    if parts[1] in ("core", "backends", "scenes", "lab", "cli", "data"):
+    if parts[1] in ("core", "backends", "scenes", "interop", "lab", "cli", "data"):
         return parts[1]
     if parts[1] == "kernels":
         return "backends"

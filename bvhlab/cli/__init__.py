@@ -6,7 +6,7 @@ import argparse
 import logging
 import sys
 
-import bvhlab
+from bvhlab._version import __version__
 from bvhlab.cli import bench, build, compare, data, demo, render, robustness, trace, viz
 
 COMMANDS = (build, trace, demo, bench, render, viz, compare, robustness, data)
@@ -17,7 +17,7 @@ EXIT_ERROR = 2
 
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="bvhlab", description=__doc__)
-    top.add_argument("--version", action="version", version=f"bvhlab {bvhlab.__version__}")
+    top.add_argument("--version", action="version", version=f"bvhlab {__version__}")
     top.add_argument("-v", "--verbose", action="store_true", help="log the library's progress")
     sub = top.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
