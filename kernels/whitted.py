@@ -14,7 +14,7 @@ import warp as wp
 
 from bvhlab import shading, whitted
 
-from .traverse import NO_HIT, Node, Tri, trace_instanced
+from .traverse import NO_HIT, Node, Tri, default_variant, trace_instanced
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
@@ -162,10 +162,7 @@ def trace(
         origin,
         direction,
         t_max,
-        0.0,
-        0,
-        0,
-        1.0,
+        default_variant(),
         any_hit,
         overflow,
     )

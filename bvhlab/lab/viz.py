@@ -149,8 +149,8 @@ def traversal_counts(
     if what not in MEASURES:
         raise ValueError(f"what must be one of {sorted(MEASURES)}, got {what!r}")
     rays = rays or Rays.looking_at(bvh.mesh.bounds, width, height)
-    _, visited, tested = intersect(bvh, rays, counters=True, threads=None, **options)
-    return visited if what == "nodes" else tested
+    hits = intersect(bvh, rays, counters=True, **options)
+    return hits.nodes_visited if what == "nodes" else hits.tris_tested
 
 
 def traversal_heatmap(
