@@ -58,7 +58,7 @@ def named_mesh(request):
 
 
 def oracle_t(tm, origins, directions):
-    _, t = oracle.intersect_brute(mesh_of(tm), Rays(origins, directions), watertight=True)
+    _, t = oracle.intersect_brute(mesh_of(tm), Rays(origins, directions))
     return t
 
 
@@ -192,7 +192,8 @@ def test_all_hits_are_every_triangle_crossed():
     rays = Rays(rng.random((200, 3)) * 0.2 - 0.1, random_directions(rng, 200))
     index_ray, index_tri, t = all_hits(tree, rays)
     # the same pairs by brute force over every triangle (float64 watertight)
-    from bvhlab.traverse import intersect_triangles_watertight
+    from bvhlab.core.intersection import interval_start
+    from bvhlab.traverse import intersect_triangles_watertight, root_scale
 
     tri = mesh.tri
     corners = [tri[k].astype(np.float64)[None] for k in ("vertex0", "vertex1", "vertex2")]
@@ -202,7 +203,8 @@ def test_all_hits_are_every_triangle_crossed():
         *corners,
         dtype=np.float64,
     )
-    ray_ref, tri_ref = np.nonzero(np.isfinite(t_all) & (t_all > 0))
+    t_min = interval_start(rays.directions, root_scale(tree.nodes))[:, None]
+    ray_ref, tri_ref = np.nonzero(np.isfinite(t_all) & (t_all > t_min))
     assert sorted(zip(index_ray.tolist(), index_tri.tolist())) == sorted(
         zip(ray_ref.tolist(), tri_ref.tolist())
     )

@@ -19,8 +19,9 @@ names and return shapes. What differs, on purpose:
   reports such a point once (like trimesh's unique locations: hits of one ray whose distances
   differ by less than :data:`SAME_POINT`, relative, are one location). ``max_hits`` keeps the
   nearest that many hits a ray.
-* Rays are ``origin + t * direction`` for ``t`` above bvhlab's self-intersection bound (the
-  triangle tests' ``t_min``, see :mod:`bvhlab.traverse`); directions need not be unit length.
+* Rays are ``origin + t * direction`` for ``t`` above bvhlab's scale-free ``t_min``
+  (:func:`bvhlab.core.intersection.interval_start`, the same for every query and backend);
+  directions need not be unit length.
   A zero, NaN or inf direction or origin raises ``ValueError`` instead of being skipped.
 """
 
@@ -30,10 +31,11 @@ import numpy as np
 
 from bvhlab.builders import build_bvh
 from bvhlab.core.bvh import BVH
+from bvhlab.core.intersection import interval_start
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 from bvhlab.trace import BACKENDS, trace
-from bvhlab.traverse import intersect_triangles_watertight
+from bvhlab.traverse import intersect_triangles_watertight, root_scale
 
 #: Two hits of one ray whose distances differ by less than this (relative) are one location.
 SAME_POINT = 1e-9
@@ -204,11 +206,14 @@ def all_hits(bvh: BVH, rays: Rays) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     count = nodes["tri_count"].astype(np.int64)
     all_origins = rays.origins.astype(np.float64)
     all_directions = rays.directions.astype(np.float64)
+    # the same scale-free interval start as the closest-hit traversal
+    all_t_min = interval_start(rays.directions, root_scale(nodes)).astype(np.float64)
     found_ray, found_tri, found_t = [], [], []
     for lo in range(0, len(rays), RAYS_PER_CHUNK):  # a loop over chunks of rays
         o = all_origins[lo : lo + RAYS_PER_CHUNK]
         d = all_directions[lo : lo + RAYS_PER_CHUNK]
         t_max = rays.t_max[lo : lo + RAYS_PER_CHUNK].astype(np.float64)
+        t_min = all_t_min[lo : lo + RAYS_PER_CHUNK]
         ray = np.arange(len(o))
         node = np.zeros(len(o), np.int64)
         while len(ray):  # a loop over tree levels
@@ -221,9 +226,13 @@ def all_hits(bvh: BVH, rays: Rays) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             starts = np.repeat(left_first[leaf_node] - (np.cumsum(sizes) - sizes), sizes)
             pair_tri = tri_index[starts + np.arange(sizes.sum())]
             t, _, _ = intersect_triangles_watertight(
-                o[pair_ray], d[pair_ray], *(c[pair_tri] for c in corners), dtype=np.float64
+                o[pair_ray],
+                d[pair_ray],
+                *(c[pair_tri] for c in corners),
+                t_min=t_min[pair_ray],
+                dtype=np.float64,
             )
-            hit = np.isfinite(t) & (t > 0) & (t < t_max[pair_ray])
+            hit = np.isfinite(t) & (t < t_max[pair_ray])
             found_ray.append(pair_ray[hit] + lo)
             found_tri.append(pair_tri[hit])
             found_t.append(t[hit])
