@@ -33,10 +33,10 @@ from bvhlab.core.parallel import run_chunked
 from bvhlab.core.rays import MISS, Hits, Rays
 from bvhlab.traverse import (
     CHUNK,
-    _traverse,
     intersect_boxes,
     inverse_directions,
     root_scale,
+    traverse_rays,
 )
 
 #: Neighbours on either side in Morton order that a cluster considers as its best match.
@@ -330,7 +330,7 @@ def _blas_hits(tree, local: Rays, t_min: np.ndarray, options: TraceOptions) -> H
     tested = np.zeros(n, np.int32)
 
     def run(lo: int, hi: int) -> None:
-        _traverse(
+        traverse_rays(
             tree,
             local[lo:hi],
             t_min[lo:hi],

@@ -69,16 +69,16 @@ PAIRS_PER_STEP = 1 << 17
 
 
 def intersect_triangles(
-    origins,
-    directions,
-    v0,
-    v1,
-    v2,
+    origins: np.ndarray,
+    directions: np.ndarray,
+    v0: np.ndarray,
+    v1: np.ndarray,
+    v2: np.ndarray,
     *,
-    t_min=0.0,
-    dtype=np.float32,
+    t_min: float | np.ndarray = 0.0,
+    dtype: type = np.float32,
     det_epsilon: float = DET_EPSILON,
-):
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Möller–Trumbore for pairs of rays and triangles, elementwise.
 
     Parameters
@@ -111,7 +111,16 @@ def intersect_triangles(
     return np.where(miss, dtype(np.inf), t), u, v
 
 
-def intersect_triangles_watertight(origins, directions, v0, v1, v2, *, t_min=0.0, dtype=np.float32):
+def intersect_triangles_watertight(
+    origins: np.ndarray,
+    directions: np.ndarray,
+    v0: np.ndarray,
+    v1: np.ndarray,
+    v2: np.ndarray,
+    *,
+    t_min: float | np.ndarray = 0.0,
+    dtype: type = np.float32,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The watertight ray-triangle test of Woop, Benthin and Wald (JCGT 2013), elementwise.
 
     The triangle is moved into a frame where the ray runs along +z from the origin (a
@@ -123,37 +132,39 @@ def intersect_triangles_watertight(origins, directions, v0, v1, v2, *, t_min=0.0
     zeros, which mixes precisions between neighbours). Edges count as inside. Same inputs and
     outputs as :func:`intersect_triangles` (``u``, ``v`` the weights of ``v1``, ``v2``).
     """
-    o, d, a, b, c = (np.asarray(x, dtype) for x in (origins, directions, v0, v1, v2))
-    shape = np.broadcast_shapes(o.shape, d.shape, a.shape, b.shape, c.shape)
-    o, d, a, b, c = (np.broadcast_to(x, shape) for x in (o, d, a, b, c))
+    d = np.asarray(directions, dtype)
+    # the ray's frame, on the rays' own shape: kz the dominant axis, kx and ky keeping the winding
     kz = np.argmax(np.abs(d), axis=-1)
     kx = (kz + 1) % 3
     ky = (kx + 1) % 3
     flip = np.take_along_axis(d, kz[..., None], -1)[..., 0] < 0
-    kx, ky = np.where(flip, ky, kx), np.where(flip, kx, ky)  # keep the winding
-
-    def pick(v, k):
-        return np.take_along_axis(v, k[..., None], -1)[..., 0]
-
-    dz = pick(d, kz)
-    sx, sy = pick(d, kx) / dz, pick(d, ky) / dz
-    rel = [v - o for v in (a, b, c)]
+    kx, ky = np.where(flip, ky, kx), np.where(flip, kx, ky)
+    # picking a component as a dot product with a unit vector is exact (x * 1 + y * 0 + z * 0),
+    # and cheaper than gathering from the broadcast ray-triangle pairs
+    unit = np.eye(3, dtype=dtype)
+    ex, ey, ez = unit[kx], unit[ky], unit[kz]
+    dz = _dot(_xyz(d, dtype), _xyz(ez, dtype))
+    sx = _dot(_xyz(d, dtype), _xyz(ex, dtype)) / dz
+    sy = _dot(_xyz(d, dtype), _xyz(ey, dtype)) / dz
+    # the shear rows: ``r[kx] - sx * r[kz]`` as one dot product, the same rounding
+    shear_x = _xyz(ex - sx[..., None] * ez, dtype)
+    shear_y = _xyz(ey - sy[..., None] * ez, dtype)
+    along = _xyz(ez, dtype)
+    o = _xyz(origins, dtype)
+    rel = [[v[k] - o[k] for k in range(3)] for v in (_xyz(x, dtype) for x in (v0, v1, v2))]
     (ax, ay), (bx, by), (cx, cy) = (
-        (
-            (pick(r, kx) - sx * pick(r, kz)).astype(np.float64),
-            (pick(r, ky) - sy * pick(r, kz)).astype(np.float64),
-        )
-        for r in rel
+        (_dot(r, shear_x).astype(np.float64), _dot(r, shear_y).astype(np.float64)) for r in rel
     )
     # products of float32 values are exact in float64, so each edge function has its exact
     # sign, the same for both triangles of an edge
     U, V, W = cx * by - cy * bx, ax * cy - ay * cx, bx * ay - by * ax
-    z = [pick(r, kz) / dz for r in rel]
+    z = [_dot(r, along) / dz for r in rel]
     outside = ((U < 0) | (V < 0) | (W < 0)) & ((U > 0) | (V > 0) | (W > 0))
     det = U + V + W
     bad = outside | (det == 0)
     det = np.where(bad, 1, det)
-    t = ((U * z[0] + V * z[1] + W * z[2]) / det).astype(dtype)
+    with np.errstate(over="ignore"):  # a miss's t can be huge; it is replaced below
+        t = ((U * z[0] + V * z[1] + W * z[2]) / det).astype(dtype)
     miss = bad | ~(t > t_min)
     return (np.where(miss, dtype(np.inf), t), (V / det).astype(dtype), (W / det).astype(dtype))
 
@@ -171,7 +182,14 @@ def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def intersect_boxes(origins, inv_directions, t_best, box_min, box_max, far_scale=1.0):
+def intersect_boxes(
+    origins: np.ndarray,
+    inv_directions: np.ndarray,
+    t_best: np.ndarray,
+    box_min: np.ndarray,
+    box_max: np.ndarray,
+    far_scale: float = 1.0,
+) -> np.ndarray:
     """Slab test of rays against boxes, elementwise (float32, as in article 2).
 
     Parameters
@@ -254,7 +272,7 @@ def intersect(
     variant = options.variant
 
     def run(lo: int, hi: int) -> None:
-        _traverse(
+        traverse_rays(
             bvh,
             rays[lo:hi],
             t_min[lo:hi],
@@ -292,7 +310,7 @@ def visited_nodes(
     options = options_from(options, kwargs)
     _check_inputs(bvh, rays)
     log: list[tuple[np.ndarray, np.ndarray]] = []
-    _traverse(
+    traverse_rays(
         bvh,
         rays,
         interval_start(rays.directions, root_scale(bvh.nodes)),
@@ -364,7 +382,7 @@ def test_leaf(
     return best_t, best_u, best_v, best_slot
 
 
-def _traverse(
+def traverse_rays(
     bvh: BVH,
     rays: Rays,
     t_min: np.ndarray,
@@ -376,6 +394,12 @@ def _traverse(
     tested: np.ndarray,
     log: list | None = None,
 ) -> None:
+    """Walk ``rays`` through ``bvh`` (the kernels' ``traverse_one``, all rays a step at a time).
+
+    ``t_min`` (N,) float32 starts each ray's interval (``t_max`` comes with the rays); the
+    results go into ``record`` (N,) HIT_DTYPE and the (N,) int32 counters ``visited`` and
+    ``tested``; ``log``, if given, collects ``(rays, nodes)`` of every step.
+    """
     nodes, tri_index = bvh.nodes, bvh.tri_index
     # plain arrays of what the loop reads; sibling boxes side by side, fetched as one pair
     count_of = nodes["tri_count"].astype(np.int64)

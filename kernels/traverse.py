@@ -10,7 +10,7 @@ reference advances all rays one step at a time; here each thread walks one ray t
   ``det_epsilon`` rule) and :func:`intersect_triangle_watertight` is
   ``traverse.intersect_triangles_watertight``;
 * :func:`test_leaf` is ``traverse.test_leaf``, :func:`visit_children` the interior step, and
-  :func:`traverse_one` is ``traverse._traverse``: root box first, then per node either test the
+  :func:`traverse_one` is ``traverse.traverse_rays``: root box first, then per node either test the
   leaf's triangles and pop, or test both children, go to the near (or left) one, push the other.
 
 The constants come from :mod:`bvhlab.core.intersection`, :mod:`bvhlab.core.bvh` and

@@ -121,3 +121,26 @@ def test_adversarial_builder_inputs_give_valid_shallow_trees(case):
         tree = build(mesh)
         bvh_module.check(tree)  # every triangle in one leaf, boxes nested
         assert tree.depths().max() < MAX_TREE_DEPTH
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_rays_in_box_face_planes_hit_with_every_variant(backend):
+    from bvhlab.core.intersection import INTERSECTIONS
+    from bvhlab.scenes import hardcases
+
+    case = hardcases.face_plane_case(3)
+    tree = binned.build(case.mesh)
+    _, t_ref = oracle.intersect_brute(case.mesh, case.rays)
+    assert np.isfinite(t_ref).all()
+    for name in INTERSECTIONS:  # the slab test is the same in all; the series' clamp lost half
+        hits = trace(tree, case.rays, backend, intersection=name)
+        assert hits.hit.all(), f"{name}: {int((~hits.hit).sum())} of {len(hits)} leak"
+        assert oracle.agreement(hits, t_ref).all(), name
+
+
+def test_hard_cases_past_float32_resolution_warn():
+    from bvhlab.core.mesh import PrecisionWarning
+    from bvhlab.scenes import hardcases
+
+    with pytest.warns(PrecisionWarning, match="cannot resolve"):
+        hardcases.closed_mesh_case("edges", offset=1e7, n=2000)

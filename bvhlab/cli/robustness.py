@@ -27,6 +27,9 @@ def run(args: argparse.Namespace) -> int:
         if path:
             prepare_output(path)
     rows = robust.run(quick=args.quick, backends=args.backends, json_path=None, svg_path=None)
+    print(robust.HEADER)
+    for row in rows:
+        print(robust.row_line(row))
     if args.json:
         write_text(args.json, json.dumps(rows, indent=1))
         print(f"results -> {args.json}")

@@ -33,8 +33,11 @@ import numpy as np
 SERIES_DET_EPSILON = 1e-4
 #: The other Möller–Trumbore variants reject only ``det == 0`` (exactly parallel), scale-free.
 DET_EPSILON = 0.0
-#: ``t_min`` as a fraction of the scene's largest coordinate (see the module text): about 170
-#: float32 ulps, so a ray restarted from a rounded hit point does not hit its own surface.
+#: ``t_min`` as a fraction of the scene's largest coordinate (see the module text): 84 to 168
+#: float32 spacings there. A ray that starts on a surface (its origin rounded to float32) hits
+#: that surface again at a ``t`` of a few spacings over the cosine to the surface; with a
+#: smaller value such self-hits come close enough to ``t_min`` that float32 and the float64
+#: oracle fall on different sides of it (2**-20 did, on unity.tri's rays from centroids).
 T_MIN_RELATIVE = 1e-5
 #: Ize's conservative slab test (JCGT 2013) widens each box's exit distance by this factor,
 #: ``1 + 2 gamma(3)`` with ``gamma(n) = n u / (1 - n u)``, ``u = 2**-24``: the worst rounding of

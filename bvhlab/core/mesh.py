@@ -12,6 +12,8 @@ Keeping the two apart means traversal never drags shading data through the cache
 
 from __future__ import annotations
 
+import logging
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,6 +38,19 @@ assert TRI_DTYPE.itemsize == 48 and TRI_EX_DTYPE.itemsize == 64
 
 #: The ``.tri`` format ends with a line of nine of these.
 TRI_SENTINEL = 999.0
+#: Coordinates past this magnitude are refused: the float32 ray-triangle tests multiply two
+#: coordinate differences and a direction, which overflows float32 (3.4e38) from about 1e19.
+MAX_COORDINATE = 1e18
+#: A :class:`PrecisionWarning` is given when the float32 spacing at the mesh's largest coordinate
+#: is more than this fraction of its median triangle edge: float32 can no longer tell the
+#: triangles' corners apart, so hits get lost or land on the wrong triangle.
+RESOLUTION_FRACTION = 1e-2
+
+log = logging.getLogger(__name__)
+
+
+class PrecisionWarning(UserWarning):
+    """The geometry is past what float32 resolves (see :data:`RESOLUTION_FRACTION`)."""
 
 
 @dataclass(eq=False)
@@ -72,7 +87,9 @@ class Mesh:
     tri_ex: np.ndarray | None = field(init=False, repr=False)
 
     def __post_init__(self):
+        given = self.vertices  # as given: the resolution check needs the unrounded corners
         self.vertices = _check_float_array(self.vertices, 3, "vertices")
+        _check_magnitude(self.vertices, self.name)
         self.faces = _check_faces(self.faces, len(self.vertices))
         if self.uv is not None:
             self.uv = _check_float_array(self.uv, 2, "uv", rows=len(self.vertices))
@@ -91,6 +108,8 @@ class Mesh:
                     self.tri_ex[f"uv{k}"] = self.uv[self.faces[:, k]]
                 if self.normals is not None:
                     self.tri_ex[f"N{k}"] = self.normals[self.faces[:, k]]
+
+        _check_resolution(given, self.faces, self.name)
 
     def __len__(self) -> int:
         return len(self.faces)
@@ -143,6 +162,35 @@ def _check_float_array(a, width: int, what: str, rows: int | None = None) -> np.
         first = int(np.flatnonzero(bad)[0])
         raise ValueError(f"{what} holds NaN or inf in {int(bad.sum())} rows (first: row {first})")
     return a
+
+
+def _check_magnitude(vertices: np.ndarray, name: str) -> None:
+    largest = float(np.abs(vertices).max())
+    if largest > MAX_COORDINATE:
+        raise ValueError(
+            f"{name}: coordinates up to {largest:.3g} are past what float32 intersection can "
+            f"handle (|x| <= {MAX_COORDINATE:g}: products of coordinates overflow); scale or "
+            "recentre the geometry"
+        )
+
+
+def _check_resolution(vertices, faces: np.ndarray, name: str) -> None:
+    """A :class:`PrecisionWarning` when float32 cannot resolve the mesh's typical triangle (its
+    median longest edge, from the vertices as given) at its largest coordinate."""
+    c = np.asarray(vertices, np.float64)[faces]
+    edges = np.stack([c[:, 1] - c[:, 0], c[:, 2] - c[:, 1], c[:, 0] - c[:, 2]], axis=1)
+    longest = np.sqrt((edges**2).sum(axis=2)).max(axis=1)
+    median_edge = float(np.median(longest))
+    largest = np.float32(np.abs(c).max())
+    spacing = float(np.spacing(largest))
+    if median_edge > 0 and spacing > RESOLUTION_FRACTION * median_edge:
+        message = (
+            f"{name}: float32 spacing at the largest coordinate ({float(largest):.3g}) is "
+            f"{spacing:.3g}, {spacing / median_edge:.2g} of the median triangle edge "
+            f"({median_edge:.3g}): float32 cannot resolve this scene, hits may be lost or "
+            "wrong; recentre it near the origin or split it"
+        )
+        warnings.warn(message, PrecisionWarning, stacklevel=4)
 
 
 def _check_faces(faces, n_vertices: int) -> np.ndarray:

@@ -34,6 +34,21 @@ log = logging.getLogger(__name__)
 VARIANTS = tuple(INTERSECTIONS)
 
 
+HEADER = (
+    f"{'case':52s} {'variant':26s} {'backend':9s} {'Mrays/s':>8s} {'leaks':>8s} "
+    f"{'false':>8s} {'max rel t err':>13s}"
+)
+
+
+def row_line(row: dict) -> str:
+    """One row of the report as a line of the table under :data:`HEADER`."""
+    return (
+        f"{row['case'][:52]:52s} {row['variant'][:26]:26s} {row['backend']:9s} "
+        f"{row['mrays_per_s']:8.3f} {row['leak_rate']:8.2%} {row['false_hit_rate']:8.2%} "
+        f"{row['max_rel_t_error']:13.2e}"
+    )
+
+
 def _trace(tree, rays, backend: str, intersection: str):
     if backend == "numpy":
         return lambda: intersect(tree, rays, intersection=intersection)
@@ -54,10 +69,7 @@ def run(
     the ``bvhlab.lab.robust`` logger, one line a row.
     """
     rows = []
-    log.info(
-        f"{'case':52s} {'variant':26s} {'backend':9s} {'Mrays/s':>8s} {'leaks':>8s} "
-        f"{'false':>8s} {'max rel t err':>13s}"
-    )
+    log.info(HEADER)
     for case in cases(quick):
         tree = build_bvh(case.mesh, "binned")
         _, t_ref = intersect_brute(case.mesh, case.rays, intersection=DEFAULT_INTERSECTION)
@@ -83,11 +95,7 @@ def run(
                     "max_rel_t_error": float(rel.max()) if len(rel) else 0.0,
                 }
                 rows.append(row)
-                log.info(
-                    f"{case.name[:52]:52s} {name[:26]:26s} {backend:9s} {row['mrays_per_s']:8.3f} "
-                    f"{row['leak_rate']:8.2%} {row['false_hit_rate']:8.2%} "
-                    f"{row['max_rel_t_error']:13.2e}"
-                )
+                log.info(row_line(row))
     if json_path:
         with open(json_path, "w") as f:
             json.dump(rows, f, indent=1)

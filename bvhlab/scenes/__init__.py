@@ -73,6 +73,7 @@ _HARD_CASE_SUMMARY = {
     "closed-tiny": "the same on a sphere with edges of about 1e-4",
     "axis-parallel": "axis-parallel rays with signed zeros, origins on a box's face planes",
     "degenerate": "zero-area, sliver, duplicate and coplanar triangles",
+    "face-planes": "rays lying in the face planes of a lattice of cubes, signed zeros",
 }
 
 SCENES: dict[str, Entry] = {

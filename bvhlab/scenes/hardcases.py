@@ -111,6 +111,41 @@ def degenerate_case(n: int = 2000, seed: int = 0) -> Case:
     )
 
 
+#: The 12 triangles of the unit cube, outward winding (corner ``i`` at ``(i >> 2, i >> 1 & 1, i & 1)``).
+CUBE_FACES = np.array(
+    [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+     [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
+)  # fmt: skip
+
+
+def face_plane_case(grid: int = 4, per_face: int = 16, seed: int = 0) -> Case:
+    """Rays that lie in the face planes of boxes: a ``grid``^3 lattice of unit cubes (every
+    node box of its BVH has faces in those planes), rays along +x from outside, in the plane of
+    a cube's bottom or top face, with +0.0 or -0.0 in y and z. Each must hit the first cube of
+    its row on the top or bottom edge of that cube's -x face. The series' slab test (reciprocals
+    clamped to 1e30) missed the top-face rays with +0.0: ``0 * 1e30 = 0`` made them leave the
+    box at ``t = 0``."""
+    rng = np.random.default_rng(seed)
+    corners = np.array([[i >> 2, (i >> 1) & 1, i & 1] for i in range(8)], np.float64)
+    offsets = 2.0 * np.array(
+        [[x, y, z] for x in range(grid) for y in range(grid) for z in range(grid)]
+    )
+    vertices = (offsets[:, None] + corners[None]).reshape(-1, 3)
+    faces = (np.arange(len(offsets))[:, None, None] * 8 + CUBE_FACES[None]).reshape(-1, 3)
+    mesh = Mesh(vertices, faces, name=f"{grid}^3 unit cubes")
+    n = grid * grid * 2 * per_face
+    row_y = np.repeat(2.0 * np.arange(grid), grid * 2 * per_face)
+    row_z = np.tile(np.repeat(2.0 * np.arange(grid), 2 * per_face), grid)
+    face = np.tile(np.repeat([0.0, 1.0], per_face), grid * grid)  # bottom or top face plane
+    origins = np.stack([np.full(n, -1.0), row_y + rng.uniform(0.05, 0.95, n), row_z + face], 1)
+    directions = np.zeros((n, 3))
+    directions[:, 0] = 1.0
+    directions[:, 1:] *= np.where(rng.random((n, 2)) < 0.5, -1.0, 1.0)  # -0.0 or +0.0
+    return Case(
+        "rays in the face planes of boxes", mesh, Rays(origins, directions), np.ones(n, bool)
+    )
+
+
 #: The robustness report's cases by name: each takes ``quick`` (small, for tests).
 HARD_CASES = {
     "closed-vertices": lambda quick=False: closed_mesh_case("vertices", n=_size(quick)),
@@ -124,6 +159,7 @@ HARD_CASES = {
     ),
     "axis-parallel": lambda quick=False: axis_parallel_case(1000 if quick else 4000),
     "degenerate": lambda quick=False: degenerate_case(500 if quick else 2000),
+    "face-planes": lambda quick=False: face_plane_case(3 if quick else 4),
 }
 
 

@@ -1,0 +1,97 @@
+"""The one tracing interface: options, dispatch, errors, the shared thread pool."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import mesh_named
+
+from bvhlab import binned, tlas
+from bvhlab.core import parallel
+from bvhlab.core.instances import Instances
+from bvhlab.core.intersection import DEFAULT_INTERSECTION, INTERSECTIONS, TraceOptions
+from bvhlab.core.rays import Rays
+from bvhlab.trace import BACKENDS, trace
+
+
+def test_options_are_frozen_typed_and_checked():
+    o = TraceOptions()
+    assert (o.any_hit, o.order, o.intersection, o.counters, o.threads) == (
+        False,
+        "near",
+        DEFAULT_INTERSECTION,
+        False,
+        None,
+    )
+    assert DEFAULT_INTERSECTION == "watertight-conservative"
+    assert INTERSECTIONS[DEFAULT_INTERSECTION].watertight
+    assert INTERSECTIONS[DEFAULT_INTERSECTION].conservative
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        o.order = "unordered"
+    for bad, match in (
+        ({"order": "far"}, "order"),
+        ({"intersection": "moller"}, "unknown intersection"),
+        ({"threads": 0}, "threads"),
+        ({"threads": 2.5}, "threads"),
+        ({"any_hit": "yes"}, "any_hit"),
+        ({"counters": 1}, "counters"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            TraceOptions(**bad)
+
+
+def test_options_object_and_keywords_give_the_same_hits():
+    tree = binned.build(mesh_named("spiky:2000"))
+    rays = Rays.random(tree.mesh.bounds, 500, seed=4)
+    options = TraceOptions(intersection="mt", order="unordered", counters=True)
+    a = trace(tree, rays, options=options)
+    b = trace(tree, rays, intersection="mt", order="unordered", counters=True)
+    c = trace(tree, rays, options=TraceOptions(intersection="mt"), order="unordered", counters=True)
+    for h in (b, c):
+        np.testing.assert_array_equal(a.record, h.record)
+        np.testing.assert_array_equal(a.nodes_visited, h.nodes_visited)
+
+
+def test_trace_refuses_what_it_cannot_trace():
+    tree = binned.build(mesh_named("article1"))
+    rays = Rays([[0, 0, 5]], [[0, 0, -1]])
+    with pytest.raises(ValueError, match="BVH or a TLAS"):
+        trace(tree.mesh, rays)
+    with pytest.raises(ValueError, match="unknown backend"):
+        trace(tree, rays, backend="opencl")
+    with pytest.raises(ValueError, match="unknown trace option"):
+        trace(tree, rays, det_epsilon=1e-4)
+    with pytest.raises(TypeError):
+        trace(tree, rays, "numpy")  # keyword-only
+    with pytest.raises(ValueError, match="Rays"):
+        trace(tree, np.zeros((1, 3)))
+    assert BACKENDS == ("numpy", "warp-cpu", "warp-cuda")
+
+
+def test_trace_takes_a_tlas():
+    blas = binned.build(mesh_named("icosphere:2000"))
+    shifts = np.tile(np.eye(4), (3, 1, 1))
+    shifts[:, 0, 3] = [0.0, 3.0, 6.0]
+    top = tlas.build(Instances.of(blas, shifts))
+    rays = Rays([[x, 0.0, 5.0] for x in (0.0, 3.0, 6.0, 9.0)], [[0, 0, -1.0]] * 4)
+    hits = trace(top, rays)
+    assert list(hits.hit) == [True, True, True, False]
+    assert list(hits.inst[:3]) == [0, 1, 2]
+    np.testing.assert_allclose(hits.t[:3], hits.t[0], rtol=1e-6)
+
+
+def test_the_thread_pool_keeps_order_and_checks_threads():
+    out = parallel.map_threads(lambda x: x * x, range(10), 4)
+    assert out == [x * x for x in range(10)]
+    assert parallel.chunk_bounds(10, 4) == [(0, 4), (4, 8), (8, 10)]
+    assert parallel.chunk_bounds(0, 4) == []
+    seen = np.zeros(1000, int)
+
+    def work(lo, hi):
+        seen[lo:hi] += 1
+
+    parallel.run_chunked(work, 1000, 64, 3)
+    assert (seen == 1).all()
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="threads"):
+            parallel.resolve_threads(bad)
