@@ -50,7 +50,7 @@ def test_t_min_follows_scene_scale_and_direction_length(intersection):
 
 
 def test_ordered_visits_fewer_nodes_than_unordered():
-    tree = binned.build(mesh_named("bunny.obj"))
+    tree = binned.build(mesh_named("spiky:5000"))
     rays = Rays.looking_at(tree.mesh.bounds, 48, 48)
     near = traverse.intersect(tree, rays, order="near", counters=True)
     unordered = traverse.intersect(tree, rays, order="unordered", counters=True)

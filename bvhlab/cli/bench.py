@@ -21,6 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     b.add_argument("--data", default=None, help="folder of the shared meshes")
     b.add_argument("--repeat", type=int, default=3)
+    b.add_argument("--curves", default=None, help="plot the reinsertion cost curves here (.png)")
     b.set_defaults(func=run)
     t = bsub.add_parser("trace", help="Mrays/s of bvhlab and its peers on three ray sets")
     t.add_argument(
@@ -109,6 +110,12 @@ def run_build(args: argparse.Namespace) -> int:
                 f"{'x embree':>8s} {'sah ms':>8s} {'x embree':>8s} {'sah cost':>8s} "
                 f"{'b8/sah':>7s} {'b32/sah':>7s}"
             )
+        elif event == "builder":
+            _print(
+                f"  {d['builder']:16s} {d['ms']:9.0f} ms ({d['x_embree']:.1f}x embree), SAH "
+                f"{d['sah_cost']:.3f} = {d['cost_vs_binned8']:.4f}x binned 8, references "
+                f"+{d['extra_references']:.1%}" + (f", {d['rounds']} rounds" if d["rounds"] else "")
+            )
         else:
             _print(
                 f"{d['mesh'][:18]:18s} {d['triangles']:8d} {d['embree_ms']:9.1f} "
@@ -117,7 +124,17 @@ def run_build(args: argparse.Namespace) -> int:
                 f"{d['binned8_cost_ratio']:7.4f} {d['binned32_cost_ratio']:7.4f}"
             )
 
-    bench.build(meshes=args.meshes, data=args.data, repeat=args.repeat, progress=progress)
+    rows = bench.build(meshes=args.meshes, data=args.data, repeat=args.repeat, progress=progress)
+    if getattr(args, "curves", None):
+        from bvhlab.optimize import plot_costs
+
+        curves = {
+            r["mesh"]: r["builders"]["binned+optimize"]["curve"]
+            for r in rows
+            if "binned+optimize" in r.get("builders", {})
+        }
+        plot_costs(curves, args.curves)
+        _print(f"reinsertion cost curves -> {args.curves}")
     return 0
 
 

@@ -9,19 +9,22 @@ page whose figures are matplotlib's, embedded in memory (inline SVG plots, base6
 
 How the grid runs
 -----------------
-One job a cell (a mesh and a setting), in passes that keep timings apart from everything else:
+Mesh after mesh, one job a cell (a mesh and a setting), in passes that keep timings apart from
+everything else:
 
 1. **untimed, in parallel** through joblib (``n_jobs`` local workers, or every worker of a Dask
-   cluster when ``scheduler`` names one): the float64 oracle of each mesh (one job a mesh), then
-   each cell's tree, SAH cost, traversal counters, agreement and error on every backend, and
-   the counts of its heat map. Nothing here is timed, so sharing cores costs only wall time.
+   cluster when ``scheduler`` names one): the float64 oracle of the mesh, then each cell's tree,
+   SAH cost, traversal counters, agreement and error on every backend, and the counts of its
+   heat map. Nothing here is timed, so sharing cores costs only wall time.
 2. **timed, one cell at a time**, in this process, after pass 1 has finished: each cell's tree
    is built again (the builders are deterministic; the SAH cost is checked to be the same) with
    its build time taken, then traced on every backend after a warm-up (the best of
-   :data:`TIMING_REPEATS` runs). No other job of ours runs
-   meanwhile, so no two timed jobs ever share a core, and every timing of a report comes from
-   one machine (the row's ``host``), whether or not pass 1 ran on a cluster.
-3. **figures**, in this process: plots, heat maps and level views for the page.
+   :data:`TIMING_REPEATS` runs). No other job of ours runs meanwhile, so no two timed jobs ever
+   share a core, and every timing of a report comes from one machine (the row's ``host``),
+   whether or not pass 1 ran on a cluster.
+3. **figures**, in this process once every mesh is done: plots, heat maps and level views.
+
+A mesh that fails stops the run after the rows of the meshes before it are written.
 
 Running the timed pass on the cluster instead would put timings from machines of different
 speeds side by side, and would need the cluster to give each timed job a machine of its own.
@@ -51,7 +54,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from bvhlab import refit
-from bvhlab.builders import build_bvh
+from bvhlab.builders import BUILDERS, build_bvh
 from bvhlab.core.bvh import BVH
 from bvhlab.core.io import write_text
 from bvhlab.core.loaders import load
@@ -100,6 +103,7 @@ class Setting:
     method: str
     bins: int | None = None
     refit_frames: int = 0
+    optimize: bool = False
 
 
 def settings(refit_frames: int = 5) -> list[Setting]:
@@ -109,12 +113,17 @@ def settings(refit_frames: int = 5) -> list[Setting]:
     out.append(
         Setting(f"binned 8, refit after {refit_frames} twist frames", "binned", 8, refit_frames)
     )
+    # the registry's further builders, and the reinsertion optimiser on binned 8
+    out += [Setting(name, name) for name in BUILDERS if name not in ("naive", "sah", "binned")]
+    out.append(Setting("binned 8 + reinsertion", "binned", 8, optimize=True))
     return out
 
 
 def make_tree(mesh: Mesh, setting: Setting) -> BVH:
     """The tree of ``setting`` on ``mesh`` (its ``build_seconds`` is the build's or the refit's)."""
     params = {} if setting.bins is None else {"bins": setting.bins}
+    if setting.optimize:
+        params["optimize"] = True
     tree = build_bvh(mesh, setting.method, **params)
     if setting.refit_frames <= 0:
         return tree
@@ -623,7 +632,8 @@ def _section(
         "front (lower cost, higher speed).",
     )
     if errors:
-        spread = f"{min(errors):.2g} to {max(errors):.2g}"
+        spread = f"{plots.format_tick(float(f'{min(errors):.2g}'))} to "
+        spread += plots.format_tick(float(f"{max(errors):.2g}"))
         why = (
             f"Every tree here gives the same closest hits as the float64 oracle (agreement "
             f"{min(agreements):.3f}), so its distance error ({spread}) is that of the float32 "
@@ -636,7 +646,12 @@ def _section(
             _inline_svg(plot_speed_against_error(rows, backends, style)),
             "Trace speed against the largest relative distance error |t - t64| / t64 on "
             f"{ORACLE_SAMPLE} sampled rays. {why}wp.Mesh, with warp's own triangle test, for "
-            "contrast.",
+            "contrast."
+            + (
+                f" Errors below {plots.format_tick(ERROR_FLOOR)} are drawn at it."
+                if min(errors) < ERROR_FLOOR
+                else ""
+            ),
         )
     pictured = [
         (label, counts[(mesh_name, label)]) for label in PICTURED if (mesh_name, label) in counts
