@@ -1,0 +1,844 @@
+"""Layouts: a binary BVH collapsed into 4-wide and 8-wide trees, and the compressed 8-wide node.
+
+The series ends with a binary tree of 32-byte nodes. A wide tree tests 4 or 8 child boxes at
+each node, so a ray visits fewer nodes and each fetch does more work; the compressed node of
+Ylitie, Karras and Laine ("Efficient Incoherent Ray Traversal on GPUs Through Compressed Wide
+BVHs", HPG 2017) stores the 8 child boxes in 8 bits an axis, so a node is 80 bytes.
+
+**The collapse** is the greedy top-down one of Wald, Benthin and Boulos ("Getting rid of packets",
+2008; Embree's BVH4 collapse): a wide node starts with the two children of a binary node and
+repeatedly *opens* the interior child of largest surface area (replaces it by its two children)
+until it has ``width`` children or only leaves. Why greedy and not the paper's dynamic programme:
+in the wide tree's SAH cost every binary interior node that is opened drops out of the sum, so
+opening the largest box is the step that lowers the cost most, and the greedy step is one
+``argmax`` per wide node, so a whole level of the tree is collapsed in a few vectorized numpy
+steps; the dynamic programme needs a cost table of ``width`` entries per binary node and a
+distribute step that is a small knapsack per node (about 10x the work), and on the series'
+SAH trees it changes the cost by a few percent (the paper's figure). Leaves: a binary subtree
+of at most ``max_leaf`` triangles becomes one wide leaf when its SAH cost as a leaf
+(``C_INT * n * A``) is no more than its cost as a binary subtree (the one DP-like decision kept:
+computed bottom-up, one level at a time).
+
+**Child order.** In the 8-wide layouts a node's children are placed in slots by the octant rule
+of the paper: slot ``s`` (bits x, y, z) takes the child lying furthest towards the corner of
+``s`` (bit set: the high side), by a greedy assignment on ``dot(centroid - node centre, corner)``.
+A ray of octant ``q`` (bit k set when direction k is negative) visits slots in the order
+``i ^ q``, i = 0..7: roughly near to far, without sorting. The 4-wide layout sorts by distance.
+
+**Arrays** (what the kernels read, and nothing else; :meth:`WideBVH.arrays`):
+
+* ``nodes``: :func:`wide_node_dtype` (``bvh4``: 128 bytes, ``bvh8``: 256 bytes: the child boxes
+  as structure-of-arrays, then ``child`` (node id, or first triangle of a leaf, -1 empty) and
+  ``count`` (0 interior, else the leaf's triangles)), or :data:`CWBVH_DTYPE` (80 bytes);
+* ``tris``: the 48-byte ``Tri`` records in *wide leaf order* (the triangles of one node's leaf
+  children in slot order, one after the other: one node's leaves are one contiguous read);
+* ``tri_index``: (F,) uint32, the mesh triangle of each slot (read once per ray, at the end);
+* ``root_box``: (2, 3) float32, the root's box (the ray's first test);
+* ``cwbvh`` only: ``exp2``: (256,) float32, ``2**(e - 127)`` for each exponent byte (warp has no
+  bit cast from integer to float, so the kernel looks the scale up).
+
+The traversal (:func:`intersect`, and the kernels in :mod:`bvhlab.kernels.wide`): pop a node,
+slab-test all its children against the closest hit so far, test the hit leaf children's
+triangles at once in visit order, push the hit interior children (with their entry distance)
+in reverse visit order; a popped entry whose distance is no longer below the closest hit is
+skipped. Robust by default: watertight triangles and Ize's conservative slab test.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bvhlab.core.bvh import BVH, C_INT, C_TRAV, ROOT, box_area
+from bvhlab.core.rays import MISS, Hits, Rays
+from bvhlab.traverse import (
+    CONSERVATIVE_FAR,
+    DET_EPSILON,
+    NO_HIT,
+    intersect_boxes,
+    intersect_triangles,
+    intersect_triangles_watertight,
+    safe_inverse,
+)
+
+#: The layouts by name: the binary tree itself, and the collapsed ones (width, compressed?).
+LAYOUTS = ("bvh2", "bvh4", "bvh8", "cwbvh")
+WIDTH = {"bvh4": 4, "bvh8": 8, "cwbvh": 8}
+#: Largest triangle count of a leaf made by merging a binary subtree (the paper's 3).
+MAX_LEAF = 3
+#: Entries of the per-ray stack (== kernels.wide.STACK_SIZE); the collapse checks that the
+#: tree's worst path fits (each node pushes at most width - 1 entries more than it pops).
+STACK_SIZE = 128
+#: Bits per quantized child coordinate of the compressed node, and its largest value.
+QUANT_BITS = 8
+QUANT_MAX = (1 << QUANT_BITS) - 1
+#: Bias of the exponent byte (as in IEEE float32): scale = 2**(e - EXP_BIAS).
+EXP_BIAS = 127
+#: Never-hit child box of an empty slot (explicitly skipped too).
+EMPTY = -1
+
+CWBVH_DTYPE = np.dtype(
+    [
+        ("p", "<f4", 3),  # the quantization origin (the node box's low corner, rounded down)
+        ("e", "u1", 3),  # exponent bytes: scale of axis k is 2**(e[k] - 127)
+        ("imask", "u1"),  # bit s set: slot s is an interior child
+        ("child_base", "<u4"),  # first interior child's node id; the others follow in slot order
+        ("tri_base", "<u4"),  # first triangle of the leaf children; they follow in slot order
+        ("meta", "u1", 8),  # leaf: triangle count; interior and empty: 0
+        ("q_lo", "u1", (3, 8)),  # quantized child boxes, per axis, per slot
+        ("q_hi", "u1", (3, 8)),
+    ]
+)
+assert CWBVH_DTYPE.itemsize == 80
+
+
+def wide_node_dtype(width: int) -> np.dtype:
+    """The uncompressed ``width``-wide node: child boxes as structure of arrays (``lo[axis][slot]``,
+    so a kernel reads one axis of all children as one vector), child ids and leaf counts."""
+    return np.dtype(
+        [
+            ("lo", "<f4", (3, width)),
+            ("hi", "<f4", (3, width)),
+            ("child", "<i4", width),
+            ("count", "<u4", width),
+        ]
+    )
+
+
+@dataclass(eq=False)
+class WideBVH:
+    """A collapsed BVH in one of :data:`LAYOUTS` (not ``"bvh2"``), as flat arrays.
+
+    Attributes
+    ----------
+    bvh : BVH
+        The binary tree it was collapsed from.
+    layout : str
+        ``"bvh4"``, ``"bvh8"`` or ``"cwbvh"``.
+    width : int
+    nodes : (W,) wide_node_dtype(width) or CWBVH_DTYPE
+        Node 0 is the root; nodes are in breadth-first order, a node's interior children
+        consecutive.
+    tri_order : (F,) uint32
+        Mesh triangle of every slot, in wide leaf order.
+    root_box : (2, 3) float32
+    child_lo, child_hi : (W, width, 3) float32
+        The exact child boxes (for checks and statistics; the kernels do not read them).
+    child_kind : (W, width) int8
+        1 interior, 2 leaf, 0 empty (checks, statistics).
+    child_count : (W, width) int64
+        Triangles of each leaf child (0 otherwise).
+    stack_bound : int
+        Most entries the traversal stack can hold on this tree.
+    collapse_seconds : float
+    """
+
+    bvh: BVH
+    layout: str
+    width: int
+    nodes: np.ndarray
+    tri_order: np.ndarray
+    root_box: np.ndarray
+    child_lo: np.ndarray
+    child_hi: np.ndarray
+    child_kind: np.ndarray
+    child_count: np.ndarray
+    node_depth: np.ndarray
+    stack_bound: int
+    collapse_seconds: float = 0.0
+    params: dict = field(default_factory=dict)
+
+    @property
+    def mesh(self):
+        return self.bvh.mesh
+
+    def arrays(self) -> dict:
+        """Only what a traversal reads (see the module docstring)."""
+        out = {
+            "nodes": self.nodes,
+            "tris": self.mesh.tri[self.tri_order],
+            "tri_index": self.tri_order,
+            "root_box": self.root_box,
+        }
+        if self.layout == "cwbvh":
+            out["exp2"] = EXP2_TABLE
+        return out
+
+    def stats(self) -> dict:
+        """Like :meth:`BVH.stats`: nodes, leaves, depth, SAH cost, bytes (and per triangle)."""
+        leaf = self.child_kind == 2
+        sizes = self.child_count[leaf]
+        arrays = self.arrays()
+        nbytes = {k: int(v.nbytes) for k, v in arrays.items()}
+        n_tri = len(self.mesh)
+        return {
+            "layout": self.layout,
+            "width": self.width,
+            "method": self.bvh.method,
+            "triangles": n_tri,
+            "nodes": len(self.nodes),
+            "node_bytes": self.nodes.dtype.itemsize,
+            "leaves": int(leaf.sum()),
+            "depth": int(self.node_depth.max()) + 1,
+            "mean_children": float((self.child_kind > 0).sum(axis=1).mean()),
+            "leaf_size_histogram": np.bincount(sizes).tolist(),
+            "sah_cost": wide_sah_cost(self),
+            "binary_sah_cost": float(_binary_sah(self.bvh)),
+            "stack_bound": self.stack_bound,
+            "collapse_ms": 1e3 * self.collapse_seconds,
+            "build_ms": 1e3 * self.bvh.build_seconds,
+            "bytes": nbytes,
+            "bytes_per_triangle": sum(nbytes.values()) / max(n_tri, 1),
+            "node_bytes_per_triangle": nbytes["nodes"] / max(n_tri, 1),
+        }
+
+
+#: 2**(e - 127) for every exponent byte e (0 and 255 map to the smallest and largest normal).
+EXP2_TABLE = np.ldexp(np.float32(1), np.clip(np.arange(256) - EXP_BIAS, -126, 127)).astype(
+    np.float32
+)
+
+
+def _binary_sah(bvh: BVH) -> float:
+    from bvhlab.core.bvh import sah_cost
+
+    return sah_cost(bvh)
+
+
+def collapse(bvh: BVH, layout: str = "bvh8", *, max_leaf: int = MAX_LEAF) -> WideBVH:
+    """Collapse the binary ``bvh`` into the wide ``layout`` (see the module docstring).
+
+    Parameters
+    ----------
+    bvh : BVH
+        From any of bvhlab's builders.
+    layout : {"bvh4", "bvh8", "cwbvh"}
+    max_leaf : int
+        Largest wide leaf made by merging a binary subtree (binary leaves keep their size).
+
+    Raises
+    ------
+    ValueError
+        On an unknown layout, or a tree whose stack bound exceeds :data:`STACK_SIZE`.
+    """
+    if layout not in WIDTH:
+        raise ValueError(f"layout must be one of {tuple(WIDTH)}, got {layout!r}")
+    if not isinstance(bvh, BVH):
+        raise ValueError(f"bvh must be a bvhlab BVH, got {type(bvh).__name__}")
+    if int(max_leaf) < 1:
+        raise ValueError(f"max_leaf must be >= 1, got {max_leaf}")
+    start = time.perf_counter()
+    width = WIDTH[layout]
+    nodes = bvh.nodes
+    lo_all = nodes["aabb_min"].astype(np.float32)
+    hi_all = nodes["aabb_max"].astype(np.float32)
+    area = box_area(lo_all, hi_all)
+    as_leaf = _wide_leaves(bvh, area, int(max_leaf))
+    left = nodes["left_first"].astype(np.int64)
+
+    # greedy top-down, one level of wide nodes at a time
+    level_parents = []  # per level: (W_l, width) binary node in each slot, -1 empty
+    level = np.array([ROOT], np.int64)
+    while len(level):  # a loop over levels of the wide tree
+        w = len(level)
+        slots = np.full((w, width), EMPTY, np.int64)
+        if as_leaf[ROOT] and len(level_parents) == 0:
+            slots[:, 0] = ROOT  # a tree of one leaf: a root with one leaf child
+        else:
+            slots[:, 0], slots[:, 1] = left[level], left[level] + 1
+        used = (slots >= 0).sum(axis=1)
+        rows = np.arange(w)
+        for _ in range(width - 2):  # open the largest interior child, width - 2 times at most
+            openable = (slots >= 0) & ~as_leaf[np.maximum(slots, 0)]
+            score = np.where(openable, area[np.maximum(slots, 0)], -1.0)
+            best = np.argmax(score, axis=1)
+            go = openable[rows, best] & (used < width)
+            if not go.any():
+                break
+            r, b = rows[go], best[go]
+            opened = slots[r, b]
+            slots[r, b] = left[opened]
+            slots[r, used[go]] = left[opened] + 1
+            used[go] += 1
+        if width == 8:
+            slots = _octant_order(slots, lo_all, hi_all)
+        level_parents.append(slots)
+        inner = (slots >= 0) & ~as_leaf[np.maximum(slots, 0)]
+        level = slots[inner]  # row-major: by parent, then slot
+
+    # node ids: breadth first, so each node's interior children are consecutive
+    slots = np.concatenate(level_parents)
+    n_wide = len(slots)
+    valid = slots >= 0
+    kind = np.where(valid, np.where(as_leaf[np.maximum(slots, 0)], 2, 1), 0).astype(np.int8)
+    inner = kind == 1
+    child_id = np.full(slots.shape, EMPTY, np.int64)
+    child_id[inner] = 1 + np.arange(int(inner.sum()))
+    depth = np.concatenate([np.full(len(s), d, np.int32) for d, s in enumerate(level_parents)])
+
+    # triangles in wide leaf order: each leaf child (in node, slot order) gathers the binary
+    # leaves of its subtree
+    leaf_bin = slots[kind == 2]  # binary node of each wide leaf, in order
+    tri_order, counts = _gather_triangles(bvh, leaf_bin)
+    first = np.cumsum(counts) - counts
+    child_first = np.zeros(slots.shape, np.int64)
+    child_first[kind == 2] = first
+    child_count = np.zeros(slots.shape, np.int64)
+    child_count[kind == 2] = counts
+
+    safe = np.maximum(slots, 0)
+    child_lo = np.where(valid[..., None], lo_all[safe], np.float32(0)).astype(np.float32)
+    child_hi = np.where(valid[..., None], hi_all[safe], np.float32(0)).astype(np.float32)
+    root_box = np.stack([lo_all[ROOT], hi_all[ROOT]]).astype(np.float32)
+
+    parent = np.zeros(n_wide, np.int64)
+    parent[child_id[inner]] = np.repeat(np.arange(n_wide), inner.sum(axis=1))
+    bound = _stack_bound(inner.sum(axis=1), parent, depth)
+    if bound > STACK_SIZE:
+        raise ValueError(
+            f"the {layout} tree needs a stack of {bound} entries, more than {STACK_SIZE}"
+        )
+
+    if layout == "cwbvh":
+        packed = _compress(child_lo, child_hi, kind, child_id, child_first, child_count)
+    else:
+        packed = np.zeros(n_wide, wide_node_dtype(width))
+        packed["lo"] = child_lo.transpose(0, 2, 1)
+        packed["hi"] = child_hi.transpose(0, 2, 1)
+        packed["child"] = np.where(inner, child_id, np.where(kind == 2, child_first, EMPTY))
+        packed["count"] = child_count
+    return WideBVH(
+        bvh=bvh,
+        layout=layout,
+        width=width,
+        nodes=packed,
+        tri_order=tri_order.astype(np.uint32),
+        root_box=root_box,
+        child_lo=child_lo,
+        child_hi=child_hi,
+        child_kind=kind,
+        child_count=child_count,
+        node_depth=depth,
+        stack_bound=int(bound),
+        collapse_seconds=time.perf_counter() - start,
+        params={"max_leaf": int(max_leaf)},
+    )
+
+
+def _wide_leaves(bvh: BVH, area: np.ndarray, max_leaf: int) -> np.ndarray:
+    """(N,) bool: binary nodes that are leaves of the wide tree (the highest of the subtrees
+    that are cheaper as one leaf, and all binary leaves below none of those)."""
+    nodes = bvh.nodes
+    depth = bvh.depths()
+    count = nodes["tri_count"].astype(np.int64)
+    leaf = count > 0
+    left = nodes["left_first"].astype(np.int64)
+    subtree_count = count.copy()
+    cost = np.where(leaf, C_INT * count * area, 0.0)
+    for d in range(int(depth.max()) - 1, -1, -1):  # bottom-up, a loop over levels
+        at = np.flatnonzero((depth == d) & ~leaf)
+        kids = left[at]
+        subtree_count[at] = subtree_count[kids] + subtree_count[kids + 1]
+        cost[at] = C_TRAV * area[at] + cost[kids] + cost[kids + 1]
+    cheaper = (subtree_count <= max_leaf) & (C_INT * subtree_count * area <= cost) | leaf
+    # keep the highest: a node is a wide leaf if cheaper and no ancestor is
+    as_leaf = np.zeros(len(nodes), bool)
+    below = np.zeros(len(nodes), bool)  # some ancestor is a wide leaf
+    for d in range(int(depth.max()) + 1):  # top-down
+        at = np.flatnonzero(depth == d)
+        as_leaf[at] = cheaper[at] & ~below[at]
+        inner = at[~leaf[at]]
+        for k in (0, 1):
+            below[left[inner] + k] = below[inner] | as_leaf[inner]
+    as_leaf[ROOT + 1 :] &= depth[ROOT + 1 :] >= 0
+    return as_leaf
+
+
+def _gather_triangles(bvh: BVH, roots: np.ndarray):
+    """Mesh triangles under each binary node of ``roots`` (in order), concatenated; and the
+    count for each root."""
+    nodes = bvh.nodes
+    left = nodes["left_first"].astype(np.int64)
+    count = nodes["tri_count"].astype(np.int64)
+    owner_parts, node_parts = [], []
+    frontier, owner = roots.astype(np.int64), np.arange(len(roots))
+    while len(frontier):  # a loop over levels below the wide leaves
+        is_leaf = count[frontier] > 0
+        owner_parts.append(owner[is_leaf])
+        node_parts.append(frontier[is_leaf])
+        inner = frontier[~is_leaf]
+        inner_owner = owner[~is_leaf]
+        frontier = np.concatenate([left[inner], left[inner] + 1])
+        owner = np.concatenate([inner_owner, inner_owner])
+    leaf_owner = np.concatenate(owner_parts)
+    leaf_node = np.concatenate(node_parts)
+    order = np.lexsort((leaf_node, leaf_owner))
+    leaf_owner, leaf_node = leaf_owner[order], leaf_node[order]
+    n = count[leaf_node]
+    starts = np.cumsum(n) - n
+    slot = np.repeat(left[leaf_node] - starts, n) + np.arange(n.sum())
+    per_root = np.bincount(leaf_owner, weights=n, minlength=len(roots)).astype(np.int64)
+    return bvh.tri_index[slot], per_root
+
+
+def _octant_order(slots: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Reorder each row of 8 children so that slot s holds the child furthest towards corner s
+    (greedy assignment: the best remaining (child, slot) pair first)."""
+    w = len(slots)
+    valid = slots >= 0
+    safe = np.maximum(slots, 0)
+    centre = (lo[safe].astype(np.float64) + hi[safe]) / 2  # (w, 8, 3)
+    node_centre = (
+        np.where(valid[..., None], centre, 0).sum(axis=1)
+        / np.maximum(valid.sum(axis=1), 1)[:, None]
+    )
+    corner = np.array([[1 if s >> k & 1 else -1 for k in range(3)] for s in range(8)], float)
+    score = np.einsum("wck,sk->wcs", centre - node_centre[:, None], corner)  # (w, child, slot)
+    score[~valid] = -np.inf
+    out = np.full_like(slots, EMPTY)
+    taken_child = ~valid
+    taken_slot = np.zeros((w, 8), bool)
+    rows = np.arange(w)
+    for _ in range(8):  # one assignment per round
+        masked = np.where(taken_child[:, :, None] | taken_slot[:, None, :], -np.inf, score)
+        flat = np.argmax(masked.reshape(w, 64), axis=1)
+        c, s = flat // 8, flat % 8
+        go = np.isfinite(masked.reshape(w, 64)[rows, flat])
+        out[rows[go], s[go]] = slots[rows[go], c[go]]
+        taken_child[rows[go], c[go]] = True
+        taken_slot[rows[go], s[go]] = True
+    return out
+
+
+def _stack_bound(n_inner: np.ndarray, parent: np.ndarray, depth: np.ndarray) -> int:
+    """Most stack entries on any path: along a path each node pushes its interior children and
+    the next pop takes one, so the stack holds at most sum(n_inner - 1) + 1 over the path."""
+    along = np.maximum(n_inner - 1, 0).astype(np.int64)
+    total = along.copy()
+    for d in range(1, int(depth.max()) + 1):  # top-down
+        at = np.flatnonzero(depth == d)
+        total[at] += total[parent[at]]
+    return int(total.max()) + 1
+
+
+def quantize(child_lo, child_hi, valid):
+    """The paper's quantization of each node's child boxes.
+
+    Parameters
+    ----------
+    child_lo, child_hi : (W, 8, 3) float32
+    valid : (W, 8) bool
+
+    Returns
+    -------
+    p : (W, 3) float32
+        Origin of the grid (the low corner of the children's union).
+    e : (W, 3) uint8
+        Exponent bytes; the grid step of axis k is ``2**(e - 127)``, a power of two, so
+        ``q * step`` is exact and a decoded coordinate ``p + q * step`` has one rounding.
+    q_lo, q_hi : (W, 8, 3) uint8
+        Conservative: the decoded box (:func:`dequantize`, in float32 as the kernels compute
+        it) contains the exact child box (``q_lo`` rounded down, ``q_hi`` up, then corrected
+        where the float32 addition rounded the wrong way).
+    """
+    big = np.float32(np.finfo(np.float32).max)
+    lo = np.where(valid[..., None], child_lo, big).min(axis=1)
+    hi = np.where(valid[..., None], child_hi, -big).max(axis=1)
+    lo = np.where(np.isfinite(lo) & (lo <= hi), lo, 0).astype(np.float32)
+    hi = np.maximum(np.where(np.isfinite(hi), hi, 0), lo).astype(np.float32)
+    p = lo
+    extent = hi.astype(np.float64) - p
+    with np.errstate(divide="ignore"):
+        exponent = np.ceil(np.log2(np.maximum(extent, 1e-38) / QUANT_MAX))
+    exponent = np.clip(exponent, -126, 127).astype(np.int64)
+    # grow the step where the rounded top of the grid still falls short of the box
+    for _ in range(2):
+        step = np.ldexp(np.float32(1), exponent).astype(np.float32)
+        short = (p + np.float32(QUANT_MAX) * step) < hi
+        exponent = np.where(short, exponent + 1, exponent)
+    step = np.ldexp(np.float32(1), exponent).astype(np.float32)[:, None, :]
+    p3 = p[:, None, :]
+    q_lo = np.floor((child_lo.astype(np.float64) - p3) / step)
+    q_hi = np.ceil((child_hi.astype(np.float64) - p3) / step)
+    q_lo = np.clip(q_lo, 0, QUANT_MAX)
+    q_hi = np.clip(q_hi, 0, QUANT_MAX)
+    for _ in range(3):  # float32 rounding of p + q * step: nudge outwards until it contains
+        q_lo = np.where(
+            (p3 + q_lo.astype(np.float32) * step > child_lo) & (q_lo > 0), q_lo - 1, q_lo
+        )
+        q_hi = np.where(
+            (p3 + q_hi.astype(np.float32) * step < child_hi) & (q_hi < QUANT_MAX), q_hi + 1, q_hi
+        )
+    q_lo = np.where(valid[..., None], q_lo, 0).astype(np.uint8)
+    q_hi = np.where(valid[..., None], q_hi, 0).astype(np.uint8)
+    return p, (exponent + EXP_BIAS).astype(np.uint8), q_lo, q_hi
+
+
+def dequantize(p, e, q_lo, q_hi):
+    """(W, 8, 3) float32 boxes decoded as the kernels decode them: ``p + q * 2**(e - 127)``."""
+    step = EXP2_TABLE[e][:, None, :]
+    p3 = np.asarray(p, np.float32)[:, None, :]
+    return p3 + q_lo.astype(np.float32) * step, p3 + q_hi.astype(np.float32) * step
+
+
+def _compress(child_lo, child_hi, kind, child_id, child_first, child_count) -> np.ndarray:
+    n = len(kind)
+    if np.any(child_count > 255):
+        raise ValueError("a cwbvh leaf holds more than 255 triangles (its count is one byte)")
+    packed = np.zeros(n, CWBVH_DTYPE)
+    p, e, q_lo, q_hi = quantize(child_lo, child_hi, kind > 0)
+    packed["p"], packed["e"] = p, e
+    packed["q_lo"] = q_lo.transpose(0, 2, 1)
+    packed["q_hi"] = q_hi.transpose(0, 2, 1)
+    inner, leaf = kind == 1, kind == 2
+    packed["imask"] = (inner * (1 << np.arange(8))).sum(axis=1).astype(np.uint8)
+    big = np.iinfo(np.int64).max
+    packed["child_base"] = np.where(
+        inner.any(axis=1), np.where(inner, child_id, big).min(axis=1), 0
+    ).astype(np.uint32)
+    packed["tri_base"] = np.where(
+        leaf.any(axis=1), np.where(leaf, child_first, big).min(axis=1), 0
+    ).astype(np.uint32)
+    packed["meta"] = np.where(leaf, child_count, 0).astype(np.uint8)
+    return packed
+
+
+def decoded_boxes(wide: WideBVH) -> tuple[np.ndarray, np.ndarray]:
+    """(W, width, 3) float32 child boxes as a traversal reads them from ``wide.nodes``."""
+    nodes = wide.nodes
+    if wide.layout == "cwbvh":
+        return dequantize(
+            nodes["p"],
+            nodes["e"],
+            nodes["q_lo"].transpose(0, 2, 1),
+            nodes["q_hi"].transpose(0, 2, 1),
+        )
+    return nodes["lo"].transpose(0, 2, 1), nodes["hi"].transpose(0, 2, 1)
+
+
+def decoded_children(wide: WideBVH) -> tuple[np.ndarray, np.ndarray]:
+    """(W, width) int64 child reference and leaf count, as a traversal reads them: for an
+    interior child the node id (count 0), for a leaf its first triangle slot, empty: -1."""
+    nodes = wide.nodes
+    if wide.layout != "cwbvh":
+        return nodes["child"].astype(np.int64), nodes["count"].astype(np.int64)
+    bit = 1 << np.arange(8)
+    inner = (nodes["imask"][:, None].astype(np.int64) & bit) != 0
+    meta = nodes["meta"].astype(np.int64)
+    rank = np.cumsum(inner, axis=1) - inner  # interior slots before this one
+    offset = np.cumsum(meta, axis=1) - meta  # leaf triangles before this one
+    ref = np.where(
+        inner,
+        nodes["child_base"][:, None].astype(np.int64) + rank,
+        np.where(meta > 0, nodes["tri_base"][:, None].astype(np.int64) + offset, EMPTY),
+    )
+    return ref, meta
+
+
+def wide_sah_cost(wide: WideBVH, c_trav: float = C_TRAV, c_int: float = C_INT) -> float:
+    """SAH cost of the wide tree: ``c_trav * sum(A_node) / A_root + c_int * sum(n_leaf *
+    A_leaf) / A_root`` (one traversal step per wide node, as a wide node is one fetch; the
+    boxes exact, not quantized)."""
+    kind = wide.child_kind
+    root_area = float(box_area(wide.root_box[0], wide.root_box[1]))
+    child_area = box_area(wide.child_lo, wide.child_hi)
+    if root_area <= 0:
+        root_area, child_area = 1.0, np.ones_like(child_area)
+    inner_area = root_area + child_area[kind == 1].sum()
+    leaf_area = (wide.child_count * child_area)[kind == 2].sum()
+    return float((c_trav * inner_area + c_int * leaf_area) / root_area)
+
+
+def check(wide: WideBVH) -> None:
+    """Assert the wide tree's invariants; raise ``AssertionError`` naming the first that fails.
+
+    Every triangle in exactly one leaf; every node reached exactly once from the root; interior
+    children consecutive; each child box inside its node's box (exact boxes) and the decoded
+    box (what the traversal reads) containing the exact child box; leaf boxes containing their
+    triangles; the stack bound within :data:`STACK_SIZE`.
+    """
+    n = len(wide.nodes)
+    kind = wide.child_kind
+    ref, count = decoded_children(wide)
+    n_tri = len(wide.mesh)
+    assert wide.nodes.dtype.itemsize == (80 if wide.layout == "cwbvh" else 32 * wide.width)
+    assert np.array_equal(np.sort(wide.tri_order), np.arange(n_tri)), "tri_order a permutation"
+    inner, leaf = kind == 1, kind == 2
+    kids = ref[inner]
+    assert np.array_equal(np.sort(kids), np.arange(1, n)), "every node but the root one parent"
+    assert np.array_equal(kids, np.arange(1, n)), "interior children consecutive, breadth first"
+    assert np.all(count[leaf] == wide.child_count[leaf]) and np.all(count[leaf] > 0)
+    assert np.all(ref[kind == 0] == EMPTY), "empty slots marked"
+    first = ref[leaf]
+    order = np.argsort(first)
+    ends = (first + count[leaf])[order]
+    assert first[order][0] == 0 and np.all(first[order][1:] == ends[:-1]) and ends[-1] == n_tri
+    # boxes: each node's box (its parent's slot, the root box for the root) holds its children
+    node_lo = np.empty((n, 3), np.float32)
+    node_hi = np.empty((n, 3), np.float32)
+    node_lo[0], node_hi[0] = wide.root_box
+    node_lo[kids], node_hi[kids] = wide.child_lo[inner], wide.child_hi[inner]
+    valid = kind > 0
+    assert np.all((wide.child_lo >= node_lo[:, None]) | ~valid[..., None]), "child inside node"
+    assert np.all((wide.child_hi <= node_hi[:, None]) | ~valid[..., None]), "child inside node"
+    dlo, dhi = decoded_boxes(wide)
+    assert np.all((dlo <= wide.child_lo) | ~valid[..., None]), "decoded box holds the child"
+    assert np.all((dhi >= wide.child_hi) | ~valid[..., None]), "decoded box holds the child"
+    corners = wide.mesh.corners[wide.tri_order]
+    slot_owner = np.empty(n_tri, np.int64)
+    slot_owner[np.repeat(first, count[leaf]) + _ranks(count[leaf])] = np.repeat(
+        np.flatnonzero(leaf.ravel()), count[leaf]
+    )
+    lo_flat = wide.child_lo.reshape(-1, 3)
+    hi_flat = wide.child_hi.reshape(-1, 3)
+    assert np.all(corners.min(axis=1) >= lo_flat[slot_owner]), "leaf box holds its triangles"
+    assert np.all(corners.max(axis=1) <= hi_flat[slot_owner]), "leaf box holds its triangles"
+    assert wide.stack_bound <= STACK_SIZE, "stack bound"
+
+
+def _ranks(counts: np.ndarray) -> np.ndarray:
+    """0..c-1 for each count c, concatenated."""
+    starts = np.cumsum(counts) - counts
+    return np.arange(counts.sum()) - np.repeat(starts, counts)
+
+
+def layout_of(bvh: BVH, layout: str, **params) -> BVH | WideBVH:
+    """``bvh`` itself for ``"bvh2"``, else its collapse (cached on the BVH, per layout)."""
+    if layout == "bvh2":
+        return bvh
+    if layout not in LAYOUTS:
+        raise ValueError(f"unknown layout {layout!r}; choose from {', '.join(LAYOUTS)}")
+    cache = bvh.__dict__.setdefault("_wide_layouts", {})
+    key = (layout, tuple(sorted(params.items())))
+    if key not in cache:
+        cache[key] = collapse(bvh, layout, **params)
+    return cache[key]
+
+
+def intersect(
+    wide: WideBVH,
+    rays: Rays,
+    *,
+    any_hit: bool = False,
+    counters: bool = False,
+    watertight: bool = True,
+    conservative: bool = True,
+    det_epsilon: float = DET_EPSILON,
+    order: str | None = None,
+):
+    """Closest (or any) hits of ``rays`` against the wide tree, in numpy (the readable
+    reference of :mod:`bvhlab.kernels.wide`).
+
+    Parameters
+    ----------
+    wide : WideBVH
+    rays : Rays
+    any_hit : bool
+        Stop a ray at its first hit (shadow rays).
+    counters : bool
+        Also return per-ray counts of wide nodes visited and triangles tested.
+    watertight, conservative : bool
+        The robust default (watertight triangles, Ize's conservative slab test).
+    det_epsilon : float
+        Möller–Trumbore's threshold when ``watertight`` is off.
+    order : {"distance", "octant"} or None
+        Child visit order; default octant for 8-wide, distance for 4-wide.
+
+    Returns
+    -------
+    Hits, and (N,) int32 ``nodes_visited``, ``tris_tested`` with ``counters``.
+    """
+    if not isinstance(wide, WideBVH):
+        raise ValueError(f"wide must be a WideBVH (wide.collapse), got {type(wide).__name__}")
+    if not isinstance(rays, Rays):
+        raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
+    order = default_order(wide) if order is None else order
+    if order not in ORDERS or (order == "octant" and wide.width != 8):
+        raise ValueError(f"order must be one of {ORDERS} (octant for 8-wide), got {order!r}")
+    n = len(rays)
+    record = Hits.empty(n).record
+    visited = np.zeros(n, np.int32)
+    tested = np.zeros(n, np.int32)
+    _traverse(
+        wide, rays, order, any_hit, watertight, conservative, det_epsilon, record, visited, tested
+    )
+    hits = Hits(record)
+    return (hits, visited, tested) if counters else hits
+
+
+ORDERS = ("distance", "octant")
+
+
+def default_order(wide: WideBVH) -> str:
+    return "octant" if wide.width == 8 else "distance"
+
+
+def octant(directions: np.ndarray) -> np.ndarray:
+    """(N,) int64: bit k set where direction component k is negative (-0.0 counts as positive,
+    as the kernels' ``d < 0`` test does)."""
+    d = np.asarray(directions)
+    return ((d[:, 0] < 0) * 1 + (d[:, 1] < 0) * 2 + (d[:, 2] < 0) * 4).astype(np.int64)
+
+
+def _traverse(
+    wide, rays, order, any_hit, watertight, conservative, det_epsilon, record, visited, tested
+):
+    width = wide.width
+    box_lo, box_hi = decoded_boxes(wide)  # (W, width, 3) float32, as the kernels decode them
+    ref, leaf_count = decoded_children(wide)  # (W, width)
+    is_inner = (ref >= 0) & (leaf_count == 0)
+    tri = wide.mesh.tri[wide.tri_order]
+    v0, v1, v2 = (np.ascontiguousarray(tri[k]) for k in ("vertex0", "vertex1", "vertex2"))
+    origins = rays.origins.astype(np.float32)
+    directions = rays.directions.astype(np.float32)
+    inv_directions = safe_inverse(directions)
+    ray_octant = octant(directions)
+    t_best = rays.t_max.astype(np.float32).copy()
+    hit_u = np.zeros(len(rays), np.float32)
+    hit_v = np.zeros(len(rays), np.float32)
+    hit_slot = np.full(len(rays), -1, np.int64)
+    stack_node = np.empty((len(rays), STACK_SIZE), np.int64)
+    stack_t = np.empty((len(rays), STACK_SIZE), np.float32)
+    depth = np.zeros(len(rays), np.int64)
+    lanes = np.arange(width)
+
+    entry = intersect_boxes(
+        origins, inv_directions, t_best, wide.root_box[0], wide.root_box[1], conservative
+    )
+    ray = np.flatnonzero(entry < NO_HIT)
+    node = np.zeros(len(ray), np.int64)
+    while len(ray):  # one traversal step for every working ray
+        visited[ray] += 1
+        o, inv = origins[ray, None], inv_directions[ray, None]
+        dist = intersect_boxes(
+            o, inv, t_best[ray, None], box_lo[node], box_hi[node], conservative
+        )  # (R, width)
+        child_ref, count = ref[node], leaf_count[node]
+        dist = np.where(child_ref >= 0, dist, NO_HIT)
+        if order == "octant":
+            visit = lanes[None, :] ^ ray_octant[ray, None]
+        else:
+            visit = np.argsort(dist, axis=1, kind="stable")
+        rows = np.arange(len(ray))
+        done = np.zeros(len(ray), bool)
+        # leaf children: their triangles, in visit order, each while it is still nearer
+        for i in range(width):  # a loop over the node's slots
+            s = visit[:, i]
+            d_i = dist[rows, s]
+            c_i = count[rows, s]
+            go = (c_i > 0) & (d_i < t_best[ray]) & ~done
+            if go.any():
+                _test_leaves(
+                    ray[go],
+                    child_ref[rows[go], s[go]],
+                    c_i[go],
+                    origins,
+                    directions,
+                    v0,
+                    v1,
+                    v2,
+                    t_best,
+                    hit_u,
+                    hit_v,
+                    hit_slot,
+                    tested,
+                    watertight,
+                    det_epsilon,
+                )
+                if any_hit:
+                    done |= hit_slot[ray] >= 0
+        # interior children: push in reverse visit order, so the first pops first
+        for i in range(width - 1, -1, -1):
+            s = visit[:, i]
+            d_i = dist[rows, s]
+            go = is_inner[node, s] & (d_i < NO_HIT) & ~done
+            r = ray[go]
+            stack_node[r, depth[r]] = child_ref[rows[go], s[go]]
+            stack_t[r, depth[r]] = d_i[go]
+            depth[r] += 1
+        # pop the next entry still nearer than the closest hit; empty stack: the ray is done
+        next_node = np.full(len(ray), -1, np.int64)
+        if any_hit:
+            depth[ray[done]] = 0
+        searching = depth[ray] > 0
+        while searching.any():  # a loop over stack entries skipped
+            r = ray[searching]
+            depth[r] -= 1
+            t_entry = stack_t[r, depth[r]]
+            keep = t_entry < t_best[r]
+            idx = np.flatnonzero(searching)
+            next_node[idx[keep]] = stack_node[r[keep], depth[r[keep]]]
+            searching[idx[keep]] = False
+            searching[idx[~keep]] = depth[r[~keep]] > 0
+        alive = next_node >= 0
+        ray, node = ray[alive], next_node[alive]
+
+    found = hit_slot >= 0
+    record["t"] = np.where(found, t_best, np.inf)
+    record["u"], record["v"] = hit_u, hit_v
+    record["inst_prim"] = np.where(found, wide.tri_order[np.maximum(hit_slot, 0)], MISS)
+
+
+def _test_leaves(
+    lr,
+    first,
+    count,
+    origins,
+    directions,
+    v0,
+    v1,
+    v2,
+    t_best,
+    hit_u,
+    hit_v,
+    hit_slot,
+    tested,
+    watertight,
+    det_epsilon,
+):
+    """One leaf per ray in ``lr``: test its ``count`` triangles from slot ``first``, keep the
+    closest (the first slot reaching the minimum, as the kernels' strict ``<`` keeps it)."""
+    tested[lr] += count.astype(np.int32)
+    pair_ray = np.repeat(lr, count)
+    starts = np.cumsum(count) - count
+    slot = np.repeat(first, count) + _ranks(count)
+    if watertight:
+        t, u, v = intersect_triangles_watertight(
+            origins[pair_ray], directions[pair_ray], v0[slot], v1[slot], v2[slot]
+        )
+    else:
+        t, u, v = intersect_triangles(
+            origins[pair_ray],
+            directions[pair_ray],
+            v0[slot],
+            v1[slot],
+            v2[slot],
+            det_epsilon=det_epsilon,
+        )
+    t_leaf = np.minimum.reduceat(t, starts)
+    closer = t_leaf < t_best[lr]
+    if closer.any():
+        at = np.minimum.reduceat(
+            np.where(t == np.repeat(t_leaf, count), np.arange(len(t)), len(t)), starts
+        )[closer]
+        cr = lr[closer]
+        t_best[cr], hit_u[cr], hit_v[cr], hit_slot[cr] = t[at], u[at], v[at], slot[at]
+
+
+__all__ = [
+    "CONSERVATIVE_FAR",
+    "CWBVH_DTYPE",
+    "LAYOUTS",
+    "WideBVH",
+    "check",
+    "collapse",
+    "decoded_boxes",
+    "dequantize",
+    "intersect",
+    "layout_of",
+    "quantize",
+    "wide_node_dtype",
+    "wide_sah_cost",
+]
