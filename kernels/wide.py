@@ -93,7 +93,28 @@ def byte_at(word: wp.uint32, i: int):
 
 
 @wp.func
-def child_of(node: Node4, k: int, inner_before: int, tris_before: int, exp2: wp.array(dtype=float)):
+def node_scale(node: Node4, exp2: wp.array(dtype=float)):
+    """The grid step of a compressed node's three axes, looked up once a node (1 for the
+    uncompressed nodes)."""
+    return wp.vec3(1.0, 1.0, 1.0)
+
+
+@wp.func
+def node_scale(node: Node8, exp2: wp.array(dtype=float)):  # noqa: F811
+    return wp.vec3(1.0, 1.0, 1.0)
+
+
+@wp.func
+def node_scale(node: NodeC, exp2: wp.array(dtype=float)):  # noqa: F811
+    return wp.vec3(
+        exp2[byte_at(node.e_imask, 0)],
+        exp2[byte_at(node.e_imask, 1)],
+        exp2[byte_at(node.e_imask, 2)],
+    )
+
+
+@wp.func
+def child_of(node: Node4, k: int, inner_before: int, tris_before: int, scale: wp.vec3):
     """(box lo, box hi, reference, leaf count) of slot ``k``; reference -1 for an empty slot."""
     lo = wp.vec3(node.lo_x[k], node.lo_y[k], node.lo_z[k])
     hi = wp.vec3(node.hi_x[k], node.hi_y[k], node.hi_z[k])
@@ -102,7 +123,7 @@ def child_of(node: Node4, k: int, inner_before: int, tris_before: int, exp2: wp.
 
 @wp.func
 def child_of(  # noqa: F811  (an overload for the 8-wide node)
-    node: Node8, k: int, inner_before: int, tris_before: int, exp2: wp.array(dtype=float)
+    node: Node8, k: int, inner_before: int, tris_before: int, scale: wp.vec3
 ):
     lo = wp.vec3(node.lo_x[k], node.lo_y[k], node.lo_z[k])
     hi = wp.vec3(node.hi_x[k], node.hi_y[k], node.hi_z[k])
@@ -111,13 +132,8 @@ def child_of(  # noqa: F811  (an overload for the 8-wide node)
 
 @wp.func
 def child_of(  # noqa: F811  (an overload for the compressed node)
-    node: NodeC, k: int, inner_before: int, tris_before: int, exp2: wp.array(dtype=float)
+    node: NodeC, k: int, inner_before: int, tris_before: int, scale: wp.vec3
 ):
-    scale = wp.vec3(
-        exp2[byte_at(node.e_imask, 0)],
-        exp2[byte_at(node.e_imask, 1)],
-        exp2[byte_at(node.e_imask, 2)],
-    )
     # byte k of axis a sits at index a * 8 + k: word a * 2 + k / 4, byte k % 4
     w = k // 4
     b = k % 4
@@ -205,21 +221,30 @@ def traverse_wide(
         visited += 1
         current = nodes[node]
         # all children's boxes against the closest hit so far
+        scale = node_scale(current, exp2)
         inner_before = int(0)
         tris_before = int(0)
+        n_hit = int(0)
         for k in range(width):
-            lo, hi, ref, n_tri = child_of(current, k, inner_before, tris_before, exp2)
+            lo, hi, ref, n_tri = child_of(current, k, inner_before, tris_before, scale)
             d = float(NO_HIT)
             if ref >= 0:
                 d = intersect_box(origin, inv_direction, t_best, lo, hi, far_scale)
+                if d < NO_HIT:
+                    n_hit += 1
                 if n_tri == 0:
                     inner_before += 1
             tris_before += n_tri
             dist[k] = d
             child_ref[k] = ref
             count[k] = n_tri
-        # visit order: the octant rule, or by distance (a stable insertion sort)
-        for i in range(width):
+        # visit order: the octant rule, or by distance (a stable insertion sort); with no
+        # child hit, straight to the pop
+        if n_hit == 0:
+            width_hit = int(0)
+        else:
+            width_hit = width
+        for i in range(width_hit):
             if octant_order != 0:
                 visit[i] = i ^ ray_octant
             else:
@@ -233,7 +258,7 @@ def traverse_wide(
                 visit[j] = i
         # leaf children: their triangles, in visit order, each while it is still nearer
         done = bool(False)
-        for i in range(width):
+        for i in range(width_hit):
             s = visit[i]
             if count[s] > 0 and dist[s] < t_best and not done:
                 first = child_ref[s]
@@ -258,7 +283,7 @@ def traverse_wide(
                     done = True
         # interior children: push in reverse visit order, so the first pops first
         if not done:
-            for i in range(width - 1, -1, -1):
+            for i in range(width_hit - 1, -1, -1):
                 s = visit[i]
                 if child_ref[s] >= 0 and count[s] == 0 and dist[s] < NO_HIT:
                     if depth < STACK_SIZE:
