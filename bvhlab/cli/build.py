@@ -6,12 +6,14 @@ import json
 
 from bvhlab.builders import build_bvh
 from bvhlab.cli.common import add_build_args
+from bvhlab.wide import LAYOUTS
 
 
 def register(sub) -> None:
     p = sub.add_parser("build", help="build a BVH and print its statistics")
     add_build_args(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--layout", choices=LAYOUTS, default="bvh2", help="node layout (bvhlab.wide)")
     p.set_defaults(func=run)
 
 
@@ -19,6 +21,8 @@ def run(args) -> int:
     from bvhlab.core.loaders import load
 
     bvh = build_bvh(load(args.mesh), args.method, args.bins)
+    if args.layout != "bvh2":
+        return _wide(bvh, args)
     stats = bvh.stats()
     stats["bytes"]["total"] = int(sum(stats["bytes"].values()))
     if args.json:
@@ -35,5 +39,22 @@ def run(args) -> int:
         f"  {'leaf sizes':16s} "
         + ", ".join(f"{size}: {n}" for size, n in enumerate(stats["leaf_size_histogram"]) if n)
     )
+    print("  bytes            " + ", ".join(f"{k} {v}" for k, v in stats["bytes"].items()))
+    return 0
+
+
+def _wide(bvh, args) -> int:
+    from bvhlab.wide import layout_of
+
+    stats = layout_of(bvh, args.layout).stats()
+    stats["bytes"]["total"] = int(sum(stats["bytes"].values()))
+    if args.json:
+        print(json.dumps(stats))
+        return 0
+    print(f"{bvh.mesh.name}: {stats['triangles']} triangles, {args.method} -> {args.layout}")
+    for key in ("nodes", "node_bytes", "leaves", "depth", "mean_children", "sah_cost"):
+        value = stats[key]
+        print(f"  {key:16s} {value:.3f}" if isinstance(value, float) else f"  {key:16s} {value}")
+    print(f"  {'bytes/triangle':16s} {stats['bytes_per_triangle']:.1f}")
     print("  bytes            " + ", ".join(f"{k} {v}" for k, v in stats["bytes"].items()))
     return 0
