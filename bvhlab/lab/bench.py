@@ -143,6 +143,10 @@ def shadow_rays(mesh, primary: Rays, hits) -> Rays:
     return Rays(p + 1e-3 * d, 0.999 * d, np.float32(0.998))
 
 
+#: The wide layouts (bvhlab.wide) measured as rows of ``bench trace``, beside the binary tree.
+WIDE_ROWS = ("bvh4", "bvh8", "cwbvh")
+
+
 def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
     """(name, prepare) pairs; prepare(rays, any_hit) -> run() -> t. Unavailable peers are
     reported and skipped."""
@@ -152,10 +156,16 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
 
     trees = {"binned": binned_tree or build_bvh(mesh, "binned")}
 
-    def ours(backend, method, n_threads):
+    def ours(backend, method, n_threads, layout="bvh2"):
         tree = trees[method]
 
         def prepare(rays, any_hit=False):
+            if layout != "bvh2":  # the wide layouts (bvhlab.wide), robust intersection
+                from bvhlab.backends.warp_wide import WideLaunch
+                from bvhlab.wide import layout_of
+
+                launch = WideLaunch(layout_of(tree, layout), rays, backend, any_hit=any_hit)
+                return (lambda: launch(n_threads)), (lambda: launch.result().t)
             if backend == "numpy":
                 last = {}
 
@@ -176,6 +186,9 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
             for c in ("cubql", "lbvh", "sah", "median")
         ]
         ours_list = [(f"bvhlab warp-cuda ({m})", ours("warp-cuda", m, 1)) for m in trees]
+        ours_list += [
+            (f"bvhlab warp-cuda {lay}", ours("warp-cuda", "binned", 1, lay)) for lay in WIDE_ROWS
+        ]
     else:
         peer_list = [
             ("embreex (1 thread)", lambda: peers.embree(mesh)),
@@ -190,6 +203,11 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
             (f"bvhlab warp-cpu {threads} threads", ours("warp-cpu", "binned", threads)),
             ("bvhlab numpy", ours("numpy", "binned", threads)),
         ]
+        for lay in WIDE_ROWS:
+            ours_list += [
+                (f"bvhlab warp-cpu {lay} 1 thr", ours("warp-cpu", "binned", 1, lay)),
+                (f"bvhlab warp-cpu {lay} {threads} thr", ours("warp-cpu", "binned", threads, lay)),
+            ]
         tail = [("trimesh python (small set)", lambda: peers.trimesh_python(mesh))]
     engines = []
     for name, make in peer_list:
