@@ -146,6 +146,7 @@ def run(
             if pictures and html_path and label in ("naive", "binned 8"):
                 img, _ = viz.traversal_heatmap(tree, 160, 160, "nodes", vmax=120)
                 pics.append((f"{label}: nodes visited per ray", _png_base64(img)))
+        rows += _wide_rows(mesh, rays, sample, t_ref, backends)
         rows += _warp_reference(mesh, rays, sample, t_ref)
         if html_path:
             sections.append(
@@ -166,6 +167,52 @@ def run(
                 "<h1>bvhlab build heuristics</h1>" + "".join(sections) + "</body></html>"
             )
     return rows
+
+
+def _wide_rows(mesh, rays, sample, t_ref, backends) -> list[dict]:
+    """The binned 8 tree collapsed into each wide layout (bvhlab.wide): build + collapse time,
+    the wide tree's SAH cost, wide nodes and triangles per ray, Mr/s, bytes per triangle."""
+    from bvhlab import wide
+    from bvhlab.oracle import agreement
+
+    tree = build_bvh(mesh, "binned")
+    out = []
+    for layout in ("bvh4", "bvh8", "cwbvh"):
+        w = wide.collapse(tree, layout)
+        stats = w.stats()
+        hits, visited, tested = wide.intersect(w, rays, counters=True)
+        speeds = {}
+        for backend in backends:
+            try:
+                wide.trace(w, rays[:64], backend=backend)  # warm-up
+                start = time.perf_counter()
+                wide.trace(w, rays, backend=backend)
+                speeds[backend] = len(rays) / (time.perf_counter() - start) / 1e6
+            except ValueError as err:
+                speeds[backend] = float("nan")
+                print(f"  ({backend}: {err})")
+        row = {
+            "mesh": mesh.name,
+            "setting": f"binned 8 -> {layout}",
+            "build_ms": stats["build_ms"] + stats["collapse_ms"],
+            "sah_cost": stats["sah_cost"],
+            "nodes_per_ray": float(visited.mean()),
+            "tris_per_ray": float(tested.mean()),
+            "mrays_per_s": speeds,
+            # as for the binary rows: the tree's own arrays, not the triangle records
+            "bytes_per_triangle": sum(v for k, v in stats["bytes"].items() if k != "tris")
+            / len(mesh),
+            "agreement": float(agreement(hits.t[sample], t_ref).mean()),
+        }
+        out.append(row)
+        print(
+            f"{mesh.name[:16]:16s} {row['setting'][:34]:34s} {row['build_ms']:9.1f} "
+            f"{row['sah_cost']:9.2f} {row['nodes_per_ray']:9.1f} {row['tris_per_ray']:8.2f} "
+            + " ".join(f"{speeds[b]:14.3f}" for b in backends)
+            + f" {row['bytes_per_triangle']:6.1f} {row['agreement']:6.3f}",
+            flush=True,
+        )
+    return out
 
 
 def _warp_reference(mesh, rays, sample, t_ref) -> list[dict]:
