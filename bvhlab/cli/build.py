@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
-from bvhlab.builders import build_bvh
-from bvhlab.cli.common import add_build_args
+from bvhlab.cli.common import add_build_args, build_from_args
 from bvhlab.wide import LAYOUTS
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("build", help="build a BVH and print its statistics")
     add_build_args(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -17,10 +17,8 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from bvhlab.core.loaders import load
-
-    bvh = build_bvh(load(args.mesh), args.method, args.bins)
+def run(args: argparse.Namespace) -> int:
+    bvh = build_from_args(args)
     if args.layout != "bvh2":
         return _wide(bvh, args)
     stats = bvh.stats()
