@@ -82,7 +82,8 @@ def main():
                     flush=True,
                 )
         engines = [(f"wp.Mesh {c}", c) for c in ("lbvh", "sah", "cubql")]
-        engines += [(f"bvhlab {k}", k) for k in wide.LAYOUTS]
+        engines += [(f"bvhlab {k}", (k, None)) for k in wide.LAYOUTS]
+        engines += [(f"bvhlab {k} octant", (k, "octant")) for k in ("bvh8", "cwbvh")]
         rates = {}
         lines = []
         for label, what in engines:
@@ -94,7 +95,8 @@ def main():
                     if label.startswith("wp.Mesh"):
                         run, fetch = peers.warp_mesh(mesh, args.device, what)(rays, any_hit)
                     else:
-                        if what == "bvh2":
+                        lay, order = what
+                        if lay == "bvh2":
                             launch = Launch(
                                 bvh,
                                 rays,
@@ -114,11 +116,18 @@ def main():
                             )
                             node_bytes = 64
                         else:
-                            launch = WideLaunch(layouts[what], rays, backend, any_hit=any_hit)
-                            counted = WideLaunch(
-                                layouts[what], rays, backend, any_hit=any_hit, counters=True
+                            launch = WideLaunch(
+                                layouts[lay], rays, backend, any_hit=any_hit, order=order
                             )
-                            node_bytes = layouts[what].nodes.dtype.itemsize
+                            counted = WideLaunch(
+                                layouts[lay],
+                                rays,
+                                backend,
+                                any_hit=any_hit,
+                                counters=True,
+                                order=order,
+                            )
+                            node_bytes = layouts[lay].nodes.dtype.itemsize
                         run = launch
                         fetch = lambda launch=launch: launch.result().t  # noqa: E731
                         _, nv, nt = counted().result()

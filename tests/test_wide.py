@@ -147,3 +147,16 @@ def test_trace_entry_point(layout):
     bvh = build_bvh(mesh_named("spiky:2000"), "binned")
     rays, t_ref = oracle_answers("spiky:2000")["camera"]
     assert oracle.agreement(wide.trace(bvh, rays, layout=layout), t_ref).all()
+
+
+@pytest.mark.parametrize("layout", ["bvh8", "cwbvh"])
+def test_warp_octant_order_matches_numpy(layout):
+    pytest.importorskip("warp")
+    from bvhlab.backends import warp_wide
+
+    w = _tree("armadillo.tri", layout)
+    rays, t_ref = oracle_answers("armadillo.tri")["random"]
+    hits, visited, tested = warp_wide.intersect(w, rays, counters=True, order="octant")
+    ref, ref_visited, ref_tested = wide.intersect(w, rays, counters=True, order="octant")
+    assert oracle.agreement(hits, t_ref).all()
+    assert np.array_equal(visited, ref_visited) and np.array_equal(tested, ref_tested)
