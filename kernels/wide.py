@@ -156,205 +156,223 @@ def child_of(  # noqa: F811  (an overload for the compressed node)
     return lo, hi, ref, count
 
 
-@wp.func
-def traverse_wide(
-    nodes: wp.array(dtype=Any),
-    tris: wp.array(dtype=Tri),
-    exp2: wp.array(dtype=float),
-    root_lo: wp.vec3,
-    root_hi: wp.vec3,
-    width: int,
-    octant_order: int,
-    origin: wp.vec3,
-    direction: wp.vec3,
-    t_max: float,
-    det_epsilon: float,
-    watertight: int,
-    far_scale: float,
-    any_hit: int,
-    overflow: wp.array(dtype=wp.int32),
-):
-    """Walk one ray; returns (t, u, v, slot, nodes visited, triangles tested)."""
-    inv_direction = wp.vec3(
-        safe_inverse(direction[0]), safe_inverse(direction[1]), safe_inverse(direction[2])
-    )
-    ray_octant = int(0)
-    if direction[0] < 0.0:
-        ray_octant += 1
-    if direction[1] < 0.0:
-        ray_octant += 2
-    if direction[2] < 0.0:
-        ray_octant += 4
-    # the watertight test's ray frame: kz the dominant axis, kx and ky keeping the winding
-    kz = int(0)
-    if wp.abs(direction[1]) > wp.abs(direction[kz]):
-        kz = 1
-    if wp.abs(direction[2]) > wp.abs(direction[kz]):
-        kz = 2
-    kx = (kz + 1) % 3
-    ky = (kx + 1) % 3
-    if direction[kz] < 0.0:
-        swap = kx
-        kx = ky
-        ky = swap
-    dz = direction[kz]
-    sx = direction[kx] / dz
-    sy = direction[ky] / dz
-    t_best = t_max
-    hit_u = float(0.0)
-    hit_v = float(0.0)
-    hit_slot = int(-1)
-    visited = int(0)
-    tested = int(0)
-    stack_node = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
-    stack_t = wp.zeros(shape=STACK_SIZE, dtype=wp.float32)
-    depth = int(0)
-    dist = wp.zeros(shape=MAX_WIDTH, dtype=wp.float32)
-    child_ref = wp.zeros(shape=MAX_WIDTH, dtype=wp.int32)
-    count = wp.zeros(shape=MAX_WIDTH, dtype=wp.int32)
-    visit = wp.zeros(shape=MAX_WIDTH, dtype=wp.int32)
+def make_kernel(WIDTH: int):
+    """The traversal and its kernel for nodes of ``WIDTH`` children: a Python constant, so warp
+    unrolls the loops over a node's slots (the slot scratch then lives in registers)."""
 
-    node = int(-1)
-    if intersect_box(origin, inv_direction, t_best, root_lo, root_hi, far_scale) < NO_HIT:
-        node = 0
-    while node >= 0:
-        visited += 1
-        current = nodes[node]
-        # all children's boxes against the closest hit so far
-        scale = node_scale(current, exp2)
-        inner_before = int(0)
-        tris_before = int(0)
-        n_hit = int(0)
-        for k in range(width):
-            lo, hi, ref, n_tri = child_of(current, k, inner_before, tris_before, scale)
-            d = float(NO_HIT)
-            if ref >= 0:
-                d = intersect_box(origin, inv_direction, t_best, lo, hi, far_scale)
-                if d < NO_HIT:
-                    n_hit += 1
-                if n_tri == 0:
-                    inner_before += 1
-            tris_before += n_tri
-            dist[k] = d
-            child_ref[k] = ref
-            count[k] = n_tri
-        # visit order: the octant rule, or by distance (a stable insertion sort); with no
-        # child hit, straight to the pop
-        if n_hit == 0:
-            width_hit = int(0)
-        else:
-            width_hit = width
-        for i in range(width_hit):
-            if octant_order != 0:
-                visit[i] = i ^ ray_octant
-            else:
-                j = int(i)
-                while j > 0:
-                    if dist[visit[j - 1]] > dist[i]:
-                        visit[j] = visit[j - 1]
-                        j -= 1
-                    else:
-                        break
-                visit[j] = i
-        # leaf children: their triangles, in visit order, each while it is still nearer
-        done = bool(False)
-        for i in range(width_hit):
-            s = visit[i]
-            if count[s] > 0 and dist[s] < t_best and not done:
-                first = child_ref[s]
-                tested += count[s]
-                for slot in range(first, first + count[s]):
-                    tri = tris[slot]
-                    tuv = wp.vec3()
-                    if watertight != 0:
-                        tuv = intersect_triangle_watertight(
-                            origin, kx, ky, kz, dz, sx, sy, tri.vertex0, tri.vertex1, tri.vertex2
-                        )
-                    else:
-                        tuv = intersect_triangle(
-                            origin, direction, tri.vertex0, tri.vertex1, tri.vertex2, det_epsilon, 0
-                        )
-                    if tuv[0] < t_best:
-                        t_best = tuv[0]
-                        hit_u = tuv[1]
-                        hit_v = tuv[2]
-                        hit_slot = slot
-                if any_hit != 0 and hit_slot >= 0:
-                    done = True
-        # interior children: push in reverse visit order, so the first pops first
-        if not done:
-            for i in range(width_hit - 1, -1, -1):
-                s = visit[i]
-                if child_ref[s] >= 0 and count[s] == 0 and dist[s] < NO_HIT:
-                    if depth < STACK_SIZE:
-                        stack_node[depth] = child_ref[s]
-                        stack_t[depth] = dist[s]
-                        depth += 1
-                    else:
-                        wp.atomic_add(overflow, 0, 1)
-        else:
-            depth = 0
-        # pop the next entry still nearer than the closest hit; empty stack: the ray is done
+    @wp.func
+    def traverse_wide(
+        nodes: wp.array(dtype=Any),
+        tris: wp.array(dtype=Tri),
+        exp2: wp.array(dtype=float),
+        root_lo: wp.vec3,
+        root_hi: wp.vec3,
+        octant_order: int,
+        origin: wp.vec3,
+        direction: wp.vec3,
+        t_max: float,
+        det_epsilon: float,
+        watertight: int,
+        far_scale: float,
+        any_hit: int,
+        overflow: wp.array(dtype=wp.int32),
+    ):
+        """Walk one ray; returns (t, u, v, slot, nodes visited, triangles tested)."""
+        inv_direction = wp.vec3(
+            safe_inverse(direction[0]), safe_inverse(direction[1]), safe_inverse(direction[2])
+        )
+        ray_octant = int(0)
+        if direction[0] < 0.0:
+            ray_octant += 1
+        if direction[1] < 0.0:
+            ray_octant += 2
+        if direction[2] < 0.0:
+            ray_octant += 4
+        # the watertight test's ray frame: kz the dominant axis, kx and ky keeping the winding
+        kz = int(0)
+        if wp.abs(direction[1]) > wp.abs(direction[kz]):
+            kz = 1
+        if wp.abs(direction[2]) > wp.abs(direction[kz]):
+            kz = 2
+        kx = (kz + 1) % 3
+        ky = (kx + 1) % 3
+        if direction[kz] < 0.0:
+            swap = kx
+            kx = ky
+            ky = swap
+        dz = direction[kz]
+        sx = direction[kx] / dz
+        sy = direction[ky] / dz
+        t_best = t_max
+        hit_u = float(0.0)
+        hit_v = float(0.0)
+        hit_slot = int(-1)
+        visited = int(0)
+        tested = int(0)
+        stack_node = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+        stack_t = wp.zeros(shape=STACK_SIZE, dtype=wp.float32)
+        depth = int(0)
+        dist = wp.zeros(shape=MAX_WIDTH, dtype=wp.float32)
+        child_ref = wp.zeros(shape=MAX_WIDTH, dtype=wp.int32)
+        count = wp.zeros(shape=MAX_WIDTH, dtype=wp.int32)
+        visit = wp.zeros(shape=MAX_WIDTH, dtype=wp.int32)
+
         node = int(-1)
-        while depth > 0:
-            depth -= 1
-            if stack_t[depth] < t_best:
-                node = stack_node[depth]
-                break
-    return t_best, hit_u, hit_v, hit_slot, visited, tested
+        if intersect_box(origin, inv_direction, t_best, root_lo, root_hi, far_scale) < NO_HIT:
+            node = 0
+        while node >= 0:
+            visited += 1
+            current = nodes[node]
+            # all children's boxes against the closest hit so far
+            scale = node_scale(current, exp2)
+            inner_before = int(0)
+            tris_before = int(0)
+            n_hit = int(0)
+            for k in range(WIDTH):
+                lo, hi, ref, n_tri = child_of(current, k, inner_before, tris_before, scale)
+                d = float(NO_HIT)
+                if ref >= 0:
+                    d = intersect_box(origin, inv_direction, t_best, lo, hi, far_scale)
+                    if d < NO_HIT:
+                        n_hit += 1
+                    if n_tri == 0:
+                        inner_before += 1
+                tris_before += n_tri
+                dist[k] = d
+                child_ref[k] = ref
+                count[k] = n_tri
+            # visit order: the octant rule, or by distance (a stable insertion sort)
+            for i in range(WIDTH):
+                if octant_order != 0:
+                    visit[i] = i ^ ray_octant
+                else:
+                    j = int(i)
+                    while j > 0:
+                        if dist[visit[j - 1]] > dist[i]:
+                            visit[j] = visit[j - 1]
+                            j -= 1
+                        else:
+                            break
+                    visit[j] = i
+            # leaf children: their triangles, in visit order, each while it is still nearer
+            done = bool(False)
+            for i in range(WIDTH):
+                s = visit[i]
+                if n_hit == 0:
+                    break
+                if count[s] > 0 and dist[s] < t_best and not done:
+                    first = child_ref[s]
+                    tested += count[s]
+                    for slot in range(first, first + count[s]):
+                        tri = tris[slot]
+                        tuv = wp.vec3()
+                        if watertight != 0:
+                            tuv = intersect_triangle_watertight(
+                                origin,
+                                kx,
+                                ky,
+                                kz,
+                                dz,
+                                sx,
+                                sy,
+                                tri.vertex0,
+                                tri.vertex1,
+                                tri.vertex2,
+                            )
+                        else:
+                            tuv = intersect_triangle(
+                                origin,
+                                direction,
+                                tri.vertex0,
+                                tri.vertex1,
+                                tri.vertex2,
+                                det_epsilon,
+                                0,
+                            )
+                        if tuv[0] < t_best:
+                            t_best = tuv[0]
+                            hit_u = tuv[1]
+                            hit_v = tuv[2]
+                            hit_slot = slot
+                    if any_hit != 0 and hit_slot >= 0:
+                        done = True
+            # interior children: push in reverse visit order, so the first pops first
+            if not done and n_hit > 0:
+                for i in range(WIDTH - 1, -1, -1):
+                    s = visit[i]
+                    if child_ref[s] >= 0 and count[s] == 0 and dist[s] < NO_HIT:
+                        if depth < STACK_SIZE:
+                            stack_node[depth] = child_ref[s]
+                            stack_t[depth] = dist[s]
+                            depth += 1
+                        else:
+                            wp.atomic_add(overflow, 0, 1)
+            elif done:
+                depth = 0
+            # pop the next entry still nearer than the closest hit; empty stack: the ray is done
+            node = int(-1)
+            while depth > 0:
+                depth -= 1
+                if stack_t[depth] < t_best:
+                    node = stack_node[depth]
+                    break
+        return t_best, hit_u, hit_v, hit_slot, visited, tested
+
+    @wp.kernel
+    def closest_hit_wide(
+        nodes: wp.array(dtype=Any),
+        tris: wp.array(dtype=Tri),
+        tri_index: wp.array(dtype=wp.uint32),
+        exp2: wp.array(dtype=float),
+        root_lo: wp.vec3,
+        root_hi: wp.vec3,
+        octant_order: int,
+        origins: wp.array(dtype=wp.vec3),
+        directions: wp.array(dtype=wp.vec3),
+        t_max: wp.array(dtype=float),
+        det_epsilon: float,
+        watertight: int,
+        far_scale: float,
+        any_hit: int,
+        count: int,
+        hits: wp.array(dtype=Hit),
+        visited: wp.array(dtype=wp.int32),
+        tested: wp.array(dtype=wp.int32),
+        overflow: wp.array(dtype=wp.int32),
+    ):
+        """One thread per ray; the 16-byte hit record (``tris`` in wide leaf order, ids from
+        ``tri_index`` at the end); ``any_hit = 1`` stops at the first hit (shadow rays)."""
+        i = wp.tid()
+        t, u, v, slot, n_visited, n_tested = traverse_wide(
+            nodes,
+            tris,
+            exp2,
+            root_lo,
+            root_hi,
+            octant_order,
+            origins[i],
+            directions[i],
+            t_max[i],
+            det_epsilon,
+            watertight,
+            far_scale,
+            any_hit,
+            overflow,
+        )
+        prim = MISS
+        if slot >= 0:
+            prim = tri_index[slot]
+        hits[i] = hit_record(slot >= 0, t, u, v, prim)
+        if count != 0:
+            visited[i] = n_visited
+            tested[i] = n_tested
+
+    return closest_hit_wide
 
 
-@wp.kernel
-def closest_hit_wide(
-    nodes: wp.array(dtype=Any),
-    tris: wp.array(dtype=Tri),
-    tri_index: wp.array(dtype=wp.uint32),
-    exp2: wp.array(dtype=float),
-    root_lo: wp.vec3,
-    root_hi: wp.vec3,
-    width: int,
-    octant_order: int,
-    origins: wp.array(dtype=wp.vec3),
-    directions: wp.array(dtype=wp.vec3),
-    t_max: wp.array(dtype=float),
-    det_epsilon: float,
-    watertight: int,
-    far_scale: float,
-    any_hit: int,
-    count: int,
-    hits: wp.array(dtype=Hit),
-    visited: wp.array(dtype=wp.int32),
-    tested: wp.array(dtype=wp.int32),
-    overflow: wp.array(dtype=wp.int32),
-):
-    """One thread per ray; the 16-byte hit record (``tris`` in wide leaf order, ids from
-    ``tri_index`` at the end); ``any_hit = 1`` stops at the first hit (shadow rays)."""
-    i = wp.tid()
-    t, u, v, slot, n_visited, n_tested = traverse_wide(
-        nodes,
-        tris,
-        exp2,
-        root_lo,
-        root_hi,
-        width,
-        octant_order,
-        origins[i],
-        directions[i],
-        t_max[i],
-        det_epsilon,
-        watertight,
-        far_scale,
-        any_hit,
-        overflow,
-    )
-    prim = MISS
-    if slot >= 0:
-        prim = tri_index[slot]
-    hits[i] = hit_record(slot >= 0, t, u, v, prim)
-    if count != 0:
-        visited[i] = n_visited
-        tested[i] = n_tested
-
-
-for _node in (Node4, Node8, NodeC):
-    wp.overload(closest_hit_wide, {"nodes": wp.array(dtype=_node)})
+#: One kernel a width; the 8-wide one serves the uncompressed and the compressed node.
+closest_hit_4 = make_kernel(4)
+closest_hit_8 = make_kernel(8)
+wp.overload(closest_hit_4, {"nodes": wp.array(dtype=Node4)})
+for _node in (Node8, NodeC):
+    wp.overload(closest_hit_8, {"nodes": wp.array(dtype=_node)})

@@ -112,7 +112,7 @@ class WideLaunch:
             return
         a, c = self.arrays, self.counters
         self._wp.launch(
-            self._k.closest_hit_wide,
+            self._k.closest_hit_8 if self.width == 8 else self._k.closest_hit_4,
             dim=hi - lo,
             device=self.device,
             inputs=[
@@ -122,7 +122,6 @@ class WideLaunch:
                 a["exp2"],
                 a["root_lo"],
                 a["root_hi"],
-                self.width,
                 self.octant_order,
                 self.origins[lo:hi],
                 self.directions[lo:hi],
