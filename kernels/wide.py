@@ -227,39 +227,40 @@ def make_kernel(WIDTH: int):
             scale = node_scale(current, exp2)
             inner_before = int(0)
             tris_before = int(0)
+            # the hit children, in visit order, go to visit[0 .. n_hit): by distance (a stable
+            # insertion as they are tested) or by the octant rule
             n_hit = int(0)
             for k in range(WIDTH):
                 lo, hi, ref, n_tri = child_of(current, k, inner_before, tris_before, scale)
                 d = float(NO_HIT)
                 if ref >= 0:
                     d = intersect_box(origin, inv_direction, t_best, lo, hi, far_scale)
-                    if d < NO_HIT:
-                        n_hit += 1
                     if n_tri == 0:
                         inner_before += 1
                 tris_before += n_tri
                 dist[k] = d
                 child_ref[k] = ref
                 count[k] = n_tri
-            # visit order: the octant rule, or by distance (a stable insertion sort)
-            for i in range(WIDTH):
-                if octant_order != 0:
-                    visit[i] = i ^ ray_octant
-                else:
-                    j = int(i)
+                if octant_order == 0 and d < NO_HIT:
+                    j = int(n_hit)
                     while j > 0:
-                        if dist[visit[j - 1]] > dist[i]:
+                        if dist[visit[j - 1]] > d:
                             visit[j] = visit[j - 1]
                             j -= 1
                         else:
                             break
-                    visit[j] = i
+                    visit[j] = k
+                    n_hit += 1
+            if octant_order != 0:
+                for i in range(WIDTH):
+                    s = i ^ ray_octant
+                    if dist[s] < NO_HIT:
+                        visit[n_hit] = s
+                        n_hit += 1
             # leaf children: their triangles, in visit order, each while it is still nearer
             done = bool(False)
-            for i in range(WIDTH):
+            for i in range(n_hit):
                 s = visit[i]
-                if n_hit == 0:
-                    break
                 if count[s] > 0 and dist[s] < t_best and not done:
                     first = child_ref[s]
                     tested += count[s]
@@ -297,10 +298,10 @@ def make_kernel(WIDTH: int):
                     if any_hit != 0 and hit_slot >= 0:
                         done = True
             # interior children: push in reverse visit order, so the first pops first
-            if not done and n_hit > 0:
-                for i in range(WIDTH - 1, -1, -1):
+            if not done:
+                for i in range(n_hit - 1, -1, -1):
                     s = visit[i]
-                    if child_ref[s] >= 0 and count[s] == 0 and dist[s] < NO_HIT:
+                    if count[s] == 0:
                         if depth < STACK_SIZE:
                             stack_node[depth] = child_ref[s]
                             stack_t[depth] = dist[s]
