@@ -55,7 +55,7 @@ def main():
         build_s = time.perf_counter() - t0
         layouts = {k: wide.layout_of(bvh, k) for k in wide.LAYOUTS}
         primary = Rays.looking_at(mesh.bounds, *args.size)
-        first = Launch(bvh, primary, backend, watertight=True, conservative=True)().result()
+        first = Launch(bvh, primary, backend=backend)().result()
         sets = {
             "primary": primary,
             "incoherent": incoherent_rays(mesh, args.incoherent),
@@ -97,40 +97,29 @@ def main():
                     else:
                         lay, order = what
                         if lay == "bvh2":
-                            launch = Launch(
-                                bvh,
-                                rays,
-                                backend,
-                                any_hit=any_hit,
-                                watertight=True,
-                                conservative=True,
-                            )
+                            launch = Launch(bvh, rays, backend=backend, any_hit=any_hit)
                             counted = Launch(
-                                bvh,
-                                rays,
-                                backend,
-                                any_hit=any_hit,
-                                counters=True,
-                                watertight=True,
-                                conservative=True,
+                                bvh, rays, backend=backend, any_hit=any_hit, counters=True
                             )
                             node_bytes = 64
                         else:
+                            w = layouts[lay]
                             launch = WideLaunch(
-                                layouts[lay], rays, backend, any_hit=any_hit, order=order
+                                w, rays, backend=backend, any_hit=any_hit, child_order=order
                             )
                             counted = WideLaunch(
-                                layouts[lay],
+                                w,
                                 rays,
-                                backend,
+                                backend=backend,
                                 any_hit=any_hit,
                                 counters=True,
-                                order=order,
+                                child_order=order,
                             )
-                            node_bytes = layouts[lay].nodes.dtype.itemsize
+                            node_bytes = w.nodes.dtype.itemsize
                         run = launch
                         fetch = lambda launch=launch: launch.result().t  # noqa: E731
-                        _, nv, nt = counted().result()
+                        counted_hits = counted().result()
+                        nv, nt = counted_hits.nodes_visited, counted_hits.tris_tested
                         counts = (
                             float(nv.mean()),
                             float(nt.mean()),

@@ -81,19 +81,18 @@ def main():
         for name, w in layouts.items():
             for threads in (1, args.threads):
                 if name == "bvh2":
-                    launch = Launch(bvh, rays, "warp-cpu", watertight=True, conservative=True)
-                    counted = Launch(
-                        bvh, rays, "warp-cpu", counters=True, watertight=True, conservative=True
-                    )
+                    launch = Launch(bvh, rays, backend="warp-cpu")
+                    counted = Launch(bvh, rays, backend="warp-cpu", counters=True)
                     node_bytes = 64  # a sibling pair
                 else:
-                    launch = WideLaunch(w, rays, "warp-cpu")
-                    counted = WideLaunch(w, rays, "warp-cpu", counters=True)
+                    launch = WideLaunch(w, rays, backend="warp-cpu")
+                    counted = WideLaunch(w, rays, backend="warp-cpu", counters=True)
                     node_bytes = w.nodes.dtype.itemsize
                 sec = best(lambda: launch(threads), args.repeat)
                 hits = launch.result()
                 ok = oracle.agreement(hits.t[samples[key]], refs[key]).mean()
-                _, nv, nt = counted(threads).result()
+                counts = counted(threads).result()
+                nv, nt = counts.nodes_visited, counts.tris_tested
                 rows.append(
                     (
                         f"bvhlab {name}",

@@ -54,16 +54,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bvhlab.core.bvh import BVH, C_INT, C_TRAV, ROOT, box_area
-from bvhlab.core.rays import MISS, Hits, Rays
-from bvhlab.traverse import (
-    CONSERVATIVE_FAR,
-    DET_EPSILON,
+from bvhlab.core.intersection import (
     NO_HIT,
-    intersect_boxes,
-    intersect_triangles,
-    intersect_triangles_watertight,
-    safe_inverse,
+    TraceOptions,
+    interval_start,
+    options_from,
+    scene_scale,
 )
+from bvhlab.core.rays import MISS, Hits, Rays
+from bvhlab.traverse import intersect_boxes, inverse_directions, test_leaf
 
 #: The layouts by name: the binary tree itself, and the collapsed ones (width, compressed?).
 LAYOUTS = ("bvh2", "bvh4", "bvh8", "cwbvh")
@@ -623,13 +622,10 @@ def intersect(
     wide: WideBVH,
     rays: Rays,
     *,
-    any_hit: bool = False,
-    counters: bool = False,
-    watertight: bool = True,
-    conservative: bool = True,
-    det_epsilon: float = DET_EPSILON,
-    order: str | None = None,
-):
+    options: TraceOptions | None = None,
+    child_order: str | None = None,
+    **kwargs,
+) -> Hits:
     """Closest (or any) hits of ``rays`` against the wide tree, in numpy (the readable
     reference of :mod:`bvhlab.kernels.wide`).
 
@@ -637,37 +633,37 @@ def intersect(
     ----------
     wide : WideBVH
     rays : Rays
-    any_hit : bool
-        Stop a ray at its first hit (shadow rays).
-    counters : bool
-        Also return per-ray counts of wide nodes visited and triangles tested.
-    watertight, conservative : bool
-        The robust default (watertight triangles, Ize's conservative slab test).
-    det_epsilon : float
-        Möller–Trumbore's threshold when ``watertight`` is off.
-    order : {"distance", "octant"} or None
+    options : TraceOptions, optional
+        As for :func:`bvhlab.trace.trace` (``any_hit``, ``intersection``, ``counters``; the
+        binary tree's ``order`` plays no part here). Default intersection: watertight +
+        conservative slabs.
+    child_order : {"distance", "octant"} or None
         Child visit order (octant: 8-wide only); default :func:`default_order`.
+    **kwargs
+        TraceOptions fields, replacing those of ``options``.
 
     Returns
     -------
-    Hits, and (N,) int32 ``nodes_visited``, ``tris_tested`` with ``counters``.
+    Hits
+        With ``counters=True`` also ``nodes_visited`` (wide nodes) and ``tris_tested``.
     """
     if not isinstance(wide, WideBVH):
         raise ValueError(f"wide must be a WideBVH (wide.collapse), got {type(wide).__name__}")
     if not isinstance(rays, Rays):
         raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
-    order = default_order(wide) if order is None else order
-    if order not in ORDERS or (order == "octant" and wide.width != 8):
-        raise ValueError(f"order must be one of {ORDERS} (octant for 8-wide), got {order!r}")
+    options = options_from(options, kwargs)
+    child_order = check_order(wide, child_order)
     n = len(rays)
     record = Hits.empty(n).record
     visited = np.zeros(n, np.int32)
     tested = np.zeros(n, np.int32)
+    t_min = interval_start(rays.directions, scene_scale(*wide.root_box))
     _traverse(
-        wide, rays, order, any_hit, watertight, conservative, det_epsilon, record, visited, tested
+        wide, rays, t_min, child_order, options.any_hit, options.variant, record, visited, tested
     )
-    hits = Hits(record)
-    return (hits, visited, tested) if counters else hits
+    if options.counters:
+        return Hits(record, nodes_visited=visited, tris_tested=tested)
+    return Hits(record)
 
 
 ORDERS = ("distance", "octant")
@@ -679,6 +675,16 @@ def default_order(wide: WideBVH) -> str:
     return "distance"
 
 
+def check_order(wide: WideBVH, child_order: str | None) -> str:
+    """The child order to use (``None``: :func:`default_order`); ValueError on a bad one."""
+    child_order = default_order(wide) if child_order is None else child_order
+    if child_order not in ORDERS or (child_order == "octant" and wide.width != 8):
+        raise ValueError(
+            f"child_order must be one of {ORDERS} (octant for 8-wide), got {child_order!r}"
+        )
+    return child_order
+
+
 def octant(directions: np.ndarray) -> np.ndarray:
     """(N,) int64: bit k set where direction component k is negative (-0.0 counts as positive,
     as the kernels' ``d < 0`` test does)."""
@@ -686,18 +692,17 @@ def octant(directions: np.ndarray) -> np.ndarray:
     return ((d[:, 0] < 0) * 1 + (d[:, 1] < 0) * 2 + (d[:, 2] < 0) * 4).astype(np.int64)
 
 
-def _traverse(
-    wide, rays, order, any_hit, watertight, conservative, det_epsilon, record, visited, tested
-):
+def _traverse(wide, rays, t_min, child_order, any_hit, variant, record, visited, tested):
     width = wide.width
     box_lo, box_hi = decoded_boxes(wide)  # (W, width, 3) float32, as the kernels decode them
     ref, leaf_count = decoded_children(wide)  # (W, width)
     is_inner = (ref >= 0) & (leaf_count == 0)
     tri = wide.mesh.tri[wide.tri_order]
     v0, v1, v2 = (np.ascontiguousarray(tri[k]) for k in ("vertex0", "vertex1", "vertex2"))
+    far_scale = variant.far_scale
     origins = rays.origins.astype(np.float32)
     directions = rays.directions.astype(np.float32)
-    inv_directions = safe_inverse(directions)
+    inv_directions = inverse_directions(directions)
     ray_octant = octant(directions)
     t_best = rays.t_max.astype(np.float32).copy()
     hit_u = np.zeros(len(rays), np.float32)
@@ -709,7 +714,7 @@ def _traverse(
     lanes = np.arange(width)
 
     entry = intersect_boxes(
-        origins, inv_directions, t_best, wide.root_box[0], wide.root_box[1], conservative
+        origins, inv_directions, t_best, wide.root_box[0], wide.root_box[1], far_scale
     )
     ray = np.flatnonzero(entry < NO_HIT)
     node = np.zeros(len(ray), np.int64)
@@ -717,11 +722,11 @@ def _traverse(
         visited[ray] += 1
         o, inv = origins[ray, None], inv_directions[ray, None]
         dist = intersect_boxes(
-            o, inv, t_best[ray, None], box_lo[node], box_hi[node], conservative
+            o, inv, t_best[ray, None], box_lo[node], box_hi[node], far_scale
         )  # (R, width)
         child_ref, count = ref[node], leaf_count[node]
         dist = np.where(child_ref >= 0, dist, NO_HIT)
-        if order == "octant":
+        if child_order == "octant":
             visit = lanes[None, :] ^ ray_octant[ray, None]
         else:
             visit = np.argsort(dist, axis=1, kind="stable")
@@ -734,23 +739,23 @@ def _traverse(
             c_i = count[rows, s]
             go = (c_i > 0) & (d_i < t_best[ray]) & ~done
             if go.any():
-                _test_leaves(
-                    ray[go],
-                    child_ref[rows[go], s[go]],
-                    c_i[go],
-                    origins,
-                    directions,
+                lr = ray[go]
+                t, u, v, slot = test_leaf(
+                    origins[lr],
+                    directions[lr],
+                    t_min[lr],
                     v0,
                     v1,
                     v2,
-                    t_best,
-                    hit_u,
-                    hit_v,
-                    hit_slot,
-                    tested,
-                    watertight,
-                    det_epsilon,
+                    child_ref[rows[go], s[go]],
+                    c_i[go],
+                    variant,
                 )
+                tested[lr] += c_i[go].astype(np.int32)
+                closer = t < t_best[lr]
+                cr = lr[closer]
+                t_best[cr], hit_u[cr], hit_v[cr] = t[closer], u[closer], v[closer]
+                hit_slot[cr] = slot[closer]
                 if any_hit:
                     done |= hit_slot[ray] >= 0
         # interior children: push in reverse visit order, so the first pops first
@@ -785,54 +790,7 @@ def _traverse(
     record["inst_prim"] = np.where(found, wide.tri_order[np.maximum(hit_slot, 0)], MISS)
 
 
-def _test_leaves(
-    lr,
-    first,
-    count,
-    origins,
-    directions,
-    v0,
-    v1,
-    v2,
-    t_best,
-    hit_u,
-    hit_v,
-    hit_slot,
-    tested,
-    watertight,
-    det_epsilon,
-):
-    """One leaf per ray in ``lr``: test its ``count`` triangles from slot ``first``, keep the
-    closest (the first slot reaching the minimum, as the kernels' strict ``<`` keeps it)."""
-    tested[lr] += count.astype(np.int32)
-    pair_ray = np.repeat(lr, count)
-    starts = np.cumsum(count) - count
-    slot = np.repeat(first, count) + _ranks(count)
-    if watertight:
-        t, u, v = intersect_triangles_watertight(
-            origins[pair_ray], directions[pair_ray], v0[slot], v1[slot], v2[slot]
-        )
-    else:
-        t, u, v = intersect_triangles(
-            origins[pair_ray],
-            directions[pair_ray],
-            v0[slot],
-            v1[slot],
-            v2[slot],
-            det_epsilon=det_epsilon,
-        )
-    t_leaf = np.minimum.reduceat(t, starts)
-    closer = t_leaf < t_best[lr]
-    if closer.any():
-        at = np.minimum.reduceat(
-            np.where(t == np.repeat(t_leaf, count), np.arange(len(t)), len(t)), starts
-        )[closer]
-        cr = lr[closer]
-        t_best[cr], hit_u[cr], hit_v[cr], hit_slot[cr] = t[at], u[at], v[at], slot[at]
-
-
 __all__ = [
-    "CONSERVATIVE_FAR",
     "CWBVH_DTYPE",
     "LAYOUTS",
     "WideBVH",
@@ -865,5 +823,5 @@ def trace(
     if backend in ("warp-cpu", "warp-cuda"):
         from bvhlab.backends.warp_wide import intersect as intersect_warp
 
-        return intersect_warp(target, rays, backend, **options)
+        return intersect_warp(target, rays, backend=backend, **options)
     raise ValueError(f"unknown backend {backend!r}; choose from numpy, warp-cpu, warp-cuda")

@@ -25,11 +25,12 @@ from bvhlab.kernels.traverse import (
     NO_HIT,
     Hit,
     Tri,
+    Variant,
     hit_record,
     intersect_box,
-    intersect_triangle,
-    intersect_triangle_watertight,
-    safe_inverse,
+    interval_start,
+    inverse_direction,
+    test_leaf,
 )
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
@@ -170,17 +171,15 @@ def make_kernel(WIDTH: int):
         octant_order: int,
         origin: wp.vec3,
         direction: wp.vec3,
+        t_min: float,
         t_max: float,
-        det_epsilon: float,
-        watertight: int,
-        far_scale: float,
+        variant: Variant,
         any_hit: int,
         overflow: wp.array(dtype=wp.int32),
     ):
         """Walk one ray; returns (t, u, v, slot, nodes visited, triangles tested)."""
-        inv_direction = wp.vec3(
-            safe_inverse(direction[0]), safe_inverse(direction[1]), safe_inverse(direction[2])
-        )
+        inv_direction = inverse_direction(direction)
+        far_scale = variant.far_scale
         ray_octant = int(0)
         if direction[0] < 0.0:
             ray_octant += 1
@@ -188,21 +187,6 @@ def make_kernel(WIDTH: int):
             ray_octant += 2
         if direction[2] < 0.0:
             ray_octant += 4
-        # the watertight test's ray frame: kz the dominant axis, kx and ky keeping the winding
-        kz = int(0)
-        if wp.abs(direction[1]) > wp.abs(direction[kz]):
-            kz = 1
-        if wp.abs(direction[2]) > wp.abs(direction[kz]):
-            kz = 2
-        kx = (kz + 1) % 3
-        ky = (kx + 1) % 3
-        if direction[kz] < 0.0:
-            swap = kx
-            kx = ky
-            ky = swap
-        dz = direction[kz]
-        sx = direction[kx] / dz
-        sy = direction[ky] / dz
         t_best = t_max
         hit_u = float(0.0)
         hit_v = float(0.0)
@@ -264,37 +248,14 @@ def make_kernel(WIDTH: int):
                 if count[s] > 0 and dist[s] < t_best and not done:
                     first = child_ref[s]
                     tested += count[s]
-                    for slot in range(first, first + count[s]):
-                        tri = tris[slot]
-                        tuv = wp.vec3()
-                        if watertight != 0:
-                            tuv = intersect_triangle_watertight(
-                                origin,
-                                kx,
-                                ky,
-                                kz,
-                                dz,
-                                sx,
-                                sy,
-                                tri.vertex0,
-                                tri.vertex1,
-                                tri.vertex2,
-                            )
-                        else:
-                            tuv = intersect_triangle(
-                                origin,
-                                direction,
-                                tri.vertex0,
-                                tri.vertex1,
-                                tri.vertex2,
-                                det_epsilon,
-                                0,
-                            )
-                        if tuv[0] < t_best:
-                            t_best = tuv[0]
-                            hit_u = tuv[1]
-                            hit_v = tuv[2]
-                            hit_slot = slot
+                    t, u, v, slot = test_leaf(
+                        tris, 0, first, count[s], origin, direction, t_min, t_best, variant
+                    )
+                    if slot >= 0:
+                        t_best = t
+                        hit_u = u
+                        hit_v = v
+                        hit_slot = slot
                     if any_hit != 0 and hit_slot >= 0:
                         done = True
             # interior children: push in reverse visit order, so the first pops first
@@ -328,12 +289,11 @@ def make_kernel(WIDTH: int):
         root_lo: wp.vec3,
         root_hi: wp.vec3,
         octant_order: int,
+        scale: float,
         origins: wp.array(dtype=wp.vec3),
         directions: wp.array(dtype=wp.vec3),
         t_max: wp.array(dtype=float),
-        det_epsilon: float,
-        watertight: int,
-        far_scale: float,
+        variant: Variant,
         any_hit: int,
         count: int,
         hits: wp.array(dtype=Hit),
@@ -344,6 +304,8 @@ def make_kernel(WIDTH: int):
         """One thread per ray; the 16-byte hit record (``tris`` in wide leaf order, ids from
         ``tri_index`` at the end); ``any_hit = 1`` stops at the first hit (shadow rays)."""
         i = wp.tid()
+        direction = directions[i]
+        t_min = interval_start(direction, scale)
         t, u, v, slot, n_visited, n_tested = traverse_wide(
             nodes,
             tris,
@@ -352,11 +314,10 @@ def make_kernel(WIDTH: int):
             root_hi,
             octant_order,
             origins[i],
-            directions[i],
+            direction,
+            t_min,
             t_max[i],
-            det_epsilon,
-            watertight,
-            far_scale,
+            variant,
             any_hit,
             overflow,
         )

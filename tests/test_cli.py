@@ -275,7 +275,7 @@ def test_unwritable_outputs_fail_before_any_work(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(compare, "run", no_work)
     monkeypatch.setattr(robust, "run", no_work)
     monkeypatch.setattr("bvhlab.cli.common.build_bvh", no_work)
-    monkeypatch.setattr("bvhlab.whitted.render", no_work)
+    monkeypatch.setattr("bvhlab.cli.render.render", no_work)
     rays = _rays_npz(tmp_path / "r.npz")
     commands = [
         ["trace", "article1", "--rays", rays, "--out", _blocked(tmp_path, "h.npz")],

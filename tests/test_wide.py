@@ -91,10 +91,10 @@ def test_numpy_orders_agree(layout):
     w = _tree("spiky:2000", layout)
     rays, t_ref = oracle_answers("spiky:2000")["random"]
     for order in ("distance",) + (("octant",) if w.width == 8 else ()):
-        assert oracle.agreement(wide.intersect(w, rays, order=order), t_ref).all()
+        assert oracle.agreement(wide.intersect(w, rays, child_order=order), t_ref).all()
     if w.width == 4:
         with pytest.raises(ValueError):
-            wide.intersect(w, rays, order="octant")
+            wide.intersect(w, rays, child_order="octant")
 
 
 def test_bad_input():
@@ -131,14 +131,15 @@ def test_warp_agrees_with_oracle_and_numpy(name, layout, backend):
 
     w = _tree(name, layout)
     for key, (rays, t_ref) in oracle_answers(name).items():
-        hits, visited, tested = warp_wide.intersect(w, rays, backend, counters=True)
+        hits = warp_wide.intersect(w, rays, backend=backend, counters=True)
         ok = oracle.agreement(hits, t_ref)
         assert ok.all(), f"{key}: {(~ok).sum()} rays disagree"
-        ref, ref_visited, ref_tested = wide.intersect(w, rays, counters=True)
+        ref = wide.intersect(w, rays, counters=True)
         if backend == "warp-cpu":  # CUDA may fuse multiply-adds: compare hits, not steps
-            assert np.array_equal(visited, ref_visited) and np.array_equal(tested, ref_tested)
+            assert np.array_equal(hits.nodes_visited, ref.nodes_visited)
+            assert np.array_equal(hits.tris_tested, ref.tris_tested)
             assert np.array_equal(hits.prim, ref.prim)
-        shadow = warp_wide.intersect(w, rays, backend, any_hit=True)
+        shadow = warp_wide.intersect(w, rays, backend=backend, any_hit=True)
         assert np.array_equal(shadow.hit, np.isfinite(t_ref)), key
 
 
@@ -156,7 +157,8 @@ def test_warp_octant_order_matches_numpy(layout):
 
     w = _tree("armadillo.tri", layout)
     rays, t_ref = oracle_answers("armadillo.tri")["random"]
-    hits, visited, tested = warp_wide.intersect(w, rays, counters=True, order="octant")
-    ref, ref_visited, ref_tested = wide.intersect(w, rays, counters=True, order="octant")
+    hits = warp_wide.intersect(w, rays, counters=True, child_order="octant")
+    ref = wide.intersect(w, rays, counters=True, child_order="octant")
     assert oracle.agreement(hits, t_ref).all()
-    assert np.array_equal(visited, ref_visited) and np.array_equal(tested, ref_tested)
+    assert np.array_equal(hits.nodes_visited, ref.nodes_visited)
+    assert np.array_equal(hits.tris_tested, ref.tris_tested)

@@ -19,6 +19,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", default=None)
     p.add_argument("--html", default="compare.html")
     p.add_argument("--backends", nargs="*", default=["numpy", "warp-cpu"], choices=BACKENDS)
+    p.add_argument(
+        "--layouts",
+        nargs="*",
+        default=[],
+        choices=["bvh4", "bvh8", "cwbvh"],
+        help="also rows for the binned tree collapsed into these wide layouts (bvhlab.wide)",
+    )
+    p.add_argument(
+        "--jobs", type=int, default=1, help="joblib workers for the untimed work (-1: all cores)"
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the grid's untimed work on the Dask cluster at ADDRESS (tcp://host:8786)",
+    )
     p.set_defaults(func=run)
 
 
@@ -39,14 +55,18 @@ def run(args: argparse.Namespace) -> int:
         if path:
             prepare_output(path)
     check_meshes(args.meshes)
-    compare.run(
+    rows = compare.run(
         args.meshes,
         size=args.size,
         refit_frames=args.frames,
         backends=tuple(args.backends),
         json_path=args.json,
         html_path=args.html,
+        n_jobs=args.jobs,
+        scheduler=args.scheduler,
+        layouts=tuple(args.layouts),
     )
+    print(compare.format_table(rows, tuple(args.backends)))
     for label, path in (("results", args.json), ("report", args.html)):
         if path:
             print(f"{label} -> {path}")

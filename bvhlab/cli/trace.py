@@ -9,7 +9,13 @@ import zipfile
 
 import numpy as np
 
-from bvhlab.cli.common import add_build_args, build_from_args, check_backend, check_build_args
+from bvhlab.cli.common import (
+    add_build_args,
+    add_intersect_arg,
+    build_from_args,
+    check_backend,
+    check_build_args,
+)
 from bvhlab.core.bvh import BVH
 from bvhlab.core.io import atomic_write, prepare_output
 from bvhlab.core.rays import Rays
@@ -28,6 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help=".npz to write t, prim, u, v")
     p.add_argument("--backend", choices=BACKENDS, default="numpy")
     p.add_argument("--layout", choices=LAYOUTS, default="bvh2", help="node layout (bvhlab.wide)")
+    add_intersect_arg(p)
     p.set_defaults(func=run)
 
 
@@ -79,13 +86,13 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"trace needs a BVH, got {type(bvh).__name__}")
     bvh = layout_of(bvh, args.layout)
     start = time.perf_counter()
-    hits = trace(bvh, rays, backend=args.backend)
+    hits = trace(bvh, rays, backend=args.backend, intersection=args.intersect)
     seconds = time.perf_counter() - start
     with atomic_write(out, "wb") as f:
         np.savez(f, t=hits.t, prim=hits.prim, u=hits.u, v=hits.v)
     print(
         f"{len(rays)} rays, {int(hits.hit.sum())} hits, {seconds * 1e3:.1f} ms "
-        f"({len(rays) / max(seconds, 1e-9) / 1e6:.3f} Mrays/s, {args.backend}, {args.layout}) "
-        f"-> {out}"
+        f"({len(rays) / max(seconds, 1e-9) / 1e6:.3f} Mrays/s, {args.backend}, "
+        f"{args.intersect}, {args.layout}) -> {out}"
     )
     return 0

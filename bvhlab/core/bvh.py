@@ -17,6 +17,9 @@ The node is exactly two float4 (min + left_first, max + tri_count), which is how
 
 from __future__ import annotations
 
+import json
+import os
+import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,14 +31,36 @@ NODE_DTYPE = np.dtype(
 )
 assert NODE_DTYPE.itemsize == 32
 
-#: Builders turn a node at this depth into a leaf, whatever its size: the traversal stack of the
-#: kernels holds MAX_DEPTH entries, and a near-first traversal never holds more than the depth.
-MAX_DEPTH = 64
+#: Tree depth cap: builders turn a node at this depth into a leaf, whatever its size. The
+#: traversal stack (numpy and kernels) holds MAX_TREE_DEPTH entries, and a traversal never holds
+#: more than the tree's depth. (Not the path depth of :mod:`bvhlab.whitted`.)
+MAX_TREE_DEPTH = 64
 #: Cost of one traversal step and of one triangle test in the tree's SAH cost (tinybvh's defaults).
+#: The builders' split and leaf tests use the same two numbers (cost rule ``"sah"``), so what a
+#: builder minimises is what :func:`sah_cost` reports.
 C_TRAV = 1.0
 C_INT = 1.0
+#: Cost rules by name, ``(c_trav, c_int)`` as a builder's split and leaf tests use them:
+#: ``"sah"`` is the tree's reported cost (split while ``C_TRAV A + C_INT (n_L A_L + n_R A_R)``
+#: beats ``C_INT n A``); ``"article3"`` is article 3's rule, C_trav = 0 in the split (split
+#: while ``n_L A_L + n_R A_R < n A``: leaves of about one triangle, twice the nodes).
+COST_RULES = {"sah": (C_TRAV, C_INT), "article3": (0.0, C_INT)}
+
+
+def cost_rule(name: str) -> tuple[float, float]:
+    """``(c_trav, c_int)`` of the cost rule ``name`` (a key of :data:`COST_RULES`)."""
+    try:
+        return COST_RULES[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"unknown cost rule {name!r}; choose from {', '.join(COST_RULES)}"
+        ) from None
+
+
 #: Index of the root; node ROOT + 1 is the unused padding slot.
 ROOT = 0
+#: Version of the npz layout written by :meth:`BVH.save`; :meth:`BVH.load` refuses others.
+SAVE_FORMAT = 1
 
 
 @dataclass(eq=False)
@@ -87,6 +112,8 @@ class BVH:
             "method": self.method,
             "params": dict(self.params),
             "triangles": len(self.mesh),
+            "references": len(self.tri_index),
+            "duplicated_references": len(self.tri_index) - len(self.mesh),
             "nodes": self.node_count,
             "leaves": int(leaves.sum()),
             "depth": int(self.depths().max()),
@@ -100,6 +127,91 @@ class BVH:
                 **{f"mesh.{k}": v for k, v in self.mesh.nbytes.items()},
             },
         }
+
+    def save(self, path) -> None:
+        """Write the tree and its mesh to ``path`` as an uncompressed ``.npz`` of the flat arrays.
+
+        Holds ``nodes`` (the 32-byte NODE_DTYPE records as they are), ``tri_index``, the mesh's
+        ``vertices`` and ``faces`` (and ``uv`` / ``normals`` when present) and a JSON header
+        (method, params, build time, mesh name, :data:`SAVE_FORMAT`). Written to a temporary file
+        in the same folder and renamed, so a failed write never leaves a partial file at ``path``.
+        """
+        path = os.fspath(path)
+        arrays = {
+            "nodes": self.nodes,
+            "tri_index": self.tri_index,
+            "vertices": self.mesh.vertices,
+            "faces": self.mesh.faces,
+        }
+        for key in ("uv", "normals"):
+            if getattr(self.mesh, key) is not None:
+                arrays[key] = getattr(self.mesh, key)
+        header = {
+            "format": SAVE_FORMAT,
+            "method": self.method,
+            "params": self.params,
+            "build_seconds": self.build_seconds,
+            "mesh_name": self.mesh.name,
+        }
+        arrays["header"] = np.array(json.dumps(header, default=_json_scalar))
+        folder = os.path.dirname(os.path.abspath(path))
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".bvh-", suffix=".npz")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+
+    @classmethod
+    def load(cls, path) -> BVH:
+        """Read a tree written by :meth:`save`; the arrays come back bit for bit.
+
+        Raises
+        ------
+        ValueError
+            When the file is not a bvhlab BVH file, has another format version, or its arrays
+            do not fit together (node layout, ``tri_index`` length).
+        """
+        path = os.fspath(path)
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                arrays = {key: f[key] for key in f.files}
+        except (OSError, ValueError) as err:
+            raise ValueError(f"{path}: not a BVH file written by BVH.save: {err}") from None
+        missing = {"header", "nodes", "tri_index", "vertices", "faces"} - set(arrays)
+        if missing:
+            raise ValueError(f"{path}: not a BVH file, missing {', '.join(sorted(missing))}")
+        header = json.loads(str(arrays["header"]))
+        if header.get("format") != SAVE_FORMAT:
+            raise ValueError(
+                f"{path}: BVH file format {header.get('format')}, this bvhlab reads {SAVE_FORMAT}"
+            )
+        if arrays["nodes"].dtype != NODE_DTYPE:
+            raise ValueError(f"{path}: nodes have dtype {arrays['nodes'].dtype}, not NODE_DTYPE")
+        try:
+            mesh = Mesh(
+                arrays["vertices"],
+                arrays["faces"],
+                uv=arrays.get("uv"),
+                normals=arrays.get("normals"),
+                name=header.get("mesh_name", "mesh"),
+            )
+        except ValueError as err:
+            raise ValueError(f"{path}: {err}") from None
+        if len(arrays["tri_index"]) != len(mesh):
+            raise ValueError(
+                f"{path}: tri_index has {len(arrays['tri_index'])} entries for {len(mesh)} triangles"
+            )
+        return cls(
+            mesh,
+            arrays["nodes"],
+            arrays["tri_index"],
+            header["method"],
+            params=header.get("params", {}),
+            build_seconds=float(header.get("build_seconds", 0.0)),
+        )
 
 
 def node_depths(nodes: np.ndarray) -> np.ndarray:
@@ -148,19 +260,34 @@ def check(bvh: BVH) -> None:
 
     Every triangle sits in exactly one leaf; every node's box contains its children's boxes and,
     for a leaf, its triangles; every node is reachable from the root exactly once.
+
+    A tree with spatial splits (``params["spatial_splits"]``, :mod:`bvhlab.sbvh`) holds
+    *references*: a triangle may sit in several leaves, each holding the part of it inside the
+    leaf box, so there every triangle sits in at least one leaf and each reference's triangle
+    box overlaps its leaf box.
     """
     nodes, mesh = bvh.nodes, bvh.mesh
     n_tri = len(mesh)
+    references = bool(bvh.params.get("spatial_splits"))
     assert nodes.dtype == NODE_DTYPE and nodes.dtype.itemsize == 32, "node layout"
-    assert len(bvh.tri_index) == n_tri, "tri_index length"
-    assert np.array_equal(np.sort(bvh.tri_index), np.arange(n_tri)), "tri_index is a permutation"
+    if references:
+        assert len(bvh.tri_index) >= n_tri, "tri_index length"
+        assert bvh.tri_index.max(initial=0) < max(n_tri, 1), "tri_index in range"
+        held = np.bincount(bvh.tri_index, minlength=n_tri)
+        assert np.all(held >= 1), "every triangle has a reference"
+    else:
+        assert len(bvh.tri_index) == n_tri, "tri_index length"
+        assert np.array_equal(np.sort(bvh.tri_index), np.arange(n_tri)), (
+            "tri_index is a permutation"
+        )
+    n_ref = len(bvh.tri_index)
     depth = bvh.depths()
     reached = depth >= 0
     assert reached[ROOT], "root reachable"
     if len(nodes) > 1:
         assert not reached[ROOT + 1], "padding node 1 is unused"
         assert reached[ROOT + 2 :].all(), "every node but 1 reachable"
-    assert depth.max() < MAX_DEPTH, f"depth {depth.max()} fits the traversal stack"
+    assert depth.max() < MAX_TREE_DEPTH, f"depth {depth.max()} fits the traversal stack"
     leaf = bvh.leaf_mask
     interior = reached & ~leaf
     kids = nodes["left_first"][interior].astype(np.int64)
@@ -172,15 +299,26 @@ def check(bvh: BVH) -> None:
         assert np.all(nodes["aabb_max"][child] <= nodes["aabb_max"][interior]), "child box inside"
     first = nodes["left_first"][leaf].astype(np.int64)
     count = nodes["tri_count"][leaf].astype(np.int64)
-    covered = np.zeros(n_tri + 1, np.int64)
+    covered = np.zeros(n_ref + 1, np.int64)
     np.add.at(covered, first, 1)
     np.add.at(covered, first + count, -1)
-    assert np.all(np.cumsum(covered)[:n_tri] == 1), "leaf ranges cover every slot exactly once"
+    assert np.all(np.cumsum(covered)[:n_ref] == 1), "leaf ranges cover every slot exactly once"
     # slot i of tri_index belongs to the leaf whose range holds it
-    slot_owner = np.empty(n_tri, np.int64)
+    slot_owner = np.empty(n_ref, np.int64)
     slots = np.repeat(first - (np.cumsum(count) - count), count) + np.arange(count.sum())
     slot_owner[slots] = np.repeat(np.flatnonzero(leaf), count)
     corners = mesh.corners[bvh.tri_index]
     tri_lo, tri_hi = corners.min(axis=1), corners.max(axis=1)
+    if references:
+        assert np.all(tri_lo <= nodes["aabb_max"][slot_owner]), "reference overlaps its leaf"
+        assert np.all(tri_hi >= nodes["aabb_min"][slot_owner]), "reference overlaps its leaf"
+        return
     assert np.all(tri_lo >= nodes["aabb_min"][slot_owner]), "leaf box contains its triangles"
     assert np.all(tri_hi <= nodes["aabb_max"][slot_owner]), "leaf box contains its triangles"
+
+
+def _json_scalar(value):
+    """numpy scalars in builder params (``np.int64(8)``) as plain JSON numbers."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} in BVH params is not JSON-serialisable")

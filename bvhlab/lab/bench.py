@@ -23,33 +23,25 @@ from pathlib import Path
 
 import numpy as np
 
-from bvhlab import refit, scenes, tlas
+from bvhlab import data, refit, scenes, tlas
 from bvhlab.backends.warp_trace import InstancedLaunch, Launch, _warp, cuda_available
 from bvhlab.builders import build_bvh
 from bvhlab.core.bvh import sah_cost
+from bvhlab.core.io import write_bytes
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
-from bvhlab.lab import peers
-from bvhlab.lab.plots import scatter_svg
+from bvhlab.lab import peers, plots
 from bvhlab.lab.raysets import incoherent_rays, shadow_rays
 from bvhlab.oracle import agreement, intersect_brute
 from bvhlab.render import render
 from bvhlab.scenes import worlds
 from bvhlab.scenes.shaded import whitted_scene
-from bvhlab.traverse import SERIES_DET_EPSILON, intersect
+from bvhlab.traverse import intersect
 
 log = logging.getLogger(__name__)
 
-#: The shared meshes (file names in the data folder). The one list in the package until the
-#: data registry (``bvhlab.data``) lands; tests/conftest.py still keeps its own copy.
-SHARED_MESHES = (
-    "armadillo.tri",
-    "bigben.tri",
-    "unity.tri",
-    "dragon.obj",
-    "teapot.obj",
-    "bunny.obj",
-)
+#: The shared meshes (file names), from the data registry (``bvhlab.data``).
+SHARED_MESHES = data.MESH_FILES
 #: The large procedural scene every mesh list ends with.
 BIG_SCENE = "icosphere:1300000"
 #: The shared mesh of the single-mesh benchmarks (numpy, detform).
@@ -151,7 +143,40 @@ def build(
         }
         rows.append(row)
         _notify(progress, "row", row)
+        if not big:  # the registry's further builders and the optimiser, beside binned 8
+            row["builders"] = _more_builders(mesh, b8, t_embree, progress)
     return rows
+
+
+def _more_builders(mesh, b8, t_embree, progress) -> dict:
+    """The registry's builders past the series (and binned 8 + reinsertion), one event
+    ``"builder"`` each: build time against Embree's, SAH cost against binned 8's, references."""
+    from bvhlab.builders import BUILDERS
+
+    out = {}
+    base = b8.stats()["sah_cost"]
+    extra = [(m, {}) for m in BUILDERS if m not in ("naive", "sah", "binned")]
+    for method, params in extra + [("binned", {"optimize": True})]:
+        label = method + ("+optimize" if params.get("optimize") else "")
+        start = time.perf_counter()
+        tree = build_bvh(mesh, method, **params)
+        seconds = time.perf_counter() - start
+        st = tree.stats()
+        curve = tree.params.get("optimize_costs")
+        out[label] = {
+            "builder": label,
+            "ms": 1e3 * seconds,
+            "x_embree": seconds / t_embree,
+            "sah_cost": st["sah_cost"],
+            "cost_vs_binned8": st["sah_cost"] / base,
+            "references": st["references"],
+            "extra_references": st["duplicated_references"] / len(mesh),
+            "nodes": st["nodes"],
+            "leaves": st["leaves"],
+            "rounds": len(curve) - 1 if curve else None,
+        }
+        _notify(progress, "builder", out[label])
+    return out
 
 
 #: The wide layouts (bvhlab.wide) measured as rows of ``bench trace``, beside the binary tree.
@@ -167,11 +192,11 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
         tree = trees[method]
 
         def prepare(rays, any_hit=False):
-            if layout != "bvh2":  # the wide layouts (bvhlab.wide), robust intersection
+            if layout != "bvh2":  # the wide layouts (bvhlab.wide)
                 from bvhlab.backends.warp_wide import WideLaunch
                 from bvhlab.wide import layout_of
 
-                launch = WideLaunch(layout_of(tree, layout), rays, backend, any_hit=any_hit)
+                launch = WideLaunch(layout_of(tree, layout), rays, backend=backend, any_hit=any_hit)
                 return (lambda: launch(n_threads)), (lambda: launch.result().t)
             if backend == "numpy":
                 last = {}
@@ -180,7 +205,7 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
                     last["t"] = intersect(tree, rays, any_hit=any_hit, threads=n_threads).t
 
                 return run, lambda: last["t"]
-            launch = Launch(tree, rays, backend, any_hit=any_hit)
+            launch = Launch(tree, rays, backend=backend, any_hit=any_hit)
             return (lambda: launch(n_threads)), (lambda: launch.result().t)
 
         return prepare
@@ -355,9 +380,10 @@ def numpy_traversal(
     for method in ("naive", "sah", "binned"):
         bvh = build_bvh(mesh, method)
         for order in ("near", "unordered"):
-            seconds, (hits, visited, tested) = _best_of(
+            seconds, hits = _best_of(
                 lambda: intersect(bvh, rays, order=order, counters=True, threads=threads), 1
             )
+            visited, tested = hits.nodes_visited, hits.tris_tested
             row = {
                 "mesh": mesh.name,
                 "method": method,
@@ -451,7 +477,7 @@ def animate(
                     [scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)]
                 )
                 rays = Rays.looking_at(bounds, size, size, direction=(0.3, 1.0, 0.8))
-                InstancedLaunch(top, rays, backend)(None).result()
+                InstancedLaunch(top, rays, backend=backend)(None).result()
                 if frame:
                     times.append(time.perf_counter() - start)
                     builds.append(top.build_seconds)
@@ -484,7 +510,10 @@ def detform(
     rays = Rays.looking_at(model.bounds, size, size)
     launches = {
         form: Launch(
-            tree, rays, "warp-cpu", det_epsilon=SERIES_DET_EPSILON, two_sided=form == "two-sided"
+            tree,
+            rays,
+            backend="warp-cpu",
+            intersection="mt-series-two-sided" if form == "two-sided" else "mt-series",
         )
         for form in ("abs", "two-sided")
     }
@@ -656,15 +685,18 @@ def whitted_error_svg(
         )
         for far in placements
     ]
-    return scatter_svg(
+    figure = plots.scatter(
         panels,
-        path,
-        "seconds per frame (log)",
-        f"PSNR (dB, capped at {PSNR_CAP_DB:g})",
-        f"Whitted scene {width}x{height}, depth {depth}: error against "
+        xlabel="seconds per frame (log)",
+        ylabel=f"PSNR (dB, capped at {PSNR_CAP_DB:g})",
+        title=f"Whitted scene {width}x{height}, depth {depth}: error against "
         f"numpy float64 with the default offset",
         log_x=True,
     )
+    svg = plots.figure_bytes(figure, "svg")
+    if path is not None:
+        write_bytes(path, svg)
+    return svg.decode("utf-8")
 
 
 def _oiio_rms(a: np.ndarray, b: np.ndarray) -> float:

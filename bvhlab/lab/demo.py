@@ -13,12 +13,13 @@ from collections.abc import Callable
 import numpy as np
 
 from bvhlab import shading, tlas
-from bvhlab.backends.warp_trace import intersect_instanced
 from bvhlab.builders import build_bvh
+from bvhlab.core.intersection import DEFAULT_INTERSECTION
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 from bvhlab.core.rays import Hits, Rays
 from bvhlab.scenes import worlds
+from bvhlab.trace import trace
 from bvhlab.traverse import intersect
 
 #: Direction towards the light of the demo's diffuse shading.
@@ -49,6 +50,7 @@ def compare_builders(
     scene: str = "spiky:100000",
     size: int = 512,
     progress: Callable[[str, dict], None] | None = None,
+    intersection: str = DEFAULT_INTERSECTION,
 ) -> dict:
     """Build ``scene`` with every builder of :data:`DEMO_METHODS`, trace ``size`` x ``size``
     camera rays on the numpy reference with counters.
@@ -68,7 +70,8 @@ def compare_builders(
         bvh = build_bvh(mesh, method)
         stats = bvh.stats()
         start = time.perf_counter()
-        hits, visited, tested = intersect(bvh, rays, counters=True, threads=None)
+        hits = intersect(bvh, rays, counters=True, intersection=intersection)
+        visited, tested = hits.nodes_visited, hits.tris_tested
         seconds = time.perf_counter() - start
         row = {
             "method": method,
@@ -93,6 +96,7 @@ def render_world(
     size: int = 512,
     backend: str = "warp-cpu",
     count: int | None = None,
+    intersection: str = DEFAULT_INTERSECTION,
 ) -> dict:
     """Render the instanced world ``name`` (one of :data:`WORLDS`; ``count`` instances where
     it takes one) with diffuse grey shading on ``backend``.
@@ -110,10 +114,7 @@ def render_world(
     bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])
     rays = Rays.looking_at(bounds, size, size, direction=(0.3, 1.0, 0.8))
     start = time.perf_counter()
-    if backend == "numpy":
-        hits = tlas.intersect(top, rays, threads=None)
-    else:
-        hits = intersect_instanced(top, rays, backend=backend)
+    hits = trace(top, rays, backend=backend, intersection=intersection)
     seconds = time.perf_counter() - start
     s = shading.surface_at(
         shading.Scene(top, tuple(WORLD_COLOUR), -1), hits, rays.origins, rays.directions
