@@ -20,6 +20,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--html", default="compare.html")
     p.add_argument("--backends", nargs="*", default=["numpy", "warp-cpu"], choices=BACKENDS)
     p.add_argument(
+        "--layouts",
+        nargs="*",
+        default=[],
+        choices=["bvh4", "bvh8", "cwbvh"],
+        help="also rows for the binned tree collapsed into these wide layouts (bvhlab.wide)",
+    )
+    p.add_argument(
         "--jobs", type=int, default=1, help="joblib workers for the untimed work (-1: all cores)"
     )
     p.add_argument(
@@ -57,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
         html_path=args.html,
         n_jobs=args.jobs,
         scheduler=args.scheduler,
+        layouts=tuple(args.layouts),
     )
     print(compare.format_table(rows, tuple(args.backends)))
     for label, path in (("results", args.json), ("report", args.html)):

@@ -19,7 +19,8 @@ from bvhlab.cli.common import (
 from bvhlab.core.bvh import BVH
 from bvhlab.core.io import atomic_write, prepare_output
 from bvhlab.core.rays import Rays
-from bvhlab.trace import BACKENDS, trace
+from bvhlab.trace import BACKENDS
+from bvhlab.wide import LAYOUTS, layout_of, trace
 
 #: The arrays a rays file must have, and the one it may have.
 REQUIRED_KEYS = ("origins", "directions")
@@ -32,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rays", required=True, help=".npz with origins, directions (N, 3), tmax (N,)")
     p.add_argument("--out", required=True, help=".npz to write t, prim, u, v")
     p.add_argument("--backend", choices=BACKENDS, default="numpy")
+    p.add_argument("--layout", choices=LAYOUTS, default="bvh2", help="node layout (bvhlab.wide)")
     add_intersect_arg(p)
     p.set_defaults(func=run)
 
@@ -82,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     bvh = build_from_args(args)
     if not isinstance(bvh, BVH):  # the API's trace() owns this check too (see the arch helper)
         raise ValueError(f"trace needs a BVH, got {type(bvh).__name__}")
+    bvh = layout_of(bvh, args.layout)
     start = time.perf_counter()
     hits = trace(bvh, rays, backend=args.backend, intersection=args.intersect)
     seconds = time.perf_counter() - start
@@ -90,6 +93,6 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"{len(rays)} rays, {int(hits.hit.sum())} hits, {seconds * 1e3:.1f} ms "
         f"({len(rays) / max(seconds, 1e-9) / 1e6:.3f} Mrays/s, {args.backend}, "
-        f"{args.intersect}) -> {out}"
+        f"{args.intersect}, {args.layout}) -> {out}"
     )
     return 0

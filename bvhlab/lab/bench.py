@@ -180,15 +180,25 @@ def _more_builders(mesh, b8, t_embree, progress) -> dict:
     return out
 
 
+#: The wide layouts (bvhlab.wide) measured as rows of ``bench trace``, beside the binary tree.
+WIDE_ROWS = ("bvh4", "bvh8", "cwbvh")
+
+
 def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
     """(name, prepare) pairs; prepare(rays, any_hit) -> run() -> t. Unavailable peers are
     logged and skipped."""
     trees = {"binned": binned_tree or build_bvh(mesh, "binned")}
 
-    def ours(backend, method, n_threads):
+    def ours(backend, method, n_threads, layout="bvh2"):
         tree = trees[method]
 
         def prepare(rays, any_hit=False):
+            if layout != "bvh2":  # the wide layouts (bvhlab.wide)
+                from bvhlab.backends.warp_wide import WideLaunch
+                from bvhlab.wide import layout_of
+
+                launch = WideLaunch(layout_of(tree, layout), rays, backend=backend, any_hit=any_hit)
+                return (lambda: launch(n_threads)), (lambda: launch.result().t)
             if backend == "numpy":
                 last = {}
 
@@ -210,6 +220,9 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
             for c in ("cubql", "lbvh", "sah", "median")
         ]
         ours_list = [(f"bvhlab warp-cuda ({m})", ours("warp-cuda", m, 1)) for m in trees]
+        ours_list += [
+            (f"bvhlab warp-cuda {lay}", ours("warp-cuda", "binned", 1, lay)) for lay in WIDE_ROWS
+        ]
     else:
         peer_list = [
             ("embreex (1 thread)", lambda: peers.embree(mesh)),
@@ -224,6 +237,11 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
             (f"bvhlab warp-cpu {threads} threads", ours("warp-cpu", "binned", threads)),
             ("bvhlab numpy", ours("numpy", "binned", threads)),
         ]
+        for lay in WIDE_ROWS:
+            ours_list += [
+                (f"bvhlab warp-cpu {lay} 1 thr", ours("warp-cpu", "binned", 1, lay)),
+                (f"bvhlab warp-cpu {lay} {threads} thr", ours("warp-cpu", "binned", threads, lay)),
+            ]
         tail = [("trimesh python (small set)", lambda: peers.trimesh_python(mesh))]
     engines = []
     for name, make in peer_list:

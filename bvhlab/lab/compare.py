@@ -324,6 +324,7 @@ def run(
     scheduler: str | None = None,
     warp_references: bool = True,
     progress: bool = True,
+    layouts: Sequence[str] = (),
 ) -> list[dict]:
     """Measure every setting of :func:`settings` on every mesh; returns the rows.
 
@@ -381,6 +382,7 @@ def run(
                     warp_references,
                     host,
                     stamp,
+                    layouts,
                 )
             except Exception as err:  # reported below, after what finished is written
                 failed = (index, name, err)
@@ -402,7 +404,18 @@ def run(
 
 
 def _run_mesh(
-    name, grid, size, backends, n_jobs, dask, progress, keep_counts, warp_references, host, stamp
+    name,
+    grid,
+    size,
+    backends,
+    n_jobs,
+    dask,
+    progress,
+    keep_counts,
+    warp_references,
+    host,
+    stamp,
+    layouts=(),
 ) -> tuple[list[dict], dict]:
     """One mesh's rows: pass 1 (oracle, untimed cells) in parallel, then the timings one by one."""
     from joblib import delayed
@@ -430,12 +443,64 @@ def _run_mesh(
         if picture is not None:
             counts[(row["mesh"], setting.label)] = picture
         rows.append({**row, **timed, "host": host, "versions": stamp})
+    rows += [
+        {**r, "host": host, "versions": stamp}
+        for r in wide_rows(name, size, t_ref, backends, layouts)
+    ]
     if warp_references:
         rows += [
             {**r, "host": host, "cell_host": host, "versions": stamp}
             for r in warp_reference(name, size, t_ref)
         ]
     return rows, counts
+
+
+def wide_rows(
+    name: str, size: int, t_ref: np.ndarray, backends: Sequence[str], layouts: Sequence[str]
+) -> list[dict]:
+    """The binned 8 tree collapsed into each wide layout (:mod:`bvhlab.wide`): build + collapse
+    time, the wide tree's SAH cost, wide nodes and triangles a ray, Mr/s, the tree's own bytes
+    a triangle (as for the binary rows: no triangle records) and oracle agreement."""
+    from bvhlab import wide
+
+    mesh = _mesh(name)
+    rays = _rays(mesh, size)
+    out = []
+    sample = _sample(len(rays))
+    for layout in layouts:
+        w = wide.collapse(build_bvh(mesh, "binned"), layout)
+        stats = w.stats()
+        hits = wide.intersect(w, rays, counters=True)
+        speeds, agree, error = {}, {}, {}
+        for backend in backends:
+            t = wide.trace(w, rays[sample], backend=backend).t
+            agree[backend], error[backend] = _distance_error(np.asarray(t, np.float64), t_ref)
+            best = np.inf
+            for _ in range(TIMING_REPEATS):
+                start = time.perf_counter()
+                wide.trace(w, rays, backend=backend)
+                best = min(best, time.perf_counter() - start)
+            speeds[backend] = len(rays) / best / 1e6
+        out.append(
+            {
+                "mesh": mesh.name,
+                "source": name,
+                "setting": f"binned 8 -> {layout}",
+                "triangles": len(mesh),
+                "build_ms": stats["build_ms"] + stats["collapse_ms"],
+                "sah_cost": stats["sah_cost"],
+                "nodes_per_ray": float(hits.nodes_visited.mean()),
+                "tris_per_ray": float(hits.tris_tested.mean()),
+                "mrays_per_s": speeds,
+                "bytes_per_triangle": sum(v for k, v in stats["bytes"].items() if k != "tris")
+                / len(mesh),
+                "agreement": min(agree.values()) if agree else float("nan"),
+                "agreement_by_backend": agree,
+                "max_rel_t_error": error,
+                "cell_host": socket.gethostname(),
+            }
+        )
+    return out
 
 
 def without_timings(rows: Sequence[dict]) -> list[dict]:
