@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from bvhlab.core.bvh import BVH
 from bvhlab.core.mesh import Mesh
@@ -94,7 +95,7 @@ class Instances:
         self.world_bounds = np.stack([world.min(axis=1), world.max(axis=1)], axis=1)
 
     @classmethod
-    def of(cls, bvh: BVH, transforms) -> Instances:
+    def of(cls, bvh: BVH, transforms: ArrayLike) -> Instances:
         """Copies of one BLAS."""
         m = np.asarray(transforms, np.float64)
         m = m[None] if m.ndim == 2 else m
@@ -127,24 +128,41 @@ class Instances:
         return Mesh.from_triangles(out, name="flattened")
 
 
-def translation(offset) -> np.ndarray:
+def translation(offset: ArrayLike) -> np.ndarray:
     """(4, 4) translation by ``offset``."""
     m = np.eye(4)
     m[:3, 3] = offset
     return m
 
 
-def rotation(axis, angle: float) -> np.ndarray:
-    """(4, 4) rotation by ``angle`` radians about ``axis`` (Rodrigues)."""
+def rotation(axis: ArrayLike, angle: ArrayLike) -> np.ndarray:
+    """Rotation by ``angle`` radians about ``axis`` (Rodrigues: ``I + sin K + (1 - cos) K^2``).
+
+    Parameters
+    ----------
+    axis : (3,) float
+        Any non-zero length.
+    angle : float or (K,) float array
+        Radians, counter-clockwise seen from the tip of ``axis``.
+
+    Returns
+    -------
+    (4, 4) float64 for a scalar ``angle``, (K, 4, 4) for an array of them (one per instance:
+    the turn about y of the article 6, 7 and 10 scenes is ``rotation([0, 1, 0], angles)``).
+    """
     k = np.asarray(axis, np.float64)
+    if k.shape != (3,) or not np.linalg.norm(k) > 0:
+        raise ValueError(f"a rotation axis is a non-zero (3,) vector, got {axis!r}")
     k = k / np.linalg.norm(k)
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    m = np.eye(4)
-    m[:3, :3] = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+    a = np.asarray(angle, np.float64)
+    s, c = np.sin(a)[..., None, None], np.cos(a)[..., None, None]
+    m = np.broadcast_to(np.eye(4), a.shape + (4, 4)).copy()
+    m[..., :3, :3] = np.eye(3) + s * K + (1 - c) * (K @ K)
     return m
 
 
-def scaling(factors) -> np.ndarray:
+def scaling(factors: ArrayLike) -> np.ndarray:
     """(4, 4) scaling by ``factors`` (3,) or a scalar; negative factors mirror."""
     m = np.eye(4)
     m[[0, 1, 2], [0, 1, 2]] = np.broadcast_to(np.asarray(factors, np.float64), 3)
