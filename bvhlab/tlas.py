@@ -121,12 +121,15 @@ def _morton(centres: np.ndarray) -> np.ndarray:
     return code
 
 
-def agglomerate(lo: np.ndarray, hi: np.ndarray, window: int = WINDOW):
+def agglomerate(
+    lo: np.ndarray, hi: np.ndarray, window: int = WINDOW, *, rounds: list | None = None
+):
     """Agglomerative clustering of boxes (P, 3) into a binary tree.
 
     Returns ``(left, right, box_lo, box_hi)`` over 2P - 1 tree nodes: nodes 0..P-1 are the
     leaves (primitive i is node i), the others interior with children ``left``/``right``; the
-    last node is the root.
+    last node is the root. Where ``rounds`` is a list, the ids of the nodes each round made are
+    appended to it (one int64 array a round; see :func:`merge_rounds`).
     """
     n = len(lo)
     total = 2 * n - 1
@@ -160,6 +163,8 @@ def agglomerate(lo: np.ndarray, hi: np.ndarray, window: int = WINDOW):
         j = best[i]
         new = next_id + np.arange(len(i))
         next_id += len(i)
+        if rounds is not None:
+            rounds.append(new)
         left[new], right[new] = active[i], active[j]
         box_lo[new] = np.minimum(box_lo[active[i]], box_lo[active[j]])
         box_hi[new] = np.maximum(box_hi[active[i]], box_hi[active[j]])
@@ -167,6 +172,24 @@ def agglomerate(lo: np.ndarray, hi: np.ndarray, window: int = WINDOW):
         merged[i] = merged[j] = True
         active = np.concatenate([active[~merged], new])
     return left, right, box_lo, box_hi
+
+
+# --------------------------------------------------------------------------------------------
+# teaching view (tutorial 06): the merges of each round
+
+
+def merge_rounds(lo: np.ndarray, hi: np.ndarray, window: int = WINDOW) -> tuple[tuple, list]:
+    """:func:`agglomerate` of boxes ``lo``, ``hi`` (P, 3) and the merges of each of its rounds.
+
+    Returns ``(tree, rounds)``: ``tree`` is agglomerate's ``(left, right, box_lo, box_hi)``,
+    ``rounds`` a list of (M_r,) int64 arrays, the ids of the clusters that round ``r`` made
+    (their boxes are ``box_lo[ids]``, ``box_hi[ids]``).
+    """
+    rounds: list = []
+    tree = agglomerate(
+        np.asarray(lo, np.float32), np.asarray(hi, np.float32), window, rounds=rounds
+    )
+    return tree, rounds
 
 
 def flatten(left, right, box_lo, box_hi):

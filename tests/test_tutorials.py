@@ -147,3 +147,40 @@ def test_site_builds(tmp_path):
     assert sphinx_cmd.build_main(["-W", "-q", "-b", "html", str(docs), str(out)]) == 0
     page = (out / "tutorials" / "01_basics.html").read_text()
     assert "<img" in page, "the executed notebook's figures are on its page"
+
+
+# ---- notebooks 06-11 (tutor2) ----
+def _wrong_best_match(lo, hi):
+    # greedy: merges the first cluster with its best match without asking whether it agrees
+    from bvhlab.core.bvh import box_area
+
+    n = len(lo)
+    left, right = np.full(2 * n - 1, -1), np.full(2 * n - 1, -1)
+    box_lo, box_hi = np.concatenate([lo, lo[:-1]]), np.concatenate([hi, hi[:-1]])
+    active = list(range(n))
+    for new in range(n, 2 * n - 1):
+        a, others = active[0], active[1:]
+        area = box_area(
+            np.minimum(box_lo[a], box_lo[others]), np.maximum(box_hi[a], box_hi[others])
+        )
+        b = others[int(np.argmin(area))]
+        left[new], right[new] = a, b
+        box_lo[new], box_hi[new] = (
+            np.minimum(box_lo[a], box_lo[b]),
+            np.maximum(box_hi[a], box_hi[b]),
+        )
+        active = [c for c in active if c not in (a, b)] + [new]
+    return left, right, box_lo, box_hi
+
+
+#: the cases of notebooks 06-11 (parametrized here: CASES above was read at import)
+CASES_0611 = {
+    "best_match_loop": (solutions.best_match_loop, _wrong_best_match),
+    "cheapest_window": (None, lambda right: 2 * right),
+}
+CASES.update(CASES_0611)
+
+
+@pytest.mark.parametrize("name", sorted(CASES_0611))
+def test_check_0611_passes_right_and_fails_wrong(name):
+    test_check_passes_right_and_fails_wrong(name)

@@ -1,37 +1,261 @@
 # %% [markdown]
-# # Stage 6: a TLAS over many instances (article 6)
+# # 6. A TLAS over many instances: agglomerative clustering
 #
-# A top-level tree over the instances' world boxes is rebuilt every frame when instances move.
-# Article 6 builds it by agglomerative clustering: repeatedly merge the two clusters that are
-# each other's best match (the smallest box around both). bvhlab looks for matches among
-# neighbours in Morton order and merges all mutual pairs of a round at once.
+# *After part 6 of "How to build a BVH". You will write the article's best-match loop and check
+# that it finds the same tree as `bvhlab.tlas.agglomerate`; then measure what the loop costs, why
+# bvhlab (and the PLOC kernels of `bvhlab.gpu_build`) search only a window of neighbours, and why
+# the agglomerative tree comes out costlier than a binned SAH one. The scene is the article's:
+# 256 instances of one mesh that move every frame.*
+#
+# Stage 5 put a hand-made top-level tree (TLAS) over two instances. With hundreds of moving
+# instances, the TLAS must be built by program, and rebuilt every frame, since the instances'
+# world boxes move. The BLASes stay as they are; only the top changes, and its input is tiny:
+# one box per instance, not one per triangle.
+#
+# ## Bottom-up: the best-match loop
+#
+# The builders of stages 1 to 3 work top-down, splitting a node in two. Article 6 goes the other
+# way, after Walter et al. (2008): start with every instance box as a cluster of its own, and
+# repeatedly merge two clusters into one, until one is left (the root). Which two? For a
+# cluster $A$, its **best match** is the cluster whose union with $A$ has the least surface area,
+#
+# $$\operatorname{best}(A) = \arg\min_{B \neq A} \; \operatorname{area}\bigl(\beta(A) \cup \beta(B)\bigr),$$
+#
+# and two clusters are merged when they are each other's best match. The article walks a chain
+# of best matches until it finds such a pair:
+#
+# ```
+# A = any cluster;  B = best(A)
+# while more than one cluster is left:
+#     C = best(B)
+#     if C == A:   merge A and B into a new cluster N;  A = N;  B = best(A)
+#     else:        A = B;  B = C          # B prefers C: follow the chain
+# ```
+#
+# The chain always ends: along it the union areas never grow, so it cannot cycle through more
+# than two clusters. Each `best` call scans all $k$ clusters still left, $O(k)$ area
+# evaluations. There are $N - 1$ merges; with a short chain between merges the build costs
+# $\sum_k O(k) = O(N^2)$, and where chains grow long (up to $k$ steps) it approaches $O(N^3)$.
+# For 256 instances that is tens of thousands of area evaluations a frame; for the 11,042
+# dragons of notebook 10 it is hopeless.
+#
+# Why is this a good tree at all? The SAH of stage 2 weighs every node by its area, and the loop
+# keeps the area of every new node as small as it can be at the moment of merging: the same
+# idea as the SAH, applied greedily from the leaves up.
 
 # %%
+import time
+
+import helpers
+import matplotlib.pyplot as plt
 import numpy as np
-from helpers import show  # sRGB, labelled panels (tutorials/helpers.py)
+import solutions
+from checks import WINDOWS_06, check
+from helpers import show_source
 
 import bvhlab
-from bvhlab import binned, tlas
+from bvhlab import binned, gpu_build, tlas
 from bvhlab.scenes import worlds
 
-# %%
-blas = binned.build(bvhlab.load("icosphere:2000"))
-for method in tlas.METHODS:
-    top = tlas.build(worlds.article6(0.0, blas=blas), method)
-    print(f"{method:14s} {top.build_seconds * 1e3:.1f} ms, SAH cost {top.sah_cost():.2f}")
-
-# %%
-from bvhlab.backends.warp_trace import intersect_instanced
-
-scene = worlds.article6(0.5, blas=blas)
-top = tlas.build(scene)
-bounds = np.stack([scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)])
-rays = bvhlab.Rays.looking_at(bounds, 256, 256, direction=(0.3, 1.0, 0.8))
-hits = intersect_instanced(top, rays)  # warp kernels on the CPU
-img = np.where(hits.hit, 0.3 + 0.7 * (hits.inst % 5) / 4, 0).reshape(256, 256)
-show(np.repeat(img[..., None], 3, axis=2), "tlas")
+blas = binned.build(bvhlab.load("icosphere:500"))
+world = worlds.article6(0.5, blas=blas)
+lo = world.world_bounds[:, 0].astype(np.float32)
+hi = world.world_bounds[:, 1].astype(np.float32)
+print(f"{len(world)} instances of a {len(blas.mesh)}-triangle BLAS; "
+      f"world box {lo.min(0).round(1)} .. {hi.max(0).round(1)}")
 
 # %% [markdown]
-# ## Exercise
+# ### Your turn: the best-match loop
 #
-# Time 30 frames of `worlds.article6(t)`: which share of a frame is the TLAS build?
+# Write `best_match_loop(lo, hi)` for boxes `lo`, `hi` of shape $(P, 3)$. Number the clusters as
+# `tlas.agglomerate` does: the boxes are clusters $0 \ldots P-1$, the $k$-th merge makes cluster
+# $P + k$, and you return four arrays over the $2P-1$ clusters: `left`, `right` (the two merged
+# clusters, $-1$ for a box) and `box_lo`, `box_hi`. Keep a Python list of the clusters still
+# active (a loop over merges is fine for a few hundred boxes); `bvhlab.core.bvh.box_area(lo, hi)`
+# gives the half area of boxes. The check runs your loop on 48 random boxes and compares its
+# clusters with bvhlab's.
+
+# %%
+def best_match_loop(lo, hi):
+    """Article 6's agglomerative build: (left, right, box_lo, box_hi) over 2P - 1 clusters."""
+    # your code here
+    return None
+
+
+check("best_match_loop", best_match_loop)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.best_match_loop)
+
+# %%
+check("best_match_loop", solutions.best_match_loop)
+
+# %% [markdown]
+# The check compares your tree with `tlas.agglomerate(lo, hi, window=P)`, which merges **every**
+# mutual pair of a round at once instead of one pair at a time, and still finds the same
+# clusters. That is no accident: if $A$ and $B$ are each other's best match, merging a different
+# pair elsewhere cannot change that, because a union with a merged cluster $A' \cup B'$ is never
+# smaller than with $A'$ alone. So mutual pairs can be merged in any order, or all together.
+#
+# ## What the loop costs
+#
+# Count the area evaluations of the article's loop as the number of boxes grows (random boxes),
+# against bvhlab's rounds: each round sorts the clusters along a Morton curve (the
+# space-filling order of stage 9's LBVH) and lets each one look only at its `WINDOW` = 8
+# neighbours on either side, so a round costs $16k$ evaluations.
+
+# %%
+rng = np.random.default_rng(0)
+sizes, article, windowed = [16, 32, 64, 128, 256, 512], [], []
+for n in sizes:
+    centre = rng.uniform(-10, 10, (n, 3)).astype(np.float32)
+    half = rng.uniform(0.2, 1.0, (n, 3)).astype(np.float32)
+    stats = {}
+    solutions.best_match_loop(centre - half, centre + half, stats)
+    article.append(stats["evaluations"])
+    _, rounds = tlas.merge_rounds(centre - half, centre + half)
+    left_after = n - np.cumsum([0] + [len(r) for r in rounds[:-1]])
+    windowed.append(int((2 * np.minimum(tlas.WINDOW, left_after - 1) * left_after).sum()))
+fig, ax = plt.subplots(figsize=(6.5, 4))
+ax.loglog(sizes, article, "o-", label="article 6: best-match loop")
+ax.loglog(sizes, windowed, "s-", label=f"bvhlab: rounds, window {tlas.WINDOW}")
+s = np.array(sizes, float)
+ax.loglog(s, article[0] * (s / s[0]) ** 2, "k--", lw=1, label=r"$\propto N^2$")
+ax.loglog(s, article[0] * (s / s[0]) ** 3, "k:", lw=1, label=r"$\propto N^3$")
+ax.set(xlabel="boxes N", ylabel="union areas evaluated", title="the cost of building a TLAS")
+ax.set_xticks(sizes, [str(n) for n in sizes], minor=False)
+ax.xaxis.set_minor_formatter(plt.NullFormatter())
+ax.legend()
+plt.show()
+print(dict(zip(sizes, article)))
+
+# %% [markdown]
+# The article's loop follows the $N^2$ line: on boxes scattered at random the chains between
+# merges stay short, so the $N^3$ worst case does not show. bvhlab's windowed rounds grow linearly (times a $\log N$ for the
+# sorts, not counted here), so at 512 boxes they already do far less work. The price: a
+# cluster's true best match may lie outside its window, so the windowed tree is a slightly
+# different one. The GPU builders take the same road: **PLOC** (`gpu_build.ploc`,
+# `gpu_build.tlas(method="ploc")`, Meister and Bittner 2018) is exactly this, one thread per
+# cluster searching a radius of neighbours in Morton order, every mutual pair of a round
+# merged in parallel; **LBVH** (`method="lbvh"`) skips the search and splits the Morton order
+# at its highest differing bit.
+#
+# ## The merges, round by round
+#
+# Here are bvhlab's rounds on the article's grid, seen from above: in grey the 256 instance
+# boxes, in red the clusters a round made, in blue the clusters of earlier rounds still waiting
+# for a partner.
+
+# %%
+(left, right, box_lo, box_hi), rounds = tlas.merge_rounds(lo, hi)
+made = np.full(len(left), -1)  # the round that made each cluster (-1: an instance box)
+for r, ids in enumerate(rounds):
+    made[ids] = r
+used = np.full(len(left), len(rounds))  # the round that merged it into a parent
+inner = np.flatnonzero(left >= 0)
+used[left[inner]], used[right[inner]] = made[inner], made[inner]
+show_rounds = [0, 2, 6, len(rounds) - 3]
+fig, axes = plt.subplots(1, 4, figsize=(15, 4.2), sharey=True)
+for ax, r in zip(axes, show_rounds):
+    for b0, b1 in zip(lo, hi):
+        ax.add_patch(plt.Rectangle((b0[0], b0[2]), b1[0] - b0[0], b1[2] - b0[2], fill=False,
+                                   ec="0.8", lw=0.5))
+    alive = np.flatnonzero((made < r) & (used > r) & (made >= 0))
+    for ids, colour, width in ((alive, "tab:blue", 0.7), (rounds[r], "tab:red", 1.4)):
+        for k in ids:
+            ax.add_patch(plt.Rectangle((box_lo[k, 0], box_lo[k, 2]),
+                                       *(box_hi[k] - box_lo[k])[[0, 2]], fill=False, ec=colour,
+                                       lw=width))
+    ax.set(aspect="equal", xlim=(lo[:, 0].min() - 1, hi[:, 0].max() + 1),
+           ylim=(lo[:, 2].min() - 1, hi[:, 2].max() + 1), xlabel="x",
+           title=f"round {r + 1}: {len(rounds[r])} merges (red)")
+axes[0].set_ylabel("z")
+plt.show()
+print(f"{len(rounds)} rounds; merges per round: {[len(r) for r in rounds]}")
+
+# %% [markdown]
+# Fewer pairs merge in the first round than you might expect (25 of 128 possible): on a regular
+# grid each box has four neighbours at almost the same distance, and only where the bobbing in
+# $y$ and the spin make two boxes clearly prefer each other is a pair mutual. Each merge makes
+# new, larger clusters whose best matches are clear, so the later rounds keep merging 20 to 30
+# pairs, then fewer as few clusters are left, and the last rounds join a few large regions. The
+# number of rounds (20) is close to the tree's depth, not to the 255 merges: that is what makes
+# the method parallel.
+#
+# ## The cost gap: agglomerative against binned SAH
+#
+# Every builder below puts exactly one instance in each leaf, so all trees have the same
+# $2N = 512$ nodes (with the unused node 1), and their SAH costs compare fairly.
+
+# %%
+rows = []
+candidates = {
+    "agglomerative, window 8": lambda: tlas.build(world, "agglomerative"),
+    "agglomerative, all boxes": lambda: tlas.TLAS(world, *tlas.flatten(*tlas.agglomerate(
+        lo, hi, window=len(lo))), tlas.prim_bits(world), "agglomerative", 0.0),
+    "PLOC (warp-cpu)": lambda: gpu_build.tlas(world, method="ploc"),
+    "LBVH (warp-cpu)": lambda: gpu_build.tlas(world, method="lbvh"),
+    "binned SAH": lambda: tlas.build(world, "binned"),
+}
+for name, make in candidates.items():
+    top = make()
+    leaves = int((top.nodes["tri_count"] > 0).sum())
+    rows.append({"TLAS builder": name, "nodes": len(top.nodes), "leaves": leaves,
+                 "SAH cost": top.sah_cost()})
+helpers.table(rows)
+
+# %%
+fig, ax = plt.subplots(figsize=(7, 3.2))
+ax.barh([r["TLAS builder"] for r in rows], [r["SAH cost"] for r in rows], color="tab:blue")
+ax.invert_yaxis()
+ax.set(xlabel="SAH cost of the TLAS (lower is better)", title="256 instances, time 0.5")
+for k, r in enumerate(rows):
+    ax.text(r["SAH cost"], k, f" {r['SAH cost']:.2f}", va="center")
+ax.set_xlim(0, 1.2 * max(r["SAH cost"] for r in rows))
+plt.show()
+
+# %% [markdown]
+# The binned SAH tree is the cheapest by a clear margin, and searching **all** boxes instead of
+# a window does not close the gap. Since the node counts are equal, the gap is not about leaf
+# sizes: it is the heuristic. The best-match rule is greedy twice over. It makes every merge as
+# small as it can be *now*, never asking whether a slightly larger pair would leave better
+# pairs for later; and it never looks at the SAH itself, which weighs a node's area by what lies
+# below it. On a regular grid this hurts: neighbours in $x$ and in $z$ are almost equally good
+# matches, so the clusters grow in ragged shapes that overlap, while the top-down binned
+# builder cuts the grid cleanly in half, then in quarters. LBVH is the worst: its Morton splits
+# ignore the boxes' sizes. So why do builders use agglomeration at all? Because it is fast and
+# parallel (the windowed rounds, PLOC on the GPU), and on scenes less regular than a grid the
+# gap shrinks; the lesson is to **measure** the tree, not trust the name. (The "Warp CUDA
+# warning" above only says that warp found no GPU here: the PLOC and LBVH kernels ran on
+# warp-cpu, and build the same trees there.)
+#
+# ## Exercise: the cheapest window
+#
+# A wider window finds truer best matches. Does it find cheaper trees? Build the TLAS over
+# `world` with `tlas.agglomerate(lo, hi, window=w)` for every `w` in `WINDOWS_06` (turn the
+# result into nodes with `tlas.flatten` and into a `tlas.TLAS(world, nodes, index,
+# tlas.prim_bits(world), "agglomerative", 0.0)` for its `sah_cost()`), and pass the window with
+# the lowest SAH cost.
+
+# %%
+print("windows to try:", WINDOWS_06)
+answer = None  # your window here
+
+check("cheapest_window", answer)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+costs = {}
+for w in WINDOWS_06:
+    nodes, index = tlas.flatten(*tlas.agglomerate(lo, hi, window=w))
+    costs[w] = tlas.TLAS(world, nodes, index, tlas.prim_bits(world), "agglomerative", 0.0).sah_cost()
+print({w: round(c, 3) for w, c in costs.items()})
+show_source(solutions.cheapest_window)
+
+# %%
+check("cheapest_window", solutions.cheapest_window(costs))
+
+# %% [markdown]
+# The costs go up and down with the window: the widest window (the article's exact best
+# matches) is not the cheapest. That is the greedy heuristic again: a "better" best match at one
+# merge can leave worse pairs for the merges after it. Windows of 8 and 16 come within about 5%
+# of the cheapest tree for a fraction of the search, which is why bvhlab uses 8.

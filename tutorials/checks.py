@@ -486,3 +486,76 @@ def _check_world_box(f):
         False,
         f"yours {lo.round(3)}..{hi.round(3)}, expected {want[0].round(3)}..{want[1].round(3)}",
     )
+
+
+# ---- notebooks 06-11 (tutor2) ----
+# ---------------------------------------------------------------------------------------------
+# 06 tlas
+
+
+@_register("best_match_loop", "best_match_loop(lo, hi) -> (left, right, box_lo, box_hi)")
+def _check_best_match(f):
+    import solutions
+
+    from bvhlab import tlas
+
+    rng = np.random.default_rng(6)
+    centre = rng.uniform(-5, 5, (48, 3)).astype(np.float32)
+    half = rng.uniform(0.1, 1.0, (48, 3)).astype(np.float32)
+    lo, hi = centre - half, centre + half
+    left, right, box_lo, box_hi = (np.asarray(x) for x in f(lo.copy(), hi.copy()))
+    if len(left) != 2 * len(lo) - 1:
+        return False, f"{len(left)} nodes: a binary tree over 48 boxes has 95 (47 merges)"
+    want_left, want_right, want_lo, want_hi = tlas.agglomerate(lo, hi, window=len(lo))
+    if not np.allclose(box_lo[-1], want_lo[-1]) or not np.allclose(box_hi[-1], want_hi[-1]):
+        return False, "the last node (the root) does not bound all 48 boxes"
+    got, want = solutions.tree_clusters(left, right), solutions.tree_clusters(want_left, want_right)
+    if got != want:
+        return (
+            False,
+            f"{len(got - want)} of your 47 clusters are not in the best-match tree: merge A and "
+            "B only when B's best match is A again",
+        )
+    return True, "the same 47 clusters as tlas.agglomerate with a window over all boxes"
+
+
+#: Notebook 06's exercise: the windows tried, on the article-6 grid at this time.
+WINDOWS_06 = (1, 2, 4, 8, 16, 64, 255)
+TIME_06 = 0.5
+
+
+def _window_costs():
+    from bvhlab import tlas
+    from bvhlab.scenes import worlds
+
+    world = worlds.article6(TIME_06, blas=binned.build(bvhlab.load("icosphere:500")))
+    lo = world.world_bounds[:, 0].astype(np.float32)
+    hi = world.world_bounds[:, 1].astype(np.float32)
+    costs = {}
+    for window in WINDOWS_06:
+        nodes, index = tlas.flatten(*tlas.agglomerate(lo, hi, window=window))
+        costs[window] = tlas.TLAS(world, nodes, index, 32, "agglomerative", 0.0).sah_cost()
+    return costs
+
+
+def _cheapest_window():
+    costs = _window_costs()
+    return min(costs, key=costs.get)
+
+
+@_register(
+    "cheapest_window",
+    "the window of WINDOWS_06 whose TLAS over worlds.article6(TIME_06) costs least",
+    answer=_cheapest_window,
+)
+def _check_cheapest_window(answer):
+    costs = _window_costs()
+    want = min(costs, key=costs.get)
+    if answer == want:
+        return (
+            True,
+            f"window {want}: SAH cost {costs[want]:.3f}, cheaper than the widest window's {costs[255]:.3f}",
+        )
+    if answer not in costs:
+        return False, f"{answer} is not one of the windows tried {WINDOWS_06}"
+    return False, f"window {answer} costs {costs[answer]:.3f}; one window gives less"

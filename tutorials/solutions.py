@@ -274,3 +274,65 @@ def world_box(box_min, box_max, transform):
     )
     world = corners @ np.asarray(transform)[:3, :3].T + np.asarray(transform)[:3, 3]
     return world.min(axis=0), world.max(axis=0)
+
+
+# ---- notebooks 06-11 (tutor2) ----
+# ---------------------------------------------------------------------------------------------
+# 06 tlas
+
+
+def best_match_loop(lo, hi, stats=None):
+    """Article 6's agglomerative TLAS build over boxes ``lo``, ``hi`` (P, 3).
+
+    Returns ``(left, right, box_lo, box_hi)`` as :func:`bvhlab.tlas.agglomerate`: nodes 0..P-1
+    are the boxes, node P + k the k-th merge. ``stats["evaluations"]`` (where given) counts the
+    union areas computed: the loop's cost.
+    """
+    from bvhlab.core.bvh import box_area
+
+    n = len(lo)
+    left, right = np.full(2 * n - 1, -1), np.full(2 * n - 1, -1)
+    box_lo = np.concatenate([lo, np.empty((n - 1, 3), lo.dtype)])
+    box_hi = np.concatenate([hi, np.empty((n - 1, 3), hi.dtype)])
+    active = list(range(n))
+
+    def find_best_match(a):
+        others = [c for c in active if c != a]
+        area = box_area(
+            np.minimum(box_lo[a], box_lo[others]), np.maximum(box_hi[a], box_hi[others])
+        )
+        if stats is not None:
+            stats["evaluations"] = stats.get("evaluations", 0) + len(others)
+        return others[int(np.argmin(area))]
+
+    a, new = active[0], n
+    b = find_best_match(a)
+    while len(active) > 1:
+        c = find_best_match(b)
+        if c == a:  # A and B choose each other: merge them into a new cluster
+            left[new], right[new] = a, b
+            box_lo[new] = np.minimum(box_lo[a], box_lo[b])
+            box_hi[new] = np.maximum(box_hi[a], box_hi[b])
+            active.remove(a)
+            active.remove(b)
+            active.append(new)
+            a, new = new, new + 1
+            if len(active) > 1:
+                b = find_best_match(a)
+        else:  # B prefers C: walk on along the chain of best matches
+            a, b = b, c
+    return left, right, box_lo, box_hi
+
+
+def tree_clusters(left, right):
+    """The set of clusters (frozensets of leaf ids) of a pointer tree: equal for equal trees."""
+    n = (len(left) + 1) // 2
+    sets = [frozenset([i]) for i in range(n)] + [None] * (n - 1)
+    for k in range(n, len(left)):
+        sets[k] = sets[left[k]] | sets[right[k]]
+    return set(sets[n:])
+
+
+def cheapest_window(costs_by_window: dict):
+    """The window whose tree has the lowest SAH cost."""
+    return min(costs_by_window, key=costs_by_window.get)
