@@ -44,8 +44,6 @@
 # idea as the SAH, applied greedily from the leaves up.
 
 # %%
-import time
-
 import helpers
 import matplotlib.pyplot as plt
 import numpy as np
@@ -61,8 +59,10 @@ blas = binned.build(bvhlab.load("icosphere:500"))
 world = worlds.article6(0.5, blas=blas)
 lo = world.world_bounds[:, 0].astype(np.float32)
 hi = world.world_bounds[:, 1].astype(np.float32)
-print(f"{len(world)} instances of a {len(blas.mesh)}-triangle BLAS; "
-      f"world box {lo.min(0).round(1)} .. {hi.max(0).round(1)}")
+print(
+    f"{len(world)} instances of a {len(blas.mesh)}-triangle BLAS; "
+    f"world box {lo.min(0).round(1)} .. {hi.max(0).round(1)}"
+)
 
 # %% [markdown]
 # ### Your turn: the best-match loop
@@ -74,6 +74,7 @@ print(f"{len(world)} instances of a {len(blas.mesh)}-triangle BLAS; "
 # active (a loop over merges is fine for a few hundred boxes); `bvhlab.core.bvh.box_area(lo, hi)`
 # gives the half area of boxes. The check runs your loop on 48 random boxes and compares its
 # clusters with bvhlab's.
+
 
 # %%
 def best_match_loop(lo, hi):
@@ -158,17 +159,30 @@ show_rounds = [0, 2, 6, len(rounds) - 3]
 fig, axes = plt.subplots(1, 4, figsize=(15, 4.2), sharey=True)
 for ax, r in zip(axes, show_rounds):
     for b0, b1 in zip(lo, hi):
-        ax.add_patch(plt.Rectangle((b0[0], b0[2]), b1[0] - b0[0], b1[2] - b0[2], fill=False,
-                                   ec="0.8", lw=0.5))
+        ax.add_patch(
+            plt.Rectangle(
+                (b0[0], b0[2]), b1[0] - b0[0], b1[2] - b0[2], fill=False, ec="0.8", lw=0.5
+            )
+        )
     alive = np.flatnonzero((made < r) & (used > r) & (made >= 0))
     for ids, colour, width in ((alive, "tab:blue", 0.7), (rounds[r], "tab:red", 1.4)):
         for k in ids:
-            ax.add_patch(plt.Rectangle((box_lo[k, 0], box_lo[k, 2]),
-                                       *(box_hi[k] - box_lo[k])[[0, 2]], fill=False, ec=colour,
-                                       lw=width))
-    ax.set(aspect="equal", xlim=(lo[:, 0].min() - 1, hi[:, 0].max() + 1),
-           ylim=(lo[:, 2].min() - 1, hi[:, 2].max() + 1), xlabel="x",
-           title=f"round {r + 1}: {len(rounds[r])} merges (red)")
+            ax.add_patch(
+                plt.Rectangle(
+                    (box_lo[k, 0], box_lo[k, 2]),
+                    *(box_hi[k] - box_lo[k])[[0, 2]],
+                    fill=False,
+                    ec=colour,
+                    lw=width,
+                )
+            )
+    ax.set(
+        aspect="equal",
+        xlim=(lo[:, 0].min() - 1, hi[:, 0].max() + 1),
+        ylim=(lo[:, 2].min() - 1, hi[:, 2].max() + 1),
+        xlabel="x",
+        title=f"round {r + 1}: {len(rounds[r])} merges (red)",
+    )
 axes[0].set_ylabel("z")
 plt.show()
 print(f"{len(rounds)} rounds; merges per round: {[len(r) for r in rounds]}")
@@ -191,8 +205,13 @@ print(f"{len(rounds)} rounds; merges per round: {[len(r) for r in rounds]}")
 rows = []
 candidates = {
     "agglomerative, window 8": lambda: tlas.build(world, "agglomerative"),
-    "agglomerative, all boxes": lambda: tlas.TLAS(world, *tlas.flatten(*tlas.agglomerate(
-        lo, hi, window=len(lo))), tlas.prim_bits(world), "agglomerative", 0.0),
+    "agglomerative, all boxes": lambda: tlas.TLAS(
+        world,
+        *tlas.flatten(*tlas.agglomerate(lo, hi, window=len(lo))),
+        tlas.prim_bits(world),
+        "agglomerative",
+        0.0,
+    ),
     "PLOC (warp-cpu)": lambda: gpu_build.tlas(world, method="ploc"),
     "LBVH (warp-cpu)": lambda: gpu_build.tlas(world, method="lbvh"),
     "binned SAH": lambda: tlas.build(world, "binned"),
@@ -200,8 +219,14 @@ candidates = {
 for name, make in candidates.items():
     top = make()
     leaves = int((top.nodes["tri_count"] > 0).sum())
-    rows.append({"TLAS builder": name, "nodes": len(top.nodes), "leaves": leaves,
-                 "SAH cost": top.sah_cost()})
+    rows.append(
+        {
+            "TLAS builder": name,
+            "nodes": len(top.nodes),
+            "leaves": leaves,
+            "SAH cost": top.sah_cost(),
+        }
+    )
 helpers.table(rows)
 
 # %%
@@ -247,7 +272,9 @@ check("cheapest_window", answer)
 costs = {}
 for w in WINDOWS_06:
     nodes, index = tlas.flatten(*tlas.agglomerate(lo, hi, window=w))
-    costs[w] = tlas.TLAS(world, nodes, index, tlas.prim_bits(world), "agglomerative", 0.0).sah_cost()
+    costs[w] = tlas.TLAS(
+        world, nodes, index, tlas.prim_bits(world), "agglomerative", 0.0
+    ).sah_cost()
 print({w: round(c, 3) for w, c in costs.items()})
 show_source(solutions.cheapest_window)
 
