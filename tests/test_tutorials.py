@@ -181,6 +181,27 @@ CASES_0611 = {
 CASES.update(CASES_0611)
 
 
+def _wrong_shading_normal(tri_ex, hits):
+    ray = np.flatnonzero(hits.hit)
+    prim, u, v = hits.prim[ray], hits.u[ray, None], hits.v[ray, None]
+    n = u * tri_ex["N0"][prim] + v * tri_ex["N1"][prim] + (1 - u - v) * tri_ex["N2"][prim]
+    return n / np.linalg.norm(n, axis=1, keepdims=True)  # weights on the wrong corners
+
+
+def _wrong_normal_to_world(normals, matrix):
+    n = normals @ matrix[:3, :3].T  # M n, not the inverse transpose
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+CASES_0611.update(
+    {
+        "shading_normal": (solutions.shading_normal, _wrong_shading_normal),
+        "normal_to_world": (solutions.normal_to_world, _wrong_normal_to_world),
+    }
+)
+CASES.update(CASES_0611)
+
+
 @pytest.mark.parametrize("name", sorted(CASES_0611))
 def test_check_0611_passes_right_and_fails_wrong(name):
     test_check_passes_right_and_fails_wrong(name)

@@ -1,69 +1,266 @@
 # %% [markdown]
-# # Stage 7: textured, shaded meshes (article 7)
+# # 7. Shading: from a hit record to a colour
 #
-# Intersection needs only the three vertices of a triangle; shading needs more: normals and
-# texture coordinates per corner. Article 7 splits the two, and so does `bvhlab.Mesh`:
+# *After part 7 of "How to build a BVH". You will interpolate a shading normal from the hit
+# record and the `TriEx` data, and move normals to world space with the inverse transpose;
+# both are checked against `bvhlab.shading`. The mesh is the article's: the Utah teapot,
+# `teapot.obj`, 1,024 triangles with uv and normals, textured with `bricks.png`.*
 #
-# | record | bytes | read by |
-# | --- | --- | --- |
-# | `Tri`: `vertex0..2`, `centroid` (float32) | 48 | the builders and traversal |
-# | `TriEx`: `uv0..2`, `N0..2`, padding (float32) | 64 | the shader, once per hit |
+# Until now a ray only had to know **whether** and **where** it hit. To show a picture we need
+# more: which way the surface faces there (for lighting) and which texel lies there (for
+# colour). Part 7 consolidates the code of the series into a small library and, on the way,
+# decides what to store where. Its answer is a split in two.
 #
-# Traversal returns the 16-byte hit record `(t, u, v, inst_prim)`, and everything else is
-# rebuilt from it: the point $p = o + t\,d$, the barycentrics $(w, u, v) = (1-u-v, u, v)$, the
-# interpolated normal $n = w N_0 + u N_1 + v N_2$, moved to the world by the instance's inverse
-# transpose $M^{-T}$ (a plain $M$ would tilt normals under non-uniform scale), and the uv
-# $w\,uv_0 + u\,uv_1 + v\,uv_2$ that picks the texel (v runs bottom to top, as in OBJ files).
+# ## Tri, TriEx and the 16-byte hit record
+#
+# Traversal reads the triangle's three vertices many times per ray (once per triangle tested),
+# shading reads the normals and uv once per hit. So the two live in separate arrays:
+#
+# | record | fields (float32) | bytes | read by |
+# |---|---|---|---|
+# | `Tri` | `vertex0, vertex1, vertex2, centroid` | 48 | builders, traversal |
+# | `TriEx` | `uv0, uv1, uv2, N0, N1, N2`, padding | 64 | the shader, once per hit |
+#
+# The hot loop then streams 48-byte records through the cache instead of 112-byte ones. What
+# traversal hands to the shader is just as lean, the 16-byte **hit record**
+# $(t, u, v, \texttt{inst\_prim})$: the distance, two barycentric coordinates, and one 32-bit word
+# that packs the instance above the triangle id (notebook 10 is about that split). Everything
+# else is rebuilt from it: the point $p = o + t\,d$, and from the three **barycentric weights**
+#
+# $$(w_0, w_1, w_2) = (1 - u - v,\; u,\; v), \qquad p = w_0 V_0 + w_1 V_1 + w_2 V_2,$$
+#
+# any per-corner quantity, interpolated the same way:
+#
+# $$N(u, v) = \frac{w_0 N_0 + w_1 N_1 + w_2 N_2}{\lVert w_0 N_0 + w_1 N_1 + w_2 N_2 \rVert}, \qquad
+#   \mathrm{uv}(u, v) = w_0\,\mathrm{uv}_0 + w_1\,\mathrm{uv}_1 + w_2\,\mathrm{uv}_2 .$$
+#
+# The $u, v$ of Möller–Trumbore (notebook 1) are exactly $w_1$ and $w_2$: the test computes them
+# anyway to decide whether the ray is inside the triangle, so they come for free. The
+# interpolated normal must be normalised again, since a blend of unit vectors is shorter than
+# one; and it is a *shading* normal, smooth across triangles, unlike the flat face normal
+# $(V_1 - V_0) \times (V_2 - V_0)$.
 
 # %%
+import helpers
+import matplotlib.pyplot as plt
 import numpy as np
-from helpers import show  # sRGB, labelled panels (tutorials/helpers.py)
+import solutions
+from checks import check
+from helpers import show, show_source
 
 from bvhlab import shading, tlas
+from bvhlab.core.instances import scaling
+from bvhlab.core.rays import HIT_DTYPE
+from bvhlab.scenes import shaded
+
+teapot = helpers.series_mesh("teapot", fallback="icosphere:1000")
+bricks_file = helpers.data_dir() / "bricks.png"
+bricks = (
+    shading.Texture.read(bricks_file) if bricks_file.exists() else shaded.skimage_texture("brick")
+)
+area = np.linalg.norm(
+    np.cross(
+        teapot.corners[:, 1] - teapot.corners[:, 0], teapot.corners[:, 2] - teapot.corners[:, 0]
+    ),
+    axis=1,
+)
+helpers.table(
+    [
+        {"teapot.obj": "triangles", "bvhlab": len(teapot), "article 7 / notes": "1,024"},
+        {"teapot.obj": "of zero area", "bvhlab": int((area == 0).sum()), "article 7 / notes": "32"},
+        {"teapot.obj": "Tri bytes", "bvhlab": teapot.tri.dtype.itemsize, "article 7 / notes": "48"},
+        {
+            "teapot.obj": "TriEx bytes",
+            "bvhlab": teapot.tri_ex.dtype.itemsize,
+            "article 7 / notes": "64",
+        },
+        {"teapot.obj": "hit record bytes", "bvhlab": HIT_DTYPE.itemsize, "article 7 / notes": "16"},
+    ]
+)
+
+# %% [markdown]
+# The numbers are the article's: 1,024 triangles (32 of them degenerate, with zero area: they
+# never get hit, since Möller–Trumbore rejects a triangle whose determinant is about zero), and
+# the three record sizes. Here are the three records drawn to scale, byte by byte:
 
 # %%
-globe = shading.globe()  # pyvista's textured globe: ships in its wheel
-rays = globe.default_rays(256, 192)
-hits = tlas.intersect(globe.tlas, rays, threads=None)
-pictures = [
-    shading.shade_scene(globe, hits, rays, mode).reshape(192, 256, 3)
-    for mode in ("barycentric", "normal", "uv", "textured")
-]
+records = {
+    "Tri (48 B)": [("vertex0", 12), ("vertex1", 12), ("vertex2", 12), ("centroid", 12)],
+    "TriEx (64 B)": [
+        ("uv0", 8),
+        ("uv1", 8),
+        ("uv2", 8),
+        ("N0", 12),
+        ("N1", 12),
+        ("N2", 12),
+        ("pad", 4),
+    ],
+    "hit (16 B)": [("t", 4), ("u", 4), ("v", 4), ("inst_prim", 4)],
+}
+fig, ax = plt.subplots(figsize=(10, 2.6))
+colours = plt.cm.tab20(np.linspace(0, 1, 20))
+for row, fields in enumerate(records.values()):
+    start = 0
+    for k, (field, size) in enumerate(fields):
+        ax.barh(row, size, left=start, color=colours[(3 * k + row) % 20], ec="k")
+        ax.text(start + size / 2, row, field, ha="center", va="center", fontsize=8)
+        start += size
+ax.set_yticks(range(len(records)), list(records))
+ax.invert_yaxis()
+ax.set(xlabel="byte offset", title="article 7's records (float32 fields), to scale", xlim=(0, 64))
+ax.axvline(32, color="grey", ls=":", lw=1)
+plt.show()
+
+# %% [markdown]
+# ### Your turn: the shading normal from the hit record
+#
+# Write `shading_normal(tri_ex, hits)`: for every ray that hit (`np.flatnonzero(hits.hit)`, in
+# that order) take its triangle `hits.prim`, its `hits.u`, `hits.v`, and the corner normals
+# `tri_ex["N0"]`, `tri_ex["N1"]`, `tri_ex["N2"]` (each $(F, 3)$), and return the interpolated
+# unit normals, $(K, 3)$. The check traces a sphere with perturbed vertex normals and compares
+# with `shading.surface` (which also turns each normal to face the ray; the check does that for
+# you).
+
+
+# %%
+def shading_normal(tri_ex, hits):
+    """(K, 3) unit normals at the hits, interpolated from the corner normals."""
+    # your code here
+    return None
+
+
+check("shading_normal", shading_normal)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.shading_normal)
+
+# %%
+check("shading_normal", solutions.shading_normal)
+
+# %% [markdown]
+# ## The teapot, four ways
+#
+# `shading.shade` turns a hit into a colour in one of four modes. Article 7's own debugging
+# picture shows the barycentrics $(w_0, w_1, w_2)$ as red, green and blue; the others show the
+# interpolated normal (mapped from $[-1, 1]$ to $[0, 1]$), the uv as red and green, and the
+# texture lit by a distant sun, $L = \rho(\mathrm{uv}) \,(0.15 + 0.85 \max(N \cdot S, 0))$.
+
+# %%
+scene = shading.Scene.of_mesh(teapot, texture=bricks)
+W, H = 320, 240
+rays = scene.default_rays(W, H)
+hits = tlas.intersect(scene.tlas, rays)
+modes = ("barycentric", "normal", "uv")
+debug = [shading.shade_scene(scene, hits, rays, m).reshape(H, W, 3) for m in modes]
+show(debug, [f"mode {m!r} (values as colours)" for m in modes], linear=False, width=4.2)
+textured = shading.shade_scene(scene, hits, rays, "textured").reshape(H, W, 3)
+show(textured, "mode 'textured': bricks.png, sun, sRGB", width=6)
+
+# %% [markdown]
+# The first three panels show **data**, not light, so they are displayed as they are
+# (`linear=False`); only the textured render is radiance and goes through the sRGB curve
+# (without it, notebook 7 used to look much too dark). In the barycentric panel every triangle
+# shows its three corners red, green, blue: you see the mesh's tessellation, dense on the spout
+# and handle. The normal panel is smooth across triangle edges (interpolation at work), and the
+# uv panel shows the teapot's texture layout: the uv wraps around the body several times
+# (the red ramp repeats), which is why the bricks come out small.
+#
+# ## Normals under a transform: the inverse transpose
+#
+# An instance's transform $M$ moves points and directions: $p' = M p$. A normal is not a
+# direction on the surface; it is defined by being perpendicular to every tangent $t$:
+# $n \cdot t = 0$. Tangents transform like directions, $t' = M t$, and the vector that stays
+# perpendicular to all of them is
+#
+# $$n' = M^{-\mathsf T} n, \qquad\text{since}\quad (M^{-\mathsf T} n) \cdot (M t) =
+#   n^{\mathsf T} M^{-1} M\, t = n \cdot t = 0 .$$
+#
+# For a rotation $M^{-\mathsf T} = M$, and a uniform scale only changes the length (which we
+# normalise away), so $M n$ is right there. Under a **non-uniform** scale or a shear it is not.
+# Below, the teapot squashed to $\mathrm{diag}(2.5, 0.4, 1)$, lit both ways, and the angle
+# between the two normals.
+
+# %%
+squash = scaling([2.5, 0.4, 1.0])
+flat = shading.Scene.of_mesh(teapot, transform=squash)
+rays2 = flat.default_rays(W, H)
+hits2 = tlas.intersect(flat.tlas, rays2)
+ray = np.flatnonzero(hits2.hit)
+g = flat.triangle(hits2.inst[ray], hits2.prim[ray])
+bary = np.stack([1 - hits2.u[ray] - hits2.v[ray], hits2.u[ray], hits2.v[ray]], axis=1)
+n_object = np.einsum("nk,nkc->nc", bary, flat.corner_normals[g])
+pictures, normals = [], {}
+for rule in shading.NORMAL_RULES:
+    n = shading.transform_normals(n_object, squash, rule=rule)
+    n *= np.where((n * rays2.directions[ray]).sum(1) > 0, -1, 1)[:, None]
+    normals[rule] = n
+    img = np.zeros((W * H, 3), np.float32)
+    img[ray] = 0.8 * (0.15 + 0.85 * np.maximum(n @ shading.SUN, 0))[:, None]
+    pictures.append(img.reshape(H, W, 3))
+angle = np.zeros(W * H)
+angle[ray] = np.degrees(
+    np.arccos(np.clip((normals["inverse_transpose"] * normals["matrix"]).sum(1), -1, 1))
+)
+show(pictures, ["rule 'inverse_transpose' (right)", "rule 'matrix' (wrong)"], width=5)
 show(
-    np.concatenate([np.concatenate(pictures[:2], 1), np.concatenate(pictures[2:], 1)]),
-    "globe_modes",
+    angle.reshape(H, W),
+    "angle between the two normals",
+    colorbar="degrees",
+    cmap="viridis",
+    width=5.5,
 )
+print(f"median angle {np.median(angle[ray]):.1f} degrees, largest {angle[ray].max():.1f}")
 
 # %% [markdown]
-# Top left is article 7's barycentric picture: red, green and blue are the weights
-# $w, u, v$, so every triangle shows its three corners. Top right: the interpolated normal.
-# Bottom: uv as red and green, and the texture with a diffuse sun.
+# With $M n$ the squashed teapot is lit as if it were stretched the other way: on the flattened
+# top and bottom, where the true normal points almost straight up, $M$ scales the normal's
+# $y$ by 0.4 and its $x$ by 2.5, tipping it towards the side, so the top goes dark where the
+# sun should light it. The angle map shows the error is largest on the curved flanks, tens of
+# degrees, and near zero where the normal lies along an axis (there, scaling only changes its
+# length). `bvhlab.shading.surface_at` always uses the inverse transpose, with each instance's
+# stored inverse, so no matrix is inverted per hit.
 #
-# ## The article 7 grid
+# ## The article's grid
 #
-# Sixteen instances of one BLAS, each with its own transform, tint and texture (scikit-image's
-# brick and grass), under one TLAS.
+# Part 7 ends with sixteen instances of one mesh, each with its own transform, tint and texture,
+# under one TLAS: the shading data is per BLAS, the transform per instance, and the hit record's
+# instance id joins the two.
 
 # %%
-grid = shading.article7()
-rays = grid.default_rays(320, 200)
-hits = tlas.intersect(grid.tlas, rays, threads=None)
-show(shading.shade_scene(grid, hits, rays, "textured").reshape(200, 320, 3), "article7")
-
-# %%
-s = shading.surface_at(grid, hits, rays.origins, rays.directions)
+grid = shaded.article7()
+rays3 = grid.default_rays(W, H)
+hits3 = tlas.intersect(grid.tlas, rays3)
+show(
+    shading.shade_scene(grid, hits3, rays3, "textured").reshape(H, W, 3),
+    "shaded.article7(): 16 instances, sRGB",
+    width=6,
+)
 print(
-    "hits",
-    len(s.ray),
-    "| instances seen",
-    np.unique(s.inst).size,
-    "| |n| = 1:",
-    np.allclose(np.linalg.norm(s.normal, axis=1), 1, atol=1e-5),
+    f"{len(grid.instances)} instances; hit {hits3.hit.mean():.0%} of the rays; "
+    f"{np.unique(hits3.inst[hits3.hit]).size} instances seen"
 )
 
 # %% [markdown]
-# ## Exercise
+# ## Exercise: the normal to world space
 #
-# Give one instance of the grid a non-uniform scale (`bvhlab.core.instances.scaling([3, 0.3, 1])`)
-# and shade it with normals transformed by $M$ instead of $M^{-T}$. Where does the lighting go
-# wrong?
+# Write `normal_to_world(normals, matrix)`: unit object-space normals $(K, 3)$ and an
+# object-to-world $4 \times 4$ matrix; return the unit world normals. Use only the $3 \times 3$
+# part (a normal does not move with the translation) and remember that numpy rows are vectors:
+# $M^{-\mathsf T} n$ for a row $n$ is `n @ inv(M3)`. The check uses a matrix with a shear and a
+# non-uniform scale, and tells you if you wrote $M n$.
+
+
+# %%
+def normal_to_world(normals, matrix):
+    """(K, 3) unit world normals: the inverse transpose of matrix[:3, :3] applied to normals."""
+    # your code here
+    return None
+
+
+check("normal_to_world", normal_to_world)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.normal_to_world)
+
+# %%
+check("normal_to_world", solutions.normal_to_world)

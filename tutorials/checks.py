@@ -559,3 +559,75 @@ def _check_cheapest_window(answer):
     if answer not in costs:
         return False, f"{answer} is not one of the windows tried {WINDOWS_06}"
     return False, f"window {answer} costs {costs[answer]:.3f}; one window gives less"
+
+
+# ---------------------------------------------------------------------------------------------
+# 07 shading
+
+
+def _smooth_sphere():
+    """An icosphere with slightly perturbed vertex normals (so that interpolation shows), its
+    BVH and rays at it."""
+    from bvhlab.core.mesh import Mesh
+
+    base = bvhlab.load("icosphere:500")
+    rng = np.random.default_rng(7)
+    normals = base.vertices / np.linalg.norm(base.vertices, axis=1, keepdims=True)
+    normals = normals + 0.2 * rng.normal(size=normals.shape)
+    mesh = Mesh(base.vertices, base.faces, name="bumpy sphere", normals=normals)
+    rays = bvhlab.Rays.looking_at(mesh.bounds, 48, 48)
+    return mesh, rays, traverse.intersect(binned.build(mesh), rays)
+
+
+@_register("shading_normal", "shading_normal(tri_ex, hits) -> (K, 3) unit normals")
+def _check_shading_normal(f):
+    from bvhlab import shading
+
+    mesh, rays, hits = _smooth_sphere()
+    got = np.asarray(f(mesh.tri_ex, hits), np.float64)
+    want = shading.surface(mesh, hits, rays).normal.astype(np.float64)
+    if got.shape != want.shape:
+        return False, f"shape {got.shape}: one normal per hit ray, {want.shape}"
+    if not np.allclose(np.linalg.norm(got, axis=1), 1, atol=1e-4):
+        return False, "your normals are not unit length: normalise after interpolating"
+    d = rays.directions[np.flatnonzero(hits.hit)]
+    got = got * np.where((got * d).sum(1) > 0, -1, 1)[:, None]  # shading.surface faces the ray
+    bad = ~np.isclose(got, want, atol=1e-4).all(axis=1)
+    if bad.any():
+        return (
+            False,
+            f"{bad.sum()} of {len(want)} normals differ: the weights are w = 1 - u - v for N0, "
+            "u for N1, v for N2",
+        )
+    return True, f"all {len(want)} normals equal shading.surface's (up to facing the ray)"
+
+
+def _skewed_matrix():
+    from bvhlab.core.instances import rotation, scaling, translation
+
+    shear = np.eye(4)
+    shear[0, 1] = 0.7
+    return translation([1, 2, 3]) @ rotation([1, 1, 0], 0.6) @ shear @ scaling([3, 0.3, 1])
+
+
+@_register("normal_to_world", "normal_to_world(normals, matrix) -> (K, 3) unit world normals")
+def _check_normal_to_world(f):
+    from bvhlab import shading
+
+    rng = np.random.default_rng(8)
+    normals = rng.normal(size=(300, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    m = _skewed_matrix()
+    got = np.asarray(f(normals.copy(), m.copy()), np.float64)
+    want = shading.transform_normals(normals, m, rule="inverse_transpose")
+    if got.shape != want.shape:
+        return False, f"shape {got.shape}, expected {want.shape}"
+    if np.allclose(got, want, atol=1e-6):
+        return True, "the same normals as shading.transform_normals(rule='inverse_transpose')"
+    if np.allclose(got, shading.transform_normals(normals, m, rule="matrix"), atol=1e-6):
+        return False, "that is M n: under non-uniform scale and shear it tilts the normals"
+    if np.allclose(got, -want, atol=1e-6):
+        return False, "your normals point the opposite way"
+    if np.allclose(got / np.linalg.norm(got, axis=1, keepdims=True), want, atol=1e-6):
+        return False, "right directions, not unit length: normalise"
+    return False, "different normals: use the inverse transpose of the 3x3 part, M^-T n"

@@ -336,3 +336,23 @@ def tree_clusters(left, right):
 def cheapest_window(costs_by_window: dict):
     """The window whose tree has the lowest SAH cost."""
     return min(costs_by_window, key=costs_by_window.get)
+
+
+# ---------------------------------------------------------------------------------------------
+# 07 shading
+
+
+def shading_normal(tri_ex, hits):
+    """Unit interpolated normals (K, 3) at the K hits of ``hits`` (rays in order), from the
+    ``TriEx`` records ``tri_ex`` (fields N0, N1, N2) and the hit record's u, v and prim."""
+    ray = np.flatnonzero(hits.hit)
+    prim, u, v = hits.prim[ray], hits.u[ray, None], hits.v[ray, None]
+    n = (1 - u - v) * tri_ex["N0"][prim] + u * tri_ex["N1"][prim] + v * tri_ex["N2"][prim]
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def normal_to_world(normals, matrix):
+    """Unit world normals (K, 3): the inverse transpose of the 3x3 part of ``matrix`` (4, 4)."""
+    inverse = np.linalg.inv(matrix[:3, :3])
+    n = normals @ inverse  # row vectors: n @ M^-1 is (M^-T n^T)^T
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
