@@ -103,7 +103,7 @@ for row, fields in enumerate(records.values()):
     start = 0
     for k, (field, size) in enumerate(fields):
         ax.barh(row, size, left=start, color=colours[(3 * k + row) % 20], ec="k")
-        ax.text(start + size / 2, row, field, ha="center", va="center", fontsize=8)
+        ax.text(start + size / 2, row, field, ha="center", va="center", fontsize=7)
         start += size
 ax.set_yticks(range(len(records)), list(records))
 ax.invert_yaxis()
@@ -161,9 +161,10 @@ show(textured, "mode 'textured': bricks.png, sun, sRGB", width=6)
 # (`linear=False`); only the textured render is radiance and goes through the sRGB curve
 # (without it, notebook 7 used to look much too dark). In the barycentric panel every triangle
 # shows its three corners red, green, blue: you see the mesh's tessellation, dense on the spout
-# and handle. The normal panel is smooth across triangle edges (interpolation at work), and the
-# uv panel shows the teapot's texture layout: the uv wraps around the body several times
-# (the red ramp repeats), which is why the bricks come out small.
+# and handle. The normal panel is smooth across triangle edges (interpolation at work). The uv
+# panel shows the teapot's texture layout: the body is cut into patches, each spanning the unit
+# square (at the seams the red and green ramps start over), so the bricks image repeats patch
+# by patch, which is why the bricks come out small.
 #
 # ## Normals under a transform: the inverse transpose
 #
@@ -212,12 +213,15 @@ show(
 print(f"median angle {np.median(angle[ray]):.1f} degrees, largest {angle[ray].max():.1f}")
 
 # %% [markdown]
-# With $M n$ the squashed teapot is lit as if it were stretched the other way: on the flattened
-# top and bottom, where the true normal points almost straight up, $M$ scales the normal's
-# $y$ by 0.4 and its $x$ by 2.5, tipping it towards the side, so the top goes dark where the
-# sun should light it. The angle map shows the error is largest on the curved flanks, tens of
-# degrees, and near zero where the normal lies along an axis (there, scaling only changes its
-# length). `bvhlab.shading.surface_at` always uses the inverse transpose, with each instance's
+# Squashed to 0.4 of its height, the teapot's surfaces face mostly up or down, and the right
+# rule (left) lights it evenly from above. $M n$ does the opposite of what is needed: it
+# multiplies the normal's $x$ by 2.5 and its $y$ by 0.4, tipping the normals towards the sides
+# the teapot was stretched along, so the left flank turns away from the sun and goes dark, and
+# the body shows hard bands of light where the normals swing round. The angle map says how
+# far off the wrong normals are: about 55 degrees at the median, most on the flanks and the rim
+# (over 90 degrees there, where the wrong normal even faces away from the ray and is turned
+# round), least on the nearly flat lid, whose normal lies close to the $y$ axis, where a scale
+# only changes a normal's length. `bvhlab.shading.surface_at` always uses the inverse transpose, with each instance's
 # stored inverse, so no matrix is inverted per hit.
 #
 # ## The article's grid
