@@ -202,6 +202,21 @@ CASES_0611.update(
 CASES.update(CASES_0611)
 
 
+def _wrong_refract(d, n, eta):
+    out, total = solutions.refract(d, n, eta)
+    return out, np.zeros_like(total)  # never reports total internal reflection
+
+
+CASES_0611.update(
+    {
+        "reflect": (solutions.reflect, lambda d, n: d - (d * n).sum(1, keepdims=True) * n),
+        "refract": (solutions.refract, _wrong_refract),
+        "critical_angle": (None, lambda right: right + 5),
+    }
+)
+CASES.update(CASES_0611)
+
+
 @pytest.mark.parametrize("name", sorted(CASES_0611))
 def test_check_0611_passes_right_and_fails_wrong(name):
     test_check_passes_right_and_fails_wrong(name)

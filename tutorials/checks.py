@@ -631,3 +631,100 @@ def _check_normal_to_world(f):
     if np.allclose(got / np.linalg.norm(got, axis=1, keepdims=True), want, atol=1e-6):
         return False, "right directions, not unit length: normalise"
     return False, "different normals: use the inverse transpose of the 3x3 part, M^-T n"
+
+
+# ---------------------------------------------------------------------------------------------
+# 08 whitted
+
+
+def _unit_rows(rng, k):
+    x = rng.normal(size=(k, 3))
+    return x / np.linalg.norm(x, axis=1, keepdims=True)
+
+
+@_register("reflect", "reflect(d, n) -> (K, 3) mirror directions")
+def _check_reflect(f):
+    from bvhlab import whitted
+
+    rng = np.random.default_rng(81)
+    d, n = _unit_rows(rng, 500), _unit_rows(rng, 500)
+    got = np.asarray(f(d.copy(), n.copy()), np.float64)
+    want = whitted.reflect(d, n)
+    if got.shape != want.shape:
+        return False, f"shape {got.shape}, expected {want.shape}: one direction per row"
+    if np.allclose(got, want, atol=1e-9):
+        return True, "the same directions as whitted.reflect: r = d - 2 (d . n) n"
+    if np.allclose(got, -want, atol=1e-9):
+        return False, "your directions point backwards: r = d - 2 (d . n) n"
+    if np.allclose((got * n).sum(1), -(d * n).sum(1), atol=1e-9):
+        return False, "the normal part flips, but the part along the surface is wrong"
+    return False, "different directions: subtract twice the part of d along n, r = d - 2 (d . n) n"
+
+
+def _refract_cases():
+    rng = np.random.default_rng(82)
+    n = _unit_rows(rng, 600)
+    d = _unit_rows(rng, 600)
+    d = np.where(((d * n).sum(1) > 0)[:, None], -d, d)  # coming from the side n points to
+    eta = np.where(np.arange(600) % 2 == 0, 1 / 1.5, 1.5)  # entering glass, leaving it
+    return d, n, eta
+
+
+@_register("refract", "refract(d, n, eta) -> (directions (K, 3), total (K,) bool)")
+def _check_refract(f):
+    from bvhlab import whitted
+
+    d, n, eta = _refract_cases()
+    out = f(d.copy(), n.copy(), eta.copy())
+    if not isinstance(out, tuple) or len(out) != 2:
+        return False, "return a pair: (directions, total)"
+    got, total = np.asarray(out[0], np.float64), np.asarray(out[1], bool)
+    want, want_total = whitted.refract(d, n, eta)
+    if total.shape != want_total.shape or not np.array_equal(total, want_total):
+        return (
+            False,
+            f"total internal reflection on {int(total.sum())} rays, expected on "
+            f"{int(want_total.sum())}: it happens where 1 - eta^2 (1 - cos_i^2) < 0",
+        )
+    ok = ~want_total
+    if got.shape != want.shape or not np.allclose(got[ok], want[ok], atol=1e-9):
+        sin_ok = np.allclose(
+            np.linalg.norm(np.cross(got[ok], n[ok]), axis=1),
+            eta[ok] * np.linalg.norm(np.cross(d[ok], n[ok]), axis=1),
+            atol=1e-6,
+        )
+        hint = (
+            "the angle obeys Snell's law but the direction is off: t = eta d + (eta cos_i - cos_t) n"
+            if sin_ok
+            else "directions differ: cos_i = -d . n, cos_t = sqrt(1 - eta^2 (1 - cos_i^2))"
+        )
+        return False, hint
+    return (
+        True,
+        f"the same {int(ok.sum())} refracted directions and {int(want_total.sum())} total reflections as whitted.refract",
+    )
+
+
+def _critical_answer():
+    import solutions
+
+    from bvhlab import whitted
+
+    return solutions.critical_angle(whitted.refract)
+
+
+@_register(
+    "critical_angle",
+    "the critical angle, in degrees, of light leaving glass (n = 1.5) into air",
+    answer=_critical_answer,
+)
+def _check_critical(answer):
+    want = float(np.degrees(np.arcsin(1 / 1.5)))
+    if abs(float(answer) - want) < 0.05:
+        return True, f"{want:.2f} degrees: sin(theta_c) = n2 / n1 = 1 / 1.5"
+    if abs(float(answer) - np.radians(want)) < 0.01:
+        return False, "that is the angle in radians: give degrees"
+    return (
+        False,
+        f"{float(answer):.2f} degrees: beyond the critical angle nothing leaves the glass; try angles between 0 and 90",
+    )

@@ -356,3 +356,33 @@ def normal_to_world(normals, matrix):
     inverse = np.linalg.inv(matrix[:3, :3])
     n = normals @ inverse  # row vectors: n @ M^-1 is (M^-T n^T)^T
     return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# 08 whitted
+
+
+def reflect(d, n):
+    """Mirror directions (K, 3) of unit directions ``d`` about unit normals ``n``."""
+    return d - 2 * (d * n).sum(axis=1, keepdims=True) * n
+
+
+def refract(d, n, eta):
+    """Snell's law: ``(directions (K, 3), total (K,) bool)`` for unit ``d``, unit normals ``n``
+    on the side the ray comes from, and ``eta = n1 / n2`` (a float or (K,)); ``total`` marks total internal
+    reflection (the direction there is not used)."""
+    eta = np.asarray(eta, float)  # one for all rays, or (K,) one per ray
+    cos_i = -(d * n).sum(axis=1)
+    k = 1 - eta**2 * (1 - cos_i**2)
+    cos_t = np.sqrt(np.maximum(k, 0))
+    return eta[..., None] * d + (eta * cos_i - cos_t)[:, None] * n, k < 0
+
+
+def critical_angle(refract, n1=1.5, n2=1.0, steps=100_000):
+    """The smallest angle of incidence (degrees) at which ``refract`` reports total internal
+    reflection, leaving a medium of index ``n1`` for one of ``n2``, found by trying angles."""
+    theta = np.linspace(0, np.pi / 2, steps)
+    d = np.stack([np.sin(theta), -np.cos(theta), np.zeros(steps)], axis=1)
+    n = np.tile([0.0, 1.0, 0.0], (steps, 1))
+    _, total = refract(d, n, n1 / n2)
+    return float(np.degrees(theta[np.argmax(total)]))
