@@ -6,9 +6,10 @@ import argparse
 import logging
 import sys
 
-from bvhlab.cli import bench, build, compare, demo, render, robustness, trace, viz
+import bvhlab
+from bvhlab.cli import bench, build, compare, data, demo, render, robustness, trace, viz
 
-COMMANDS = (build, trace, demo, bench, render, viz, compare, robustness)
+COMMANDS = (build, trace, demo, bench, render, viz, compare, robustness, data)
 
 #: Exit status of a command that failed on its input or output (argparse's own is 2 too).
 EXIT_ERROR = 2
@@ -16,6 +17,7 @@ EXIT_ERROR = 2
 
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="bvhlab", description=__doc__)
+    top.add_argument("--version", action="version", version=f"bvhlab {bvhlab.__version__}")
     top.add_argument("-v", "--verbose", action="store_true", help="log the library's progress")
     sub = top.add_subparsers(dest="command", required=True)
     for command in COMMANDS:

@@ -9,7 +9,7 @@ import time
 import numpy as np
 
 from bvhlab import scenes, shading
-from bvhlab.cli.common import check_backend
+from bvhlab.cli.common import add_intersect_arg, check_backend
 from bvhlab.core.image import write_exr, write_png
 from bvhlab.core.io import prepare_output
 from bvhlab.core.loaders import load
@@ -61,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="shading precision (float64: numpy backend only)",
     )
     p.add_argument("--seed", type=int, default=0)
+    add_intersect_arg(p, " of stage 7's shading modes (whitted uses the default)")
     p.set_defaults(func=run)
 
 
@@ -106,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         rays = scene.default_rays(args.width, args.height)
         start = time.perf_counter()
-        hits = intersect(scene.tlas, rays, threads=None)
+        hits = intersect(scene.tlas, rays, intersection=args.intersect)
         image = shading.shade_scene(scene, hits, rays, args.mode).reshape(
             args.height, args.width, 3
         )

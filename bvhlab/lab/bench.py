@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bvhlab import refit, scenes, tlas
+from bvhlab import data, refit, scenes, tlas
 from bvhlab.backends.warp_trace import InstancedLaunch, Launch, _warp, cuda_available
 from bvhlab.builders import build_bvh
 from bvhlab.core.bvh import sah_cost
@@ -36,20 +36,12 @@ from bvhlab.oracle import agreement, intersect_brute
 from bvhlab.render import render
 from bvhlab.scenes import worlds
 from bvhlab.scenes.shaded import whitted_scene
-from bvhlab.traverse import SERIES_DET_EPSILON, intersect
+from bvhlab.traverse import intersect
 
 log = logging.getLogger(__name__)
 
-#: The shared meshes (file names in the data folder). The one list in the package until the
-#: data registry (``bvhlab.data``) lands; tests/conftest.py still keeps its own copy.
-SHARED_MESHES = (
-    "armadillo.tri",
-    "bigben.tri",
-    "unity.tri",
-    "dragon.obj",
-    "teapot.obj",
-    "bunny.obj",
-)
+#: The shared meshes (file names), from the data registry (``bvhlab.data``).
+SHARED_MESHES = data.MESH_FILES
 #: The large procedural scene every mesh list ends with.
 BIG_SCENE = "icosphere:1300000"
 #: The shared mesh of the single-mesh benchmarks (numpy, detform).
@@ -151,7 +143,40 @@ def build(
         }
         rows.append(row)
         _notify(progress, "row", row)
+        if not big:  # the registry's further builders and the optimiser, beside binned 8
+            row["builders"] = _more_builders(mesh, b8, t_embree, progress)
     return rows
+
+
+def _more_builders(mesh, b8, t_embree, progress) -> dict:
+    """The registry's builders past the series (and binned 8 + reinsertion), one event
+    ``"builder"`` each: build time against Embree's, SAH cost against binned 8's, references."""
+    from bvhlab.builders import BUILDERS
+
+    out = {}
+    base = b8.stats()["sah_cost"]
+    extra = [(m, {}) for m in BUILDERS if m not in ("naive", "sah", "binned")]
+    for method, params in extra + [("binned", {"optimize": True})]:
+        label = method + ("+optimize" if params.get("optimize") else "")
+        start = time.perf_counter()
+        tree = build_bvh(mesh, method, **params)
+        seconds = time.perf_counter() - start
+        st = tree.stats()
+        curve = tree.params.get("optimize_costs")
+        out[label] = {
+            "builder": label,
+            "ms": 1e3 * seconds,
+            "x_embree": seconds / t_embree,
+            "sah_cost": st["sah_cost"],
+            "cost_vs_binned8": st["sah_cost"] / base,
+            "references": st["references"],
+            "extra_references": st["duplicated_references"] / len(mesh),
+            "nodes": st["nodes"],
+            "leaves": st["leaves"],
+            "rounds": len(curve) - 1 if curve else None,
+        }
+        _notify(progress, "builder", out[label])
+    return out
 
 
 def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
@@ -170,7 +195,7 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
                     last["t"] = intersect(tree, rays, any_hit=any_hit, threads=n_threads).t
 
                 return run, lambda: last["t"]
-            launch = Launch(tree, rays, backend, any_hit=any_hit)
+            launch = Launch(tree, rays, backend=backend, any_hit=any_hit)
             return (lambda: launch(n_threads)), (lambda: launch.result().t)
 
         return prepare
@@ -337,9 +362,10 @@ def numpy_traversal(
     for method in ("naive", "sah", "binned"):
         bvh = build_bvh(mesh, method)
         for order in ("near", "unordered"):
-            seconds, (hits, visited, tested) = _best_of(
+            seconds, hits = _best_of(
                 lambda: intersect(bvh, rays, order=order, counters=True, threads=threads), 1
             )
+            visited, tested = hits.nodes_visited, hits.tris_tested
             row = {
                 "mesh": mesh.name,
                 "method": method,
@@ -433,7 +459,7 @@ def animate(
                     [scene.world_bounds[:, 0].min(0), scene.world_bounds[:, 1].max(0)]
                 )
                 rays = Rays.looking_at(bounds, size, size, direction=(0.3, 1.0, 0.8))
-                InstancedLaunch(top, rays, backend)(None).result()
+                InstancedLaunch(top, rays, backend=backend)(None).result()
                 if frame:
                     times.append(time.perf_counter() - start)
                     builds.append(top.build_seconds)
@@ -466,7 +492,10 @@ def detform(
     rays = Rays.looking_at(model.bounds, size, size)
     launches = {
         form: Launch(
-            tree, rays, "warp-cpu", det_epsilon=SERIES_DET_EPSILON, two_sided=form == "two-sided"
+            tree,
+            rays,
+            backend="warp-cpu",
+            intersection="mt-series-two-sided" if form == "two-sided" else "mt-series",
         )
         for form in ("abs", "two-sided")
     }
