@@ -217,6 +217,20 @@ CASES_0611.update(
 CASES.update(CASES_0611)
 
 
+def _wrong_trace_one(bvh, origin, direction):
+    t_first = solutions.trace_one(bvh, origin, direction)
+    return np.float32(np.inf) if np.isfinite(t_first) and origin[0] > 0 else t_first
+
+
+CASES_0611.update(
+    {
+        "trace_one": (solutions.trace_one, _wrong_trace_one),
+        "warp_efficiency": (None, lambda right: right * 0.5),
+    }
+)
+CASES.update(CASES_0611)
+
+
 @pytest.mark.parametrize("name", sorted(CASES_0611))
 def test_check_0611_passes_right_and_fails_wrong(name):
     test_check_passes_right_and_fails_wrong(name)

@@ -1,35 +1,311 @@
 # %% [markdown]
-# # Stage 9: traversal in warp kernels (CPU threads and CUDA)
+# # 9. Rays on the GPU: one thread per ray
 #
-# `bvhlab.kernels` holds warp kernels that walk the same 32-byte nodes as the numpy reference,
-# step for step. `backend="warp-cuda"` runs them on an NVIDIA GPU; this notebook falls back to
-# `warp-cpu` (all cores) where there is none.
+# *After part 9 of "How to build a BVH" (9a: the GPU). You will write the loop one GPU thread
+# runs, a stack-based traversal of one ray, and check its distances against the float64 oracle;
+# then measure the cost of divergence and look at how a ray walks through the node array in
+# memory. GPU cells run on warp's CPU backend where there is no GPU, and say so.*
+#
+# A GPU runs thousands of threads at once, in groups (NVIDIA's **warps**, 32 threads) that
+# execute the same instruction in lockstep. Ray tracing maps onto it in the simplest way: one
+# thread per ray (per pixel), each running the whole traversal of stage 2 on its own. Part 9a
+# does exactly that in an OpenCL kernel, with the node and triangle arrays copied to the
+# device as they are, and the TLAS rebuilt on the CPU every frame and uploaded again.
+#
+# ## What one thread does
+#
+# There is no recursion on a GPU worth having, so a thread keeps its own small **stack** of node
+# ids to visit, in fast per-thread memory:
+#
+# ```
+# t_best = inf;  stack = [root]
+# while stack not empty:
+#     node = pop()
+#     if the ray misses node's box, or enters it beyond t_best: continue
+#     if node is a leaf:  t_best = min(t_best, closest hit among its triangles)
+#     else:               push both children (ordered: the far one first, the near one on top)
+# ```
+#
+# The stack never holds more than one entry per level of the tree, so its size bounds the tree
+# depth a kernel can trace: the series' OpenCL kernels keep 32 entries, its CPU code 64. A
+# deeper tree would overflow the stack and corrupt the traversal, so bvhlab caps tree depth at
+# build time.
+#
+# ## Divergence
+#
+# The threads of a warp share one instruction stream. When one lane tests a leaf while another
+# tests boxes, the warp runs both code paths, each lane idle on the other's; and the warp is
+# only done when its **slowest** ray is done. With $v_i$ the steps of ray $i$, a warp of $W$
+# rays takes $\max_i v_i$ steps for $\sum_i v_i$ steps of useful work, an efficiency of
+#
+# $$E = \frac{\tfrac{1}{W}\sum_{i=1}^{W} v_i}{\max_i v_i} \;\in\; (0, 1] .$$
+#
+# Rays through neighbouring pixels visit nearly the same nodes (they are **coherent**), so
+# their $v_i$ are close and $E$ is high; rays in random directions from random points are
+# not. This is why renderers assign pixels to threads in small tiles, and why secondary rays
+# (reflections, shadows, bounces) are slower per ray on a GPU than primary ones.
+#
+# ## Node layout in memory
+#
+# Every visited node is one read from memory, and on a GPU that read goes through a cache in
+# lines of 64 or 128 bytes. The series' node is 32 bytes (`aabbMin, leftFirst, aabbMax,
+# triCount`), and node 1 is left unused so that the two children of a node, at indices
+# `leftFirst` and `leftFirst + 1` with `leftFirst` even, sit in **one 64-byte line**: a thread
+# that tests both children's boxes (as ordered traversal does) pays for one line, not two. The
+# wide layouts of later work (4 or 8 children per node, with boxes quantized to a few bits)
+# push the same idea further: fewer, larger nodes, each one fetch.
 
 # %%
-import time
+import importlib.util
 
+import helpers
+import matplotlib.pyplot as plt
 import numpy as np
+import solutions
+from checks import check
+from helpers import show, show_source
 
 import bvhlab
-from bvhlab import binned
+from bvhlab import binned, oracle, traverse
 from bvhlab.backends.warp_trace import cuda_available
+from bvhlab.core.bvh import MAX_TREE_DEPTH, NODE_DTYPE
 from bvhlab.trace import trace
+
+armadillo = helpers.series_mesh("armadillo", fallback="spiky:20000")
+tree = binned.build(armadillo)
+depth = tree.depths()
+leaf_depth = depth[tree.nodes["tri_count"] > 0]
+helpers.table(
+    [
+        {"": "node size, bytes", "bvhlab": NODE_DTYPE.itemsize, "series": "32"},
+        {"": "nodes of the armadillo tree", "bvhlab": tree.node_count, "series": "-"},
+        {
+            "": "deepest leaf",
+            "bvhlab": int(leaf_depth.max()),
+            "series": "stack: 32 (GPU), 64 (CPU)",
+        },
+        {"": "bvhlab's depth cap", "bvhlab": MAX_TREE_DEPTH, "series": "none"},
+    ]
+)
+
+# %% [markdown]
+# The deepest leaf of the binned tree over the armadillo's 30,000 triangles is well within the
+# series' 32-entry GPU stack, so its kernel is safe on this mesh. (The series itself has no
+# depth limit, only the fixed stacks: a mesh with many tiny triangles in one spot can build a
+# tree deeper than 32 levels, which is why bvhlab caps the depth at build time.)
+#
+# ### Your turn: the thread's loop
+#
+# Write `trace_one(bvh, origin, direction)` for one ray ((3,) float32 arrays): the loop above,
+# with a Python list as the stack. `bvh.nodes` is the node array (fields `aabb_min`,
+# `aabb_max`, `left_first`, `tri_count`); a leaf's triangles are
+# `bvh.tri_index[left_first : left_first + tri_count]` into `bvh.mesh.tri` (fields `vertex0`,
+# `vertex1`, `vertex2`). For the box use `traverse.intersect_boxes(origin, inv, t_best, lo, hi)`
+# with `inv = traverse.inverse_directions(direction)` (it returns `traverse.NO_HIT` on a miss),
+# and for the triangles `traverse.intersect_triangles(origin, direction, v0, v1, v2)`, which
+# returns `(t, u, v)` arrays with `t = inf` on a miss. Return the closest `t`. Order does not
+# matter for correctness; the check traces 256 rays and compares with the float64 oracle.
+
+
+# %%
+def trace_one(bvh, origin, direction):
+    """Closest hit distance of one ray: a stack of node ids, as one GPU thread runs it."""
+    # your code here
+    return None
+
+
+check("trace_one", trace_one)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.trace_one)
+
+# %%
+check("trace_one", solutions.trace_one)
+
+# %% [markdown]
+# ## The kernel, and how to compare its answers
+#
+# bvhlab's warp kernels (`bvhlab.kernels.traverse`) are this loop, ordered, one thread per ray.
+# Here they trace the armadillo on the GPU where there is one (`warp-cuda`), otherwise on warp's
+# CPU backend, which compiles the same kernel for the CPU's cores.
 
 # %%
 backend = "warp-cuda" if cuda_available() else "warp-cpu"
-mesh = bvhlab.load("spiky:100000")
-bvh = binned.build(mesh)
-rays = bvhlab.Rays.looking_at(mesh.bounds, 512, 512)
-for b in ("numpy", backend):
-    trace(bvh, rays[:1000], backend=b)  # warm up (compiles the kernels once)
-    start = time.perf_counter()
-    hits = trace(bvh, rays, backend=b)
-    print(f"{b:10s} {len(rays) / (time.perf_counter() - start) / 1e6:.2f} Mrays/s")
-
-# %%
-np.array_equal(trace(bvh, rays, backend="numpy").record, trace(bvh, rays, backend=backend).record)
+if backend == "warp-cpu":
+    print("no CUDA device here: the kernel runs on warp-cpu (same kernel, compiled for the CPU)")
+W = H = 128
+rays = bvhlab.Rays.looking_at(armadillo.bounds, W, H)
+fast = trace(tree, rays, backend=backend, counters=True)
+reference = traverse.intersect(tree, rays, counters=True)
+sample = np.arange(0, len(rays), 37)  # the float64 oracle tests every triangle: a sample
+_, t_oracle = oracle.intersect_brute(
+    armadillo, bvhlab.Rays(rays.origins[sample], rays.directions[sample])
+)
+helpers.table(
+    [
+        {
+            "backend": name,
+            "rays": len(rays),
+            "hits": int(h.hit.sum()),
+            f"agree with the oracle ({len(sample)} rays)": f"{oracle.agreement(h.t[sample], t_oracle).mean():.2%}",
+            "t bit-equal to numpy": bool(np.array_equal(h.t, reference.t)),
+        }
+        for name, h in ((backend, fast), ("numpy", reference))
+    ]
+)
 
 # %% [markdown]
-# ## Exercise
+# Compare hits **by distance**, with `oracle.agreement` (equal within a relative $10^{-4}$, both
+# misses count as agreeing), never with `np.array_equal`. On the CPU the kernel and numpy may
+# happen to agree to the last bit (the last column), but on a GPU they do not: CUDA compiles
+# $a \cdot b + c$ into one **fused multiply-add**, rounded once instead of twice, so the slab
+# and triangle tests differ from numpy's in the last bits of $t$. Both are right to float32
+# precision; only the comparison with a tolerance says so on every device. (Likewise, two
+# triangles hit at the same distance, on a shared edge, may be reported either way: compare
+# $t$, not the triangle id.)
 #
-# Compare `intersection='mt'` (plain Möller–Trumbore) against the default (watertight + conservative slab): what does robustness cost in Mrays/s?
+# ## Divergence, measured
+#
+# The kernel counts the nodes each ray visits (`counters=True`). On the left, that count per
+# pixel; on the right, the efficiency $E$ of each warp, with warps made of $8 \times 4$ pixel
+# tiles as a renderer would assign them.
+
+# %%
+visits = fast.nodes_visited.reshape(H, W).astype(float)
+tiles = visits.reshape(H // 4, 4, W // 8, 8).transpose(0, 2, 1, 3).reshape(H // 4, W // 8, 32)
+busy = tiles.max(axis=2) > 0
+efficiency = np.where(busy, tiles.mean(axis=2) / np.maximum(tiles.max(axis=2), 1), np.nan)
+show(visits, "nodes visited per ray", linear=False, colorbar="nodes", cmap="viridis", width=5)
+show(
+    np.kron(efficiency, np.ones((4, 8))),
+    "warp efficiency E (8x4 tiles)",
+    linear=False,
+    colorbar="E = mean / max",
+    cmap="viridis",
+    width=5,
+    vmax=1,
+)
+
+# %% [markdown]
+# The visits are highest along the silhouette, where rays graze the surface and pass through
+# many boxes before they hit or leave; a tile that straddles the silhouette mixes rays that hit
+# early with rays that search long and miss, and its efficiency drops to 0.3 to 0.5. Tiles in
+# the background have $E = 1$: their rays all enter the same few boxes at the top of the tree
+# and leave (the blank tiles at the bottom right miss even the root box). Tiles inside the
+# body sit in between, at 0.5 to 0.8: the rays hit nearby triangles, but through boxes of
+# different depth. Now the same count of rays arranged three ways: coherent tiles, the same
+# primary rays in random order (each warp a random set of pixels), and random rays from random
+# points in random directions, like the bounces of a path tracer.
+
+# %%
+rng = np.random.default_rng(9)
+tile_order = np.arange(W * H).reshape(H // 4, 4, W // 8, 8).transpose(0, 2, 1, 3).reshape(-1)
+incoherent = bvhlab.Rays.random(armadillo.bounds, W * H, seed=9)
+random_visits = trace(tree, incoherent, backend=backend, counters=True).nodes_visited
+arrangements = {
+    "primary, 8x4 tiles": fast.nodes_visited[tile_order],
+    "primary, shuffled": rng.permutation(fast.nodes_visited),
+    "random rays": random_visits,
+}
+fig, ax = plt.subplots(figsize=(7, 3.8))
+for name, v in arrangements.items():
+    per_warp = v.reshape(-1, 32).astype(float)
+    top = per_warp.max(axis=1)
+    e = per_warp[top > 0].mean(axis=1) / top[top > 0]
+    ax.hist(
+        e,
+        bins=np.linspace(0, 1, 41),
+        histtype="step",
+        lw=2,
+        label=f"{name}: mean E = {e.mean():.2f}",
+    )
+ax.set(xlabel="warp efficiency E", ylabel="warps", title="divergence: 32 rays a warp")
+ax.legend(loc="upper left")
+plt.show()
+
+# %% [markdown]
+# Tiles of neighbouring pixels give a mean $E$ of about two thirds (the spike at 1 is the
+# background). Shuffling the very same rays halves that: each warp now mixes background rays (a
+# few visits) with silhouette rays (many), and waits for the worst. Random rays are incoherent by
+# nature and worse still. On a GPU the lost share is time: a warp at $E = 0.5$ leaves half its
+# lanes idle. This is why the series' kernels process pixels in tiles, and why GPU path tracers
+# sort or regroup secondary rays.
+#
+# ## One ray's walk through memory
+#
+# Which bytes does a ray read? Here the node ids one ray visits (the numpy reference's
+# ordered traversal, `traverse.visited_nodes`), as byte offsets in the node array, step by step.
+# The grey bands are 64-byte cache lines: a node and its sibling share one.
+
+# %%
+centre = bvhlab.Rays(rays.origins[[H // 2 * W + W // 2]], rays.directions[[H // 2 * W + W // 2]])
+path = traverse.visited_nodes(tree, centre)[0]
+offset = path * NODE_DTYPE.itemsize
+line = offset // 64
+cached = np.array([line[k] in line[:k] for k in range(len(line))])  # a line this ray read before
+fig, ax = plt.subplots(figsize=(9, 3.8))
+ax.semilogy(np.arange(len(path)), offset + NODE_DTYPE.itemsize, "o-", ms=4, label="node read")
+ax.semilogy(
+    np.flatnonzero(cached),
+    offset[cached] + NODE_DTYPE.itemsize,
+    "s",
+    color="tab:red",
+    ms=9,
+    mfc="none",
+    label="in a 64-byte line this ray already read (its sibling's)",
+)
+ax.set(
+    xlabel="step of the traversal",
+    ylabel="byte offset + 32 in the node array",
+    title=f"one ray: {len(path)} nodes, {len(path) * NODE_DTYPE.itemsize} bytes of a "
+    f"{tree.nodes.nbytes // 1024} KiB node array",
+)
+ax.legend(loc="lower right")
+plt.show()
+print(f"{len(path)} nodes in {len(np.unique(line))} distinct 64-byte lines")
+
+# %% [markdown]
+# The walk starts at offset 0 (the root) and goes down one level a step, each level about
+# twice as far into the array (the log scale makes these steps equal): bvhlab writes the tree
+# level by level, so a level's nodes lie together and deeper ones further on. Consecutive reads
+# are never near each other. Then the ray pops the stack, returning to far children it pushed
+# on the way down, higher up the tree; those lie in the 64-byte line of the sibling it already
+# read (red squares), which is the pair layout paying off: a cache would still hold that line.
+# A wide BVH attacks the jumps themselves: one node holds 4 or 8 children's boxes, so a ray
+# makes about half (or a third) as many dependent reads to reach a leaf.
+
+# %%
+if importlib.util.find_spec("bvhlab.wide") is None:
+    print(
+        "bvhlab.wide (the wide layouts of issue 15) has not landed in this version of bvhlab; "
+        "once it has, this cell shows one wide node and its quantized boxes."
+    )
+else:
+    import bvhlab.wide as wide
+
+    print("bvhlab.wide is here:", ", ".join(n for n in dir(wide) if not n.startswith("_")))
+
+# %% [markdown]
+# ## Exercise: the efficiency of rows
+#
+# Some simple renderers give each warp 32 consecutive pixels of one row instead of a tile.
+# With the per-ray counts `reference.nodes_visited` (the numpy traversal of the $128 \times 128$
+# primary rays above, in row order), compute the mean over warps of $E$ for warps of 32
+# consecutive rays, leaving out warps whose rays all miss ($\max_i v_i = 0$). Is it better or
+# worse than the tiles' mean in the histogram?
+
+# %%
+answer = None  # the mean warp efficiency of rows of 32 pixels
+
+check("warp_efficiency", answer)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.warp_efficiency)
+
+# %%
+check("warp_efficiency", solutions.warp_efficiency(reference.nodes_visited))
+
+# %% [markdown]
+# Rows are much worse than tiles on the same rays: a row of 32 pixels spans a quarter of the
+# image's width, so far more rows than $8 \times 4$ tiles straddle the silhouette (a tile's
+# edge is 24 pixels long, a row's 66), and each one that does waits for its slowest ray.

@@ -728,3 +728,61 @@ def _check_critical(answer):
         False,
         f"{float(answer):.2f} degrees: beyond the critical angle nothing leaves the glass; try angles between 0 and 90",
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# 09 gpu
+
+
+@_register("trace_one", "trace_one(bvh, origin, direction) -> closest t (inf on a miss)")
+def _check_trace_one(f):
+    from bvhlab import oracle
+
+    mesh = bvhlab.load("spiky:2000")
+    tree = binned.build(mesh)
+    rays = bvhlab.Rays.looking_at(mesh.bounds, 16, 16)
+    got = np.array(
+        [float(f(tree, o.copy(), d.copy())) for o, d in zip(rays.origins, rays.directions)]
+    )
+    _, t_ref = oracle.intersect_brute(mesh, rays)
+    ok = oracle.agreement(got, t_ref)
+    if ok.all():
+        return True, f"all {len(ok)} distances agree with the float64 oracle"
+    if ok.mean() > 0.995:  # the float32 test may disagree on a ray along an edge
+        return True, f"{ok.sum()} of {len(ok)} distances agree with the oracle (edge rays aside)"
+    bad = np.flatnonzero(~ok)[0]
+    hint = (
+        "a ray hits nothing in your traversal but hits the mesh"
+        if not np.isfinite(got[bad])
+        else "not the closest hit: keep the smallest t over all leaves"
+    )
+    return False, f"{(~ok).sum()} of {len(ok)} rays disagree; first, ray {bad}: {hint}"
+
+
+def _warp_visits():
+    mesh = _series("armadillo", "spiky:20000")
+    rays = bvhlab.Rays.looking_at(mesh.bounds, 128, 128)
+    return traverse.intersect(binned.build(mesh), rays, counters=True).nodes_visited
+
+
+def _warp_answer():
+    import solutions
+
+    return solutions.warp_efficiency(_warp_visits())
+
+
+@_register(
+    "warp_efficiency",
+    "the mean over warps of 32 consecutive pixels of mean / max nodes visited",
+    answer=_warp_answer,
+)
+def _check_warp(answer):
+    want = _warp_answer()
+    if abs(float(answer) - want) < 0.005:
+        return True, f"{want:.3f}: a warp keeps {want:.0%} of its lanes busy on average"
+    if float(answer) > 1:
+        return False, "an efficiency is at most 1: mean over max, not max over mean"
+    return (
+        False,
+        f"{float(answer):.3f}, expected about {want:.3f}: mean / max per warp, then the mean over warps that hit",
+    )

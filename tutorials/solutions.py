@@ -386,3 +386,42 @@ def critical_angle(refract, n1=1.5, n2=1.0, steps=100_000):
     n = np.tile([0.0, 1.0, 0.0], (steps, 1))
     _, total = refract(d, n, n1 / n2)
     return float(np.degrees(theta[np.argmax(total)]))
+
+
+# ---------------------------------------------------------------------------------------------
+# 09 gpu
+
+
+def trace_one(bvh, origin, direction):
+    """Closest hit distance of one ray (``origin``, ``direction``: (3,) float32) in ``bvh``, as
+    one GPU thread finds it: a loop over a stack of node ids (inf where nothing is hit)."""
+    from bvhlab import traverse
+
+    nodes, tri = bvh.nodes, bvh.mesh.tri
+    inv = traverse.inverse_directions(direction)
+    t_best = np.float32(np.inf)
+    stack = [0]  # the root
+    while stack:
+        node = nodes[stack.pop()]
+        entry = traverse.intersect_boxes(origin, inv, t_best, node["aabb_min"], node["aabb_max"])
+        if entry >= traverse.NO_HIT:  # missed, or starts beyond the closest hit so far
+            continue
+        first, count = int(node["left_first"]), int(node["tri_count"])
+        if count:  # a leaf: test its triangles
+            ids = bvh.tri_index[first : first + count]
+            t, _, _ = traverse.intersect_triangles(
+                origin, direction, tri["vertex0"][ids], tri["vertex1"][ids], tri["vertex2"][ids]
+            )
+            t_best = min(t_best, t.min())
+        else:  # interior: both children go on the stack
+            stack += [first, first + 1]
+    return t_best
+
+
+def warp_efficiency(visits, warp=32):
+    """Mean over warps (``warp`` consecutive rays) of mean / max of ``visits`` per warp,
+    skipping warps whose rays all miss (max 0)."""
+    per_warp = np.asarray(visits, float).reshape(-1, warp)
+    top = per_warp.max(axis=1)
+    busy = top > 0
+    return float((per_warp[busy].mean(axis=1) / top[busy]).mean())
