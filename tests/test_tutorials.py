@@ -231,6 +231,15 @@ CASES_0611.update(
 CASES.update(CASES_0611)
 
 
+CASES_0611.update(
+    {
+        "split_bits": (solutions.split_bits, lambda n, p: 20),  # the series' fixed split
+        "most_dragons": (None, lambda right: 4096),
+    }
+)
+CASES.update(CASES_0611)
+
+
 @pytest.mark.parametrize("name", sorted(CASES_0611))
 def test_check_0611_passes_right_and_fails_wrong(name):
     test_check_passes_right_and_fails_wrong(name)

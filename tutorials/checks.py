@@ -786,3 +786,69 @@ def _check_warp(answer):
         False,
         f"{float(answer):.3f}, expected about {want:.3f}: mean / max per warp, then the mean over warps that hit",
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# 10 massive
+
+#: Notebook 10's scene: one dragon a vertex of the dragon (dragon.obj: 11,042 vertices, 19,332
+#: triangles).
+DRAGON_TRIANGLES = 19_332
+
+
+@_register(
+    "split_bits", "split_bits(n_instances, max_prims) -> primitive bits (ValueError if none)"
+)
+def _check_split_bits(f):
+    from bvhlab import tlas
+
+    cases = [(1, 1), (2, 2), (16, 1024), (4096, 1 << 20), (4097, 1 << 20), (11_042, 19_332)]
+    cases += [(1 << 17, 19_332), ((1 << 17) + 1, 19_332), (3, 1 << 31), (1 << 31, 2)]
+    cases += [(n, p) for n in (1, 7, 300, 70_000) for p in (1, 5, 1000, 65_536, 65_537)]
+    for n, p in cases:
+        try:
+            want = tlas.split_bits(n, p)
+        except ValueError:
+            want = None
+        try:
+            got = f(n, p)
+        except ValueError:
+            got = None
+        if got != want:
+            if want is None:
+                return False, f"{n} instances of {p} triangles cannot fit 32 bits: raise ValueError"
+            if got is None:
+                return (
+                    False,
+                    f"{n} instances of {p} triangles fit ({want} + {32 - want} bits), yours raised",
+                )
+            return (
+                False,
+                f"{n} instances of {p} triangles: {want} primitive bits (ids 0..{p - 1}), yours {got}",
+            )
+    return True, f"the same split as tlas.split_bits on {len(cases)} cases, and the same refusals"
+
+
+def _most_dragons():
+    import solutions
+
+    from bvhlab import tlas
+
+    return solutions.most_instances(tlas.split_bits, DRAGON_TRIANGLES)
+
+
+@_register(
+    "most_dragons",
+    "the largest number of dragon instances (19,332 triangles) that fits the 32-bit inst_prim",
+    answer=_most_dragons,
+)
+def _check_most_dragons(answer):
+    want = _most_dragons()
+    if int(answer) == want:
+        return True, f"{want:,} dragons: 15 bits for the triangles leave 17 for the instance, 2^17"
+    if int(answer) == 4096:
+        return False, "4,096 is the series' fixed 12-bit field; bvhlab sizes the split to the scene"
+    return (
+        False,
+        f"{int(answer):,}: {'too many, they overflow' if int(answer) > want else 'more fit'}",
+    )

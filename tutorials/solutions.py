@@ -425,3 +425,31 @@ def warp_efficiency(visits, warp=32):
     top = per_warp.max(axis=1)
     busy = top > 0
     return float((per_warp[busy].mean(axis=1) / top[busy]).mean())
+
+
+# ---------------------------------------------------------------------------------------------
+# 10 massive
+
+
+def split_bits(n_instances, max_prims):
+    """Low bits of the 32-bit ``inst_prim`` for the primitive id: just enough for ``max_prims``
+    triangles; raises ValueError where the instance ids do not fit the rest."""
+    bits = max(1, int(max_prims - 1).bit_length())  # ids 0 .. max_prims - 1
+    largest = ((n_instances - 1) << bits) | (max_prims - 1)
+    if n_instances > 1 << (32 - bits) or largest >= 0xFFFFFFFF:  # 0xFFFFFFFF marks a miss
+        raise ValueError(f"{n_instances} instances of {max_prims} triangles need over 32 bits")
+    return bits
+
+
+def most_instances(split_bits, max_prims):
+    """The largest instance count whose ids fit beside ``max_prims`` triangle ids, found by
+    bisection on ``split_bits`` raising ValueError."""
+    lo, hi = 1, 1 << 32  # lo fits, hi does not
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        try:
+            split_bits(mid, max_prims)
+            lo = mid
+        except ValueError:
+            hi = mid
+    return lo
