@@ -240,6 +240,23 @@ CASES_0611.update(
 CASES.update(CASES_0611)
 
 
+def _wrong_pareto(x, y):
+    front = solutions.pareto_front(x, y)
+    return np.sort(np.concatenate([front, [int(np.argmax(y))]]))  # adds the worst point
+
+
+CASES_0611.update(
+    {
+        "pareto_front": (solutions.pareto_front, _wrong_pareto),
+        "lowest_relative_cost": (
+            None,
+            lambda right: "naive" if right != "naive" else "sah (full sweep)",
+        ),
+    }
+)
+CASES.update(CASES_0611)
+
+
 @pytest.mark.parametrize("name", sorted(CASES_0611))
 def test_check_0611_passes_right_and_fails_wrong(name):
     test_check_passes_right_and_fails_wrong(name)

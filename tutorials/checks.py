@@ -852,3 +852,94 @@ def _check_most_dragons(answer):
         False,
         f"{int(answer):,}: {'too many, they overflow' if int(answer) > want else 'more fit'}",
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# 11 workflow
+
+
+@_register("pareto_front", "pareto_front(x, y) -> indices of the front, in order of x")
+def _check_pareto(f):
+    from bvhlab.lab import plots
+
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        x = rng.integers(0, 12, 30).astype(float)  # integers: ties in x and y
+        y = rng.integers(0, 12, 30).astype(float)
+        got = np.asarray(f(x.copy(), y.copy()), np.int64)
+        want = plots.pareto_front(x, y)
+        if not np.array_equal(got, want):
+            extra = sorted(set(got.tolist()) - set(want.tolist()))
+            missing = sorted(set(want.tolist()) - set(got.tolist()))
+            if extra:
+                i = extra[0]
+                return (
+                    False,
+                    f"point {i} ({x[i]:g}, {y[i]:g}) is beaten by another in both, or ties a kept one",
+                )
+            if missing:
+                i = missing[0]
+                return (
+                    False,
+                    f"point {i} ({x[i]:g}, {y[i]:g}) is on the front: nothing beats it in both",
+                )
+            return False, "the right points in the wrong order: sort them by x"
+    return True, "the same fronts as bvhlab.lab.plots.pareto_front on 20 sets with ties"
+
+
+def meshes_11() -> list[str]:
+    """Notebook 11's meshes: the teapot where it is present, and two built-in shapes."""
+    import helpers
+
+    teapot = helpers.data_dir() / "teapot.obj"
+    return [str(teapot) if teapot.exists() else "icosphere:1000", "spiky:1500", "terrain:1500"]
+
+
+_SAH_11: dict = {}
+
+
+def _sah_rows_11():
+    """(mesh, setting, SAH cost) of every setting of the compare grid on notebook 11's meshes:
+    the untimed part of ``bvhlab compare`` (cached: the tests ask more than once)."""
+    if not _SAH_11.get("rows"):
+        from bvhlab.core.bvh import sah_cost
+        from bvhlab.lab import compare
+
+        rows = []
+        for name in meshes_11():
+            mesh = bvhlab.load(name)
+            for setting in compare.settings():
+                tree = compare.make_tree(mesh, setting)
+                rows.append({"mesh": name, "setting": setting.label, "sah_cost": sah_cost(tree)})
+        _SAH_11["rows"] = rows
+    return _SAH_11["rows"]
+
+
+def _lowest_relative_answer():
+    import solutions
+
+    return solutions.lowest_relative_cost(_sah_rows_11())
+
+
+@_register(
+    "lowest_relative_cost",
+    "the setting with the lowest SAH cost relative to 'binned 8', averaged over the meshes",
+    answer=_lowest_relative_answer,
+)
+def _check_lowest_relative(answer):
+    want = _lowest_relative_answer()
+    labels = {r["setting"] for r in _sah_rows_11()}
+    if answer == want:
+        return (
+            True,
+            f"{want!r}: the cheapest trees relative to binned 8, on every kind of mesh here",
+        )
+    if answer not in labels:
+        return (
+            False,
+            f"{answer!r} is not a setting of the report; they are: {', '.join(sorted(labels))}",
+        )
+    return (
+        False,
+        f"{answer!r} is not the lowest on average: divide each mesh's cost by its binned 8 cost first",
+    )

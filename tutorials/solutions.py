@@ -453,3 +453,26 @@ def most_instances(split_bits, max_prims):
         except ValueError:
             hi = mid
     return lo
+
+
+# ---------------------------------------------------------------------------------------------
+# 11 workflow
+
+
+def pareto_front(x, y):
+    """Indices of the points (x, y) that no other point beats in both (smaller is better), in
+    order of x."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    order = np.lexsort((y, x))  # by x; of equal x, the best y first
+    best_so_far = np.minimum.accumulate(y[order])
+    before = np.concatenate([[np.inf], best_so_far[:-1]])
+    return order[y[order] < before]  # strictly better y than everything at smaller or equal x
+
+
+def lowest_relative_cost(rows, reference="binned 8"):
+    """The setting whose SAH cost over ``reference``'s, averaged over the meshes, is lowest."""
+    base = {r["mesh"]: r["sah_cost"] for r in rows if r["setting"] == reference}
+    ratios: dict = {}
+    for r in rows:
+        ratios.setdefault(r["setting"], []).append(r["sah_cost"] / base[r["mesh"]])
+    return min(ratios, key=lambda s: np.mean(ratios[s]))

@@ -1,0 +1,222 @@
+# %% [markdown]
+# # 11. The research workflow: compare, read, decide
+#
+# *The last notebook builds nothing new. It runs `bvhlab compare` over several meshes with every
+# builder bvhlab has (the article builders, SBVH, the reinsertion optimiser, LBVH and PLOC),
+# reads the report's table and figures, and asks which builder to use. You will write the Pareto
+# front that the report draws, and the exercise asks you to make one decision from the rows.*
+#
+# Ten notebooks built one idea at a time, each with a claim: SAH trees are cheaper to trace
+# than midpoint trees, binning is nearly as good as the full sweep, refitting pays until the
+# motion tears the mesh apart, agglomerative TLASes are fast but not the cheapest. A claim
+# about a BVH holds for the meshes it was measured on, and a builder that wins on one mesh
+# can lose on the next. The workflow of this notebook is how to test such claims:
+#
+# 1. **Fix the question and the measures.** A tree is good when rays are fast through it and
+#    cheap to build. bvhlab's report measures both: build time, the SAH cost (stage 2, with
+#    $C_\text{trav} = C_\text{int} = 1$), nodes and triangles visited per ray, trace speed per
+#    backend, memory per triangle, and the share of rays whose hit agrees with the float64
+#    oracle (a fast tree that gets hits wrong is not a result).
+# 2. **Measure on several meshes**, unlike in kind: a closed scanned surface, a spiky shape
+#    with long thin triangles, a terrain (a height field, nearly flat).
+# 3. **Separate what is exact from what is noisy.** SAH cost and visit counts are deterministic:
+#    run twice, same numbers. Times are not: the report takes the best of several runs, and
+#    only ratios measured in the same run mean anything.
+# 4. **Read the trade-off, not the winner.** One setting is better than another only if it is
+#    at least as good in every measure; otherwise both may be worth having.
+#
+# ## Pareto fronts
+#
+# With two measures to minimise, build time $b$ and SAH cost $c$, a setting $s$ **dominates**
+# $t$ when
+#
+# $$b_s \le b_t \quad\text{and}\quad c_s \le c_t, \qquad\text{with at least one strict},$$
+#
+# and the **Pareto front** is the set of settings that no other dominates. Every setting off the
+# front is a bad deal: some other setting builds at least as fast and traces at least as well.
+# Which point of the front to choose depends on how many rays the tree will serve, the trade
+# of notebook 4: the total time of a frame is roughly
+#
+# $$T = t_\text{build} + R \cdot k \cdot C_\text{SAH},$$
+#
+# so a tree rebuilt every frame for few rays wants the left end of the front (fast builds), a
+# static scene traced by billions of rays the right end (the lowest cost).
+
+# %%
+import json
+import tempfile
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import solutions
+from checks import check, meshes_11
+from helpers import show_source
+from IPython.display import Image, display
+
+from bvhlab import builders
+from bvhlab.cli import main as bvhlab_cli
+from bvhlab.lab import compare, plots
+
+meshes = meshes_11()
+print("meshes:", ", ".join(Path(m).name for m in meshes))
+print("builders:", ", ".join(builders.BUILDERS))
+print("settings of the report:", ", ".join(s.label for s in compare.settings()))
+
+# %% [markdown]
+# `bvhlab compare` runs every setting on every mesh: builds the tree, traces `size` $\times$
+# `size` primary rays from the default camera on each backend, checks them against the
+# oracle, and writes the rows as JSON and a self-contained HTML page. Here at a small size and
+# on the numpy backend only, so that it runs in seconds; add `--backends numpy warp-cpu
+# warp-cuda` and a larger `--size` for a real study.
+
+# %%
+out = Path(tempfile.mkdtemp())
+arguments = [
+    "compare",
+    *meshes,
+    "--size",
+    "32",
+    "--backends",
+    "numpy",
+    "--json",
+    str(out / "rows.json"),
+    "--html",
+    str(out / "report.html"),
+]
+print("$ bvhlab " + " ".join(Path(a).name if "/" in a else a for a in arguments))
+status = bvhlab_cli(arguments)  # the same entry point as the shell command
+rows = json.loads((out / "rows.json").read_text())
+rows = rows["rows"] if isinstance(rows, dict) else rows
+rows = [r for r in rows if "sah_cost" in r]  # one row per mesh and setting (the trees)
+print(f"{len(rows)} rows; the page is {(out / 'report.html').stat().st_size // 1024} KiB")
+
+# %% [markdown]
+# That is the report's table, one row per mesh and setting. How to read it, column by column:
+# `build ms` is the best of three builds; `SAH cost` the tree's expected cost per ray;
+# `nodes/ray` and `tris/ray` what the traversal actually did on these rays (they follow the SAH
+# cost, as they should); `numpy Mr/s` millions of rays a second (on the numpy backend that is a
+# measure of numpy overheads as much as of the tree); `B/tri` the tree's memory per triangle;
+# `agree` the share of rays whose closest hit equals the oracle's. Three things stand out:
+#
+# * **agree is 1.000 everywhere**: every builder gives correct trees; the rest is speed.
+# * **LBVH and PLOC** use about twice the bytes per triangle: they put one triangle in each leaf,
+#   so a tree of $n$ triangles has $2n$ nodes where the SAH builders stop at small leaves.
+# * **The refitted tree** builds fastest by far (it only recomputes boxes) and costs more than
+#   a fresh build of the twisted mesh, as in notebook 4.
+#
+# ## The report's figures
+#
+# The page draws, per mesh, the build time against the SAH cost with the Pareto front ringed
+# (the same function is used here), trace speed against cost, and speed against distance error.
+
+# %%
+style = plots.styles([r["setting"] for r in rows])
+for mesh in dict.fromkeys(r["mesh"] for r in rows):
+    fig = compare.plot_build_against_sah([r for r in rows if r["mesh"] == mesh], style)
+    fig.suptitle(f"{Path(mesh).name}: build time against SAH cost (ringed: the Pareto front)")
+    display(Image(plots.figure_bytes(fig, "png")))  # the report's own figure, as a PNG
+
+# %% [markdown]
+# On the teapot the front runs from the refit (fastest, costly) through LBVH, PLOC and binned 4
+# to the full sweep, a wide binning and the reinsertion optimiser (slowest on the front,
+# cheapest); the other meshes look alike. The naive midpoint builder is off the teapot's front: LBVH
+# builds faster *and* better. SBVH, which may split triangles between children, builds
+# slowest and here lands exactly on binned 8's cost: on these small meshes without long
+# overlapping triangles it finds no spatial split worth its duplicates, so its tree is binned
+# 8's, built at many times the price. (The table also lists warp's own `wp.Mesh` BVH as a
+# speed reference; it has no SAH cost to plot.)
+#
+# ### Your turn: the Pareto front
+#
+# Write `pareto_front(x, y)`: the indices of the points that no other point beats in both
+# coordinates (smaller is better in both), in order of `x`. Sort by `x` (ties by `y`), then keep
+# each point whose `y` is strictly below every `y` before it; of exact duplicates keep the
+# first. The check compares with `bvhlab.lab.plots.pareto_front` on sets with many ties.
+
+
+# %%
+def pareto_front(x, y):
+    """Indices of the non-dominated points (both coordinates minimised), in order of x."""
+    # your code here
+    return None
+
+
+check("pareto_front", pareto_front)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.pareto_front)
+
+# %%
+check("pareto_front", solutions.pareto_front)
+
+# %% [markdown]
+# ## Across meshes: costs relative to binned 8
+#
+# Absolute SAH costs differ from mesh to mesh (a terrain seen from above is cheap, a spiky
+# ball costly), so compare each setting with a reference on the same mesh: the article's
+# binned builder with 8 bins.
+
+# %%
+labels = list(dict.fromkeys(r["setting"] for r in rows))
+names = list(dict.fromkeys(r["mesh"] for r in rows))
+base = {r["mesh"]: r["sah_cost"] for r in rows if r["setting"] == "binned 8"}
+ratio = np.array(
+    [
+        [
+            next(r["sah_cost"] for r in rows if r["mesh"] == m and r["setting"] == s) / base[m]
+            for m in names
+        ]
+        for s in labels
+    ]
+)
+fig, ax = plt.subplots(figsize=(9, 4.5))
+width = 0.8 / len(names)
+for k, m in enumerate(names):
+    ax.barh(np.arange(len(labels)) + k * width, ratio[:, k], height=width, label=Path(m).name)
+ax.axvline(1.0, color="k", lw=1)
+ax.set_yticks(np.arange(len(labels)) + width, labels)
+ax.invert_yaxis()
+ax.set(
+    xlabel="SAH cost / binned 8's on the same mesh",
+    title="tree quality across meshes",
+    xlim=(0.8, 1.6),
+)
+ax.legend(loc="lower right")
+plt.show()
+print("\n".join(f"{s:38s}" + " ".join(f"{v:6.3f}" for v in row) for s, row in zip(labels, ratio)))
+
+# %% [markdown]
+# The printed ratios (columns: the three meshes) tell a more careful story than a single
+# ranking. Among the SAH builders the differences are a few percent at most: on the teapot the
+# reinsertion optimiser, the full sweep and 16 to 64 bins all beat binned 8 by about 3%, on
+# the spiky ball and the terrain by a percent or less, and binned 4 is slightly worse
+# everywhere. The big gaps are elsewhere: PLOC is 7 to 24% costlier and LBVH 14 to 54% (both
+# put one triangle in a leaf and build for GPU speed, not quality), the refitted tree 11 to 35%,
+# the naive one 12 to 46%. So the decision is robust where the gaps are large and fragile where
+# they are small: averaged over the three meshes, the reinsertion optimiser and the full sweep
+# differ by about a tenth of a percent, a margin that more meshes could reverse.
+#
+# **The decision.** For a static mesh traced many times, the optimised binned tree (or the full
+# sweep, which it barely beats); for a mesh
+# rebuilt every frame on the CPU, binned 8 (the best cost per millisecond of build); on a GPU,
+# PLOC, whose build is parallel; for small deformations, refit and rebuild now and then
+# (notebook 4). The wide layouts of issue 15 (4- and 8-wide nodes with quantized boxes) would
+# add a memory axis to this study; they have not landed in this version of bvhlab.
+#
+# ## Exercise: one decision from the rows
+#
+# From `rows` (each a dict with `"mesh"`, `"setting"`, `"sah_cost"`), find the setting whose SAH
+# cost relative to `"binned 8"` on the same mesh, averaged over the three meshes, is lowest, and
+# pass its label.
+
+# %%
+answer = None  # a setting's label, e.g. "binned 16"
+
+check("lowest_relative_cost", answer)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.lowest_relative_cost)
+
+# %%
+check("lowest_relative_cost", solutions.lowest_relative_cost(rows))
