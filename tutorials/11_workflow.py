@@ -122,9 +122,9 @@ for mesh in dict.fromkeys(r["mesh"] for r in rows):
 # to the full sweep, a wide binning and the reinsertion optimiser (slowest on the front,
 # cheapest); the other meshes look alike. The naive midpoint builder is off the teapot's front: LBVH
 # builds faster *and* better. SBVH, which may split triangles between children, builds
-# slowest and here lands exactly on binned 8's cost: on these small meshes without long
-# overlapping triangles it finds no spatial split worth its duplicates, so its tree is binned
-# 8's, built at many times the price. (The table also lists warp's own `wp.Mesh` BVH as a
+# slowest and lands on binned 8's cost (within 0.1%): on these small meshes without long
+# overlapping triangles it finds hardly a spatial split worth its duplicates, so its tree is
+# binned 8's, built at many times the price. (The table also lists warp's own `wp.Mesh` BVH as a
 # speed reference; it has no SAH cost to plot.)
 #
 # ### Your turn: the Pareto front
@@ -190,15 +190,16 @@ print("\n".join(f"{s:38s}" + " ".join(f"{v:6.3f}" for v in row) for s, row in zi
 # The printed ratios (columns: the three meshes) tell a more careful story than a single
 # ranking. Among the SAH builders the differences are a few percent at most: on the teapot the
 # reinsertion optimiser, the full sweep and 16 to 64 bins all beat binned 8 by about 3%, on
-# the spiky ball and the terrain by a percent or less, and binned 4 is slightly worse
-# everywhere. The big gaps are elsewhere: PLOC is 7 to 24% costlier and LBVH 14 to 54% (both
-# put one triangle in a leaf and build for GPU speed, not quality), the refitted tree 11 to 35%,
-# the naive one 12 to 46%. So the decision is robust where the gaps are large and fragile where
-# they are small: averaged over the three meshes, the reinsertion optimiser and the full sweep
-# differ by about a tenth of a percent, a margin that more meshes could reverse.
+# the spiky ball the sweep and the wider binnings by 2% (the optimiser by less), on the terrain
+# by a fraction of a percent, and binned 4 is a little worse or equal everywhere. The big gaps
+# are elsewhere: PLOC is 6 to 26% costlier and LBVH 13 to 53% (both put one triangle in a leaf
+# and build for GPU speed, not quality), the refitted tree 12 to 35%, the naive one 11 to 46%.
+# So a decision is robust where the gaps are large and fragile where they are small: averaged
+# over the three meshes, 16 bins, the full sweep and the optimiser lie within 0.2% of each
+# other, a margin that another mesh could reverse.
 #
-# **The decision.** For a static mesh traced many times, the optimised binned tree (or the full
-# sweep, which it barely beats); for a mesh
+# **The decision.** For a static mesh traced many times, any of the full sweep, a wide binning
+# or the reinsertion optimiser (they are a fraction of a percent apart here); for a mesh
 # rebuilt every frame on the CPU, binned 8 (the best cost per millisecond of build); on a GPU,
 # PLOC, whose build is parallel; for small deformations, refit and rebuild now and then
 # (notebook 4). The wide layouts of issue 15 (4- and 8-wide nodes with quantized boxes) would

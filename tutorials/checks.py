@@ -892,7 +892,7 @@ def meshes_11() -> list[str]:
     import helpers
 
     teapot = helpers.data_dir() / "teapot.obj"
-    return [str(teapot) if teapot.exists() else "icosphere:1000", "spiky:1500", "terrain:1500"]
+    return [str(teapot) if teapot.exists() else "icosphere:1000", "spiky:1000", "terrain:1000"]
 
 
 _SAH_11: dict = {}
