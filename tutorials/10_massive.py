@@ -171,7 +171,10 @@ close = bvhlab.Rays.camera(
 close_image = shading.shade_scene(scene, trace(top, close, backend=backend), close, "textured")
 show(
     [image, close_image.reshape(320, 320, 3)],
-    [f"{count:,} dragons of {len(dragon):,} triangles ({backend}, sRGB)", "close up near the snout: single dragons"],
+    [
+        f"{count:,} dragons of {len(dragon):,} triangles ({backend}, sRGB)",
+        "close up near the snout: single dragons",
+    ],
     width=6.5,
 )
 print(
