@@ -52,7 +52,7 @@ from checks import WINDOWS_06, check
 from helpers import show_source
 
 import bvhlab
-from bvhlab import binned, gpu_build, tlas
+from bvhlab import binned, build, gpu_build, tlas
 from bvhlab.scenes import worlds
 
 blas = binned.build(bvhlab.load("icosphere:500"))
@@ -198,8 +198,11 @@ print(f"{len(rounds)} rounds; merges per round: {[len(r) for r in rounds]}")
 #
 # ## The cost gap: agglomerative against binned SAH
 #
-# Every builder below puts exactly one instance in each leaf, so all trees have the same
-# $2N = 512$ nodes (with the unused node 1), and their SAH costs compare fairly.
+# The agglomerative builders, PLOC and LBVH put exactly one instance in each leaf, so their
+# trees have $2N = 512$ nodes (with the unused node 1). bvhlab's binned builder may stop
+# splitting where the SAH says a leaf of a few instances is cheaper; to compare like with like
+# the last row builds the binned tree with the traversal cost set to zero (the cost rule of
+# article 3), where a split always pays and every leaf holds one instance.
 
 # %%
 rows = []
@@ -214,7 +217,18 @@ candidates = {
     ),
     "PLOC (warp-cpu)": lambda: gpu_build.tlas(world, method="ploc"),
     "LBVH (warp-cpu)": lambda: gpu_build.tlas(world, method="lbvh"),
-    "binned SAH": lambda: tlas.build(world, "binned"),
+    "binned SAH (tlas.build)": lambda: tlas.build(world, "binned"),
+    # the same binned builder with C_trav = 0 ("article3"): splitting always pays, so every
+    # leaf holds one instance, as in the agglomerative trees
+    "binned SAH, one instance a leaf": lambda: tlas.TLAS(
+        world,
+        *build.build_boxes(
+            lo, hi, (lo + hi) / 2, lambda level: binned.choose_split(level, rule="article3")
+        ),
+        tlas.prim_bits(world),
+        "binned",
+        0.0,
+    ),
 }
 for name, make in candidates.items():
     top = make()
@@ -241,8 +255,10 @@ plt.show()
 
 # %% [markdown]
 # The binned SAH tree is the cheapest by a clear margin, and searching **all** boxes instead of
-# a window does not close the gap. Since the node counts are equal, the gap is not about leaf
-# sizes: it is the heuristic. The best-match rule is greedy twice over. It makes every merge as
+# a window does not close the gap. `tlas.build(world, "binned")` keeps some instances together
+# (fewer leaves and nodes in the table), but that is worth little: the binned tree with one
+# instance a leaf, the same 512 nodes as the agglomerative ones, costs almost the same. So the
+# gap is not about leaf sizes: it is the heuristic. The best-match rule is greedy twice over. It makes every merge as
 # small as it can be *now*, never asking whether a slightly larger pair would leave better
 # pairs for later; and it never looks at the SAH itself, which weighs a node's area by what lies
 # below it. On a regular grid this hurts: neighbours in $x$ and in $z$ are almost equally good

@@ -231,31 +231,57 @@ print(
 #
 # $$\epsilon(x) = 2^{-18} \max\bigl(\max_i |x_i|,\ 1\bigr),$$
 #
-# about 32 rounding steps wherever the point is. Below, the same scene moved 10,000 units along
-# $x$, rendered with no offset (only traversal's $t_{\min}$), a fixed $10^{-4}$, and the scaled
-# rule; `stats` counts the secondary and shadow rays that hit the triangle they start on.
+# about 32 rounding steps wherever the point is. bvhlab's traversal adds a second guard: it
+# accepts hits only beyond $t_{\min} = 10^{-5}$ times the scene's largest coordinate, a
+# scale-free version of the series' fixed $t > 10^{-4}$. With both guards a render shows no
+# acne at all, so to see what each guard prevents we do one bounce by hand: take the primary
+# hits of the scene moved 10,000 units along $x$, start a shadow ray at each float32 hit point
+# towards the first light, and test it against **its own triangle** with $t_{\min} = 0$ (no
+# guard) after an offset of 0, a fixed $10^{-4}$, and the scaled rule.
 
 # %%
+from bvhlab import shading, tlas
+from bvhlab.traverse import intersect_triangles
+
 far = scenes.make("whitted+10000")
-strip, labels = [], []
-for offset in (0.0, 1e-4, "scaled"):
-    stats = {}
-    strip.append(render(far, 320, 180, offset=offset, progress=False, stats=stats).image)
-    labels.append(f"offset {offset}: {stats['self_hits']} self-hits")
-show(strip, labels, width=5.5)
-show([s[60:150, 90:250] for s in strip], [f"{t} (zoom)" for t in labels], width=5.5)
+FW, FH = 480, 270
+far_rays = far.default_rays(FW, FH)
+far_hits = tlas.intersect(far.tlas, far_rays)
+surf = shading.surface_at(far, far_hits, far_rays.origins, far_rays.directions)
+inst = surf.inst
+m = far.instances.transforms[inst].astype(np.float32)
+own = far.corners[far.triangle(inst, far_hits.prim[surf.ray])]  # object space, (K, 3, 3)
+world = np.einsum("kab,kcb->kca", m[:, :3, :3], own) + m[:, None, :3, 3]
+to_light = far.light_position[0] - surf.point
+to_light /= np.linalg.norm(to_light, axis=1, keepdims=True)
+side = np.where((surf.outward * to_light).sum(1) > 0, 1, -1)[:, None].astype(np.float32)
+panels, labels = [], []
+for name, eps in (
+    ("no offset", np.float32(0)),
+    ("fixed 1e-4", np.float32(1e-4)),
+    ("scaled", whitted.offset_distance(surf.point, whitted.OFFSET_RELATIVE, 0.0)[:, None]),
+):
+    start = surf.point + eps * side * surf.outward
+    t, _, _ = intersect_triangles(start, to_light, world[:, 0], world[:, 1], world[:, 2], t_min=0.0)
+    self_hit = np.isfinite(t)
+    img = np.full((FW * FH, 3), 0.05, np.float32)
+    img[surf.ray] = 0.35
+    img[surf.ray[self_hit]] = (1.0, 0.1, 0.1)
+    panels.append(img.reshape(FH, FW, 3))
+    labels.append(f"{name}: {self_hit.sum()} of {len(self_hit)} self-hits")
+show(panels, labels, linear=False, width=5.5)
+print("; ".join(labels))
 
 # %% [markdown]
-# With no offset, thousands of rays hit their own triangle. The speckles sit on the surfaces
-# that send rays on, the mirror, the glass and the pink sphere: each self-hit ends a reflected
-# or refracted path on the surface it started from, and a shadow ray that hits its own triangle
-# darkens a lit point. The fixed offset halves the count but leaves the pattern (see the pink
-# sphere and the mirror's edge in the zoom), as the arithmetic above predicts: $10^{-4}$ is
-# below one rounding step at $x \approx 10^4$. The scaled offset removes the acne. It lowers
-# the chance of a self-hit, not to zero: a ray that leaves at a grazing angle gains little
-# distance from an offset along the normal, and one such self-hit remains, invisible in the
-# picture. Near the origin all three renders would look alike, which is why acne bugs hide in
-# small test scenes.
+# Red marks the hit points whose shadow ray meets the very triangle it leaves. With no offset
+# about half of them do: the float32 point lies below the surface as often as above it, a
+# speckle pattern of acne. The fixed $10^{-4}$ helps hardly at all, as the arithmetic above
+# predicts: it is below one rounding step at $x \approx 10^4$. The scaled offset clears every
+# point. In a full render, bvhlab's scale-free $t_{\min}$ would catch these hits too, but it
+# guards only the one triangle at $t \approx 0$; the offset also keeps a ray off neighbouring
+# triangles of a curved surface, and refracted rays (which start *inside* the surface, offset
+# the other way) need it. Near the origin all three panels would be clean, which is why acne
+# bugs hide in small test scenes.
 #
 # ## Exercise: the critical angle
 #
