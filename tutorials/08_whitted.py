@@ -273,10 +273,13 @@ show(panels, labels, linear=False, width=5.5)
 print("; ".join(labels))
 
 # %% [markdown]
-# Red marks the hit points whose shadow ray meets the very triangle it leaves. With no offset
-# about half of them do: the float32 point lies below the surface as often as above it, a
-# speckle pattern of acne. The fixed $10^{-4}$ helps hardly at all, as the arithmetic above
-# predicts: it is below one rounding step at $x \approx 10^4$. The scaled offset clears every
+# Red marks the hit points whose shadow ray meets the very triangle it leaves. With no offset a
+# quarter of them do, in a speckle pattern of acne all over the floor and the curved objects.
+# The fixed $10^{-4}$ clears the floor but not the spheres and the torus, and that is the
+# arithmetic above at work: what matters is the rounding error *along the normal*. The floor's
+# normal is $y$, and its points have $y \approx 0$, where float32 is fine-grained; the curved
+# surfaces have normals with an $x$ part, and $x \approx 10^4$ is rounded to steps of about
+# $10^{-3}$, ten times the fixed offset. The scaled offset clears every
 # point. In a full render, bvhlab's scale-free $t_{\min}$ would catch these hits too, but it
 # guards only the one triangle at $t \approx 0$; the offset also keeps a ray off neighbouring
 # triangles of a curved surface, and refracted rays (which start *inside* the surface, offset
