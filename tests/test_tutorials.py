@@ -147,3 +147,116 @@ def test_site_builds(tmp_path):
     assert sphinx_cmd.build_main(["-W", "-q", "-b", "html", str(docs), str(out)]) == 0
     page = (out / "tutorials" / "01_basics.html").read_text()
     assert "<img" in page, "the executed notebook's figures are on its page"
+
+
+# ---- notebooks 06-11 (tutor2) ----
+def _wrong_best_match(lo, hi):
+    # greedy: merges the first cluster with its best match without asking whether it agrees
+    from bvhlab.core.bvh import box_area
+
+    n = len(lo)
+    left, right = np.full(2 * n - 1, -1), np.full(2 * n - 1, -1)
+    box_lo, box_hi = np.concatenate([lo, lo[:-1]]), np.concatenate([hi, hi[:-1]])
+    active = list(range(n))
+    for new in range(n, 2 * n - 1):
+        a, others = active[0], active[1:]
+        area = box_area(
+            np.minimum(box_lo[a], box_lo[others]), np.maximum(box_hi[a], box_hi[others])
+        )
+        b = others[int(np.argmin(area))]
+        left[new], right[new] = a, b
+        box_lo[new], box_hi[new] = (
+            np.minimum(box_lo[a], box_lo[b]),
+            np.maximum(box_hi[a], box_hi[b]),
+        )
+        active = [c for c in active if c not in (a, b)] + [new]
+    return left, right, box_lo, box_hi
+
+
+#: the cases of notebooks 06-11 (parametrized here: CASES above was read at import)
+CASES_0611 = {
+    "best_match_loop": (solutions.best_match_loop, _wrong_best_match),
+    "cheapest_window": (None, lambda right: 2 * right),
+}
+CASES.update(CASES_0611)
+
+
+def _wrong_shading_normal(tri_ex, hits):
+    ray = np.flatnonzero(hits.hit)
+    prim, u, v = hits.prim[ray], hits.u[ray, None], hits.v[ray, None]
+    n = u * tri_ex["N0"][prim] + v * tri_ex["N1"][prim] + (1 - u - v) * tri_ex["N2"][prim]
+    return n / np.linalg.norm(n, axis=1, keepdims=True)  # weights on the wrong corners
+
+
+def _wrong_normal_to_world(normals, matrix):
+    n = normals @ matrix[:3, :3].T  # M n, not the inverse transpose
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+CASES_0611.update(
+    {
+        "shading_normal": (solutions.shading_normal, _wrong_shading_normal),
+        "normal_to_world": (solutions.normal_to_world, _wrong_normal_to_world),
+    }
+)
+CASES.update(CASES_0611)
+
+
+def _wrong_refract(d, n, eta):
+    out, total = solutions.refract(d, n, eta)
+    return out, np.zeros_like(total)  # never reports total internal reflection
+
+
+CASES_0611.update(
+    {
+        "reflect": (solutions.reflect, lambda d, n: d - (d * n).sum(1, keepdims=True) * n),
+        "refract": (solutions.refract, _wrong_refract),
+        "critical_angle": (None, lambda right: right + 5),
+    }
+)
+CASES.update(CASES_0611)
+
+
+def _wrong_trace_one(bvh, origin, direction):
+    t_first = solutions.trace_one(bvh, origin, direction)
+    return np.float32(np.inf) if np.isfinite(t_first) and origin[0] > 0 else t_first
+
+
+CASES_0611.update(
+    {
+        "trace_one": (solutions.trace_one, _wrong_trace_one),
+        "warp_efficiency": (None, lambda right: right * 0.5),
+    }
+)
+CASES.update(CASES_0611)
+
+
+CASES_0611.update(
+    {
+        "split_bits": (solutions.split_bits, lambda n, p: 20),  # the series' fixed split
+        "most_dragons": (None, lambda right: 4096),
+    }
+)
+CASES.update(CASES_0611)
+
+
+def _wrong_pareto(x, y):
+    front = solutions.pareto_front(x, y)
+    return np.sort(np.concatenate([front, [int(np.argmax(y))]]))  # adds the worst point
+
+
+CASES_0611.update(
+    {
+        "pareto_front": (solutions.pareto_front, _wrong_pareto),
+        "lowest_relative_cost": (
+            None,
+            lambda right: "naive" if right != "naive" else "sah (full sweep)",
+        ),
+    }
+)
+CASES.update(CASES_0611)
+
+
+@pytest.mark.parametrize("name", sorted(CASES_0611))
+def test_check_0611_passes_right_and_fails_wrong(name):
+    test_check_passes_right_and_fails_wrong(name)

@@ -482,3 +482,460 @@ def _check_world_box(f):
         False,
         f"yours {lo.round(3)}..{hi.round(3)}, expected {want[0].round(3)}..{want[1].round(3)}",
     )
+
+
+# ---- notebooks 06-11 (tutor2) ----
+# ---------------------------------------------------------------------------------------------
+# 06 tlas
+
+
+@_register("best_match_loop", "best_match_loop(lo, hi) -> (left, right, box_lo, box_hi)")
+def _check_best_match(f):
+    import solutions
+
+    from bvhlab import tlas
+
+    rng = np.random.default_rng(6)
+    centre = rng.uniform(-5, 5, (48, 3)).astype(np.float32)
+    half = rng.uniform(0.1, 1.0, (48, 3)).astype(np.float32)
+    lo, hi = centre - half, centre + half
+    left, right, box_lo, box_hi = (np.asarray(x) for x in f(lo.copy(), hi.copy()))
+    if len(left) != 2 * len(lo) - 1:
+        return False, f"{len(left)} nodes: a binary tree over 48 boxes has 95 (47 merges)"
+    want_left, want_right, want_lo, want_hi = tlas.agglomerate(lo, hi, window=len(lo))
+    if not np.allclose(box_lo[-1], want_lo[-1]) or not np.allclose(box_hi[-1], want_hi[-1]):
+        return False, "the last node (the root) does not bound all 48 boxes"
+    got, want = solutions.tree_clusters(left, right), solutions.tree_clusters(want_left, want_right)
+    if got != want:
+        return (
+            False,
+            f"{len(got - want)} of your 47 clusters are not in the best-match tree: merge A and "
+            "B only when B's best match is A again",
+        )
+    return True, "the same 47 clusters as tlas.agglomerate with a window over all boxes"
+
+
+#: Notebook 06's exercise: the windows tried, on the article-6 grid at this time.
+WINDOWS_06 = (1, 2, 4, 8, 16, 64, 255)
+TIME_06 = 0.5
+
+
+def _window_costs():
+    from bvhlab import tlas
+    from bvhlab.scenes import worlds
+
+    world = worlds.article6(TIME_06, blas=binned.build(bvhlab.load("icosphere:500")))
+    lo = world.world_bounds[:, 0].astype(np.float32)
+    hi = world.world_bounds[:, 1].astype(np.float32)
+    costs = {}
+    for window in WINDOWS_06:
+        nodes, index = tlas.flatten(*tlas.agglomerate(lo, hi, window=window))
+        costs[window] = tlas.TLAS(world, nodes, index, 32, "agglomerative", 0.0).sah_cost()
+    return costs
+
+
+def _cheapest_window():
+    costs = _window_costs()
+    return min(costs, key=costs.get)
+
+
+@_register(
+    "cheapest_window",
+    "the window of WINDOWS_06 whose TLAS over worlds.article6(TIME_06) costs least",
+    answer=_cheapest_window,
+)
+def _check_cheapest_window(answer):
+    costs = _window_costs()
+    want = min(costs, key=costs.get)
+    if answer == want:
+        return (
+            True,
+            f"window {want}: SAH cost {costs[want]:.3f}, cheaper than the widest window's {costs[255]:.3f}",
+        )
+    if answer not in costs:
+        return False, f"{answer} is not one of the windows tried {WINDOWS_06}"
+    return False, f"window {answer} costs {costs[answer]:.3f}; one window gives less"
+
+
+# ---------------------------------------------------------------------------------------------
+# 07 shading
+
+
+def _smooth_sphere():
+    """An icosphere with slightly perturbed vertex normals (so that interpolation shows), its
+    BVH and rays at it."""
+    from bvhlab.core.mesh import Mesh
+
+    base = bvhlab.load("icosphere:500")
+    rng = np.random.default_rng(7)
+    normals = base.vertices / np.linalg.norm(base.vertices, axis=1, keepdims=True)
+    normals = normals + 0.2 * rng.normal(size=normals.shape)
+    mesh = Mesh(base.vertices, base.faces, name="bumpy sphere", normals=normals)
+    rays = bvhlab.Rays.looking_at(mesh.bounds, 48, 48)
+    return mesh, rays, traverse.intersect(binned.build(mesh), rays)
+
+
+@_register("shading_normal", "shading_normal(tri_ex, hits) -> (K, 3) unit normals")
+def _check_shading_normal(f):
+    from bvhlab import shading
+
+    mesh, rays, hits = _smooth_sphere()
+    got = np.asarray(f(mesh.tri_ex, hits), np.float64)
+    want = shading.surface(mesh, hits, rays).normal.astype(np.float64)
+    if got.shape != want.shape:
+        return False, f"shape {got.shape}: one normal per hit ray, {want.shape}"
+    if not np.allclose(np.linalg.norm(got, axis=1), 1, atol=1e-4):
+        return False, "your normals are not unit length: normalise after interpolating"
+    d = rays.directions[np.flatnonzero(hits.hit)]
+    got = got * np.where((got * d).sum(1) > 0, -1, 1)[:, None]  # shading.surface faces the ray
+    bad = ~np.isclose(got, want, atol=1e-4).all(axis=1)
+    if bad.any():
+        return (
+            False,
+            f"{bad.sum()} of {len(want)} normals differ: the weights are w = 1 - u - v for N0, "
+            "u for N1, v for N2",
+        )
+    return True, f"all {len(want)} normals equal shading.surface's (up to facing the ray)"
+
+
+def _skewed_matrix():
+    from bvhlab.core.instances import rotation, scaling, translation
+
+    shear = np.eye(4)
+    shear[0, 1] = 0.7
+    return translation([1, 2, 3]) @ rotation([1, 1, 0], 0.6) @ shear @ scaling([3, 0.3, 1])
+
+
+@_register("normal_to_world", "normal_to_world(normals, matrix) -> (K, 3) unit world normals")
+def _check_normal_to_world(f):
+    from bvhlab import shading
+
+    rng = np.random.default_rng(8)
+    normals = rng.normal(size=(300, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    m = _skewed_matrix()
+    got = np.asarray(f(normals.copy(), m.copy()), np.float64)
+    want = shading.transform_normals(normals, m, rule="inverse_transpose")
+    if got.shape != want.shape:
+        return False, f"shape {got.shape}, expected {want.shape}"
+    if np.allclose(got, want, atol=1e-6):
+        return True, "the same normals as shading.transform_normals(rule='inverse_transpose')"
+    if np.allclose(got, shading.transform_normals(normals, m, rule="matrix"), atol=1e-6):
+        return False, "that is M n: under non-uniform scale and shear it tilts the normals"
+    if np.allclose(got, -want, atol=1e-6):
+        return False, "your normals point the opposite way"
+    if np.allclose(got / np.linalg.norm(got, axis=1, keepdims=True), want, atol=1e-6):
+        return False, "right directions, not unit length: normalise"
+    return False, "different normals: use the inverse transpose of the 3x3 part, M^-T n"
+
+
+# ---------------------------------------------------------------------------------------------
+# 08 whitted
+
+
+def _unit_rows(rng, k):
+    x = rng.normal(size=(k, 3))
+    return x / np.linalg.norm(x, axis=1, keepdims=True)
+
+
+@_register("reflect", "reflect(d, n) -> (K, 3) mirror directions")
+def _check_reflect(f):
+    from bvhlab import whitted
+
+    rng = np.random.default_rng(81)
+    d, n = _unit_rows(rng, 500), _unit_rows(rng, 500)
+    got = np.asarray(f(d.copy(), n.copy()), np.float64)
+    want = whitted.reflect(d, n)
+    if got.shape != want.shape:
+        return False, f"shape {got.shape}, expected {want.shape}: one direction per row"
+    if np.allclose(got, want, atol=1e-9):
+        return True, "the same directions as whitted.reflect: r = d - 2 (d . n) n"
+    if np.allclose(got, -want, atol=1e-9):
+        return False, "your directions point backwards: r = d - 2 (d . n) n"
+    if np.allclose((got * n).sum(1), -(d * n).sum(1), atol=1e-9):
+        return False, "the normal part flips, but the part along the surface is wrong"
+    return False, "different directions: subtract twice the part of d along n, r = d - 2 (d . n) n"
+
+
+def _refract_cases():
+    rng = np.random.default_rng(82)
+    n = _unit_rows(rng, 600)
+    d = _unit_rows(rng, 600)
+    d = np.where(((d * n).sum(1) > 0)[:, None], -d, d)  # coming from the side n points to
+    eta = np.where(np.arange(600) % 2 == 0, 1 / 1.5, 1.5)  # entering glass, leaving it
+    return d, n, eta
+
+
+@_register("refract", "refract(d, n, eta) -> (directions (K, 3), total (K,) bool)")
+def _check_refract(f):
+    from bvhlab import whitted
+
+    d, n, eta = _refract_cases()
+    out = f(d.copy(), n.copy(), eta.copy())
+    if not isinstance(out, tuple) or len(out) != 2:
+        return False, "return a pair: (directions, total)"
+    got, total = np.asarray(out[0], np.float64), np.asarray(out[1], bool)
+    want, want_total = whitted.refract(d, n, eta)
+    if total.shape != want_total.shape or not np.array_equal(total, want_total):
+        return (
+            False,
+            f"total internal reflection on {int(total.sum())} rays, expected on "
+            f"{int(want_total.sum())}: it happens where 1 - eta^2 (1 - cos_i^2) < 0",
+        )
+    ok = ~want_total
+    if got.shape != want.shape or not np.allclose(got[ok], want[ok], atol=1e-9):
+        sin_ok = np.allclose(
+            np.linalg.norm(np.cross(got[ok], n[ok]), axis=1),
+            eta[ok] * np.linalg.norm(np.cross(d[ok], n[ok]), axis=1),
+            atol=1e-6,
+        )
+        hint = (
+            "the angle obeys Snell's law but the direction is off: t = eta d + (eta cos_i - cos_t) n"
+            if sin_ok
+            else "directions differ: cos_i = -d . n, cos_t = sqrt(1 - eta^2 (1 - cos_i^2))"
+        )
+        return False, hint
+    return (
+        True,
+        f"the same {int(ok.sum())} refracted directions and {int(want_total.sum())} total reflections as whitted.refract",
+    )
+
+
+def _critical_answer():
+    import solutions
+
+    from bvhlab import whitted
+
+    return solutions.critical_angle(whitted.refract)
+
+
+@_register(
+    "critical_angle",
+    "the critical angle, in degrees, of light leaving glass (n = 1.5) into air",
+    answer=_critical_answer,
+)
+def _check_critical(answer):
+    want = float(np.degrees(np.arcsin(1 / 1.5)))
+    if abs(float(answer) - want) < 0.05:
+        return True, f"{want:.2f} degrees: sin(theta_c) = n2 / n1 = 1 / 1.5"
+    if abs(float(answer) - np.radians(want)) < 0.01:
+        return False, "that is the angle in radians: give degrees"
+    return (
+        False,
+        f"{float(answer):.2f} degrees: beyond the critical angle nothing leaves the glass; try angles between 0 and 90",
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# 09 gpu
+
+
+@_register("trace_one", "trace_one(bvh, origin, direction) -> closest t (inf on a miss)")
+def _check_trace_one(f):
+    from bvhlab import oracle
+
+    mesh = bvhlab.load("spiky:2000")
+    tree = binned.build(mesh)
+    rays = bvhlab.Rays.looking_at(mesh.bounds, 16, 16)
+    got = np.array(
+        [float(f(tree, o.copy(), d.copy())) for o, d in zip(rays.origins, rays.directions)]
+    )
+    _, t_ref = oracle.intersect_brute(mesh, rays)
+    ok = oracle.agreement(got, t_ref)
+    if ok.all():
+        return True, f"all {len(ok)} distances agree with the float64 oracle"
+    if ok.mean() > 0.995:  # the float32 test may disagree on a ray along an edge
+        return True, f"{ok.sum()} of {len(ok)} distances agree with the oracle (edge rays aside)"
+    bad = np.flatnonzero(~ok)[0]
+    hint = (
+        "a ray hits nothing in your traversal but hits the mesh"
+        if not np.isfinite(got[bad])
+        else "not the closest hit: keep the smallest t over all leaves"
+    )
+    return False, f"{(~ok).sum()} of {len(ok)} rays disagree; first, ray {bad}: {hint}"
+
+
+def _warp_visits():
+    mesh = _series("armadillo", "spiky:20000")
+    rays = bvhlab.Rays.looking_at(mesh.bounds, 128, 128)
+    return traverse.intersect(binned.build(mesh), rays, counters=True).nodes_visited
+
+
+def _warp_answer():
+    import solutions
+
+    return solutions.warp_efficiency(_warp_visits())
+
+
+@_register(
+    "warp_efficiency",
+    "the mean over warps of 32 consecutive pixels of mean / max nodes visited",
+    answer=_warp_answer,
+)
+def _check_warp(answer):
+    want = _warp_answer()
+    if abs(float(answer) - want) < 0.005:
+        return True, f"{want:.3f}: a warp keeps {want:.0%} of its lanes busy on average"
+    if float(answer) > 1:
+        return False, "an efficiency is at most 1: mean over max, not max over mean"
+    return (
+        False,
+        f"{float(answer):.3f}, expected about {want:.3f}: mean / max per warp, then the mean over warps that hit",
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# 10 massive
+
+#: Notebook 10's scene: one dragon a vertex of the dragon (dragon.obj: 11,042 vertices, 19,332
+#: triangles).
+DRAGON_TRIANGLES = 19_332
+
+
+@_register(
+    "split_bits", "split_bits(n_instances, max_prims) -> primitive bits (ValueError if none)"
+)
+def _check_split_bits(f):
+    from bvhlab import tlas
+
+    cases = [(1, 1), (2, 2), (16, 1024), (4096, 1 << 20), (4097, 1 << 20), (11_042, 19_332)]
+    cases += [(1 << 17, 19_332), ((1 << 17) + 1, 19_332), (3, 1 << 31), (1 << 31, 2)]
+    cases += [(n, p) for n in (1, 7, 300, 70_000) for p in (1, 5, 1000, 65_536, 65_537)]
+    for n, p in cases:
+        try:
+            want = tlas.split_bits(n, p)
+        except ValueError:
+            want = None
+        try:
+            got = f(n, p)
+        except ValueError:
+            got = None
+        if got != want:
+            if want is None:
+                return False, f"{n} instances of {p} triangles cannot fit 32 bits: raise ValueError"
+            if got is None:
+                return (
+                    False,
+                    f"{n} instances of {p} triangles fit ({want} + {32 - want} bits), yours raised",
+                )
+            return (
+                False,
+                f"{n} instances of {p} triangles: {want} primitive bits (ids 0..{p - 1}), yours {got}",
+            )
+    return True, f"the same split as tlas.split_bits on {len(cases)} cases, and the same refusals"
+
+
+def _most_dragons():
+    import solutions
+
+    from bvhlab import tlas
+
+    return solutions.most_instances(tlas.split_bits, DRAGON_TRIANGLES)
+
+
+@_register(
+    "most_dragons",
+    "the largest number of dragon instances (19,332 triangles) that fits the 32-bit inst_prim",
+    answer=_most_dragons,
+)
+def _check_most_dragons(answer):
+    want = _most_dragons()
+    if int(answer) == want:
+        return True, f"{want:,} dragons: 15 bits for the triangles leave 17 for the instance, 2^17"
+    if int(answer) == 4096:
+        return False, "4,096 is the series' fixed 12-bit field; bvhlab sizes the split to the scene"
+    return (
+        False,
+        f"{int(answer):,}: {'too many, they overflow' if int(answer) > want else 'more fit'}",
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# 11 workflow
+
+
+@_register("pareto_front", "pareto_front(x, y) -> indices of the front, in order of x")
+def _check_pareto(f):
+    from bvhlab.lab import plots
+
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        x = rng.integers(0, 12, 30).astype(float)  # integers: ties in x and y
+        y = rng.integers(0, 12, 30).astype(float)
+        got = np.asarray(f(x.copy(), y.copy()), np.int64)
+        want = plots.pareto_front(x, y)
+        if not np.array_equal(got, want):
+            extra = sorted(set(got.tolist()) - set(want.tolist()))
+            missing = sorted(set(want.tolist()) - set(got.tolist()))
+            if extra:
+                i = extra[0]
+                return (
+                    False,
+                    f"point {i} ({x[i]:g}, {y[i]:g}) is beaten by another in both, or ties a kept one",
+                )
+            if missing:
+                i = missing[0]
+                return (
+                    False,
+                    f"point {i} ({x[i]:g}, {y[i]:g}) is on the front: nothing beats it in both",
+                )
+            return False, "the right points in the wrong order: sort them by x"
+    return True, "the same fronts as bvhlab.lab.plots.pareto_front on 20 sets with ties"
+
+
+def meshes_11() -> list[str]:
+    """Notebook 11's meshes: the teapot where it is present, and two built-in shapes."""
+    import helpers
+
+    teapot = helpers.data_dir() / "teapot.obj"
+    return [str(teapot) if teapot.exists() else "icosphere:1000", "spiky:1000", "terrain:1000"]
+
+
+_SAH_11: dict = {}
+
+
+def _sah_rows_11():
+    """(mesh, setting, SAH cost) of every setting of the compare grid on notebook 11's meshes:
+    the untimed part of ``bvhlab compare`` (cached: the tests ask more than once)."""
+    if not _SAH_11.get("rows"):
+        from bvhlab.core.bvh import sah_cost
+        from bvhlab.lab import compare
+
+        rows = []
+        for name in meshes_11():
+            mesh = bvhlab.load(name)
+            for setting in compare.settings():
+                tree = compare.make_tree(mesh, setting)
+                rows.append({"mesh": name, "setting": setting.label, "sah_cost": sah_cost(tree)})
+        _SAH_11["rows"] = rows
+    return _SAH_11["rows"]
+
+
+def _lowest_relative_answer():
+    import solutions
+
+    return solutions.lowest_relative_cost(_sah_rows_11())
+
+
+@_register(
+    "lowest_relative_cost",
+    "the setting with the lowest SAH cost relative to 'binned 8', averaged over the meshes",
+    answer=_lowest_relative_answer,
+)
+def _check_lowest_relative(answer):
+    want = _lowest_relative_answer()
+    labels = {r["setting"] for r in _sah_rows_11()}
+    if answer == want:
+        return (
+            True,
+            f"{want!r}: the cheapest trees relative to binned 8, on every kind of mesh here",
+        )
+    if answer not in labels:
+        return (
+            False,
+            f"{answer!r} is not a setting of the report; they are: {', '.join(sorted(labels))}",
+        )
+    return (
+        False,
+        f"{answer!r} is not the lowest on average: divide each mesh's cost by its binned 8 cost first",
+    )

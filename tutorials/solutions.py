@@ -340,3 +340,205 @@ def article1_build(mesh):
         stack.append((used, first, n_left))
         used += 2
     return BVH(mesh, nodes[:used], index, "article1", {}, time.perf_counter() - start)
+
+
+# ---- notebooks 06-11 (tutor2) ----
+# ---------------------------------------------------------------------------------------------
+# 06 tlas
+
+
+def best_match_loop(lo, hi, stats=None):
+    """Article 6's agglomerative TLAS build over boxes ``lo``, ``hi`` (P, 3).
+
+    Returns ``(left, right, box_lo, box_hi)`` as :func:`bvhlab.tlas.agglomerate`: nodes 0..P-1
+    are the boxes, node P + k the k-th merge. ``stats["evaluations"]`` (where given) counts the
+    union areas computed: the loop's cost.
+    """
+    from bvhlab.core.bvh import box_area
+
+    n = len(lo)
+    left, right = np.full(2 * n - 1, -1), np.full(2 * n - 1, -1)
+    box_lo = np.concatenate([lo, np.empty((n - 1, 3), lo.dtype)])
+    box_hi = np.concatenate([hi, np.empty((n - 1, 3), hi.dtype)])
+    active = list(range(n))
+
+    def find_best_match(a):
+        others = [c for c in active if c != a]
+        area = box_area(
+            np.minimum(box_lo[a], box_lo[others]), np.maximum(box_hi[a], box_hi[others])
+        )
+        if stats is not None:
+            stats["evaluations"] = stats.get("evaluations", 0) + len(others)
+        return others[int(np.argmin(area))]
+
+    a, new = active[0], n
+    b = find_best_match(a)
+    while len(active) > 1:
+        c = find_best_match(b)
+        if c == a:  # A and B choose each other: merge them into a new cluster
+            left[new], right[new] = a, b
+            box_lo[new] = np.minimum(box_lo[a], box_lo[b])
+            box_hi[new] = np.maximum(box_hi[a], box_hi[b])
+            active.remove(a)
+            active.remove(b)
+            active.append(new)
+            a, new = new, new + 1
+            if len(active) > 1:
+                b = find_best_match(a)
+        else:  # B prefers C: walk on along the chain of best matches
+            a, b = b, c
+    return left, right, box_lo, box_hi
+
+
+def tree_clusters(left, right):
+    """The set of clusters (frozensets of leaf ids) of a pointer tree: equal for equal trees."""
+    n = (len(left) + 1) // 2
+    sets = [frozenset([i]) for i in range(n)] + [None] * (n - 1)
+    for k in range(n, len(left)):
+        sets[k] = sets[left[k]] | sets[right[k]]
+    return set(sets[n:])
+
+
+def cheapest_window(costs_by_window: dict):
+    """The window whose tree has the lowest SAH cost."""
+    return min(costs_by_window, key=costs_by_window.get)
+
+
+# ---------------------------------------------------------------------------------------------
+# 07 shading
+
+
+def shading_normal(tri_ex, hits):
+    """Unit interpolated normals (K, 3) at the K hits of ``hits`` (rays in order), from the
+    ``TriEx`` records ``tri_ex`` (fields N0, N1, N2) and the hit record's u, v and prim."""
+    ray = np.flatnonzero(hits.hit)
+    prim, u, v = hits.prim[ray], hits.u[ray, None], hits.v[ray, None]
+    n = (1 - u - v) * tri_ex["N0"][prim] + u * tri_ex["N1"][prim] + v * tri_ex["N2"][prim]
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def normal_to_world(normals, matrix):
+    """Unit world normals (K, 3): the inverse transpose of the 3x3 part of ``matrix`` (4, 4)."""
+    inverse = np.linalg.inv(matrix[:3, :3])
+    n = normals @ inverse  # row vectors: n @ M^-1 is (M^-T n^T)^T
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# 08 whitted
+
+
+def reflect(d, n):
+    """Mirror directions (K, 3) of unit directions ``d`` about unit normals ``n``."""
+    return d - 2 * (d * n).sum(axis=1, keepdims=True) * n
+
+
+def refract(d, n, eta):
+    """Snell's law: ``(directions (K, 3), total (K,) bool)`` for unit ``d``, unit normals ``n``
+    on the side the ray comes from, and ``eta = n1 / n2`` (a float or (K,)); ``total`` marks total internal
+    reflection (the direction there is not used)."""
+    eta = np.asarray(eta, float)  # one for all rays, or (K,) one per ray
+    cos_i = -(d * n).sum(axis=1)
+    k = 1 - eta**2 * (1 - cos_i**2)
+    cos_t = np.sqrt(np.maximum(k, 0))
+    return eta[..., None] * d + (eta * cos_i - cos_t)[:, None] * n, k < 0
+
+
+def critical_angle(refract, n1=1.5, n2=1.0, steps=100_000):
+    """The smallest angle of incidence (degrees) at which ``refract`` reports total internal
+    reflection, leaving a medium of index ``n1`` for one of ``n2``, found by trying angles."""
+    theta = np.linspace(0, np.pi / 2, steps)
+    d = np.stack([np.sin(theta), -np.cos(theta), np.zeros(steps)], axis=1)
+    n = np.tile([0.0, 1.0, 0.0], (steps, 1))
+    _, total = refract(d, n, n1 / n2)
+    return float(np.degrees(theta[np.argmax(total)]))
+
+
+# ---------------------------------------------------------------------------------------------
+# 09 gpu
+
+
+def trace_one(bvh, origin, direction):
+    """Closest hit distance of one ray (``origin``, ``direction``: (3,) float32) in ``bvh``, as
+    one GPU thread finds it: a loop over a stack of node ids (inf where nothing is hit)."""
+    from bvhlab import traverse
+
+    nodes, tri = bvh.nodes, bvh.mesh.tri
+    inv = traverse.inverse_directions(direction)
+    t_best = np.float32(np.inf)
+    stack = [0]  # the root
+    while stack:
+        node = nodes[stack.pop()]
+        entry = traverse.intersect_boxes(origin, inv, t_best, node["aabb_min"], node["aabb_max"])
+        if entry >= traverse.NO_HIT:  # missed, or starts beyond the closest hit so far
+            continue
+        first, count = int(node["left_first"]), int(node["tri_count"])
+        if count:  # a leaf: test its triangles
+            ids = bvh.tri_index[first : first + count]
+            t, _, _ = traverse.intersect_triangles(
+                origin, direction, tri["vertex0"][ids], tri["vertex1"][ids], tri["vertex2"][ids]
+            )
+            t_best = min(t_best, t.min())
+        else:  # interior: both children go on the stack
+            stack += [first, first + 1]
+    return t_best
+
+
+def warp_efficiency(visits, warp=32):
+    """Mean over warps (``warp`` consecutive rays) of mean / max of ``visits`` per warp,
+    skipping warps whose rays all miss (max 0)."""
+    per_warp = np.asarray(visits, float).reshape(-1, warp)
+    top = per_warp.max(axis=1)
+    busy = top > 0
+    return float((per_warp[busy].mean(axis=1) / top[busy]).mean())
+
+
+# ---------------------------------------------------------------------------------------------
+# 10 massive
+
+
+def split_bits(n_instances, max_prims):
+    """Low bits of the 32-bit ``inst_prim`` for the primitive id: just enough for ``max_prims``
+    triangles; raises ValueError where the instance ids do not fit the rest."""
+    bits = max(1, int(max_prims - 1).bit_length())  # ids 0 .. max_prims - 1
+    largest = ((n_instances - 1) << bits) | (max_prims - 1)
+    if n_instances > 1 << (32 - bits) or largest >= 0xFFFFFFFF:  # 0xFFFFFFFF marks a miss
+        raise ValueError(f"{n_instances} instances of {max_prims} triangles need over 32 bits")
+    return bits
+
+
+def most_instances(split_bits, max_prims):
+    """The largest instance count whose ids fit beside ``max_prims`` triangle ids, found by
+    bisection on ``split_bits`` raising ValueError."""
+    lo, hi = 1, 1 << 32  # lo fits, hi does not
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        try:
+            split_bits(mid, max_prims)
+            lo = mid
+        except ValueError:
+            hi = mid
+    return lo
+
+
+# ---------------------------------------------------------------------------------------------
+# 11 workflow
+
+
+def pareto_front(x, y):
+    """Indices of the points (x, y) that no other point beats in both (smaller is better), in
+    order of x."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    order = np.lexsort((y, x))  # by x; of equal x, the best y first
+    best_so_far = np.minimum.accumulate(y[order])
+    before = np.concatenate([[np.inf], best_so_far[:-1]])
+    return order[y[order] < before]  # strictly better y than everything at smaller or equal x
+
+
+def lowest_relative_cost(rows, reference="binned 8"):
+    """The setting whose SAH cost over ``reference``'s, averaged over the meshes, is lowest."""
+    base = {r["mesh"]: r["sah_cost"] for r in rows if r["setting"] == reference}
+    ratios: dict = {}
+    for r in rows:
+        ratios.setdefault(r["setting"], []).append(r["sah_cost"] / base[r["mesh"]])
+    return min(ratios, key=lambda s: np.mean(ratios[s]))
