@@ -49,7 +49,9 @@ def test_ploc_is_close_to_binned_sah():
     # PLOC's leaves hold one primitive: compare with binned under article 3's rule (leaves of
     # about one triangle); the default rule's leaves of a few triangles cost 5% less again
     ratio = sah_cost(gpu_build.ploc(mesh)) / sah_cost(binned.build(mesh, rule="article3"))
-    assert ratio <= 1.15, ratio  # the target is 1.1: measured 1.11 against the cost-model binned build
+    assert ratio <= 1.15, (
+        ratio
+    )  # the target is 1.1: measured 1.11 against the cost-model binned build
 
 
 def test_ploc_tlas_traces_like_the_others():
