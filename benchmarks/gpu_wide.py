@@ -20,7 +20,7 @@ from bvhlab.builders import build_bvh
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 from bvhlab.lab import peers
-from bvhlab.lab.bench import incoherent_rays, shadow_rays
+from bvhlab.lab.raysets import incoherent_rays, shadow_rays
 
 
 def best(run, repeat):
