@@ -33,11 +33,13 @@ from bvhlab.core.bvh import BVH
 from bvhlab.core.instances import Instances
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
+from bvhlab.trace import BACKENDS as TRACE_BACKENDS
 
 METHODS = ("lbvh", "ploc")
 #: PLOC's window: each cluster looks at this many neighbours on either side.
 PLOC_RADIUS = warp_build.PLOC_RADIUS
-BACKENDS = ("warp-cpu", "warp-cuda")
+#: The backends these builders run on: the warp ones of :data:`bvhlab.trace.BACKENDS`.
+BACKENDS = tuple(b for b in TRACE_BACKENDS if b.startswith("warp-"))
 
 
 def _triangle_boxes(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:

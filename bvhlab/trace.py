@@ -11,8 +11,8 @@ the same hits on the same rays, with the same options (:class:`TraceOptions`), r
 from __future__ import annotations
 
 from bvhlab import tlas as _tlas
-from bvhlab import traverse
-from bvhlab.backends import warp_trace
+from bvhlab import traverse, wide
+from bvhlab.backends import warp_trace, warp_wide
 from bvhlab.core.bvh import BVH
 from bvhlab.core.intersection import (
     DEFAULT_INTERSECTION,
@@ -37,10 +37,11 @@ def check_backend(backend: str) -> str:
 
 
 def trace(
-    target: BVH | _tlas.TLAS,
+    target: BVH | _tlas.TLAS | wide.WideBVH,
     rays: Rays,
     *,
     backend: str = "numpy",
+    layout: str = "bvh2",
     options: TraceOptions | None = None,
     **kwargs,
 ) -> Hits:
@@ -48,10 +49,14 @@ def trace(
 
     Parameters
     ----------
-    target : BVH or TLAS
-        One mesh's tree, or a TLAS over instances (``inst_prim`` then packs the instance id).
+    target : BVH, TLAS or WideBVH
+        One mesh's tree, a TLAS over instances (``inst_prim`` then packs the instance id), or a
+        wide tree of :mod:`bvhlab.wide`.
     rays : Rays
     backend : {"numpy", "warp-cpu", "warp-cuda"}
+    layout : {"bvh2", "bvh4", "bvh8", "cwbvh"}
+        For a BVH target: trace the binary tree as it is (``"bvh2"``) or its collapse into a
+        wide layout (:func:`bvhlab.wide.layout_of`, cached per tree).
     options : TraceOptions, optional
         ``any_hit``, ``order``, ``intersection`` (a name of :data:`INTERSECTIONS`; default
         ``"watertight-conservative"``, the series' test is ``"mt-series"``), ``counters``,
@@ -73,6 +78,12 @@ def trace(
     """
     options = options_from(options, kwargs)
     check_backend(backend)
+    if isinstance(target, BVH) and layout != "bvh2":
+        target = wide.layout_of(target, layout)
+    if isinstance(target, wide.WideBVH):
+        if backend == "numpy":
+            return wide.intersect(target, rays, options=options)
+        return warp_wide.intersect(target, rays, backend=backend, options=options)
     if isinstance(target, _tlas.TLAS):
         if backend == "numpy":
             return _tlas.intersect(target, rays, options=options)
@@ -82,6 +93,6 @@ def trace(
             return traverse.intersect(target, rays, options=options)
         return warp_trace.intersect(target, rays, backend=backend, options=options)
     raise ValueError(
-        f"trace needs a BVH or a TLAS, got {type(target).__name__} "
+        f"trace needs a BVH, a TLAS or a WideBVH, got {type(target).__name__} "
         "(build one first, e.g. bvhlab.builders.build_bvh(mesh, 'binned'))"
     )

@@ -804,24 +804,3 @@ __all__ = [
     "wide_node_dtype",
     "wide_sah_cost",
 ]
-
-
-def trace(
-    target: BVH | WideBVH, rays: Rays, *, backend: str = "numpy", layout: str = "bvh2", **options
-):
-    """Hits of ``rays`` on ``backend`` through ``layout``: ``"bvh2"`` is the binary tree
-    (:func:`bvhlab.trace.trace`), the others its collapse (:func:`layout_of`); ``options`` go
-    to the traversal (``any_hit``, ``counters``, ...)."""
-    if isinstance(target, BVH):
-        target = layout_of(target, layout)
-    if isinstance(target, BVH):
-        from bvhlab.trace import trace as trace_binary
-
-        return trace_binary(target, rays, backend=backend, **options)
-    if backend == "numpy":
-        return intersect(target, rays, **options)
-    if backend in ("warp-cpu", "warp-cuda"):
-        from bvhlab.backends.warp_wide import intersect as intersect_warp
-
-        return intersect_warp(target, rays, backend=backend, **options)
-    raise ValueError(f"unknown backend {backend!r}; choose from numpy, warp-cpu, warp-cuda")

@@ -9,6 +9,7 @@ from conftest import mesh_named, oracle_answers
 
 from bvhlab import oracle, wide
 from bvhlab.builders import build_bvh
+from bvhlab.trace import trace
 
 MESHES = ["article1", "spiky:2000", "terrain:2000", "armadillo.tri"]
 WIDE = ("bvh4", "bvh8", "cwbvh")
@@ -147,7 +148,7 @@ def test_warp_agrees_with_oracle_and_numpy(name, layout, backend):
 def test_trace_entry_point(layout):
     bvh = build_bvh(mesh_named("spiky:2000"), "binned")
     rays, t_ref = oracle_answers("spiky:2000")["camera"]
-    assert oracle.agreement(wide.trace(bvh, rays, layout=layout), t_ref).all()
+    assert oracle.agreement(trace(bvh, rays, layout=layout), t_ref).all()
 
 
 @pytest.mark.parametrize("layout", ["bvh8", "cwbvh"])

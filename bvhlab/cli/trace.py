@@ -19,8 +19,8 @@ from bvhlab.cli.common import (
 from bvhlab.core.bvh import BVH
 from bvhlab.core.io import atomic_write, prepare_output
 from bvhlab.core.rays import Rays
-from bvhlab.trace import BACKENDS
-from bvhlab.wide import LAYOUTS, layout_of, trace
+from bvhlab.trace import BACKENDS, trace
+from bvhlab.wide import LAYOUTS, layout_of
 
 #: The arrays a rays file must have, and the one it may have.
 REQUIRED_KEYS = ("origins", "directions")

@@ -473,12 +473,12 @@ def wide_rows(
         hits = wide.intersect(w, rays, counters=True)
         speeds, agree, error = {}, {}, {}
         for backend in backends:
-            t = wide.trace(w, rays[sample], backend=backend).t
+            t = trace(w, rays[sample], backend=backend).t
             agree[backend], error[backend] = _distance_error(np.asarray(t, np.float64), t_ref)
             best = np.inf
             for _ in range(TIMING_REPEATS):
                 start = time.perf_counter()
-                wide.trace(w, rays, backend=backend)
+                trace(w, rays, backend=backend)
                 best = min(best, time.perf_counter() - start)
             speeds[backend] = len(rays) / best / 1e6
         out.append(
