@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bvhlab import build as _build
-from bvhlab.core.bvh import BVH, cost_rule
+from bvhlab.core.bvh import BVH, box_area, cost_rule
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 
@@ -195,7 +195,7 @@ def _choose_uniform(level: _build.Level, bins: int, rule: str):
     best = np.argmin(flat_cost, axis=0)
     best_cost = flat_cost[best, np.arange(S)]
     axis, plane = best // (bins - 1), best % (bins - 1)
-    area = _build.area32(level.box_min, level.box_max, level.node_scale())
+    area = box_area(level.box_min, level.box_max, scale=level.node_scale(), dtype=np.float32)
     split = c_trav * area + c_int * best_cost < c_int * level.count * area
     seg = level.segment
     goes_left = lb.bin_of[axis[seg], np.arange(len(seg))] <= plane[seg]
@@ -267,7 +267,9 @@ def node_bins(level, node: int = 0, bins: int = BINS, *, rule: str = "sah") -> N
         level = _build.root_level(load(level), presorted=False)
     level.node_slots(node)  # range check
     lb = bin_level(level, bins)
-    area = float(_build.area32(level.box_min, level.box_max, level.node_scale())[node])
+    area = float(
+        box_area(level.box_min, level.box_max, scale=level.node_scale(), dtype=np.float32)[node]
+    )
     raw = lb.cost[:, :, node].astype(np.float64)
     cost = c_trav + c_int * raw / area if area > 0 else np.where(np.isinf(raw), np.inf, np.nan)
     j = np.arange(1, bins, dtype=np.float32)

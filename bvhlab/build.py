@@ -181,18 +181,6 @@ def extent_scale(extent: np.ndarray) -> np.ndarray:
     return np.ldexp(np.float32(1), -exponent).astype(np.float32)
 
 
-def area32(lo: np.ndarray, hi: np.ndarray, scale=None) -> np.ndarray:
-    """Surface areas of boxes (..., 3) in float32, 0 for an empty box: the split policies'
-    working precision (the tree's reported cost uses :func:`bvhlab.core.bvh.box_area`).
-
-    ``scale`` (...,) multiplies the extents first (see :meth:`Level.node_scale`)."""
-    e = np.maximum(hi - lo, np.float32(0))
-    if scale is not None:
-        e = e * np.asarray(scale, np.float32)[..., None]
-    x, y, z = e[..., 0], e[..., 1], e[..., 2]
-    return np.float32(2) * (x * y + y * z + z * x)
-
-
 def run_boxes(payload: np.ndarray, run: np.ndarray):
     """Boxes ((R, 3) min, (R, 3) max) of the runs of ``payload`` (7, m) starting at ``run``."""
     lo = np.stack([np.minimum.reduceat(payload[1 + k], run) for k in range(3)], axis=1)

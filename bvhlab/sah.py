@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bvhlab import build as _build
-from bvhlab.core.bvh import BVH, cost_rule
+from bvhlab.core.bvh import BVH, box_area, cost_rule
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 
@@ -84,14 +84,6 @@ def _segmented_scan(keys, down, up, reverse: bool):
     return key_to_float(lo), key_to_float(hi)
 
 
-def _area_rows(lo, hi, scale=None):
-    """Areas of boxes given as rows (3, m) of min and max (extents times ``scale`` (m,))."""
-    e = np.maximum(hi - lo, np.float32(0))
-    if scale is not None:
-        e = e * scale
-    return np.float32(2) * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0])
-
-
 def sweep_costs(level: _build.Level, axis: int) -> np.ndarray:
     """(m,) float32: ``n_L A_L + n_R A_R`` of the split after each slot of ``order[axis]``.
 
@@ -110,8 +102,10 @@ def sweep_costs(level: _build.Level, axis: int) -> np.ndarray:
     pre_lo, pre_hi = _segmented_scan(keys, down, up, reverse=False)
     suf_lo, suf_hi = _segmented_scan(keys, down, up, reverse=True)
     right_area = np.zeros(m, np.float32)
-    right_area[:-1] = _area_rows(suf_lo[:, 1:], suf_hi[:, 1:], scale[:-1])
-    cost = n_left * _area_rows(pre_lo, pre_hi, scale) + n_right * right_area
+    right_area[:-1] = box_area(suf_lo[:, 1:].T, suf_hi[:, 1:].T, scale=scale[:-1], dtype=np.float32)
+    cost = (
+        n_left * box_area(pre_lo.T, pre_hi.T, scale=scale, dtype=np.float32) + n_right * right_area
+    )
     cost[n_right == 0] = np.inf
     return cost
 
@@ -138,7 +132,7 @@ def choose_split(level: _build.Level, *, rule: str = "sah"):
         best_cost[better] = seg_best[better]
         best_axis[better] = axis
         best_left[better] = at[better] + 1
-    area = _build.area32(level.box_min, level.box_max, level.node_scale())
+    area = box_area(level.box_min, level.box_max, scale=level.node_scale(), dtype=np.float32)
     split = c_trav * area + c_int * best_cost < c_int * level.count * area
     return split, best_axis, best_left
 
@@ -196,7 +190,9 @@ def plane_costs(
         raise ValueError(f"axis must be 0, 1, 2 or None, got {axis!r}")
     slots = level.node_slots(node)
     n = slots.stop - slots.start
-    area = float(_build.area32(level.box_min, level.box_max, level.node_scale())[node])
+    area = float(
+        box_area(level.box_min, level.box_max, scale=level.node_scale(), dtype=np.float32)[node]
+    )
     costs, positions = [], []
     for k in range(3):
         raw = sweep_costs(level, k)[slots][:-1].astype(np.float64)

@@ -28,7 +28,7 @@ import numpy as np
 
 from bvhlab import binned
 from bvhlab import build as _build
-from bvhlab.core.bvh import BVH, MAX_TREE_DEPTH, NODE_DTYPE, ROOT, cost_rule
+from bvhlab.core.bvh import BVH, MAX_TREE_DEPTH, NODE_DTYPE, ROOT, box_area, cost_rule
 from bvhlab.core.loaders import load
 from bvhlab.core.mesh import Mesh
 
@@ -248,7 +248,9 @@ def _build_sbvh(mesh, bins, spatial_bins, alpha, max_duplicates, rule):
         nodes["tri_count"][0] = 1
         return nodes[:1], tri_out[:1]
     root_scale = float(_build.extent_scale(hi.max(0) - lo.min(0)))
-    root_area = float(_build.area32(lo.min(0), hi.max(0), root_scale))  # in the root's scale
+    root_area = float(
+        box_area(lo.min(0), hi.max(0), scale=root_scale, dtype=np.float32)
+    )  # root scale
     tri = np.arange(n, dtype=np.int32)
     rows = prim_rows.copy()
     first = np.array([0], np.int64)
@@ -361,13 +363,17 @@ def _try_spatial(
     o_lo = np.maximum(child_lo[:, 0], child_lo[:, 1])
     o_hi = np.minimum(child_hi[:, 0], child_hi[:, 1])
     overlaps = np.all(o_hi > o_lo, axis=1)
-    overlap = np.where(overlaps, _build.area32(o_lo, o_hi, np.full(S, root_scale, np.float32)), 0)
+    overlap = np.where(
+        overlaps,
+        box_area(o_lo, o_hi, scale=np.full(S, root_scale, np.float32), dtype=np.float32),
+        0,
+    )
     candidates = many & (overlap > np.float32(alpha) * np.float32(root_area))
     none = np.zeros(S, bool)
     if not candidates.any():
         return none, obj_left, ~obj_left, level.rows, level.rows
     node_scale = level.node_scale()
-    area = _build.area32(level.box_min, level.box_max, node_scale)
+    area = box_area(level.box_min, level.box_max, scale=node_scale, dtype=np.float32)
     obj_cost = _object_cost(level, obj_left, node_scale)
     obj_cost = np.where(split, obj_cost, np.inf)  # no object split: leaf cost to beat
     leaf_cost = c_int * count * area
@@ -411,7 +417,7 @@ def _object_cost(level, goes_left, node_scale):
     side = seg * 2 + (~goes_left)
     lo, hi = _build.segment_boxes(level.lo, level.hi, side, 2 * S)
     n = np.bincount(side, minlength=2 * S)
-    a = _build.area32(lo, hi, np.repeat(node_scale, 2))
+    a = box_area(lo, hi, scale=np.repeat(node_scale, 2), dtype=np.float32)
     return (n * a).reshape(S, 2).sum(axis=1).astype(np.float32)
 
 

@@ -64,13 +64,17 @@ def test_hard_cases(method, case):
     assert agreement(traverse.intersect(tree, rays), t_ref).all()
 
 
-def test_sah_areas_do_not_overflow_at_1e19():
-    from bvhlab.core.mesh import Mesh
+def test_sah_areas_do_not_overflow_at_the_largest_coordinates():
+    from bvhlab.core.mesh import MAX_COORDINATE, Mesh
 
     rng = np.random.default_rng(1)
     small = rng.uniform(0, 1, (500, 3, 3))
-    ground = np.array([[[-1e19, -1, -1e19], [1e19, -1, -1e19], [0, -1, 1e19]]])
-    mesh = Mesh.from_triangles(np.concatenate([small, ground]))
+    ground = np.array([[[-1, -1, -1], [1, -1, -1], [0, -1, 1]]])
+    with pytest.raises(ValueError, match="past what float32"):  # 1e19: refused where it enters
+        Mesh.from_triangles(np.concatenate([small, ground * 1e19]))
+    # at the largest accepted coordinate, n * A of a node passes float32's range (500 * 1.6e37)
+    # unless the policies scale their areas; unscaled they made one leaf of everything
+    mesh = Mesh.from_triangles(np.concatenate([small, ground * MAX_COORDINATE]))
     for method in builders.NUMPY_BUILDERS:
         tree = builders.build_bvh(mesh, method)
         bvh_module.check(tree)

@@ -229,10 +229,20 @@ def node_depths(nodes: np.ndarray) -> np.ndarray:
     return depth
 
 
-def box_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Surface area of boxes ``lo``..``hi`` (..., 3) in float64; an empty box (lo > hi) has 0."""
-    e = np.maximum(hi.astype(np.float64) - lo, 0.0)
-    return 2.0 * (e[..., 0] * e[..., 1] + e[..., 1] * e[..., 2] + e[..., 2] * e[..., 0])
+def box_area(lo: np.ndarray, hi: np.ndarray, *, scale=None, dtype=np.float64) -> np.ndarray:
+    """Surface areas of boxes ``lo``..``hi`` (..., 3); an empty box (lo > hi) has 0.
+
+    The one box area of the package: float64 for the tree's reported cost, ``dtype=np.float32``
+    for the split policies' working precision, where ``scale`` (...,) multiplies the extents
+    first so that areas of huge or tiny nodes neither overflow nor underflow
+    (:meth:`bvhlab.build.Level.node_scale`).
+    """
+    dtype = np.dtype(dtype).type
+    e = np.maximum(np.asarray(hi).astype(dtype) - np.asarray(lo).astype(dtype), dtype(0))
+    if scale is not None:
+        e = e * np.asarray(scale, dtype)[..., None]
+    x, y, z = e[..., 0], e[..., 1], e[..., 2]
+    return dtype(2) * (x * y + y * z + z * x)
 
 
 def sah_cost(bvh: BVH, c_trav: float = C_TRAV, c_int: float = C_INT) -> float:
