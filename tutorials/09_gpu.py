@@ -272,18 +272,52 @@ print(f"{len(path)} nodes in {len(np.unique(line))} distinct 64-byte lines")
 # on the way down, higher up the tree; those lie in the 64-byte line of the sibling it already
 # read (red squares), which is the pair layout paying off: a cache would still hold that line.
 # A wide BVH attacks the jumps themselves: one node holds 4 or 8 children's boxes, so a ray
-# makes about half (or a third) as many dependent reads to reach a leaf.
+# makes about half (or a third) as many dependent reads to reach a leaf (below).
 
 # %%
 if importlib.util.find_spec("bvhlab.wide") is None:
-    print(
-        "bvhlab.wide (the wide layouts of issue 15) has not landed in this version of bvhlab; "
-        "once it has, this cell shows one wide node and its quantized boxes."
-    )
+    print("bvhlab.wide (the wide layouts of issue 15) is not in this version of bvhlab")
 else:
-    import bvhlab.wide as wide
+    from bvhlab import wide
 
-    print("bvhlab.wide is here:", ", ".join(n for n in dir(wide) if not n.startswith("_")))
+    compressed = wide.collapse(tree, "cwbvh")
+    q_lo, q_hi = wide.decoded_boxes(compressed)  # the boxes as the kernel reads them
+    deep = int(np.flatnonzero(compressed.node_depth == 3)[0])
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    for ax, k in zip(axes, (0, deep)):
+        used = compressed.child_kind[k] > 0
+        for c in np.flatnonzero(used):
+            lo, hi = compressed.child_lo[k, c], compressed.child_hi[k, c]
+            ax.add_patch(plt.Rectangle(lo[:2], *(hi - lo)[:2], fill=False, ec=f"C{c}", ls="--"))
+            lo, hi = q_lo[k, c], q_hi[k, c]
+            ax.add_patch(plt.Rectangle(lo[:2], *(hi - lo)[:2], fill=False, ec=f"C{c}", lw=1.5))
+        lo, hi = q_lo[k][used].min(0), q_hi[k][used].max(0)
+        pad = 0.05 * (hi - lo)
+        ax.set(
+            aspect="equal",
+            xlim=(lo[0] - pad[0], hi[0] + pad[0]),
+            xlabel="x",
+            ylabel="y",
+            ylim=(lo[1] - pad[1], hi[1] + pad[1]),
+            title=f"wide node {k} (depth {compressed.node_depth[k]}): {used.sum()} children",
+        )
+    axes[0].plot([], [], "k--", label="exact child box")
+    axes[0].plot([], [], "k-", label="8-bit quantized box (what the kernel reads)")
+    axes[0].legend(loc="lower left", fontsize=8)
+    plt.show()
+    print(
+        f"{len(compressed.nodes)} compressed nodes of {compressed.nodes.dtype.itemsize} bytes "
+        f"({compressed.nodes.nbytes // 1024} KiB) for the {tree.node_count} binary nodes of "
+        f"{NODE_DTYPE.itemsize} bytes ({tree.nodes.nbytes // 1024} KiB)"
+    )
+
+# %% [markdown]
+# One compressed wide node (`bvhlab.wide`, the 8-wide layout of Ylitie et al. 2017) holds up
+# to 8 child boxes in 80 bytes: each box is stored as 8-bit offsets on a grid spanning the
+# node, rounded outwards, so the quantized boxes (solid) always contain the exact ones (dashed)
+# and a ray can never miss a child it should enter; at worst it enters a little empty space.
+# The tree shrinks to a fraction of the binary one, and each of a ray's dependent reads now
+# tests 8 boxes at once.
 
 # %% [markdown]
 # ## Exercise: the efficiency of rows

@@ -202,8 +202,9 @@ print("\n".join(f"{s:38s}" + " ".join(f"{v:6.3f}" for v in row) for s, row in zi
 # or the reinsertion optimiser (they are a fraction of a percent apart here); for a mesh
 # rebuilt every frame on the CPU, binned 8 (the best cost per millisecond of build); on a GPU,
 # PLOC, whose build is parallel; for small deformations, refit and rebuild now and then
-# (notebook 4). The wide layouts of issue 15 (4- and 8-wide nodes with quantized boxes) would
-# add a memory axis to this study; they have not landed in this version of bvhlab.
+# (notebook 4). The wide layouts of `bvhlab.wide` (4- and 8-wide nodes, and 8-wide ones with
+# quantized boxes, notebook 9) add a memory axis to this study: the same tree in fewer bytes
+# and fewer dependent reads per ray.
 #
 # ## Exercise: one decision from the rows
 #
