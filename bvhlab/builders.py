@@ -8,16 +8,14 @@ optimiser of :mod:`bvhlab.optimize`: the tree keeps its leaves, its SAH cost dro
 
 from __future__ import annotations
 
-from bvhlab import binned, naive, sah, sbvh
+from bvhlab import binned, gpu_build, naive, sah, sbvh
 from bvhlab.optimize import optimize as _optimize
 
 
 def _gpu(method):
-    """The warp builders (:mod:`bvhlab.gpu_build`), imported when used: warp is optional."""
+    """A warp builder of :mod:`bvhlab.gpu_build` by name (warp itself is imported when it runs)."""
 
     def build(mesh, **params):
-        from bvhlab import gpu_build
-
         return getattr(gpu_build, method)(mesh, **params)
 
     build.__name__ = method

@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bvhlab.core.bvh import BVH, C_INT, C_TRAV, ROOT, box_area
+from bvhlab.core.bvh import BVH, C_INT, C_TRAV, ROOT, box_area, sah_cost
 from bvhlab.core.intersection import (
     NO_HIT,
     TraceOptions,
@@ -203,8 +203,6 @@ EXP2_TABLE = np.ldexp(np.float32(1), np.clip(np.arange(256) - EXP_BIAS, -126, 12
 
 
 def _binary_sah(bvh: BVH) -> float:
-    from bvhlab.core.bvh import sah_cost
-
     return sah_cost(bvh)
 
 

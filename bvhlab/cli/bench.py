@@ -9,6 +9,7 @@ import json
 from bvhlab.cli.common import check_backend
 from bvhlab.core.io import prepare_output, write_text
 from bvhlab.lab import bench
+from bvhlab.optimize import plot_costs
 from bvhlab.trace import BACKENDS
 
 
@@ -126,8 +127,6 @@ def run_build(args: argparse.Namespace) -> int:
 
     rows = bench.build(meshes=args.meshes, data=args.data, repeat=args.repeat, progress=progress)
     if getattr(args, "curves", None):
-        from bvhlab.optimize import plot_costs
-
         curves = {
             r["mesh"]: r["builders"]["binned+optimize"]["curve"]
             for r in rows

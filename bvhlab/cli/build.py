@@ -6,7 +6,7 @@ import argparse
 import json
 
 from bvhlab.cli.common import add_build_args, build_from_args
-from bvhlab.wide import LAYOUTS
+from bvhlab.wide import LAYOUTS, layout_of
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,8 +42,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _wide(bvh, args) -> int:
-    from bvhlab.wide import layout_of
-
     stats = layout_of(bvh, args.layout).stats()
     stats["bytes"]["total"] = int(sum(stats["bytes"].values()))
     if args.json:

@@ -25,7 +25,8 @@ import numpy as np
 
 from bvhlab import data, refit, scenes, tlas
 from bvhlab.backends.warp_trace import InstancedLaunch, Launch, _warp, cuda_available
-from bvhlab.builders import build_bvh
+from bvhlab.backends.warp_wide import WideLaunch
+from bvhlab.builders import BUILDERS, build_bvh
 from bvhlab.core.bvh import sah_cost
 from bvhlab.core.io import write_bytes
 from bvhlab.core.loaders import load
@@ -37,6 +38,7 @@ from bvhlab.render import render
 from bvhlab.scenes import worlds
 from bvhlab.scenes.shaded import whitted_scene
 from bvhlab.traverse import intersect
+from bvhlab.wide import layout_of
 
 log = logging.getLogger(__name__)
 
@@ -151,8 +153,6 @@ def build(
 def _more_builders(mesh, b8, t_embree, progress) -> dict:
     """The registry's builders past the series (and binned 8 + reinsertion), one event
     ``"builder"`` each: build time against Embree's, SAH cost against binned 8's, references."""
-    from bvhlab.builders import BUILDERS
-
     out = {}
     base = b8.stats()["sah_cost"]
     extra = [(m, {}) for m in BUILDERS if m not in ("naive", "sah", "binned")]
@@ -194,9 +194,6 @@ def _engines(mesh, gpu: bool, threads: int, binned_tree=None):
 
         def prepare(rays, any_hit=False):
             if layout != "bvh2":  # the wide layouts (bvhlab.wide)
-                from bvhlab.backends.warp_wide import WideLaunch
-                from bvhlab.wide import layout_of
-
                 launch = WideLaunch(layout_of(tree, layout), rays, backend=backend, any_hit=any_hit)
                 return (lambda: launch(n_threads)), (lambda: launch.result().t)
             if backend == "numpy":

@@ -53,7 +53,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from tqdm.auto import tqdm
 
-from bvhlab import refit
+from bvhlab import refit, wide
 from bvhlab.builders import BUILDERS, build_bvh
 from bvhlab.core.bvh import BVH
 from bvhlab.core.io import write_text
@@ -461,8 +461,6 @@ def wide_rows(
     """The binned 8 tree collapsed into each wide layout (:mod:`bvhlab.wide`): build + collapse
     time, the wide tree's SAH cost, wide nodes and triangles a ray, Mr/s, the tree's own bytes
     a triangle (as for the binary rows: no triangle records) and oracle agreement."""
-    from bvhlab import wide
-
     mesh = _mesh(name)
     rays = _rays(mesh, size)
     out = []
