@@ -55,8 +55,10 @@ def test_options_object_and_keywords_give_the_same_hits():
 def test_trace_refuses_what_it_cannot_trace():
     tree = binned.build(mesh_named("article1"))
     rays = Rays([[0, 0, 5]], [[0, 0, -1]])
-    with pytest.raises(ValueError, match="BVH or a TLAS"):
+    with pytest.raises(ValueError, match="needs a BVH, a TLAS or a WideBVH"):
         trace(tree.mesh, rays)
+    with pytest.raises(ValueError, match="unknown layout"):
+        trace(tree, rays, layout="bvh16")
     with pytest.raises(ValueError, match="unknown backend"):
         trace(tree, rays, backend="opencl")
     with pytest.raises(ValueError, match="unknown trace option"):
