@@ -154,7 +154,41 @@ class _RayBuffers:
         return Hits(record, prim_bits)
 
 
-class Launch:
+class RayLaunch:
+    """What every launch shares: the rays in device buffers, the kernel's variant, chunked CPU
+    launches over a thread pool (or one CUDA launch), and the hits read back. A subclass sets
+    its device arrays and writes ``_launch(lo, hi)`` for the rays ``lo:hi``."""
+
+    prim_bits = 32  # inst_prim's split: all 32 bits name the triangle unless a TLAS says otherwise
+
+    def _prepare(self, rays: Rays, backend: str, options, kwargs, kernels) -> TraceOptions:
+        self.options = options = options_from(options, kwargs)
+        self.device = device_name(backend)
+        self._wp, self._k = _warp(), kernels
+        self.buffers = _RayBuffers(rays, self.device, options.counters, kernels.Hit)
+        self.n = self.buffers.n
+        self.variant = kernel_variant(options.variant)
+        return options
+
+    def _launch(self, lo: int, hi: int) -> None:
+        raise NotImplementedError
+
+    def __call__(self, threads: int | None = None):
+        """Traverse all rays (CPU: on ``threads`` threads, default the options'); waits."""
+        threads = self.options.threads if threads is None else threads
+        if self.device == "cpu":
+            run_chunked(self._launch, self.n, CPU_CHUNK, threads)
+        elif self.n:
+            self._launch(0, self.n)
+            self._wp.synchronize_device(self.device)
+        return self
+
+    def result(self) -> Hits:
+        """Hits (with the counters, if asked for) of the last launch."""
+        return self.buffers.result(self.prim_bits, self._k.STACK_SIZE)
+
+
+class Launch(RayLaunch):
     """Device arrays for one batch of rays, ready to launch again and again (for benchmarks).
 
     ``Launch(bvh, rays, backend=..., options=..., **kwargs)()`` traverses; :meth:`result`
@@ -171,16 +205,10 @@ class Launch:
         options: TraceOptions | None = None,
         **kwargs,
     ):
-        self.options = options = options_from(options, kwargs)
         if not isinstance(bvh, BVH):
             raise ValueError(f"expected a bvhlab BVH, got {type(bvh).__name__}")
-        self.device = device = device_name(backend)
-        wp, k = _warp(), _kernels()
-        self._wp, self._k = wp, k
-        self.arrays = bvh_arrays(bvh, device)
-        self.buffers = _RayBuffers(rays, device, options.counters, k.Hit)
-        self.n = self.buffers.n
-        self.variant = kernel_variant(options.variant)
+        self._prepare(rays, backend, options, kwargs, _kernels())
+        self.arrays = bvh_arrays(bvh, self.device)
 
     def _launch(self, lo: int, hi: int) -> None:
         a, b, o = self.arrays, self.buffers, self.options
@@ -202,20 +230,6 @@ class Launch:
                 *b.slices(lo, hi),
             ],
         )
-
-    def __call__(self, threads: int | None = None) -> Launch:
-        """Traverse all rays (CPU: on ``threads`` threads, default the options'); waits."""
-        threads = self.options.threads if threads is None else threads
-        if self.device == "cpu":
-            run_chunked(self._launch, self.n, CPU_CHUNK, threads)
-        elif self.n:
-            self._launch(0, self.n)
-            self._wp.synchronize_device(self.device)
-        return self
-
-    def result(self) -> Hits:
-        """Hits (with the counters, if asked for) of the last launch."""
-        return self.buffers.result(32, self._k.STACK_SIZE)
 
 
 def intersect(
@@ -283,7 +297,7 @@ def tlas_arrays(tlas, device: str) -> dict:
     return per_device[device]
 
 
-class InstancedLaunch:
+class InstancedLaunch(RayLaunch):
     """Like :class:`Launch`, for a TLAS over instances (``bvhlab.tlas.TLAS``).
 
     ``order`` plays no part: the kernel walks the TLAS and every BLAS near child first.
@@ -298,14 +312,10 @@ class InstancedLaunch:
         options: TraceOptions | None = None,
         **kwargs,
     ):
-        self.options = options = options_from(options, kwargs)
-        self.device = device = device_name(backend)
-        wp, k = _warp(), _kernels()
-        self._wp, self._k, self.tlas = wp, k, tlas
-        self.arrays = tlas_arrays(tlas, device)
-        self.buffers = _RayBuffers(rays, device, options.counters, k.Hit)
-        self.n = self.buffers.n
-        self.variant = kernel_variant(options.variant)
+        self._prepare(rays, backend, options, kwargs, _kernels())
+        self.tlas = tlas
+        self.prim_bits = int(tlas.prim_bits)
+        self.arrays = tlas_arrays(tlas, self.device)
 
     def _launch(self, lo: int, hi: int) -> None:
         a, b, o = self.arrays, self.buffers, self.options
@@ -333,12 +343,6 @@ class InstancedLaunch:
                 *b.slices(lo, hi),
             ],
         )
-
-    __call__ = Launch.__call__
-
-    def result(self) -> Hits:
-        """Hits (with the counters, if asked for) of the last launch."""
-        return self.buffers.result(self.tlas.prim_bits, self._k.STACK_SIZE)
 
 
 def intersect_instanced(

@@ -12,15 +12,8 @@ import weakref
 
 import numpy as np
 
-from bvhlab.backends.warp_trace import (
-    CPU_CHUNK,
-    _RayBuffers,
-    _warp,
-    device_name,
-    kernel_variant,
-)
-from bvhlab.core.intersection import TraceOptions, options_from, scene_scale
-from bvhlab.core.parallel import run_chunked
+from bvhlab.backends.warp_trace import RayLaunch, _warp
+from bvhlab.core.intersection import TraceOptions, scene_scale
 from bvhlab.core.rays import Hits, Rays
 from bvhlab.wide import STACK_SIZE, WideBVH, check_order
 
@@ -60,7 +53,7 @@ def _tri():
     return Tri
 
 
-class WideLaunch:
+class WideLaunch(RayLaunch):
     """Device arrays for one batch of rays against a wide tree, ready to launch again and again
     (benchmarks): ``WideLaunch(wide, rays, backend=..., options=..., child_order=...,
     **kwargs)()`` traverses, :meth:`result` returns the hits (options as in
@@ -78,17 +71,12 @@ class WideLaunch:
     ):
         if not isinstance(wide, WideBVH):
             raise ValueError(f"wide must be a WideBVH, got {type(wide).__name__}")
-        self.options = options = options_from(options, kwargs)
+        k = _kernels()
+        self._prepare(rays, backend, options, kwargs, k)
         self.octant_order = int(check_order(wide, child_order) == "octant")
-        self.device = device = device_name(backend)
-        wp, k = _warp(), _kernels()
-        self._wp, self._k = wp, k
-        self.arrays = wide_arrays(wide, device)
+        self.arrays = wide_arrays(wide, self.device)
         self.kernel = k.closest_hit_8 if wide.width == 8 else k.closest_hit_4
         self.scale = float(scene_scale(*wide.root_box))
-        self.buffers = _RayBuffers(rays, device, options.counters, k.Hit)
-        self.n = self.buffers.n
-        self.variant = kernel_variant(options.variant)
 
     def _launch(self, lo: int, hi: int) -> None:
         a, b, o = self.arrays, self.buffers, self.options
@@ -114,20 +102,6 @@ class WideLaunch:
                 *b.slices(lo, hi),
             ],
         )
-
-    def __call__(self, threads: int | None = None) -> WideLaunch:
-        """Traverse all rays (CPU: on ``threads`` threads, default the options'); waits."""
-        threads = self.options.threads if threads is None else threads
-        if self.device == "cpu":
-            run_chunked(self._launch, self.n, CPU_CHUNK, threads)
-        elif self.n:
-            self._launch(0, self.n)
-            self._wp.synchronize_device(self.device)
-        return self
-
-    def result(self) -> Hits:
-        """Hits (with the counters, if asked for) of the last launch."""
-        return self.buffers.result(32, self._k.STACK_SIZE)
 
 
 def intersect(
