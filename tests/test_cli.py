@@ -446,3 +446,22 @@ def test_ray_sets_are_seeded_and_well_formed():
     hits = intersect(binned.build(mesh), primary)
     shadow = shadow_rays(mesh, primary, hits)
     assert len(shadow) == int(np.isfinite(t_primary).sum()) == int(hits.hit.sum())
+
+
+def test_atomic_writes_give_ordinary_file_modes(tmp_path):
+    import os
+
+    from bvhlab.core.io import write_text
+
+    umask = os.umask(0o022)
+    try:
+        fresh = tmp_path / "fresh.json"
+        write_text(fresh, "{}")
+        assert fresh.stat().st_mode & 0o777 == 0o644  # not mkstemp's private 0o600
+        kept = tmp_path / "kept.json"
+        kept.write_text("old")
+        kept.chmod(0o640)
+        write_text(kept, "new")
+        assert kept.stat().st_mode & 0o777 == 0o640 and kept.read_text() == "new"
+    finally:
+        os.umask(umask)

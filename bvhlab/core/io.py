@@ -97,6 +97,7 @@ def atomic_path(path: str | os.PathLike, *, allow_empty: bool = False) -> Iterat
         if not os.path.isfile(temp) or (not allow_empty and os.path.getsize(temp) == 0):
             raise OSError(f"{target}: the writer left no data")
         _fsync_file(temp)
+        os.chmod(temp, _file_mode(target))
         os.replace(temp, target)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -104,6 +105,17 @@ def atomic_path(path: str | os.PathLike, *, allow_empty: bool = False) -> Iterat
         raise
     _fsync_folder(folder)
     log.debug("wrote %s", target)
+
+
+def _file_mode(target: Path) -> int:
+    """The mode ``open`` would give a new file (0o666 less the umask), or the mode of the file
+    being replaced: mkstemp's private 0o600 must not reach the user's outputs."""
+    try:
+        return target.stat().st_mode & 0o7777
+    except OSError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
 
 
 @contextlib.contextmanager
