@@ -6,6 +6,7 @@ warp = pytest.importorskip("warp")
 
 from bvhlab import binned, gpu_build, oracle, tlas, traverse  # noqa: E402
 from bvhlab.backends import warp_build, warp_trace  # noqa: E402
+from bvhlab.build import MAX_LEAF_SIZE  # noqa: E402
 from bvhlab.core.bvh import check, sah_cost  # noqa: E402
 from bvhlab.scenes import worlds  # noqa: E402
 
@@ -16,13 +17,48 @@ MESHES = [*SCENES, "armadillo.tri"]
 @pytest.mark.parametrize("name", MESHES)
 def test_gpu_builders_make_valid_trees_that_agree_with_the_oracle(method, name):
     mesh = mesh_named(name)
-    bvh = getattr(gpu_build, method)(mesh)
+    raw = getattr(gpu_build, method)(mesh, collapse=False)
+    check(raw)
+    assert len(raw.nodes) == 2 * len(mesh)  # one triangle a leaf, sibling pairs, the padding slot
+    assert np.array_equal(np.sort(raw.tri_index), np.arange(len(mesh)))
+    bvh = getattr(gpu_build, method)(mesh)  # leaves collapsed where the SAH cost says so
     check(bvh)
-    assert len(bvh.nodes) == 2 * len(mesh)  # one triangle a leaf, sibling pairs, the padding slot
-    assert np.array_equal(np.sort(bvh.tri_index), np.arange(len(mesh)))
+    assert bvh.params["collapse"] and not raw.params["collapse"]
+    assert len(bvh.nodes) <= len(raw.nodes)
+    assert bvh.nodes["tri_count"].max() <= MAX_LEAF_SIZE
+    assert sah_cost(bvh) <= sah_cost(raw) * (1 + 1e-12)  # a collapse never raises the cost
     for key, (rays, t_ref) in oracle_answers(name).items():
-        assert oracle.agreement(traverse.intersect(bvh, rays), t_ref).all(), key
-        assert oracle.agreement(warp_trace.intersect(bvh, rays), t_ref).all(), key
+        for tree in (raw, bvh):
+            assert oracle.agreement(traverse.intersect(tree, rays), t_ref).all(), key
+            assert oracle.agreement(warp_trace.intersect(tree, rays), t_ref).all(), key
+
+
+def test_collapse_is_sah_optimal_over_whole_subtrees():
+    mesh = mesh_named("armadillo.tri")
+    raw = gpu_build.ploc(mesh, collapse=False)
+    bvh = gpu_build.collapse_leaves(raw)
+    assert bvh.device_phases == raw.device_phases and bvh.collapse_seconds > 0
+    assert sah_cost(bvh) < 0.99 * sah_cost(raw)  # PLOC's one-triangle leaves lose about 2.5%
+    # every leaf's triangles are one contiguous run, leaves in node order
+    leaves = bvh.nodes[bvh.leaf_mask]
+    assert np.array_equal(
+        leaves["left_first"], np.cumsum(leaves["tri_count"]) - leaves["tri_count"]
+    )
+    # optimal: collapsing again changes nothing, and no leaf is worth splitting back
+    again = gpu_build.collapse_leaves(bvh)
+    assert np.array_equal(again.nodes, bvh.nodes)
+    assert np.array_equal(again.tri_index, bvh.tri_index)
+
+
+def test_collapse_works_on_multi_triangle_leaves():
+    mesh = mesh_named("armadillo.tri")
+    tree = binned.build(mesh, rule="article3")  # leaves of one or a few triangles
+    bvh = gpu_build.collapse_leaves(tree)
+    check(bvh)
+    assert sah_cost(bvh) <= sah_cost(tree) * (1 + 1e-12)
+    assert bvh.leaf_mask.sum() < tree.leaf_mask.sum()  # article 3's rule leaves some to merge
+    rays, t_ref = next(iter(oracle_answers("armadillo.tri").values()))
+    assert oracle.agreement(traverse.intersect(bvh, rays), t_ref).all()
 
 
 def test_morton_order_is_the_interleaved_bits():
@@ -46,12 +82,10 @@ def test_morton_order_is_the_interleaved_bits():
 
 def test_ploc_is_close_to_binned_sah():
     mesh = mesh_named("armadillo.tri")
-    # PLOC's leaves hold one primitive: compare with binned under article 3's rule (leaves of
-    # about one triangle); the default rule's leaves of a few triangles cost 5% less again
-    ratio = sah_cost(gpu_build.ploc(mesh)) / sah_cost(binned.build(mesh, rule="article3"))
-    assert ratio <= 1.15, (
-        ratio
-    )  # the target is 1.1: measured 1.11 against the cost-model binned build
+    # both under the package's cost model: binned-8 leaves of a few triangles, PLOC's collapsed
+    # by the same leaf rule (measured 1.082; 1.111 without the collapse)
+    ratio = sah_cost(gpu_build.ploc(mesh)) / sah_cost(binned.build(mesh, bins=8))
+    assert ratio <= 1.1, ratio
 
 
 def test_ploc_tlas_traces_like_the_others():
