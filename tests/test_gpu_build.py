@@ -7,8 +7,8 @@ warp = pytest.importorskip("warp")
 from bvhlab import binned, gpu_build, oracle, tlas, traverse  # noqa: E402
 from bvhlab.backends import warp_build, warp_trace  # noqa: E402
 from bvhlab.build import MAX_LEAF_SIZE  # noqa: E402
-from bvhlab.core.bvh import check, sah_cost  # noqa: E402
-from bvhlab.scenes import worlds  # noqa: E402
+from bvhlab.core.bvh import MAX_TREE_DEPTH, check, sah_cost  # noqa: E402
+from bvhlab.scenes import hardcases, worlds  # noqa: E402
 
 MESHES = [*SCENES, "armadillo.tri"]
 
@@ -116,3 +116,20 @@ def test_cuda_builds_the_same_tree_as_the_cpu(method):
     gpu = getattr(gpu_build, method)(mesh, backend="warp-cuda")
     assert np.array_equal(cpu.tri_index, gpu.tri_index)
     assert np.array_equal(cpu.nodes, gpu.nodes)
+
+
+@pytest.mark.parametrize("method", gpu_build.METHODS)
+def test_collapse_on_the_hard_cases_keeps_the_hits(method):
+    # the raw PLOC tree of a scene far from the origin is deeper than the traversal stack (a
+    # builder issue, not the collapse's): compare the collapse with its own input there
+    for case in hardcases.cases(quick=True):
+        raw = getattr(gpu_build, method)(case.mesh, collapse=False)
+        bvh = gpu_build.collapse_leaves(raw)
+        assert bvh.depths().max() <= raw.depths().max(), case.name
+        assert sah_cost(bvh) <= sah_cost(raw) * (1 + 1e-12), case.name
+        if raw.depths().max() < MAX_TREE_DEPTH:
+            check(bvh)
+            _, t_ref = oracle.intersect_brute(case.mesh, case.rays)
+            before = oracle.agreement(traverse.intersect(raw, case.rays), t_ref)
+            after = oracle.agreement(traverse.intersect(bvh, case.rays), t_ref)
+            assert np.array_equal(after, before), case.name
