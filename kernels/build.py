@@ -187,6 +187,26 @@ def half_area(lo: wp.vec3, hi: wp.vec3):
     return e[0] * e[1] + e[1] * e[2] + e[2] * e[0]
 
 
+@wp.func
+def pair_before(area: float, i: int, j: int, best_area: float, best: int):
+    # the order in which cluster i ranks its candidates j: merged area first; on a tie the
+    # nearer index, then the partner i ^ 1, then the lower pair. Every key is symmetric in
+    # (i, j), so the order over pairs is total and its first pair chooses itself both ways:
+    # each round merges at least one pair, and equal boxes (a mesh in one spot) pair up as
+    # (0, 1), (2, 3), ... instead of queueing behind one another into a chain
+    if best < 0 or area < best_area:
+        return True
+    if area > best_area:
+        return False
+    d, d_best = wp.abs(j - i), wp.abs(best - i)
+    if d != d_best:
+        return d < d_best
+    partner, partner_best = int(j == (i ^ 1)), int(best == (i ^ 1))
+    if partner != partner_best:
+        return partner > partner_best
+    return wp.min(i, j) < wp.min(i, best)
+
+
 @wp.kernel
 def nearest_neighbours(
     clusters: wp.array(dtype=wp.int32),
@@ -204,8 +224,7 @@ def nearest_neighbours(
     for j in range(wp.max(i - radius, 0), wp.min(i + radius + 1, m)):
         if j != i:
             area = half_area(wp.min(a_lo, lo[clusters[j]]), wp.max(a_hi, hi[clusters[j]]))
-            # ties go to the smaller index: a total order, so the globally closest pair is mutual
-            if area < best_area:
+            if pair_before(area, i, j, best_area, best):
                 best_area = area
                 best = j
     nearest[i] = best

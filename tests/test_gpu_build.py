@@ -120,16 +120,24 @@ def test_cuda_builds_the_same_tree_as_the_cpu(method):
 
 @pytest.mark.parametrize("method", gpu_build.METHODS)
 def test_collapse_on_the_hard_cases_keeps_the_hits(method):
-    # the raw PLOC tree of a scene far from the origin is deeper than the traversal stack (a
-    # builder issue, not the collapse's): compare the collapse with its own input there
     for case in hardcases.cases(quick=True):
         raw = getattr(gpu_build, method)(case.mesh, collapse=False)
+        check(raw)  # within the traversal stack, also where float32 makes boxes coincide
         bvh = gpu_build.collapse_leaves(raw)
         assert bvh.depths().max() <= raw.depths().max(), case.name
         assert sah_cost(bvh) <= sah_cost(raw) * (1 + 1e-12), case.name
-        if raw.depths().max() < MAX_TREE_DEPTH:
-            check(bvh)
-            _, t_ref = oracle.intersect_brute(case.mesh, case.rays)
-            before = oracle.agreement(traverse.intersect(raw, case.rays), t_ref)
-            after = oracle.agreement(traverse.intersect(bvh, case.rays), t_ref)
-            assert np.array_equal(after, before), case.name
+        check(bvh)
+        _, t_ref = oracle.intersect_brute(case.mesh, case.rays)
+        before = oracle.agreement(traverse.intersect(raw, case.rays), t_ref)
+        after = oracle.agreement(traverse.intersect(bvh, case.rays), t_ref)
+        assert np.array_equal(after, before), case.name
+
+
+@pytest.mark.parametrize("method", gpu_build.METHODS)
+def test_gpu_builders_on_the_builder_adversaries(method):
+    # a mesh in one spot: every merged box ties, and PLOC's tie-break pairs neighbours up
+    # (0, 1), (2, 3), ... (ties once went to the lowest index: a 19,999-deep chain)
+    for name, mesh in hardcases.builder_cases(20_000).items():
+        tree = getattr(gpu_build, method)(mesh)
+        check(tree)
+        assert tree.depths().max() < MAX_TREE_DEPTH, name

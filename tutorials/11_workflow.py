@@ -100,8 +100,10 @@ print(f"{len(rows)} rows; the page is {(out / 'report.html').stat().st_size // 1
 # `agree` the share of rays whose closest hit equals the oracle's. Three things stand out:
 #
 # * **agree is 1.000 everywhere**: every builder gives correct trees; the rest is speed.
-# * **LBVH and PLOC** use about twice the bytes per triangle: they put one triangle in each leaf,
-#   so a tree of $n$ triangles has $2n$ nodes where the SAH builders stop at small leaves.
+# * **LBVH and PLOC** build one triangle a leaf ($2n$ nodes for $n$ triangles), then collapse
+#   every subtree that the SAH says is cheaper as one leaf (`gpu_build.collapse_leaves`), so
+#   their bytes per triangle end up near the SAH builders'; LBVH's Morton-order splits still
+#   cost more per ray than PLOC's best-match merges.
 # * **The refitted tree** builds fastest by far (it only recomputes boxes) and costs more than
 #   a fresh build of the twisted mesh, as in notebook 4.
 #
