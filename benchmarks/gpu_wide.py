@@ -20,17 +20,8 @@ from bvhlab.builders import build_bvh
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 from bvhlab.lab import peers
+from bvhlab.lab.bench import best_of
 from bvhlab.lab.raysets import incoherent_rays, shadow_rays
-
-
-def best(run, repeat):
-    run()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main():
@@ -125,7 +116,7 @@ def main():
                             float(nt.mean()),
                             float(nv.mean() * node_bytes + nt.mean() * 48),
                         )
-                    sec = best(run, args.repeat)
+                    sec = best_of(run, args.repeat, warm_up=True)[0]
                     t = fetch()
                 except Exception as err:
                     print(f"  ({label} {key}: {type(err).__name__}: {err})", flush=True)

@@ -10,7 +10,6 @@ agreement on a sample, and per ray: wide nodes visited, triangles tested, node b
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
@@ -21,17 +20,7 @@ from bvhlab.builders import build_bvh
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 from bvhlab.lab import peers
-from bvhlab.lab.bench import incoherent_rays
-
-
-def best(run, repeat):
-    run()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+from bvhlab.lab.bench import best_of, incoherent_rays
 
 
 def main():
@@ -74,7 +63,7 @@ def main():
             except peers.Unavailable as err:
                 print(f"  (skipped {label}: {err})")
                 continue
-            sec = best(run, args.repeat)
+            sec = best_of(run, args.repeat, warm_up=True)[0]
             ok = oracle.agreement(fetch()[samples[key]], refs[key]).mean()
             ref_rate[label] = len(rays) / sec / 1e6
             rows.append((label, 1, ref_rate[label], ok, None))
@@ -88,7 +77,7 @@ def main():
                     launch = WideLaunch(w, rays, backend="warp-cpu")
                     counted = WideLaunch(w, rays, backend="warp-cpu", counters=True)
                     node_bytes = w.nodes.dtype.itemsize
-                sec = best(lambda: launch(threads), args.repeat)
+                sec = best_of(lambda: launch(threads), args.repeat, warm_up=True)[0]
                 hits = launch.result()
                 ok = oracle.agreement(hits.t[samples[key]], refs[key]).mean()
                 counts = counted(threads).result()

@@ -75,7 +75,11 @@ def data_dir(explicit: str | os.PathLike | None = None) -> Path | None:
     return None
 
 
-def _best_of(fn, repeat: int):
+def best_of(fn, repeat: int, *, warm_up: bool = False):
+    """``(seconds, result)``: the shortest of ``repeat`` timed calls of ``fn`` (after one untimed
+    call with ``warm_up``) and the last call's result."""
+    if warm_up:
+        fn()
     best, result = np.inf, None
     for _ in range(max(1, repeat)):
         start = time.perf_counter()
@@ -124,13 +128,13 @@ def build(
         mesh = load(name)
         big = len(mesh) > 1_000_000
         try:
-            t_embree, _ = _best_of(lambda: peers.embree_scene(mesh), repeat)
+            t_embree, _ = best_of(lambda: peers.embree_scene(mesh), repeat)
         except peers.Unavailable as err:
             raise ValueError(
                 f"the reference needs embreex ({err}): pip install 'bvhlab[bench]'"
             ) from None
-        t_binned, b8 = _best_of(lambda: build_bvh(mesh, "binned", 8), repeat)
-        t_sah, full = _best_of(lambda: build_bvh(mesh, "sah"), 1 if big else repeat)
+        t_binned, b8 = best_of(lambda: build_bvh(mesh, "binned", 8), repeat)
+        t_sah, full = best_of(lambda: build_bvh(mesh, "sah"), 1 if big else repeat)
         b32 = build_bvh(mesh, "binned", 32)
         ref = full.stats()["sah_cost"]
         row = {
@@ -323,7 +327,7 @@ def trace(
                     n_repeat = 1 if ("numpy" in label or small) else repeat
                     if n_repeat > 1:
                         run()  # warm-up: compiles or loads kernels, commits lazy builds
-                    seconds, _ = _best_of(run, n_repeat)
+                    seconds, _ = best_of(run, n_repeat)
                     t = fetch()
                 except Exception as err:  # a peer failing on one set should not end the run
                     log.warning("  (%s on %s: %s: %s)", label, key, type(err).__name__, err)
@@ -378,7 +382,7 @@ def numpy_traversal(
     for method in ("naive", "sah", "binned"):
         bvh = build_bvh(mesh, method)
         for order in ("near", "unordered"):
-            seconds, hits = _best_of(
+            seconds, hits = best_of(
                 lambda: intersect(bvh, rays, order=order, counters=True, threads=threads), 1
             )
             visited, tested = hits.nodes_visited, hits.tris_tested
@@ -450,7 +454,7 @@ def animate(
     )
     costs = {}
     for method in tlas.METHODS:
-        seconds, top = _best_of(lambda: tlas.build(crowd, method), repeat)
+        seconds, top = best_of(lambda: tlas.build(crowd, method), repeat)
         costs[method] = top.sah_cost()
         row = {"method": method, "build_ms": 1e3 * seconds, "sah_cost": costs[method]}
         out["tlas"].append(row)

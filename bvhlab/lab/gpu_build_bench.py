@@ -9,8 +9,6 @@ its rows have a time but no cost.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from bvhlab import binned, gpu_build
@@ -18,17 +16,9 @@ from bvhlab.backends import warp_build
 from bvhlab.backends.warp_trace import _warp, device_name
 from bvhlab.core.bvh import sah_cost
 from bvhlab.core.loaders import load
+from bvhlab.lab.bench import best_of
 
 WP_MESH_CONSTRUCTORS = ("lbvh", "sah", "cubql")
-
-
-def _best(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):  # repeats of one measurement
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def run(
@@ -57,7 +47,7 @@ def run(
             )
         for method in gpu_build.METHODS:
             warp_build.build_on_device(lo, hi, method)  # compile and warm up
-            seconds = _best(lambda: warp_build.build_on_device(lo, hi, method), repeat)
+            seconds = best_of(lambda: warp_build.build_on_device(lo, hi, method), repeat)[0]
             cost = sah_cost(getattr(gpu_build, method)(mesh, backend=backend))
             rows.append(
                 dict(
@@ -80,7 +70,7 @@ def run(
                 dict(
                     mesh=mesh.name,
                     builder=f"wp.Mesh {constructor}",
-                    ms=1e3 * _best(construct, repeat),
+                    ms=1e3 * best_of(construct, repeat)[0],
                     sah_cost=None,
                 )
             )
