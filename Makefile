@@ -11,6 +11,8 @@ BIN := $(VENV)/bin
 SHARED_DATA := $(abspath ../shared/data)
 BVHLAB_DATA ?= $(if $(wildcard $(SHARED_DATA)),$(SHARED_DATA),)
 export BVHLAB_DATA
+# test workers: one per core this process may use, at most 4 (each holds a warp runtime)
+TEST_WORKERS ?= $(shell $(PYTHON) -c "import os; print(min(4, len(os.sched_getaffinity(0))))" 2>/dev/null || echo 1)
 
 .PHONY: demo test lint bench tutorials docs data-verify clean
 
@@ -37,7 +39,7 @@ lint: $(VENV)/.installed-test
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
 # executes every tutorial (tutorials/NN_name.py, the jupytext source) into its .ipynb
 tutorials: $(VENV)/.installed-test

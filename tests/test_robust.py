@@ -116,7 +116,9 @@ def test_adversarial_builder_inputs_give_valid_shallow_trees(case):
     from bvhlab.core.bvh import MAX_TREE_DEPTH
     from bvhlab.scenes import hardcases
 
-    mesh = hardcases.builder_cases()[case]
+    # 20,000 triangles take the same paths as the million of `bvhlab robustness` (all centroids
+    # equal, one triangle a million times larger) at a fiftieth of the time
+    mesh = hardcases.builder_cases(n=20_000)[case]
     for build in (naive.build, binned.build, sah.build):
         tree = build(mesh)
         bvh_module.check(tree)  # every triangle in one leaf, boxes nested
