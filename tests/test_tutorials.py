@@ -794,8 +794,11 @@ def _highest_relative():
 
 
 def test_every_check_has_cases():
-    assert set(CASES) == set(checks.CHECKS)
-    for name, (_, wrongs) in CASES.items():
+    from test_tutorial_checks_gpu import CASES as GPU_CASES  # notebooks 06, 09, 11
+
+    cases = {**CASES, **GPU_CASES}
+    assert set(cases) == set(checks.CHECKS)
+    for name, (_, wrongs) in cases.items():
         assert len(wrongs) >= 3, f"{name}: fewer than three wrong answers"
 
 

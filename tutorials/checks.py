@@ -57,13 +57,19 @@ def check(name: str, value) -> Result:
         result = Result(name, False, not_done)
     else:
         try:
-            ok, why = checker(_guard(value) if callable(value) else value)
+            ok, why = checker(_guard(value) if _plain_callable(value) else value)
         except NotDone:
             ok, why = False, not_done
         except Exception as err:  # the student's code failed: report it, do not crash the cell
             ok, why = False, f"your code raised {type(err).__name__}: {err}"
         result = Result(name, bool(ok), why)
     return result
+
+
+def _plain_callable(value) -> bool:
+    """A function the check calls directly (guarded against a stub's None); a warp kernel is
+    launched by its check instead."""
+    return callable(value) and type(value).__module__.split(".")[0] != "warp"
 
 
 class NotDone(Exception):
@@ -1045,6 +1051,80 @@ def _check_cheapest_window(answer):
     return False, f"window {answer} costs {costs[answer]:.3f}: another window costs less"
 
 
+def _child_pairs(n: int = 5000, seed: int = 6):
+    """Child indices over the whole 16-bit range (most above 255, so that a byte is not
+    enough), and the extremes 1 and 65,535."""
+    rng = np.random.default_rng(seed)
+    left = rng.integers(1, 1 << 16, n).astype(np.uint32)
+    right = rng.integers(1, 1 << 16, n).astype(np.uint32)
+    left[:2], right[:2] = [1, 0xFFFF], [0xFFFF, 1]
+    return left, right
+
+
+@_register("pack_children", "pack_children(left, right) -> (N,) uint32 words")
+def _check_pack(f):
+    left, right = _child_pairs()
+    got = np.asarray(f(left.copy(), right.copy()))
+    want = left | (right << np.uint32(16))
+    if got.shape != want.shape:
+        return False, f"returns shape {got.shape}, expected {want.shape}: one word per node"
+    if not np.issubdtype(got.dtype, np.integer):
+        return False, f"returns {got.dtype}: a word of bits is an unsigned integer (uint32)"
+    got = got.astype(np.int64)
+    lo, hi = left.astype(np.int64), right.astype(np.int64)
+    if np.array_equal(got, want):
+        return True, f"the article's leftRight for all {len(left)} pairs (1 to 65,535)"
+    if np.array_equal(got, hi | (lo << 16)):
+        return False, (
+            "left and right swapped: the left child is the low 16 bits (what leftRight & 0xffff "
+            "reads back), the right child the high 16"
+        )
+    if np.array_equal(got, lo | (hi << 8)) or np.array_equal(got, lo + (hi << 8)):
+        return False, (
+            "the right child is shifted by 8 bits: it then overlaps the left child's upper byte; "
+            "each child has 16 bits, so the right one starts at bit 16"
+        )
+    if np.array_equal(got, lo | hi) or np.array_equal(got, lo + hi):
+        return False, "the right child is not shifted: it must sit above the left, in bits 16-31"
+    if np.array_equal(got, lo):
+        return False, (
+            "the right child is lost: the shift ran in a 16-bit type, where bits 16-31 do not "
+            "exist; make the indices uint32 before shifting"
+        )
+    return False, "the words differ: " + _first_difference(got, want.astype(np.int64))
+
+
+@_register("unpack_children", "unpack_children(left_right) -> (left, right)")
+def _check_unpack(f):
+    left, right = _child_pairs(seed=7)
+    words = left | (right << np.uint32(16))
+    out = f(words.copy())
+    if not isinstance(out, tuple) or len(out) != 2:
+        return False, "return two arrays, (left, right)"
+    got_l, got_r = (np.asarray(x).astype(np.int64) for x in out)
+    lo, hi, w = left.astype(np.int64), right.astype(np.int64), words.astype(np.int64)
+    if np.array_equal(got_l, lo) and np.array_equal(got_r, hi):
+        return True, f"both children of all {len(words)} words"
+    if np.array_equal(got_l, hi) and np.array_equal(got_r, lo):
+        return False, "left and right swapped: the left child is in the low 16 bits"
+    if np.array_equal(got_l, w & 0xFF):
+        return False, "the mask 0xFF keeps 8 bits; a child index has 16 (0xFFFF)"
+    if np.array_equal(got_r, w >> 8) or np.array_equal(got_r, (w >> 8) & 0xFFFF):
+        return (
+            False,
+            "a shift by 8 reads the left child's upper byte too: the right child starts at bit 16",
+        )
+    if np.array_equal(got_l, w):
+        return (
+            False,
+            "the left child is not masked: the word still holds the right child in its upper 16 bits",
+        )
+    which = "left" if not np.array_equal(got_l, lo) else "right"
+    want = lo if which == "left" else hi
+    got = got_l if which == "left" else got_r
+    return False, f"the {which} children differ: " + _first_difference(got, want)
+
+
 # ---------------------------------------------------------------------------------------------
 # 07 shading
 
@@ -1380,6 +1460,160 @@ def _check_trace_one(f):
     return False, f"{(~ok).sum()} of {len(ok)} rays disagree; first, ray {bad}: {hint}"
 
 
+def _kernel_writes(kernel) -> bool:
+    """Whether a warp kernel's body stores into an array at all (the stub does not)."""
+    import ast
+    import inspect
+    import textwrap
+
+    source = textwrap.dedent(inspect.getsource(kernel.func))
+    targets = [
+        t
+        for node in ast.walk(ast.parse(source))
+        for t in (
+            node.targets
+            if isinstance(node, ast.Assign)
+            else [node.target]
+            if isinstance(node, ast.AugAssign)
+            else []
+        )
+    ]
+    return any(isinstance(t, ast.Subscript) for t in targets)
+
+
+def kernel_device() -> str:
+    """The warp device the notebooks' GPU cells use: ``"cuda:0"`` where warp sees a CUDA
+    device, else ``"cpu"`` (warp compiles the same kernel for the CPU)."""
+    import warp as wp
+
+    return "cuda:0" if wp.is_cuda_available() else "cpu"
+
+
+def launch_nearest_box(kernel, origins, directions, box_min, box_max, device=None):
+    """Run a ``nearest_box`` kernel (one thread per ray) on ``device``; returns the ``t_entry``
+    (N,) float32 and ``box_id`` (N,) int32 it wrote, NaN and -7 where it wrote nothing."""
+    import warp as wp
+
+    device = device or kernel_device()
+    n = len(origins)
+
+    def up(a):
+        return wp.array(np.ascontiguousarray(a, np.float32), dtype=wp.vec3, device=device)
+
+    t_entry = wp.array(np.full(n, np.nan, np.float32), dtype=wp.float32, device=device)
+    box_id = wp.array(np.full(n, -7, np.int32), dtype=wp.int32, device=device)
+    wp.launch(
+        kernel,
+        dim=n,
+        inputs=[up(origins), up(directions), up(box_min), up(box_max)],
+        outputs=[t_entry, box_id],
+        device=device,
+    )
+    return t_entry.numpy(), box_id.numpy()
+
+
+def nearest_box_numpy(origins, directions, box_min, box_max, *, mistake=None):
+    """The nearest box each ray enters, with bvhlab's slab test (``traverse.intersect_boxes``)
+    against every box: ``(t_entry, box_id)``, inf and -1 on a miss (ties: the first box).
+
+    ``mistake`` computes what a kernel with that mistake returns, so that the check can name
+    it: ``"swapped"`` (min and max swapped over the axes), ``"no_inverse"`` (times d instead
+    of 1 / d), ``"last"`` (``t_best`` never lowered: the last box entered), ``"exit"`` (where
+    the ray leaves the box), ``"behind"`` (no ``t_far > 0``)."""
+    o = np.asarray(origins, np.float32)[:, None]
+    d = np.asarray(directions, np.float32)[:, None]
+    lo, hi = np.asarray(box_min, np.float32)[None], np.asarray(box_max, np.float32)[None]
+    inv = d if mistake == "no_inverse" else traverse.inverse_directions(d)
+    if mistake is None:
+        t = traverse.intersect_boxes(
+            o, inv, np.full(o.shape[:1] + (1,), np.inf, np.float32), lo, hi
+        )
+    else:
+        with np.errstate(invalid="ignore", over="ignore"):
+            t1, t2 = (lo - o) * inv, (hi - o) * inv
+        near, far = np.minimum(t1, t2), np.maximum(t1, t2)
+        if mistake == "swapped":
+            t_near, t_far = near.min(axis=2), far.max(axis=2)
+        else:
+            t_near, t_far = near.max(axis=2), far.min(axis=2)
+        hit = (t_far >= t_near) & ((t_far > 0) | (mistake == "behind"))
+        t = np.where(hit, t_far if mistake == "exit" else t_near, np.inf).astype(np.float32)
+    entered = t < np.inf  # (the swapped test may enter a box at -inf)
+    if mistake == "last":  # the last box in order that the ray enters
+        last = t.shape[1] - 1 - np.argmax(entered[:, ::-1], axis=1)
+        box = np.where(entered.any(axis=1), last, -1)
+    else:
+        box = np.where(entered.any(axis=1), np.argmin(t, axis=1), -1)
+    t_best = np.where(box >= 0, t[np.arange(len(t)), np.maximum(box, 0)], np.inf)
+    return t_best.astype(np.float32), box.astype(np.int32)
+
+
+def _nearest_box_cases(n: int = 1024, boxes: int = 24, seed: int = 9):
+    """Rays among overlapping boxes: most rays enter several (so the nearest matters), some
+    start inside one, some have boxes behind them, an eighth are parallel to an axis."""
+    rng = np.random.default_rng(seed)
+    o = rng.uniform(-4, 4, (n, 3)).astype(np.float32)
+    d = rng.normal(size=(n, 3)).astype(np.float32)
+    d[: n // 8, 1] = 0.0  # parallel to the xz plane: 1 / d is inf there
+    lo = rng.uniform(-4, 3, (boxes, 3)).astype(np.float32)
+    hi = (lo + rng.uniform(0.5, 2.5, (boxes, 3))).astype(np.float32)
+    return o, d, lo, hi
+
+
+@_register(
+    "nearest_box",
+    "the @wp.kernel nearest_box(origins, directions, box_min, box_max, t_entry, box_id)",
+)
+def _check_nearest_box(kernel):
+    if type(kernel).__module__.split(".")[0] != "warp":
+        return False, "pass the kernel itself: a function decorated with @wp.kernel"
+    if not _kernel_writes(kernel):
+        raise NotDone
+    o, d, lo, hi = _nearest_box_cases()
+    t, box = launch_nearest_box(kernel, o, d, lo, hi)
+    want_t, want_box = nearest_box_numpy(o, d, lo, hi)
+    n, written = len(o), ~np.isnan(t) | (box != -7)
+    if not written.any():
+        return False, "your kernel writes nothing into t_entry or box_id"
+    if not written.all():
+        return False, (
+            f"only {written.sum()} of {n} rays got an answer: each thread writes its own ray's "
+            "results, at the index wp.tid() gives it"
+        )
+    same = (box == want_box) & np.isclose(t, want_t, rtol=1e-5, atol=1e-6)
+    if same.all():
+        return True, (
+            f"the same nearest box and entry distance as bvhlab's slab test for all {n} rays "
+            f"among {len(lo)} boxes, on warp's {kernel_device()} device"
+        )
+    if (box == box[0]).all() and (t == t[0]).all() and not (want_box == want_box[0]).all():
+        return False, (
+            f"every thread gives the same answer (box {box[0]}): each thread traces its own "
+            "ray, origins[tid] and directions[tid]"
+        )
+    causes = {
+        "swapped": "min and max swapped: per axis the ray enters at the smaller of t1, t2 and "
+        "leaves at the larger; it is inside the box from the latest entry (max over the axes) "
+        "to the earliest exit (min over the axes)",
+        "no_inverse": "the slab distances are (plane - o) / d: multiply by the reciprocal "
+        "1 / d (wp.cw_div), not by d itself",
+        "last": "you keep the last box the ray enters, not the nearest: lower t_best to each "
+        "hit's entry, so that a later box counts only if it starts nearer",
+        "exit": "you return where the ray leaves the box: the entry, t_near",
+        "behind": "boxes behind the ray count: require t_far > 0",
+    }
+    for mistake, why in causes.items():
+        m_t, m_box = nearest_box_numpy(o, d, lo, hi, mistake=mistake)
+        like = (box == m_box) & np.isclose(t, m_t, rtol=1e-5, atol=1e-6, equal_nan=True)
+        if like.mean() > 0.98:
+            return False, f"{(~same).sum()} of {n} rays differ: {why}"
+    k = int(np.flatnonzero(~same)[0])
+    return False, (
+        f"{(~same).sum()} of {n} rays differ; first, ray {k}: yours box {box[k]} at "
+        f"t = {t[k]:.4g}, bvhlab's box {want_box[k]} at t = {want_t[k]:.4g}"
+    )
+
+
 @functools.lru_cache(maxsize=1)
 def _warp_visits():
     mesh = _series("armadillo", "spiky:20000")
@@ -1612,3 +1846,56 @@ def _check_lowest_relative(answer):
         False,
         f"{answer!r} is not the lowest on average: divide each mesh's cost by its binned 8 cost first",
     )
+
+
+def _frame_pairs():
+    """Pairs of rows (a, b, k): b builds slower and traces cheaper; b faster and costlier;
+    build times in milliseconds, k in seconds per ray and unit of SAH cost."""
+    rng = np.random.default_rng(11)
+    pairs = []
+    for _ in range(12):
+        a = {"build_ms": float(rng.uniform(5, 300)), "sah_cost": float(rng.uniform(10, 40))}
+        b = {"build_ms": float(rng.uniform(5, 300)), "sah_cost": float(rng.uniform(10, 40))}
+        pairs.append((a, b, float(rng.choice([2e-9, 5e-8, 1.3e-5]))))
+    return pairs
+
+
+@_register(
+    "break_even_rays", "break_even_rays(a, b, k) -> rays at which the two frames take equally long"
+)
+def _check_break_even(f):
+    import solutions
+
+    for a, b, k in _frame_pairs():
+        want = solutions.break_even_rays(a, b, k)
+        got = float(f(dict(a), dict(b), k))
+        if np.isclose(got, want, rtol=1e-6):
+            continue
+        where = (
+            f"a builds in {a['build_ms']:.1f} ms at cost {a['sah_cost']:.2f}, b in "
+            f"{b['build_ms']:.1f} ms at cost {b['sah_cost']:.2f}, k = {k:g} s"
+        )
+        if np.isclose(got, -want, rtol=1e-6):
+            return False, (
+                f"{where}: the sign is flipped: R is b's extra build time over the time b saves "
+                "per ray, k (C_a - C_b)"
+            )
+        if np.isclose(got, 1e3 * want, rtol=1e-6) or np.isclose(got, want / 1e3, rtol=1e-6):
+            return False, (
+                f"{where}: off by a factor of 1000: build_ms is in milliseconds, k in seconds; "
+                "convert the build times to seconds"
+            )
+        if np.isclose(got, want * k * k, rtol=1e-6) or np.isclose(got, want * k, rtol=1e-6):
+            return False, f"{where}: k is the time per ray and unit of cost: divide by k"
+        return False, f"{where}: the two frames are not equally long at your R"
+    same = {"build_ms": 10.0, "sah_cost": 20.0}, {"build_ms": 30.0, "sah_cost": 20.0}
+    try:
+        never = float(f(*same, 1e-8))
+    except ZeroDivisionError:
+        never = np.nan
+    if never != np.inf:
+        return False, (
+            "two settings of equal costs: their frame times never become equal (parallel "
+            f"lines), return inf, not {never}"
+        )
+    return True, "right on 12 pairs of settings, and inf where the costs are equal"

@@ -503,6 +503,61 @@ def cheapest_window(costs_by_window: dict):
     return min(costs_by_window, key=costs_by_window.get)
 
 
+#: Article 6's 32-byte TLAS node: the box, the two children packed in one word, the instance.
+ARTICLE6_NODE = np.dtype(
+    [("aabb_min", "<f4", (3,)), ("left_right", "<u4"), ("aabb_max", "<f4", (3,)), ("blas", "<u4")]
+)
+#: The largest child index a 16-bit half of ``left_right`` holds.
+MAX_CHILD_INDEX = 0xFFFF
+
+
+def pack_children(left, right):
+    """Two child indices (arrays of ints below 2**16) in one uint32 word each: the left child
+    in the low 16 bits, the right child in the high 16 bits (article 6's ``leftRight``)."""
+    left = np.asarray(left, np.uint32)  # 32 bits before the shift, or the right child is lost
+    right = np.asarray(right, np.uint32)
+    return left | (right << np.uint32(16))
+
+
+def unpack_children(left_right):
+    """The (left, right) child indices of packed words: the low and the high 16 bits."""
+    words = np.asarray(left_right, np.uint32)
+    return words & np.uint32(0xFFFF), words >> np.uint32(16)
+
+
+def to_article_nodes(nodes, inst_index, pack=pack_children):
+    """bvhlab's TLAS nodes (``NODE_DTYPE``, one instance a leaf) in article 6's layout.
+
+    An interior node's children are ``left_first`` and ``left_first + 1`` (bvhlab keeps
+    siblings side by side); a leaf gets ``left_right = 0`` and its instance in ``blas``.
+    Raises ``ValueError`` where a child index passes 16 bits or a leaf holds several instances.
+    """
+    count, first = nodes["tri_count"].astype(np.int64), nodes["left_first"].astype(np.int64)
+    inner = (count == 0) & (first > 0)  # node 1, the unused slot, has neither
+    if len(nodes) - 1 > MAX_CHILD_INDEX:
+        raise ValueError(
+            f"{len(nodes):,} nodes: a 16-bit child index addresses nodes up to "
+            f"{MAX_CHILD_INDEX:,} only"
+        )
+    if (count > 1).any():
+        raise ValueError("article 6's node holds one instance a leaf; this tree has larger leaves")
+    out = np.zeros(len(nodes), ARTICLE6_NODE)
+    out["aabb_min"], out["aabb_max"] = nodes["aabb_min"], nodes["aabb_max"]
+    out["left_right"][inner] = pack(first[inner], first[inner] + 1)
+    leaf = count == 1
+    out["blas"][leaf] = inst_index[first[leaf]]
+    return out
+
+
+def from_article_nodes(article_nodes, unpack=unpack_children):
+    """(left, right, instance) of article-6 nodes: the children of interior nodes (0 at
+    leaves), and each leaf's instance (-1 at interior nodes)."""
+    left, right = unpack(article_nodes["left_right"])
+    leaf = article_nodes["left_right"] == 0
+    instance = np.where(leaf, article_nodes["blas"].astype(np.int64), -1)
+    return left.astype(np.int64), right.astype(np.int64), instance
+
+
 # ---------------------------------------------------------------------------------------------
 # 07 shading
 
@@ -659,3 +714,15 @@ def lowest_relative_cost(rows, reference="binned 8"):
     for r in rows:
         ratios.setdefault(r["setting"], []).append(r["sah_cost"] / base[r["mesh"]])
     return min(ratios, key=lambda s: np.mean(ratios[s]))
+
+
+def break_even_rays(a, b, k):
+    """The number of rays R at which settings ``a`` and ``b`` (rows with ``"build_ms"`` and
+    ``"sah_cost"``) take equally long a frame, ``T = t_build + R k C`` with ``k`` seconds per ray
+    and unit of SAH cost; inf where their costs are equal (the two lines never cross). A
+    negative R means one of them is faster at every ray count."""
+    extra_build = (b["build_ms"] - a["build_ms"]) / 1e3  # seconds
+    saved_per_ray = k * (a["sah_cost"] - b["sah_cost"])  # seconds
+    if saved_per_ray == 0:
+        return float("inf")
+    return extra_build / saved_per_ray
