@@ -2,7 +2,8 @@
 # # 6. A TLAS over many instances: agglomerative clustering
 #
 # *After part 6 of "How to build a BVH". You will write the article's best-match loop and check
-# that it finds the same tree as `bvhlab.tlas.agglomerate`; then measure what the loop costs, why
+# that it finds the same tree as `bvhlab.tlas.agglomerate`, and pack the article's 32-byte TLAS
+# node, two 16-bit child indices in one word; then measure what the loop costs, why
 # bvhlab (and the PLOC kernels of `bvhlab.gpu_build`) search only a window of neighbours, and why
 # the agglomerative tree comes out costlier than a binned SAH one. The scene is the article's:
 # 256 armadillos (`armadillo.tri`, 30,000 triangles, at scale 0.2), each flying at its own speed
@@ -53,6 +54,7 @@ import numpy as np
 import solutions
 from checks import WINDOWS_06, check
 from helpers import show_source
+from IPython.display import display
 
 from bvhlab import binned, build, gpu_build, tlas
 
@@ -203,7 +205,151 @@ print(f"{len(rounds)} rounds; merges per round: {[len(r) for r in rounds]}")
 # clear nearest neighbour); each later round merges fewer, until a few large regions are joined
 # at the top. The number of rounds is close
 # to the tree's depth, not to the 255 merges: that is what makes the method parallel.
+
+# %% [markdown]
+# ## The article's node: 32 bytes, two children in one word
 #
+# bvhlab stores a TLAS in the same 32-byte node as a BLAS (`aabb_min`, `left_first`,
+# `aabb_max`, `tri_count`), and like every builder of stages 1 to 3 it keeps the two children
+# of a node side by side: the right child is `left_first + 1`, so one index is enough. The
+# article's best-match loop cannot do that cheaply: it writes a new node each time two clusters
+# merge, and those two clusters were made at any earlier moment, anywhere in the array. So its
+# node stores **both** children. To stay at 32 bytes (two 16-byte halves; two nodes to a 64-byte
+# cache line), it packs them as the two 16-bit halves of one 32-bit word, `leftRight`:
+#
+# $$\texttt{leftRight} = \text{left} + 2^{16}\,\text{right}, \qquad
+#   \text{left} = \texttt{leftRight} \mathbin{\&} \texttt{0xFFFF}, \qquad
+#   \text{right} = \texttt{leftRight} \gg 16 .$$
+#
+# A leaf has `leftRight = 0` (node 0 is the root, never anyone's child, so no real pair packs
+# to 0), and its last word, `BLAS`, says which instance it holds:
+#
+# | bytes | field | type | holds |
+# |---|---|---|---|
+# | 0-11 | `aabbMin` | 3 x float32 | the box's low corner |
+# | 12-13 | `leftRight`, low half | uint16 | the left child (interior) |
+# | 14-15 | `leftRight`, high half | uint16 | the right child (interior) |
+# | 16-27 | `aabbMax` | 3 x float32 | the box's high corner |
+# | 28-31 | `BLAS` | uint32 | the instance (leaf) |
+#
+# (The bytes of a word are stored lowest first on every CPU and GPU in use, so the left child
+# is bytes 12-13.) The price of 16 bits: a child index is at most $2^{16} - 1 = 65{,}535$.
+#
+# ### Your turn: pack and unpack
+#
+# Write `pack_children(left, right)`, arrays of child indices to one `uint32` word each, and
+# `unpack_children(left_right)`, the words back to `(left, right)`: numpy, one expression for
+# the whole array (the shift `<<`, `>>` and the mask `&` work elementwise). The checks try
+# 5,000 pairs over the whole 16-bit range.
+
+
+# %%
+def pack_children(left, right):
+    """Two child indices per node (arrays of ints below 2**16) in one uint32 word each."""
+    # your code here
+    return None
+
+
+def unpack_children(left_right):
+    """The (left, right) child indices of packed uint32 words."""
+    # your code here
+    return None
+
+
+display(check("pack_children", pack_children), check("unpack_children", unpack_children))
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(solutions.pack_children)
+show_source(solutions.unpack_children)
+
+# %%
+display(
+    check("pack_children", solutions.pack_children),
+    check("unpack_children", solutions.unpack_children),
+)
+
+# %% [markdown]
+# Now the TLAS of the article's scene (the 256 bouncing armadillos, the agglomerative build) in
+# the article's layout, with your functions where their checks pass: each interior node gets
+# `leftRight` = its two children, each leaf `leftRight = 0` and its instance; then unpacked
+# again and compared with bvhlab's tree. Below, the 32 bytes of two of its nodes as they lie in
+# memory: the root, the interior node with the largest child index, and a leaf.
+
+# %%
+pack = pack_children if check("pack_children", pack_children).ok else solutions.pack_children
+unpack = (
+    unpack_children if check("unpack_children", unpack_children).ok else solutions.unpack_children
+)
+top = tlas.build(world, "agglomerative")
+article_nodes = solutions.to_article_nodes(top.nodes, top.inst_index, pack)
+left_child, right_child, instance = solutions.from_article_nodes(article_nodes, unpack)
+inner = (top.nodes["tri_count"] == 0) & (top.nodes["left_first"] > 0)
+leaf = top.nodes["tri_count"] > 0
+same = (
+    np.array_equal(left_child[inner], top.nodes["left_first"][inner])
+    and np.array_equal(right_child[inner], top.nodes["left_first"][inner] + 1)
+    and np.array_equal(instance[leaf], top.inst_index[top.nodes["left_first"][leaf]])
+)
+print(
+    f"{len(article_nodes)} nodes of {article_nodes.dtype.itemsize} bytes; unpacked, the same "
+    f"children and instances as bvhlab's tree: {same}"
+)
+deep = int(np.flatnonzero(inner)[np.argmax(top.nodes["left_first"][inner])])
+fields = [  # (first byte, last byte + 1, name, colour)
+    (0, 12, "aabbMin", "tab:blue"),
+    (12, 14, "left", "tab:orange"),
+    (14, 16, "right", "tab:red"),
+    (16, 28, "aabbMax", "tab:green"),
+    (28, 32, "BLAS", "tab:purple"),
+]
+a_leaf = int(np.flatnonzero(leaf)[-1])
+fig, axes = plt.subplots(3, 1, figsize=(13, 5.4))
+for ax, node in zip(axes, (0, deep, a_leaf)):
+    raw = article_nodes[node : node + 1].view(np.uint8)
+    for first, end, name, colour in fields:
+        for b in range(first, end):
+            ax.add_patch(plt.Rectangle((b, 0), 1, 1, fc=colour, alpha=0.35, ec="k", lw=0.5))
+            ax.text(b + 0.5, 0.5, f"{raw[b]:02x}", ha="center", va="center", family="monospace")
+        value = {
+            "aabbMin": np.round(article_nodes["aabb_min"][node], 2),
+            "aabbMax": np.round(article_nodes["aabb_max"][node], 2),
+            "left": left_child[node],
+            "right": right_child[node],
+            "BLAS": article_nodes["blas"][node],
+        }[name]
+        ax.text((first + end) / 2, -0.35, f"{name} = {value}", ha="center", va="center", fontsize=9)
+    ax.set(xlim=(0, 32), ylim=(-0.7, 1.05), yticks=[], title=f"node {node}: bytes (hex)")
+    ax.set_xticks(range(0, 33, 4))
+    ax.set_xlabel("byte offset in the node")
+fig.tight_layout()
+plt.show()
+
+# %% [markdown]
+# In node 0 the children are small numbers, so only the low byte of each half is used; in
+# the deeper node the left child needs both bytes of its half (read the two bytes backwards,
+# high byte second, to get the number). The leaf's `leftRight` is 0 and its `BLAS` word names
+# its instance. A box takes 24 of the 32 bytes; the packed word makes room for the instance id,
+# which bvhlab's layout keeps in `inst_index` instead.
+#
+# What the 16 bits allow: child indices up to 65,535, so a node array of at most 65,536 nodes.
+# The article's pool holds $2N$ nodes for $N$ instances, so that is 32,768 instances. Past it,
+# the packing does not fail, it silently mixes the children up:
+
+# %%
+for instances in (256, 11_042, 40_000):
+    nodes = 2 * instances
+    print(
+        f"{instances:>6,} instances: {nodes:>6,} nodes, largest child index {nodes - 1:,}: "
+        + ("fits 16 bits" if nodes - 1 <= solutions.MAX_CHILD_INDEX else "does not fit")
+    )
+wrapped = solutions.unpack_children(solutions.pack_children(np.array([70_000]), np.array([3])))
+print(f"pack(70,000, 3) unpacks as ({wrapped[0][0]:,}, {wrapped[1][0]:,})")
+try:  # bvhlab's converter refuses such a tree instead
+    solutions.to_article_nodes(np.zeros(80_000, top.nodes.dtype), top.inst_index)
+except ValueError as err:
+    print("to_article_nodes:", err)
+
+# %% [markdown]
 # ## The cost gap: agglomerative against binned SAH
 #
 # The agglomerative builders, PLOC and LBVH put exactly one instance in each leaf, so their

@@ -3,8 +3,11 @@
 #
 # *After part 9 of "How to build a BVH" (9a: the GPU). You will write the loop one GPU thread
 # runs, a stack-based traversal of one ray, and check its distances against the float64 oracle;
-# then measure the cost of divergence and look at how a ray walks through the node array in
-# memory. GPU cells run on warp's CPU backend where there is no GPU, and say so.*
+# then write a real GPU kernel in warp, the slab test over a set of boxes with one thread per
+# ray, and run it on the article's sixteen teapots; then measure the cost of divergence and
+# look at how a ray walks through the node array in memory. The kernels run on CUDA where warp
+# finds a GPU, and on warp's CPU backend (the same kernels compiled for the CPU) where it does
+# not; each such cell says which.*
 #
 # A GPU runs thousands of threads at once, in groups (NVIDIA's **warps**, 32 threads) that
 # execute the same instruction in lockstep. Ray tracing maps onto it in the simplest way: one
@@ -57,6 +60,7 @@
 
 # %%
 import importlib.util
+import time
 
 import helpers
 import matplotlib.pyplot as plt
@@ -121,6 +125,190 @@ show_source(solutions.trace_one)
 
 # %%
 check("trace_one", solutions.trace_one)
+
+# %% [markdown]
+# ## Your turn: a warp kernel
+#
+# Part 9a writes that loop as an OpenCL kernel: a function that the GPU runs once per pixel,
+# each run (a **thread**, a "work item" in OpenCL) knowing only its own index, with the node
+# and triangle arrays copied to the device memory as they are. bvhlab's kernels are written in
+# [warp](https://nvidia.github.io/warp/), which reads a Python function decorated with
+# `@wp.kernel`, compiles it for CUDA or for the CPU, and runs it on `dim` threads:
+#
+# ```python
+# @wp.kernel
+# def scale(x: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3)):
+#     i = wp.tid()          # this thread's index, 0 .. dim - 1
+#     out[i] = 2.0 * x[i]   # each thread reads and writes its own element
+#
+# wp.launch(scale, dim=n, inputs=[x], outputs=[out], device="cuda:0")  # or device="cpu"
+# ```
+#
+# The arrays are `wp.array`s on the device (`wp.array(numpy_array, dtype=wp.vec3,
+# device=...)`; `.numpy()` copies one back). Inside a kernel, `wp.vec3` arithmetic works as in
+# numpy, `wp.cw_mul(a, b)` and `wp.cw_div(a, b)` are the per-component product and quotient,
+# `wp.min(a, b)` and `wp.max(a, b)` work per component on vectors, `v[0]` is a component, and
+# loops are plain `for b in range(n):`. One rule of warp's: a variable that a loop changes must
+# be created with its type, `t_best = wp.float32(wp.inf)`, `best = wp.int32(-1)`.
+#
+# The smallest piece of the thread's work that is a kernel on its own: **which of a set of boxes
+# does my ray enter first?** A TLAS traversal asks it of the instance boxes at every step. For
+# box $b$ and a ray $o + t\,d$, with the reciprocal $r = 1/d$ computed once per ray (the
+# article's `rD`), the slab test of stage 1 per axis $k$:
+#
+# $$t_{1,k} = (b_{\min,k} - o_k)\,r_k, \qquad t_{2,k} = (b_{\max,k} - o_k)\,r_k,$$
+#
+# $$t_\text{near} = \max_k \min(t_{1,k}, t_{2,k}), \qquad
+#   t_\text{far} = \min_k \max(t_{1,k}, t_{2,k}),$$
+#
+# and the ray enters the box, nearer than the best box so far, when
+# $t_\text{far} \ge t_\text{near}$, $t_\text{near} < t_\text{best}$ and $t_\text{far} > 0$;
+# then that box becomes the best, and $t_\text{best} = t_\text{near}$.
+#
+# Write the kernel `nearest_box`: thread `ray = wp.tid()` loops over all boxes and writes the
+# entry distance of the nearest box it enters to `t_entry[ray]` and that box's index to
+# `box_id[ray]` (`wp.inf` and -1 where it enters none). The check launches it on 1,024 rays
+# among 24 overlapping boxes (rays parallel to an axis among them) on warp's device here, and
+# compares with bvhlab's slab test.
+
+# %%
+import kernel_solutions
+import warp as wp
+from checks import kernel_device, launch_nearest_box, nearest_box_numpy
+from matplotlib.colors import ListedColormap
+
+wp.config.quiet = True  # no banner or compile messages in the notebook
+
+print(f"warp {wp.__version__}; the kernels of this notebook run on: {kernel_device()}")
+if kernel_device() == "cpu":
+    print("no CUDA device here: warp compiles each kernel for the CPU instead (same source)")
+
+
+@wp.kernel
+def nearest_box(
+    origins: wp.array(dtype=wp.vec3),
+    directions: wp.array(dtype=wp.vec3),
+    box_min: wp.array(dtype=wp.vec3),
+    box_max: wp.array(dtype=wp.vec3),
+    t_entry: wp.array(dtype=wp.float32),
+    box_id: wp.array(dtype=wp.int32),
+):
+    ray = wp.tid()  # noqa: F841 (the stub does not use it yet)
+    # your code here: the loop over the boxes, then t_entry[ray] = ..., box_id[ray] = ...
+
+
+check("nearest_box", nearest_box)
+
+# %% tags=["hide-output"] jupyter={"outputs_hidden": true}
+show_source(kernel_solutions.nearest_box.func)
+
+# %%
+check("nearest_box", kernel_solutions.nearest_box)
+
+# %% [markdown]
+# ### The kernel on the article's scene
+#
+# Part 9a's scene is part 7's: sixteen teapots (`teapot.obj`) on a $4 \times 4$ grid, each at
+# scale 3 and turned its own way. Its TLAS has one leaf box per teapot, so the kernel's boxes
+# are the 16 instance world boxes, and its rays one per pixel of the camera. Below: which box
+# each pixel's ray enters first, and at what distance, beside the same answer from bvhlab's
+# numpy slab test. (Your kernel where the check above passes, else the reference.)
+
+# %%
+from bvhlab import tlas
+from bvhlab.core import shapes
+from bvhlab.core.instances import Instances, rotation, scaling
+
+teapot = helpers.series_mesh("teapot", fallback=shapes.torus)
+k = np.arange(16)
+placed = rotation([0.0, 1.0, 0.0], 0.4 * k) @ scaling([3.0] * 3)
+size = 3.0 * float(np.abs(teapot.bounds).max())
+placed[:, :3, 3] = np.stack([(k % 4 - 1.5), np.zeros(16), (k // 4 - 1.5)], 1) * 2.4 * size
+teapots = Instances.of(binned.build(teapot), placed)
+box_lo, box_hi = teapots.world_bounds[:, 0], teapots.world_bounds[:, 1]
+SW, SH = 320, 200
+grid_rays = bvhlab.Rays.camera((0.0, 6.0 * size, 12.0 * size), (0.0, 0.0, 0.0), SW, SH, 45.0)
+kernel = nearest_box if check("nearest_box", nearest_box).ok else kernel_solutions.nearest_box
+launch_nearest_box(kernel, grid_rays.origins[:1], grid_rays.directions[:1], box_lo, box_hi)
+start = time.perf_counter()  # timed after a first launch: compiling is not running
+t_kernel, box_kernel = launch_nearest_box(
+    kernel, grid_rays.origins, grid_rays.directions, box_lo, box_hi
+)
+kernel_ms = 1e3 * (time.perf_counter() - start)
+t_numpy, box_numpy = nearest_box_numpy(grid_rays.origins, grid_rays.directions, box_lo, box_hi)
+fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+ids = np.ma.masked_less(box_kernel.reshape(SH, SW), 0)
+sixteen = ListedColormap(plt.cm.tab20.colors[:16]).with_extremes(bad="white")
+im = axes[0].imshow(ids, cmap=sixteen, vmin=-0.5, vmax=15.5, interpolation="nearest")
+fig.colorbar(im, ax=axes[0], ticks=range(16), label="box id (the teapot instance)")
+depth = np.ma.masked_invalid(np.where(box_kernel >= 0, t_kernel, np.nan).reshape(SH, SW))
+im = axes[1].imshow(depth, cmap="viridis")
+fig.colorbar(im, ax=axes[1], label="t_entry (world units)")
+axes[0].set_title("nearest box entered (white: none)")
+axes[1].set_title("where it enters it")
+for ax in axes:
+    ax.set(xlabel="pixel x", ylabel="pixel y")
+plt.show()
+agree = (box_kernel == box_numpy) & np.isclose(t_kernel, t_numpy, rtol=1e-5)
+print(
+    f"{agree.sum():,} of {len(grid_rays):,} rays: the same box and distance as numpy; "
+    f"{(box_kernel >= 0).mean():.0%} of the rays enter a box; the launch took {kernel_ms:.1f} "
+    f"ms on {kernel_device()} ({len(grid_rays) * 16 / kernel_ms / 1e3:.0f} M slab tests a second)"
+)
+
+# %% [markdown]
+# The boxes overlap on screen where teapots stand behind one another, and there each pixel
+# shows the nearer one: the loop kept the smallest $t_\text{near}$, not the last box that
+# passed. A box is far larger than its teapot (its corners are empty space), which is why a
+# TLAS leaf is only a first filter: the ray then moves into the instance's object space and
+# traverses its BLAS (notebook 5).
+#
+# ### The whole frame, as part 9a does it
+#
+# Part 9a rebuilds the TLAS on the CPU every frame, copies it to the device, and traces every
+# pixel there: TLAS, then per instance its BLAS, then the triangles. bvhlab's kernels do the
+# same for this scene (`trace` with `backend="warp-cuda"` where there is a GPU, else
+# `"warp-cpu"`); the numbers the article gives, and bvhlab's here:
+
+# %%
+backend = "warp-cuda" if cuda_available() else "warp-cpu"
+build_ms = 1e3 * min(tlas.build(teapots).build_seconds for _ in range(3))
+grid_top = tlas.build(teapots)
+trace(grid_top, grid_rays, backend=backend)  # compile and upload first: then time a frame
+start = time.perf_counter()
+grid_hits = trace(grid_top, grid_rays, backend=backend)
+trace_ms = 1e3 * (time.perf_counter() - start)
+helpers.table(
+    [
+        {"": "instances", "part 9a": "16 teapots", "bvhlab here": f"{len(teapots)}"},
+        {"": "triangles a teapot", "part 9a": "1,024", "bvhlab here": f"{len(teapot):,}"},
+        {"": "rays a frame", "part 9a": "640 x 640", "bvhlab here": f"{SW} x {SH}"},
+        {
+            "": "TLAS",
+            "part 9a": "rebuilt on the CPU every frame",
+            "bvhlab here": f"{build_ms:.1f} ms",
+        },
+        {"": "GPU stack", "part 9a": "32 entries", "bvhlab here": f"{MAX_TREE_DEPTH} entries"},
+        {
+            "": "trace a frame",
+            "part 9a": "not given",
+            "bvhlab here": f"{trace_ms:.0f} ms on {backend}",
+        },
+    ]
+)
+
+# %%
+depth = np.where(grid_hits.hit, grid_hits.t, np.nan).reshape(SH, SW)
+fig, ax = plt.subplots(figsize=(6.5, 4.2))
+im = ax.imshow(np.ma.masked_invalid(depth), cmap="viridis")
+fig.colorbar(im, ax=ax, label="hit distance t")
+ax.set(xlabel="pixel x", ylabel="pixel y", title=f"the 16 teapots traced on {backend}")
+plt.show()
+print(
+    f"{grid_hits.hit.mean():.0%} of the rays hit a teapot, against {(box_kernel >= 0).mean():.0%} "
+    f"that enter an instance box; every hit lies in a box the ray enters: "
+    f"{bool((box_kernel[grid_hits.hit] >= 0).all())}"
+)
 
 # %% [markdown]
 # ## The kernel, and how to compare its answers
