@@ -702,14 +702,6 @@ CASES = {
             (lambda x, y: _pareto_with_ties(x, y), "ties a kept one"),
         ],
     ),
-    "lowest_relative_cost": (
-        None,
-        [
-            (lambda right: _highest_relative(), "highest"),
-            (lambda right: "binned 8", "reference"),
-            (lambda right: _second_lowest_raw_or_mid(right), "divide each"),
-        ],
-    ),
 }
 
 
@@ -771,26 +763,6 @@ def _pareto_with_ties(x, y):
     best = np.minimum.accumulate(y[order])
     before = np.concatenate([[np.inf], best[:-1]])
     return order[y[order] <= before]  # keeps points that only tie the best so far
-
-
-def _second_lowest_raw_or_mid(right):
-    """A setting that is neither the answer, the reference, nor the highest: a middling one."""
-    rows = checks._sah_rows_11()
-    base = {r["mesh"]: r["sah_cost"] for r in rows if r["setting"] == "binned 8"}
-    ratios: dict = {}
-    for r in rows:
-        ratios.setdefault(r["setting"], []).append(r["sah_cost"] / base[r["mesh"]])
-    order = sorted(ratios, key=lambda k: np.mean(ratios[k]))
-    return next(k for k in order[len(order) // 2 :] if k not in (right, "binned 8", order[-1]))
-
-
-def _highest_relative():
-    rows = checks._sah_rows_11()
-    base = {r["mesh"]: r["sah_cost"] for r in rows if r["setting"] == "binned 8"}
-    ratios: dict = {}
-    for r in rows:
-        ratios.setdefault(r["setting"], []).append(r["sah_cost"] / base[r["mesh"]])
-    return max(ratios, key=lambda k: np.mean(ratios[k]))  # argmax for argmin
 
 
 def test_every_check_has_cases():

@@ -75,6 +75,7 @@ from bvhlab.backends.warp_trace import cuda_available
 from bvhlab.core.bvh import MAX_TREE_DEPTH, NODE_DTYPE
 from bvhlab.trace import trace
 
+cuda_available()  # starts warp, without its banner and compile messages in the outputs
 armadillo = helpers.series_mesh("armadillo", fallback="spiky:20000")
 tree = binned.build(armadillo)
 depth = tree.depths()
@@ -177,8 +178,6 @@ import warp as wp
 from checks import kernel_device, launch_nearest_box, nearest_box_numpy
 from matplotlib.colors import ListedColormap
 
-wp.config.quiet = True  # no banner or compile messages in the notebook
-
 print(f"warp {wp.__version__}; the kernels of this notebook run on: {kernel_device()}")
 if kernel_device() == "cpu":
     print("no CUDA device here: warp compiles each kernel for the CPU instead (same source)")
@@ -227,7 +226,7 @@ placed[:, :3, 3] = np.stack([(k % 4 - 1.5), np.zeros(16), (k // 4 - 1.5)], 1) * 
 teapots = Instances.of(binned.build(teapot), placed)
 box_lo, box_hi = teapots.world_bounds[:, 0], teapots.world_bounds[:, 1]
 SW, SH = 320, 200
-grid_rays = bvhlab.Rays.camera((0.0, 6.0 * size, 12.0 * size), (0.0, 0.0, 0.0), SW, SH, 45.0)
+grid_rays = bvhlab.Rays.camera((0.0, 6.0 * size, 12.0 * size), (0.0, 0.0, 0.0), SW, SH, 32.0)
 kernel = nearest_box if check("nearest_box", nearest_box).ok else kernel_solutions.nearest_box
 launch_nearest_box(kernel, grid_rays.origins[:1], grid_rays.directions[:1], box_lo, box_hi)
 start = time.perf_counter()  # timed after a first launch: compiling is not running

@@ -3,9 +3,10 @@
 #
 # *After part 9b/10 of "How to build a BVH". The scene is the series' own: `dragon.obj`
 # (19,332 triangles, 11,042 vertices) with one small dragon at every vertex of the big one,
-# 11,042 instances and 213 million instanced triangles, traced on the CPU. You will write the
-# rule that splits the hit record's 32-bit `inst_prim` between instance and triangle, and see
-# what the series' fixed split does to this very scene.*
+# 11,042 instances and 213 million instanced triangles, traced on the GPU where warp finds one
+# (on warp's CPU backend otherwise: the cell says which). You will write the rule that splits
+# the hit record's 32-bit `inst_prim` between instance and triangle, and see what the series'
+# fixed split does to this very scene.*
 #
 # Instancing (notebooks 5 and 6) stores a mesh and its BLAS **once** and places it many times,
 # each placement a transform and a world box. Part 9b pushes that to its limit: the TLAS is
@@ -151,13 +152,16 @@ check("split_bits", solutions.split_bits)
 # %% [markdown]
 # ## The crowd, traced
 #
-# The TLAS and the shared BLAS go to warp's traversal kernels (on the GPU where there is one,
-# here on warp-cpu), and `shading.Scene` gives every instance its own colour.
+# The TLAS and the shared BLAS go to warp's traversal kernels (`warp-cuda` where warp finds a
+# GPU, else `warp-cpu`, the same kernels compiled for the CPU; the cell prints which), and
+# `shading.Scene` gives every instance its own colour.
 
 # %%
 backend = "warp-cuda" if cuda_available() else "warp-cpu"
 if backend == "warp-cpu":
-    print("no CUDA device here: tracing on warp-cpu")
+    print("no CUDA device here: tracing on warp-cpu (the same kernels, compiled for the CPU)")
+else:
+    print(f"tracing on {backend}")
 W, H = 480, 320
 colours = plt.cm.turbo(np.arange(count) / count)[:, :3]  # colour by instance id: blue .. red
 scene = shading.Scene(top, colours)

@@ -4,7 +4,8 @@
 # *The last notebook builds nothing new. It runs `bvhlab compare` over several meshes with every
 # builder bvhlab has (the article builders, SBVH, the reinsertion optimiser, LBVH and PLOC),
 # reads the report's table and figures, and asks which builder to use. You will write the Pareto
-# front that the report draws, and the exercise asks you to make one decision from the rows.*
+# front that the report draws, and, in the exercise, the number of rays from which a slower
+# build pays for itself.*
 #
 # Ten notebooks built one idea at a time, each with a claim: SAH trees are cheaper to trace
 # than midpoint trees, binning is nearly as good as the full sweep, refitting pays until the
@@ -48,6 +49,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+import helpers
 import matplotlib.pyplot as plt
 import numpy as np
 import solutions
@@ -130,16 +132,33 @@ for mesh in dict.fromkeys(r["mesh"] for r in rows):
         f"{Path(mesh).name}: build time against SAH cost\n(ringed: the Pareto front)"
     )
     display(Image(plots.figure_bytes(fig, "png")))  # the report's own figure, as a PNG
+for mesh in dict.fromkeys(r["mesh"] for r in rows):
+    part = [r for r in rows if r["mesh"] == mesh]
+    build_ms = np.array([r["build_ms"] for r in part])
+    cost = np.array([r["sah_cost"] for r in part])
+    front = plots.pareto_front(build_ms, cost)
+    beaten = []
+    for k in sorted(set(range(len(part))) - set(front.tolist())):
+        better = (build_ms <= build_ms[k]) & (cost <= cost[k]) & (np.arange(len(part)) != k)
+        beaten.append(f"'{part[k]['setting']}' by '{part[int(np.argmax(better))]['setting']}'")
+    print(
+        f"{Path(mesh).name}: the front, fastest build first: "
+        + " < ".join(f"'{part[k]['setting']}'" for k in front)
+        + "\n    off it, each beaten in both measures: "
+        + "; ".join(beaten)
+    )
 
 # %% [markdown]
-# On the teapot the front runs from the refit (fastest, costly) through LBVH, PLOC and binned 4
-# to the full sweep, a wide binning and the reinsertion optimiser (slowest on the front,
-# cheapest); the other meshes look alike. The naive midpoint builder is off the teapot's front: LBVH
-# builds faster *and* better. SBVH, which may split triangles between children, builds
-# slowest and lands on binned 8's cost (within 0.1%): on these small meshes without long
-# overlapping triangles it finds hardly a spatial split worth its duplicates, so its tree is
-# binned 8's, built at many times the price. (The table also lists warp's own `wp.Mesh` BVH as a
-# speed reference; it has no SAH cost to plot.)
+# The lines under the figures name each mesh's front, from the fastest build to the cheapest
+# tree, and for every setting off it one that beats it in both measures. The refitted tree
+# opens every front (it only recomputes boxes); the cheap end belongs to the slower SAH
+# builders. The SAH costs are exact, but the build times move from run to run on a shared
+# machine, so where two builds take about as long (the naive builder and LBVH, say) the middle
+# of a front can change between runs: read such a point as a tie. SBVH, which may split
+# triangles between children, builds slowest and lands on binned 8's cost (the ratios below):
+# on these small meshes without long overlapping triangles it finds hardly a spatial split
+# worth its duplicates, so its tree is binned 8's, built at many times the price. (The table
+# also lists warp's own `wp.Mesh` BVH as a speed reference; it has no SAH cost to plot.)
 #
 # ### Your turn: the Pareto front
 #
@@ -199,6 +218,13 @@ ax.set(
 ax.legend(loc="lower right")
 plt.show()
 print("\n".join(f"{s:38s}" + " ".join(f"{v:6.3f}" for v in row) for s, row in zip(labels, ratio)))
+sah_builders = [k for k, s in enumerate(labels) if s.startswith(("sah", "binned", "sbvh"))]
+sah_builders = [k for k in sah_builders if "refit" not in labels[k]]
+within = ratio[sah_builders]
+print(
+    f"the SAH builders ({', '.join(labels[k] for k in sah_builders)}) lie between "
+    f"{100 * (within.min() - 1):+.1f}% and {100 * (within.max() - 1):+.1f}% of binned 8"
+)
 costly = [
     f"{s} {100 * (row.min() - 1):.0f} to {100 * (row.max() - 1):.0f}%"
     for s, row in zip(labels, ratio)
@@ -215,38 +241,102 @@ print(
 )
 
 # %% [markdown]
-# The printed ratios (columns: the three meshes) tell a more careful story than a single
-# ranking. Among the SAH builders the differences are a few percent at most: on the teapot the
-# reinsertion optimiser, the full sweep and 16 to 64 bins all beat binned 8 by about 3%, on
-# the spiky ball the sweep and the wider binnings by 2% (the optimiser by less), on the terrain
-# by a fraction of a percent, and binned 4 is a little worse or equal everywhere. The big gaps
-# are elsewhere, in the line printed under the figure: PLOC and LBVH (both put one triangle in
-# a leaf and build for GPU speed, not quality), the refitted tree and the naive one. So a
-# decision is robust where the gaps are large and fragile where they are small: the last line
-# gives the three lowest mean ratios over the three meshes and how close they lie, a margin
-# that another mesh could reverse.
+# The printed ratios (columns: the three meshes, in the order of the legend) tell a more careful
+# story than a single ranking. Among the SAH builders (the full sweep, every binning, SBVH and
+# the reinsertion optimiser) the differences are a few percent at most (the first line under
+# the table), and smallest on the terrain, whose triangles are all alike. The big gaps
+# are elsewhere, in the second line: LBVH and PLOC (Morton-order builds made for GPU speed,
+# not quality), the refitted tree and the naive one. So a decision is robust where the gaps are
+# large and fragile where they are small: the last line gives the three lowest mean ratios over
+# the three meshes and how close they lie, a margin that another mesh could reverse.
 #
-# **The decision.** For a static mesh traced many times, any of the full sweep, a wide binning
-# or the reinsertion optimiser (they are a fraction of a percent apart here); for a mesh
-# rebuilt every frame on the CPU, binned 8 (the best cost per millisecond of build); on a GPU,
-# PLOC, whose build is parallel; for small deformations, refit and rebuild now and then
-# (notebook 4). The wide layouts of `bvhlab.wide` (4- and 8-wide nodes, and 8-wide ones with
+# **The decision.** For a static mesh traced many times, any of the settings with the lowest
+# ratios (they are a fraction of a percent apart here); for a mesh rebuilt every frame, the
+# fastest build whose tree is good enough for the frame's rays, a trade the exercise below puts
+# in numbers; on a GPU, PLOC, whose build is parallel; for small deformations, refit and
+# rebuild now and then (notebook 4). The wide layouts of `bvhlab.wide` (4- and 8-wide nodes, and 8-wide ones with
 # quantized boxes, notebook 9) add a memory axis to this study: the same tree in fewer bytes
 # and fewer dependent reads per ray.
 #
-# ## Exercise: one decision from the rows
+# ## Exercise: when does a slower build pay?
 #
-# From `rows` (each a dict with `"mesh"`, `"setting"`, `"sah_cost"`), find the setting whose SAH
-# cost relative to `"binned 8"` on the same mesh, averaged over the three meshes, is lowest, and
-# pass its label.
+# The frame time of the introduction, $T = t_\text{build} + R\,k\,C_\text{SAH}$, turns the
+# choice between two points of a front into a computation. Setting $b$ builds slower than $a$
+# but traces cheaper; each ray saves $k\,(C_a - C_b)$ seconds, so after enough rays the saving
+# repays the longer build. Write `break_even_rays(a, b, k)`: `a` and `b` are rows of the report
+# (dicts with `"build_ms"`, in milliseconds, and `"sah_cost"`), `k` is in seconds per ray and
+# unit of SAH cost; return the number of rays $R$ at which both frames take equally long, and
+# `inf` where the two costs are equal (the two lines never meet). The check tries 12 pairs of
+# made-up rows; then the cell after it applies your function to the report's rows.
+
 
 # %%
-answer = None  # a setting's label, e.g. "binned 16"
+def break_even_rays(a, b, k):
+    """Rays at which settings a and b take equally long a frame, T = t_build + R k C."""
+    # your code here
+    return None
 
-check("lowest_relative_cost", answer)
+
+check("break_even_rays", break_even_rays)
 
 # %% tags=["hide-output"] jupyter={"outputs_hidden": true}
-show_source(solutions.lowest_relative_cost)
+show_source(solutions.break_even_rays)
 
 # %%
-check("lowest_relative_cost", solutions.lowest_relative_cost(rows))
+check("break_even_rays", solutions.break_even_rays)
+
+# %% [markdown]
+# On the rows: for each mesh, three settings against binned 8, with the $k$ of the numpy
+# tracer measured in the same report (its rays a second on binned 8's tree, $k = 1 / (\text{rays
+# per second} \cdot C_\text{SAH})$). The last column reads the sign: a setting that builds
+# slower *and* costs less pays from $R$ rays on; one that builds faster and costs less is ahead
+# at any count; one that costs more never catches up.
+
+# %%
+crossing = (
+    break_even_rays if check("break_even_rays", break_even_rays).ok else solutions.break_even_rays
+)
+table, waits = [], []  # waits: (rays, setting, mesh) where b pays after R rays
+for mesh in names:
+    by = {r["setting"]: r for r in rows if r["mesh"] == mesh}
+    a = by["binned 8"]
+    k_numpy = 1 / (a["mrays_per_s"]["numpy"] * 1e6 * a["sah_cost"])
+    for setting in ("sah (full sweep)", "binned 16", "binned 8 + reinsertion"):
+        b = by[setting]
+        r = crossing(a, b, k_numpy)
+        slower = b["build_ms"] > a["build_ms"]
+        if b["sah_cost"] < a["sah_cost"] and slower:
+            waits.append((r, setting, Path(mesh).name))
+            verdict = f"pays after {r:,.0f} rays ({r / 1920 / 1080:.2g} frames of 1920 x 1080)"
+        elif b["sah_cost"] <= a["sah_cost"]:
+            verdict = "ahead at any ray count" if not slower else "never ahead"
+        else:
+            verdict = f"ahead only below {r:,.0f} rays" if not slower else "never ahead"
+        table.append(
+            {
+                "mesh": Path(mesh).name,
+                "setting b (a: binned 8)": setting,
+                "extra build ms": b["build_ms"] - a["build_ms"],
+                "SAH saved": a["sah_cost"] - b["sah_cost"],
+                "k (numpy), us": 1e6 * k_numpy,
+                "b against a": verdict,
+            }
+        )
+display(helpers.table(table))
+if waits:
+    r, setting, mesh = max(waits)
+    print(
+        f"the longest wait here: {setting} on {mesh}, {r:,.0f} rays; with a tracer 100 times "
+        f"faster per ray than numpy (k / 100) it pays after {100 * r / (1920 * 1080):.3g} frames "
+        "of 1920 x 1080"
+    )
+
+# %% [markdown]
+# With the numpy tracer every ray is expensive, so the slower builds pay quickly (the last
+# column counts in frames of 1920 x 1080). But the saving per ray is only the few percent of
+# SAH cost that the better tree has, and a compiled tracer spends far less time per ray: its
+# $k$ is a hundred times smaller or more, and every $R$ grows by as much (the line under the
+# table). There, a build that takes hundreds of milliseconds longer pays only for a scene that
+# stays still over many frames, and a tree rebuilt every frame wants the fast end of the front:
+# the decision above, in numbers. (Where the setting builds faster as well, the question does
+# not arise.)

@@ -1484,9 +1484,9 @@ def _kernel_writes(kernel) -> bool:
 def kernel_device() -> str:
     """The warp device the notebooks' GPU cells use: ``"cuda:0"`` where warp sees a CUDA
     device, else ``"cpu"`` (warp compiles the same kernel for the CPU)."""
-    import warp as wp
+    from bvhlab.backends.warp_trace import cuda_available  # starts warp quietly
 
-    return "cuda:0" if wp.is_cuda_available() else "cpu"
+    return "cuda:0" if cuda_available() else "cpu"
 
 
 def launch_nearest_box(kernel, origins, directions, box_min, box_max, device=None):
@@ -1779,73 +1779,6 @@ def meshes_11() -> list[str]:
 
     teapot = helpers.data_dir() / "teapot.obj"
     return [str(teapot) if teapot.exists() else "icosphere:1000", "spiky:1000", "terrain:1000"]
-
-
-_SAH_11: dict = {}
-
-
-def _sah_rows_11():
-    """(mesh, setting, SAH cost) of every setting of the compare grid on notebook 11's meshes:
-    the untimed part of ``bvhlab compare`` (cached: the tests ask more than once)."""
-    if not _SAH_11.get("rows"):
-        from bvhlab.core.bvh import sah_cost
-        from bvhlab.lab import compare
-
-        rows = []
-        for name in meshes_11():
-            mesh = bvhlab.load(name)
-            for setting in compare.settings():
-                tree = compare.make_tree(mesh, setting)
-                rows.append({"mesh": name, "setting": setting.label, "sah_cost": sah_cost(tree)})
-        _SAH_11["rows"] = rows
-    return _SAH_11["rows"]
-
-
-def _lowest_relative_answer():
-    import solutions
-
-    return solutions.lowest_relative_cost(_sah_rows_11())
-
-
-@_register(
-    "lowest_relative_cost",
-    "the setting with the lowest SAH cost relative to 'binned 8', averaged over the meshes",
-    answer=_lowest_relative_answer,
-)
-def _check_lowest_relative(answer):
-    want = _lowest_relative_answer()
-    labels = {r["setting"] for r in _sah_rows_11()}
-    if answer == want:
-        return (
-            True,
-            f"{want!r}: the cheapest trees relative to binned 8, averaged over the meshes here",
-        )
-    if answer not in labels:
-        return (
-            False,
-            f"{answer!r} is not a setting of the report; they are: {', '.join(sorted(labels))}",
-        )
-    rows = _sah_rows_11()
-    mean_cost = {}
-    for r in rows:
-        mean_cost.setdefault(r["setting"], []).append(r["sah_cost"])
-    if answer == min(mean_cost, key=lambda k: np.mean(mean_cost[k])):
-        return False, (
-            f"{answer!r} has the lowest mean of the raw costs, which the mesh with the largest "
-            "costs dominates: divide each mesh's cost by its binned 8 cost first"
-        )
-    if answer == "binned 8":
-        return False, "binned 8 is the reference (1.0 on every mesh): some settings go below it"
-    base = {r["mesh"]: r["sah_cost"] for r in rows if r["setting"] == "binned 8"}
-    ratios = {}
-    for r in rows:
-        ratios.setdefault(r["setting"], []).append(r["sah_cost"] / base[r["mesh"]])
-    if answer == max(ratios, key=lambda k: np.mean(ratios[k])):
-        return False, f"{answer!r} has the highest relative cost: the question asks for the lowest"
-    return (
-        False,
-        f"{answer!r} is not the lowest on average: divide each mesh's cost by its binned 8 cost first",
-    )
 
 
 def _frame_pairs():

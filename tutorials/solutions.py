@@ -707,15 +707,6 @@ def pareto_front(x, y):
     return order[y[order] < before]  # strictly better y than everything at smaller or equal x
 
 
-def lowest_relative_cost(rows, reference="binned 8"):
-    """The setting whose SAH cost over ``reference``'s, averaged over the meshes, is lowest."""
-    base = {r["mesh"]: r["sah_cost"] for r in rows if r["setting"] == reference}
-    ratios: dict = {}
-    for r in rows:
-        ratios.setdefault(r["setting"], []).append(r["sah_cost"] / base[r["mesh"]])
-    return min(ratios, key=lambda s: np.mean(ratios[s]))
-
-
 def break_even_rays(a, b, k):
     """The number of rays R at which settings ``a`` and ``b`` (rows with ``"build_ms"`` and
     ``"sah_cost"``) take equally long a frame, ``T = t_build + R k C`` with ``k`` seconds per ray
