@@ -232,8 +232,8 @@ print(f"{len(rounds)} rounds; merges per round: {[len(r) for r in rounds]}")
 # | 16-27 | `aabbMax` | 3 x float32 | the box's high corner |
 # | 28-31 | `BLAS` | uint32 | the instance (leaf) |
 #
-# (The bytes of a word are stored lowest first on every CPU and GPU in use, so the left child
-# is bytes 12-13.) The price of 16 bits: a child index is at most $2^{16} - 1 = 65{,}535$.
+# (x86, ARM and GPUs store a word lowest byte first, little-endian, so the left child is bytes
+# 12-13.) The price of 16 bits: a child index is at most $2^{16} - 1 = 65{,}535$.
 #
 # ### Your turn: pack and unpack
 #

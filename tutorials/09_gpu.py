@@ -283,8 +283,8 @@ helpers.table(
         {"": "triangles a teapot", "part 9a": "1,024", "bvhlab here": f"{len(teapot):,}"},
         {"": "rays a frame", "part 9a": "640 x 640", "bvhlab here": f"{SW} x {SH}"},
         {
-            "": "TLAS",
-            "part 9a": "rebuilt on the CPU every frame",
+            "": "TLAS build, on the CPU",
+            "part 9a": "every frame",
             "bvhlab here": f"{build_ms:.1f} ms",
         },
         {"": "GPU stack", "part 9a": "32 entries", "bvhlab here": f"{MAX_TREE_DEPTH} entries"},
