@@ -330,10 +330,37 @@ if waits:
         f"faster per ray than numpy (k / 100) it pays after {100 * r / (1920 * 1080):.3g} frames "
         "of 1920 x 1080"
     )
+# the two frame times on the first mesh: binned 8 against the reinsertion optimiser
+by = {r["setting"]: r for r in rows if r["mesh"] == names[0]}
+a, b = by["binned 8"], by["binned 8 + reinsertion"]
+k_numpy = 1 / (a["mrays_per_s"]["numpy"] * 1e6 * a["sah_cost"])
+fig, ax = plt.subplots(figsize=(8, 4))
+ray_counts = np.logspace(2, 9, 300)
+for k, style, tracer in ((k_numpy, "-", "numpy's k"), (k_numpy / 100, "--", "k / 100")):
+    frame_a = a["build_ms"] / 1e3 + ray_counts * k * a["sah_cost"]
+    frame_b = b["build_ms"] / 1e3 + ray_counts * k * b["sah_cost"]
+    ax.semilogx(ray_counts, frame_b / frame_a, style, color="tab:red", label=tracer)
+    r = crossing(a, b, k)
+    if 0 < r < np.inf:
+        ax.plot(r, 1.0, "ko", mfc="none", ms=9)
+ax.axhline(1.0, color="k", lw=1)
+ax.axhline(b["sah_cost"] / a["sah_cost"], color="grey", ls=":", label="C_b / C_a (the limit)")
+ax.set(
+    xlabel="rays traced through the tree (R)",
+    ylabel="T_b / T_a",
+    ylim=(0.9, 1.5),
+    title=f"{Path(names[0]).name}: b = {b['setting']} against a = {a['setting']}\n"
+    "frame time with T = t_build + R k C (circles: R, where b starts to pay)",
+)
+ax.legend(fontsize=8)
+plt.show()
 
 # %% [markdown]
-# With the numpy tracer every ray is expensive, so the slower builds pay quickly (the last
-# column counts in frames of 1920 x 1080). But the saving per ray is only the few percent of
+# The figure follows one pair on the first mesh: the frame time of the slower build over the
+# faster one's. For few rays the build dominates and the ratio lies above 1; as the rays grow it
+# falls towards the ratio of their SAH costs (the dotted line) and crosses 1 at $R$ (the
+# circle). With the numpy tracer every ray is expensive, so the
+# slower builds pay quickly (the table's last column counts in frames of 1920 x 1080). But the saving per ray is only the few percent of
 # SAH cost that the better tree has, and a compiled tracer spends far less time per ray: its
 # $k$ is a hundred times smaller or more, and every $R$ grows by as much (the line under the
 # table). There, a build that takes hundreds of milliseconds longer pays only for a scene that
