@@ -288,17 +288,65 @@ def _clip_plane(verts, n, axis, plane, keep_above):
     return out, new_n
 
 
+def leaf_ranges(table: NodeTable) -> tuple[np.ndarray, np.ndarray]:
+    """Where each row's leaves sit in a depth-first order of the tree's leaves.
+
+    Returns
+    -------
+    offset, n_leaves : (M,) int64
+        Row ``n``'s subtree holds the leaves numbered ``offset[n] .. offset[n] + n_leaves[n] - 1``
+        (children in their slot order), so ``n`` is leaf ``l``'s ancestor or ``l`` itself exactly
+        when ``offset[n] <= offset[l] < offset[n] + n_leaves[n]`` (:func:`on_leaf_path`).
+        Found a level at a time: counts bottom-up, offsets top-down.
+    """
+    m = len(table.depth)
+    n_leaves = np.where(table.leaf & table.used, 1, 0).astype(np.int64)
+    offset = np.zeros(m, np.int64)
+    interior = table.used & ~table.leaf
+    deepest = int(table.depth.max()) if m else 0
+    levels = [np.flatnonzero(interior & (table.depth == d)) for d in range(deepest + 1)]
+    for rows in reversed(levels):  # a loop over tree depth: children's counts first
+        kids = table.children[rows]
+        n_leaves[rows] = np.where(kids >= 0, n_leaves[np.maximum(kids, 0)], 0).sum(axis=1)
+    for rows in levels:  # a loop over tree depth: parents' offsets first
+        kids = table.children[rows]
+        counts = np.where(kids >= 0, n_leaves[np.maximum(kids, 0)], 0)
+        before = np.cumsum(counts, axis=1) - counts
+        real = kids >= 0
+        offset[kids[real]] = (offset[rows][:, None] + before)[real]
+    return offset, n_leaves
+
+
+def on_leaf_path(offset, n_leaves, node, leaf) -> np.ndarray:
+    """Elementwise: is row ``node`` the row ``leaf`` or one of its ancestors? (:func:`leaf_ranges`)"""
+    return (offset[node] <= offset[leaf]) & (offset[leaf] < offset[node] + n_leaves[node])
+
+
+def slot_leaves(table: NodeTable) -> np.ndarray:
+    """(R,) int64: the leaf row holding each slot of ``table.tri``."""
+    leaves = np.flatnonzero(table.leaf & table.used)
+    count = table.count[leaves]
+    out = np.full(len(table.tri), -1, np.int64)
+    rank = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    out[np.repeat(table.first[leaves], count) + rank] = np.repeat(leaves, count)
+    return out
+
+
 def epo_areas(tree: BVH | wide.WideBVH | NodeTable, nodes=None) -> np.ndarray:
     """Per node, the area of surface inside its box that its subtree does not hold.
 
     ``E(n) = A((S \\ Q(n)) & box(n))`` (see the module docstring), found with the tree itself
-    as the search structure: for the query nodes of one level at a time, a top-down walk keeps
-    the (query, node) pairs whose boxes overlap, never enters the query's own subtree, and at a
-    leaf clips each of its triangles to the query's box (:func:`clipped_areas`).
+    as the search structure, one leaf reference (a slot of the tree's triangle order) at a time
+    in the kernel's terms, all of them at once here: each reference walks the tree from the
+    root, entering every node whose box overlaps the part of its triangle its leaf holds; a node
+    that is not on the path from the root to the reference's own leaf gets the area of that
+    part inside its box (:func:`clipped_areas`). The walk advances bounded batches of
+    (reference, node) pairs a step at a time, as :func:`count_entries` does with rays;
+    :func:`bvhlab.backends.warp_metrics.epo_areas` runs the same walk one reference per thread.
 
     With spatial splits (:mod:`bvhlab.sbvh`) a leaf holds a *piece* of a triangle, the part
     inside the leaf's box, so a reference is clipped to the overlap of its leaf's box and the
-    query's box. Without them a triangle lies inside its leaf's box and this changes nothing.
+    node's box. Without them a triangle lies inside its leaf's box and this changes nothing.
 
     Parameters
     ----------
@@ -314,85 +362,59 @@ def epo_areas(tree: BVH | wide.WideBVH | NodeTable, nodes=None) -> np.ndarray:
     """
     table = tree if isinstance(tree, NodeTable) else node_table(tree)
     m = len(table.depth)
+    wanted = epo_wanted(table, nodes)
     out = np.zeros(m, np.float64)
+    offset, n_leaves = leaf_ranges(table)
+    leaf_of = slot_leaves(table)
+    corners = table.mesh.corners.astype(np.float64)[table.tri]  # (R, 3, 3)
+    # the part of each reference's triangle its leaf can hold: its box within the leaf's
+    region_lo = np.maximum(corners.min(axis=1), table.lo[leaf_of])
+    region_hi = np.minimum(corners.max(axis=1), table.hi[leaf_of])
+    n_refs = len(leaf_of)
+    stack = [(np.arange(n_refs), np.full(n_refs, ROOT, np.int64))]
+    while stack:  # a loop over bounded batches of (reference, node) pairs, a step at a time
+        ref, node = stack.pop()
+        if len(ref) > PAIRS_PER_BATCH:
+            stack.append((ref[PAIRS_PER_BATCH:], node[PAIRS_PER_BATCH:]))
+            ref, node = ref[:PAIRS_PER_BATCH], node[:PAIRS_PER_BATCH]
+        keep = _overlap(table.lo[node], table.hi[node], region_lo[ref], region_hi[ref])
+        ref, node = ref[keep], node[keep]
+        leaf = leaf_of[ref]
+        # a node on the reference's own leaf path holds it: no end-point overlap there
+        add = wanted[node] & ~on_leaf_path(offset, n_leaves, node, leaf)
+        if add.any():
+            r, n, lf = ref[add], node[add], leaf[add]
+            lo = np.maximum(table.lo[n], table.lo[lf])
+            hi = np.minimum(table.hi[n], table.hi[lf])
+            c = corners[r]
+            area = clipped_areas(c[:, 0], c[:, 1], c[:, 2], lo, hi)
+            where, inverse = np.unique(n, return_inverse=True)
+            out[where] += np.bincount(inverse, weights=area, minlength=len(where))
+        inner = ~table.leaf[node]
+        ref, node = ref[inner], node[inner]
+        if len(ref):
+            kids = table.children[node]  # (k, W)
+            real = kids >= 0
+            stack.append((np.repeat(ref, real.sum(axis=1)), kids[real]))
+    return out
+
+
+def epo_wanted(table: NodeTable, nodes=None) -> np.ndarray:
+    """(M,) bool: the rows :func:`epo_areas` computes (``nodes``, default all, of the tree)."""
+    m = len(table.depth)
     wanted = table.used.copy()
     if nodes is not None:
-        pick = np.zeros(m, bool)
-        pick[np.asarray(nodes, np.int64)] = True
-        wanted &= pick
-    corners = table.mesh.corners.astype(np.float64)
-    query = np.flatnonzero(wanted & (table.depth > 0))  # the root holds everything: E = 0
-    step = PAIRS_PER_BATCH // 16
-    for start in range(0, len(query), step):  # bounded batches of query nodes
-        _epo_queries(table, query[start : start + step], corners, out)
-    return out
+        pick = np.asarray(nodes, np.int64).ravel()
+        if len(pick) and (pick.min() < 0 or pick.max() >= m):
+            raise ValueError(f"nodes must be rows 0..{m - 1} of the tree's node table")
+        chosen = np.zeros(m, bool)
+        chosen[pick] = True
+        wanted &= chosen
+    return wanted
 
 
 def _overlap(lo_a, hi_a, lo_b, hi_b) -> np.ndarray:
     return np.all((lo_a <= hi_b) & (lo_b <= hi_a), axis=-1)
-
-
-def _epo_queries(table: NodeTable, query: np.ndarray, corners: np.ndarray, out: np.ndarray):
-    """Add ``E(q)`` of every ``q`` in ``query`` into ``out``: a walk over (query, node) pairs,
-    a level of the tree per step, its leaf pairs clipped in batches."""
-    stack = [(query, np.full(len(query), ROOT, np.int64))]
-    found_q, found_leaf, found = [], [], 0
-    while stack:  # a loop over tree levels, in batches of bounded size
-        q, node = stack.pop()
-        if len(q) > PAIRS_PER_BATCH:
-            stack.append((q[PAIRS_PER_BATCH:], node[PAIRS_PER_BATCH:]))
-            q, node = q[:PAIRS_PER_BATCH], node[:PAIRS_PER_BATCH]
-        # never into the query's own subtree; only boxes that overlap the query's
-        keep = (node != q) & _overlap(table.lo[q], table.hi[q], table.lo[node], table.hi[node])
-        q, node = q[keep], node[keep]
-        at_leaf = table.leaf[node]
-        if at_leaf.any():
-            found_q.append(q[at_leaf])
-            found_leaf.append(node[at_leaf])
-            found += int(table.count[node[at_leaf]].sum())
-        if found > PAIRS_PER_BATCH or (not stack and found):
-            _epo_leaves(table, np.concatenate(found_q), np.concatenate(found_leaf), corners, out)
-            found_q, found_leaf, found = [], [], 0
-        q, node = q[~at_leaf], node[~at_leaf]
-        if len(q):
-            kids = table.children[node]  # (k, W)
-            real = kids >= 0
-            stack.append((np.repeat(q, real.sum(axis=1)), kids[real]))
-    if found:
-        _epo_leaves(table, np.concatenate(found_q), np.concatenate(found_leaf), corners, out)
-
-
-def _epo_leaves(table, q, leaf, corners, out):
-    """Clip the triangles of ``leaf`` to the box of ``q`` (pairwise) and add into ``out``."""
-    count = table.count[leaf]
-    for start, stop in _batches(count, PAIRS_PER_BATCH):  # bounded batches of triangles
-        c = count[start:stop]
-        rank = np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)
-        qq = np.repeat(q[start:stop], c)
-        ll = np.repeat(leaf[start:stop], c)
-        tri = table.tri[table.first[ll] + rank]
-        lo = np.maximum(table.lo[qq], table.lo[ll]).astype(np.float64)
-        hi = np.minimum(table.hi[qq], table.hi[ll]).astype(np.float64)
-        c3 = corners[tri]
-        t_lo, t_hi = c3.min(axis=1), c3.max(axis=1)
-        near = np.all((t_lo <= hi) & (lo <= t_hi), axis=1)  # boxes overlap: worth clipping
-        area = np.zeros(len(tri), np.float64)
-        idx = np.flatnonzero(near)
-        area[idx] = clipped_areas(c3[idx, 0], c3[idx, 1], c3[idx, 2], lo[idx], hi[idx])
-        where, inverse = np.unique(qq, return_inverse=True)
-        out[where] += np.bincount(inverse, weights=area, minlength=len(where))
-
-
-def _batches(count: np.ndarray, limit: int):
-    """``(start, stop)`` ranges of ``count`` whose sums stay near ``limit`` (at least one item)."""
-    total = np.cumsum(count)
-    start = 0
-    while start < len(count):  # a loop over bounded batches
-        base = total[start - 1] if start else 0
-        stop = int(np.searchsorted(total, base + limit, side="right"))
-        stop = max(stop, start + 1)
-        yield start, stop
-        start = stop
 
 
 def surface_area(mesh: Mesh) -> float:
@@ -627,12 +649,18 @@ def linear_fit(x, y) -> tuple[float, float, float]:
     return float(slope), float(intercept), r
 
 
-def tree_metrics(tree: BVH | wide.WideBVH, ray_sets: dict[str, Rays] | None = None) -> dict:
+def tree_metrics(
+    tree: BVH | wide.WideBVH,
+    ray_sets: dict[str, Rays] | None = None,
+    *,
+    areas: np.ndarray | None = None,
+) -> dict:
     """Every metric of ``tree``: ``sah``, ``epo``, ``sah_epo``, and per ray set ``name``:
     ``rd_<name>`` (ray-distribution cost to the closest hit), ``rd_full_<name>``,
-    ``lcv_<name>``, and the measured ``nodes_<name>``, ``tris_<name>``, ``cost_<name>``."""
+    ``lcv_<name>``, and the measured ``nodes_<name>``, ``tris_<name>``, ``cost_<name>``.
+    ``areas`` (M,) reuses :func:`epo_areas` computed elsewhere (the warp kernel's, say)."""
     table = node_table(tree)
-    e = epo(tree, areas=epo_areas(table))
+    e = epo(tree, areas=epo_areas(table) if areas is None else areas)
     s = sah(tree)
     out = {"sah": s, "epo": e, "sah_epo": (1 - W_EPO) * s + W_EPO * e}
     for name, rays in (ray_sets or {}).items():

@@ -45,6 +45,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="instead of the build report: every builder's quality metrics (SAH, EPO, LCV, "
         "ray-distribution cost) beside measured costs, and how well each predicts them",
     )
+    p.add_argument(
+        "--epo-backend",
+        default="warp-cpu",
+        choices=["warp-cpu", "warp-cuda", "numpy"],
+        help="with --metrics: where the EPO areas are computed (the warp kernel or the numpy "
+        "reference; the same areas)",
+    )
     p.set_defaults(func=run)
 
 
@@ -98,6 +105,7 @@ def run_metrics(args: argparse.Namespace) -> int:
         json_path=args.json,
         html_path=args.html,
         n_jobs=args.jobs,
+        epo_backend=args.epo_backend,
     )
     print(metric_study.format_rows(result["rows"]))
     print()

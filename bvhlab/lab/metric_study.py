@@ -60,13 +60,20 @@ TIMING_REPEATS = 3
 
 @dataclass(frozen=True)
 class Setting:
-    """A builder with its options (one tree per mesh)."""
+    """A builder with its options (one tree per mesh); ``max_triangles``: skipped on larger
+    meshes (a build too slow for the study there)."""
 
     label: str
     method: str
     bins: int | None = None
     optimize: bool = False
+    max_triangles: int | None = None
 
+
+#: Meshes above this many triangles skip SBVH and the reinsertion optimiser: their numpy
+#: builds take many minutes there (SBVH's per-node spatial bins, reinsertion's rounds over
+#: every node), longer than the rest of a mesh's cells together.
+LARGE_MESH = 200_000
 
 #: Every builder of the study: the article builders, binned 4 to 32 bins, SBVH, the reinsertion
 #: optimiser on binned 8, LBVH and PLOC.
@@ -74,11 +81,15 @@ SETTINGS = (
     Setting("naive", "naive"),
     Setting("sah (full sweep)", "sah"),
     *(Setting(f"binned {b}", "binned", b) for b in (4, 8, 16, 32)),
-    Setting("sbvh", "sbvh"),
-    Setting("binned 8 + reinsertion", "binned", 8, optimize=True),
+    Setting("sbvh", "sbvh", max_triangles=LARGE_MESH),
+    Setting("binned 8 + reinsertion", "binned", 8, optimize=True, max_triangles=LARGE_MESH),
     Setting("lbvh", "lbvh"),
     Setting("ploc", "ploc"),
 )
+#: Where the EPO areas are computed: the warp kernel on the CPU (:mod:`bvhlab.kernels.metrics`,
+#: the same areas as the numpy reference, orders of magnitude sooner on large trees), or
+#: ``"numpy"`` (:func:`bvhlab.metrics.epo_areas`).
+EPO_BACKENDS = ("warp-cpu", "warp-cuda", "numpy")
 
 
 @functools.lru_cache(maxsize=16)
@@ -96,29 +107,50 @@ def ray_sets(mesh, size: int) -> dict[str, Rays]:
 
 @functools.lru_cache(maxsize=512)
 def _cached_tree(name: str, setting: Setting, layout: str):
-    """Trees are deterministic: with ``n_jobs=1`` the timed pass reuses the untimed pass's."""
-    return _tree(_mesh(name), setting, layout)
+    """Trees are deterministic: with ``n_jobs=1`` the timed pass reuses the untimed pass's, and
+    every layout collapses the one binary build."""
+    if layout == "bvh2":
+        return _binary_tree(_mesh(name), setting)
+    return wide.collapse(_cached_tree(name, setting, "bvh2"), layout)
 
 
-def _tree(mesh, setting: Setting, layout: str):
+def _binary_tree(mesh, setting: Setting):
     params = {} if setting.bins is None else {"bins": setting.bins}
     if setting.optimize:
         params["optimize"] = True
-    tree = build_bvh(mesh, setting.method, **params)
-    return tree if layout == "bvh2" else wide.collapse(tree, layout)
+    return build_bvh(mesh, setting.method, **params)
 
 
-def untimed_cell(name: str, setting: Setting, layout: str, size: int) -> dict | None:
+def _epo_areas(tree, backend: str) -> np.ndarray:
+    if backend == "numpy":
+        return metrics.epo_areas(tree)
+    from bvhlab.backends import warp_metrics
+
+    return warp_metrics.epo_areas(tree, backend=backend)
+
+
+def untimed_cell(
+    name: str, setting: Setting, layout: str, size: int, epo_backend: str = "warp-cpu"
+) -> dict | None:
     """Metrics and counters of one (mesh, setting, layout); None where the layout cannot hold
-    the tree (a wide collapse of a tree with spatial splits)."""
+    the tree (a wide collapse of a tree with spatial splits) or the mesh is over the setting's
+    ``max_triangles``."""
     mesh = _mesh(name)
+    if setting.max_triangles is not None and len(mesh) > setting.max_triangles:
+        log.warning(
+            "%s, %s: skipped (%d triangles, more than its %d)",
+            name, setting.label, len(mesh), setting.max_triangles,
+        )  # fmt: skip
+        return None
     try:
         tree = _cached_tree(name, setting, layout)
     except (ValueError, AssertionError) as err:
         log.warning("%s, %s, %s: skipped (%s)", name, setting.label, layout, err)
         return None
     start = time.perf_counter()
-    values = metrics.tree_metrics(tree, ray_sets(mesh, size))
+    areas = _epo_areas(tree, epo_backend)
+    epo_seconds = time.perf_counter() - start
+    values = metrics.tree_metrics(tree, ray_sets(mesh, size), areas=areas)
     return {
         "mesh": mesh.name,
         "source": name,
@@ -127,6 +159,8 @@ def untimed_cell(name: str, setting: Setting, layout: str, size: int) -> dict | 
         "triangles": len(mesh),
         **values,
         "metrics_seconds": time.perf_counter() - start,
+        "epo_seconds": epo_seconds,
+        "epo_backend": epo_backend,
         "cell_host": socket.gethostname(),
     }
 
@@ -164,6 +198,7 @@ def run(
     timings: bool = True,
     settings: Sequence[Setting] | None = None,
     progress: bool = True,
+    epo_backend: str = "warp-cpu",
 ) -> dict:
     """The study on ``meshes``; returns ``{"rows", "correlations", "best"}`` (also the JSON).
 
@@ -184,6 +219,8 @@ def run(
         Time each cell (else only the count costs are measured).
     settings : list of Setting, optional
         The trees (default :data:`SETTINGS`).
+    epo_backend : str
+        One of :data:`EPO_BACKENDS`: where the EPO areas are computed.
     """
     from joblib import Parallel, delayed
 
@@ -194,10 +231,12 @@ def run(
         if layout not in wide.LAYOUTS:
             raise ValueError(f"unknown layout {layout!r}; choose from {', '.join(wide.LAYOUTS)}")
     backends = tuple(backends) if timings else ()
+    if epo_backend not in EPO_BACKENDS:
+        raise ValueError(f"epo_backend must be one of {EPO_BACKENDS}, got {epo_backend!r}")
     _cached_tree.cache_clear()
     settings = SETTINGS if settings is None else tuple(settings)
     cells = [(m, s, lay) for m in meshes for s in settings for lay in layouts]
-    jobs = [delayed(untimed_cell)(m, s, lay, size) for m, s, lay in cells]
+    jobs = [delayed(untimed_cell)(m, s, lay, size, epo_backend) for m, s, lay in cells]
     runner = Parallel(n_jobs=n_jobs, return_as="generator")
     untimed = list(tqdm(runner(jobs), total=len(jobs), desc="metrics", disable=not progress))
     rows = []
