@@ -512,7 +512,12 @@ def _enters(o, inv, t0, t1, lo, hi) -> np.ndarray:
 
 
 def count_entries(
-    tree: BVH | wide.WideBVH, rays: Rays, segment: str = "hit", *, t_end=None
+    tree: BVH | wide.WideBVH,
+    rays: Rays,
+    segment: str = "hit",
+    *,
+    t_end=None,
+    table: NodeTable | None = None,
 ) -> RayCounts:
     """The counting traversal: every node whose box each ray's segment enters.
 
@@ -521,11 +526,12 @@ def count_entries(
     order: ``segment="hit"`` (from ``t_min`` to the closest hit) counts the nodes any closest-hit
     traversal must enter whatever its order (a lower bound of what it visits);
     ``segment="full"`` (to ``t_max``) the nodes a traversal that never shortens the ray enters
-    (an upper bound). ``t_end`` (n,) overrides the segment's end.
+    (an upper bound). ``t_end`` (n,) overrides the segment's end; ``table`` reuses the tree's
+    :func:`node_table`.
     """
     if not isinstance(rays, Rays):
         raise ValueError(f"rays must be a bvhlab Rays, got {type(rays).__name__}")
-    table = node_table(tree)
+    table = node_table(tree) if table is None else table
     n = len(rays)
     t1 = segment_ends(tree, rays, segment) if t_end is None else np.asarray(t_end, np.float64)
     t0 = np.asarray(rays.t_min, np.float64)
@@ -597,17 +603,24 @@ def lcv(tree: BVH | wide.WideBVH, rays: Rays, segment: str = "hit", *, counts=No
 # ---- measured cost and how metrics predict it ---------------------------------------------
 
 
-def measured_counts(tree: BVH | wide.WideBVH, rays: Rays) -> dict:
+def measured_counts(tree: BVH | wide.WideBVH, rays: Rays, *, hits=None) -> dict:
     """The numpy traversal's counters: mean nodes visited and triangles tested per ray, and
     ``cost = C_TRAV * nodes + C_INT * triangles`` per ray (the measured side of the SAH's
-    model). Binary trees count every node stepped into; wide trees their wide nodes."""
-    if isinstance(tree, wide.WideBVH):
-        hits = wide.intersect(tree, rays, counters=True)
-    else:
-        hits = traverse.intersect(tree, rays, counters=True, threads=1)
+    model). Binary trees count every node stepped into; wide trees their wide nodes (one
+    traversal step each, as the SAH cost of a wide tree counts them). ``hits`` reuses
+    :func:`counted_hits`."""
+    hits = counted_hits(tree, rays) if hits is None else hits
     nodes = float(np.mean(hits.nodes_visited)) if len(rays) else 0.0
     tris = float(np.mean(hits.tris_tested)) if len(rays) else 0.0
     return {"nodes_per_ray": nodes, "tris_per_ray": tris, "cost": C_TRAV * nodes + C_INT * tris}
+
+
+def counted_hits(tree: BVH | wide.WideBVH, rays: Rays):
+    """The numpy traversal's closest hits with its counters (``nodes_visited``,
+    ``tris_tested``)."""
+    if isinstance(tree, wide.WideBVH):
+        return wide.intersect(tree, rays, counters=True)
+    return traverse.intersect(tree, rays, counters=True, threads=1)
 
 
 def ranks(values) -> np.ndarray:
@@ -660,17 +673,22 @@ def tree_metrics(
     ``lcv_<name>``, and the measured ``nodes_<name>``, ``tris_<name>``, ``cost_<name>``.
     ``areas`` (M,) reuses :func:`epo_areas` computed elsewhere (the warp kernel's, say)."""
     table = node_table(tree)
-    e = epo(tree, areas=epo_areas(table) if areas is None else areas)
+    area = epo_areas(table) if areas is None else areas
+    total = surface_area(table.mesh)
+    e = float((table.cost() * area).sum() / total) if total > 0 else 0.0  # as epo()
     s = sah(tree)
     out = {"sah": s, "epo": e, "sah_epo": (1 - W_EPO) * s + W_EPO * e}
+    cost = table.cost()
     for name, rays in (ray_sets or {}).items():
-        hit = count_entries(tree, rays, "hit")
-        full = count_entries(tree, rays, "full")
-        cost = table.cost()
+        hits = counted_hits(tree, rays)  # one traversal: the segments' ends and the counters
+        t_max = np.asarray(rays.t_max, np.float64)
+        t_hit = np.minimum(np.where(hits.hit, np.asarray(hits.t, np.float64), np.inf), t_max)
+        hit = count_entries(tree, rays, "hit", t_end=t_hit, table=table)
+        full = count_entries(tree, rays, "full", t_end=t_max, table=table)
         out[f"rd_{name}"] = float((cost * hit.probability).sum())
         out[f"rd_full_{name}"] = float((cost * full.probability).sum())
         out[f"lcv_{name}"] = float(np.std(hit.leaves.astype(np.float64)))
-        measured = measured_counts(tree, rays)
+        measured = measured_counts(tree, rays, hits=hits)
         out[f"nodes_{name}"] = measured["nodes_per_ray"]
         out[f"tris_{name}"] = measured["tris_per_ray"]
         out[f"cost_{name}"] = measured["cost"]

@@ -118,6 +118,93 @@ def test_wide_tree_metrics_agree_with_the_binary_tree_where_they_must():
     assert metrics.epo(w1) == pytest.approx((0.5 + 1.0) / 8.5)
 
 
+def test_leaf_ranges_find_each_leafs_ancestors():
+    tree = build_bvh(make_shape("spiky:300"), "binned", bins=8)
+    for t in (tree, wide.collapse(tree, "bvh4")):
+        table = metrics.node_table(t)
+        offset, n_leaves = metrics.leaf_ranges(table)
+        used = np.flatnonzero(table.used)
+        leaves = np.flatnonzero(table.leaf & table.used)
+        assert sorted(offset[leaves]) == list(range(len(leaves)))  # each leaf its own number
+        leaf_of = metrics.slot_leaves(table)
+        for node in used[:: max(1, len(used) // 10)]:
+            # the leaves under node, found by its subtree's slots
+            under = np.unique(leaf_of[metrics.subtree_slots(table, node)])
+            path = metrics.on_leaf_path(offset, n_leaves, np.full(len(leaves), node), leaves)
+            assert np.array_equal(leaves[path], under)
+
+
+def test_epo_of_a_wide_tree_matches_brute_force():
+    tree = build_bvh(make_shape("spiky:200"), "binned", bins=8)
+    w = wide.collapse(tree, "bvh4")
+    table = metrics.node_table(w)
+    area = metrics.epo_areas(w)
+    assert area[0] == 0 and area.max() > 0
+    for node in np.flatnonzero(table.used)[1::9]:
+        own = table.tri[metrics.subtree_slots(table, node)]
+        c = w.mesh.corners[np.setdiff1d(np.arange(len(w.mesh)), own)]
+        lo = np.broadcast_to(table.lo[node], (len(c), 3))
+        hi = np.broadcast_to(table.hi[node], (len(c), 3))
+        want = metrics.clipped_areas(c[:, 0], c[:, 1], c[:, 2], lo, hi).sum()
+        assert area[node] == pytest.approx(want, rel=1e-9, abs=1e-12)
+    # a wide node is one traversal step: c(n) = C_TRAV per wide node, C_INT per triangle
+    cost = table.cost()
+    assert metrics.epo(w) == pytest.approx((cost * area).sum() / metrics.surface_area(w.mesh))
+
+
+def test_epo_areas_of_chosen_nodes_only():
+    tree = build_bvh(make_shape("spiky:120"), "binned", bins=8)
+    full = metrics.epo_areas(tree)
+    pick = np.flatnonzero(full > 0)[::3]
+    part = metrics.epo_areas(tree, nodes=pick)
+    assert np.array_equal(part[pick], full[pick])
+    assert np.count_nonzero(part) == len(pick)
+    with pytest.raises(ValueError, match="rows"):
+        metrics.epo_areas(tree, nodes=[len(tree.nodes)])
+
+
+# ---- the warp kernel of EPO against the numpy reference ----------------------------------
+
+
+@pytest.fixture(scope="module")
+def warp_metrics():
+    pytest.importorskip("warp")
+    from bvhlab.backends import warp_metrics
+
+    return warp_metrics
+
+
+@pytest.mark.parametrize(
+    "shape, method, layout",
+    [
+        ("spiky:200", "binned", "bvh2"),
+        ("spiky:150", "sbvh", "bvh2"),  # references clipped to their leaves' boxes
+        ("spiky:150", "lbvh", "bvh4"),
+        ("icosphere:80", "binned", "bvh8"),
+        ("spiky:150", "ploc", "cwbvh"),
+    ],
+)
+def test_warp_epo_equals_numpy(warp_metrics, shape, method, layout):
+    tree = build_bvh(make_shape(shape), method)
+    if layout != "bvh2":
+        tree = wide.collapse(tree, layout)
+    want = metrics.epo_areas(tree)
+    got = warp_metrics.epo_areas(tree)
+    assert want.max() > 0
+    # float64 both; only the order of the additions differs
+    assert got == pytest.approx(want, rel=1e-12, abs=1e-15)
+    assert warp_metrics.epo(tree) == pytest.approx(metrics.epo(tree), rel=1e-12)
+
+
+def test_warp_epo_on_hand_trees_and_chosen_nodes(warp_metrics):
+    assert np.all(warp_metrics.epo_areas(hand_tree(APART, [[0], [1]])) == 0)
+    nested = hand_tree(NESTED, [[0], [1]])
+    assert warp_metrics.epo_areas(nested)[[0, 2, 3]] == pytest.approx([0.0, 0.5, 1.0])
+    assert warp_metrics.epo_areas(nested, nodes=[3])[[0, 2, 3]] == pytest.approx([0, 0, 1.0])
+    with pytest.raises(ValueError, match="backend"):
+        warp_metrics.epo_areas(nested, backend="numpy")
+
+
 def down_rays(points):
     """Rays straight down -z onto the z = 0 plane from z = 1."""
     p = np.asarray(points, np.float64)
@@ -230,6 +317,13 @@ def test_epo_equals_tinybvh_epocost(tinybvh_library, method):
     # tinybvh's EPOCost is the blend (1 - W_EPO) SAH + W_EPO EPO, summed in float32 (bvhlab
     # sums in float64): equal to float32 rounding of the sums
     assert theirs.epo_cost == pytest.approx(metrics.sah_epo(tree), rel=2e-5)
+
+
+def test_warp_epo_equals_tinybvh_epocost(tinybvh_library, warp_metrics):
+    tree = build_bvh(make_shape("spiky:2000"), "binned")
+    theirs = tinybvh_library.TinyBVH.from_bvh(tree)
+    mine = metrics.sah_epo(tree, epo_value=warp_metrics.epo(tree))
+    assert theirs.epo_cost == pytest.approx(mine, rel=2e-5)
 
 
 # ---- the notebook's check: the reference passes, each known mistake fails -----------------

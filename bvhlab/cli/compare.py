@@ -46,6 +46,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "ray-distribution cost) beside measured costs, and how well each predicts them",
     )
     p.add_argument(
+        "--builders",
+        nargs="+",
+        default=None,
+        metavar="LABEL",
+        help="with --metrics: only these of the study's builders, by label ('naive', "
+        "'sah (full sweep)', 'binned 4' .. 'binned 32', 'sbvh', 'binned 8 + reinsertion', "
+        "'lbvh', 'ploc'; default all)",
+    )
+    p.add_argument(
         "--epo-backend",
         default="warp-cpu",
         choices=["warp-cpu", "warp-cuda", "numpy"],
@@ -106,6 +115,7 @@ def run_metrics(args: argparse.Namespace) -> int:
         html_path=args.html,
         n_jobs=args.jobs,
         epo_backend=args.epo_backend,
+        settings=metric_study.settings_named(args.builders),
     )
     print(metric_study.format_rows(result["rows"]))
     print()

@@ -86,6 +86,21 @@ SETTINGS = (
     Setting("lbvh", "lbvh"),
     Setting("ploc", "ploc"),
 )
+
+
+def settings_named(labels: Sequence[str] | None) -> tuple[Setting, ...]:
+    """The :data:`SETTINGS` of these labels, in the study's order (None: all of them)."""
+    if labels is None:
+        return SETTINGS
+    known = {s.label: s for s in SETTINGS}
+    unknown = [label for label in labels if label not in known]
+    if unknown:
+        raise ValueError(
+            f"unknown builder {unknown[0]!r}; choose from {', '.join(map(repr, known))}"
+        )
+    return tuple(s for s in SETTINGS if s.label in set(labels))
+
+
 #: Where the EPO areas are computed: the warp kernel on the CPU (:mod:`bvhlab.kernels.metrics`,
 #: the same areas as the numpy reference, orders of magnitude sooner on large trees), or
 #: ``"numpy"`` (:func:`bvhlab.metrics.epo_areas`).
@@ -247,6 +262,14 @@ def run(
             row.update(timed_cell(m, s, lay, size, backends))
         rows.append({**row, "host": socket.gethostname()})
     _cached_tree.cache_clear()
+    return summarise(rows, backends, json_path=json_path, html_path=html_path)
+
+
+def summarise(rows: Sequence[dict], backends: Sequence[str] = (), *, json_path=None,
+              html_path=None) -> dict:  # fmt: skip
+    """``{"rows", "correlations", "best"}`` of finished rows (written to ``json_path`` and
+    ``html_path`` when given): the correlations with the count cost and each backend's time."""
+    rows = list(rows)
     targets = ["cost"] + [f"ns_{b}" for b in backends]
     table = correlations(rows, targets)
     result = {"rows": rows, "correlations": table, "best": best_metrics(table)}
@@ -255,6 +278,40 @@ def run(
     if html_path:
         write_text(html_path, report_page(result))
     return result
+
+
+def combine(paths: Sequence[str | os.PathLike], *, json_path=None, html_path=None) -> dict:
+    """One study of the rows of several earlier runs' JSON files (meshes run apart, say a large
+    one beside the small ones): the rows concatenated, the correlations computed afresh over
+    all of them, with the timed backends every file has."""
+    rows, backends = [], None
+    for path in paths:
+        with open(path, encoding="utf-8") as f:
+            found = json.load(f)["rows"]
+        rows += found
+        timed = {k[3 : -len("_primary")] for r in found for k in r
+                 if k.startswith("ns_") and k.endswith("_primary")}  # fmt: skip
+        backends = timed if backends is None else backends & timed
+    return summarise(rows, sorted(backends or ()), json_path=json_path, html_path=html_path)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m bvhlab.lab.metric_study A.json B.json --json J --html H``: :func:`combine`,
+    printing the table and the best metric as ``bvhlab compare --metrics`` does."""
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m bvhlab.lab.metric_study", description=combine.__doc__
+    )
+    p.add_argument("inputs", nargs="+", help="JSON files of bvhlab compare --metrics")
+    p.add_argument("--json", default=None)
+    p.add_argument("--html", default=None)
+    args = p.parse_args(argv)
+    result = combine(args.inputs, json_path=args.json, html_path=args.html)
+    print(format_table(result["correlations"]))
+    for key, metric in result["best"].items():
+        print(f"best predictor of {key}: {metric}")
+    return 0
 
 
 def _metric_key(metric: str, ray_set: str) -> str:
@@ -465,3 +522,7 @@ figure svg{{max-width:100%;height:auto}} figcaption{{max-width:44em;font-size:90
 {row_body}</table>
 </body></html>
 """
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
