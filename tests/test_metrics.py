@@ -404,3 +404,45 @@ def test_compare_metrics_writes_the_table_and_a_plot_per_metric(tmp_path, monkey
     for metric in metric_study.METRICS:
         assert f'data-plot="metric-{metric}"' in page
     assert "best predictor of primary/cost" in capsys.readouterr().out
+
+
+def test_study_combines_runs_made_apart(tmp_path):
+    import json
+
+    from bvhlab.lab import metric_study
+
+    rows = []
+    for mesh, scale in (("a", 1.0), ("b", 3.0), ("c", 7.0)):
+        for k in range(4):
+            row = {"mesh": mesh, "layout": "bvh2", "setting": f"tree {k}"}
+            row["sah"], row["epo"], row["sah_epo"] = scale * (1 + k), scale * (4 - k), 1.0 + k
+            for rays in metric_study.RAY_SETS:
+                row[f"cost_{rays}"] = scale * (1 + k * k)
+                row[f"ns_numpy_{rays}"] = 10.0 + k
+                row[f"rd_{rays}"] = row[f"rd_full_{rays}"] = scale * (1 + k)
+                row[f"lcv_{rays}"] = 1.0 + k % 2
+            rows.append(row)
+    first, second = tmp_path / "one.json", tmp_path / "two.json"
+    metric_study.summarise(rows[:8], ["numpy"], json_path=first)
+    metric_study.summarise(rows[8:], ["numpy"], json_path=second)
+    out = tmp_path / "all.json"
+    combined = metric_study.combine([first, second], json_path=out)
+    assert combined["correlations"] == metric_study.correlations(rows, ["cost", "ns_numpy"])
+    assert len(json.loads(out.read_text())["rows"]) == 12
+    get = {(t["rays"], t["target"], t["metric"]): t for t in combined["correlations"]}
+    assert get[("primary", "cost", "sah")]["groups"] == 3
+    assert get[("primary", "cost", "epo")]["spearman_within"] == pytest.approx(-1.0)
+
+
+def test_study_builder_subsets_and_large_mesh_skips():
+    from bvhlab.lab import metric_study
+
+    chosen = metric_study.settings_named(["ploc", "naive"])
+    assert [s.label for s in chosen] == ["naive", "ploc"]  # the study's order
+    assert metric_study.settings_named(None) == metric_study.SETTINGS
+    with pytest.raises(ValueError, match="unknown builder 'bvh9'"):
+        metric_study.settings_named(["bvh9"])
+    small = metric_study.Setting("binned 8", "binned", 8, max_triangles=100)
+    assert metric_study.untimed_cell("spiky:300", small, "bvh2", 2, "numpy") is None
+    with pytest.raises(ValueError, match="epo_backend"):
+        metric_study.run(["spiky:100"], epo_backend="cuda", progress=False)
