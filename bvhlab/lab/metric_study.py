@@ -16,6 +16,10 @@ normalised count cost, a marker per builder, the fit line, r in the legend.
 
 Runs like :mod:`bvhlab.lab.compare`: the untimed work (builds, metrics, counters) one job a
 cell through joblib (``n_jobs`` workers), then the timings one cell at a time in this process.
+Every layout of a (mesh, builder) is collapsed from one binary build; EPO is computed by the
+warp kernel on the CPU by default (:data:`EPO_BACKENDS`). Runs made apart (a large mesh beside
+the small ones, say) become one study with :func:`combine`
+(``python -m bvhlab.lab.metric_study A.json B.json --json J --html H``).
 """
 
 from __future__ import annotations
