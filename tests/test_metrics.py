@@ -446,3 +446,21 @@ def test_study_builder_subsets_and_large_mesh_skips():
     assert metric_study.untimed_cell("spiky:300", small, "bvh2", 2, "numpy") is None
     with pytest.raises(ValueError, match="epo_backend"):
         metric_study.run(["spiky:100"], epo_backend="cuda", progress=False)
+
+
+def test_study_counts_which_metric_the_cost_sides_with():
+    from bvhlab.lab import metric_study
+
+    def row(setting, sah, epo, cost):
+        r = {"mesh": "m", "layout": "bvh2", "setting": setting, "sah": sah, "epo": epo}
+        return r | {f"cost_{s}": cost for s in metric_study.RAY_SETS}
+
+    # a and b: SAH prefers a, EPO prefers b, the cost b; b and c: both prefer c, as the cost
+    rows = [row("a", 1.0, 3.0, 5.0), row("b", 2.0, 2.0, 4.0), row("c", 1.5, 1.0, 3.0)]
+    tally = metric_study.disagreements(rows)["primary"]
+    # opposite pairs: (a, b) and (a, c) (SAH a, EPO c; the cost c): EPO both times
+    assert tally == {"pairs": 2, "sah": 0, "epo": 2}
+    rows[1]["cost_primary"] = 6.0  # now (a, b) sides with SAH
+    assert metric_study.disagreements(rows)["primary"] == {"pairs": 2, "sah": 1, "epo": 1}
+    change = metric_study.changes(rows, setting="c", against="a")
+    assert change[0]["sah"] == pytest.approx(0.5) and change[0]["epo"] == pytest.approx(-2 / 3)

@@ -312,9 +312,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--html", default=None)
     args = p.parse_args(argv)
     result = combine(args.inputs, json_path=args.json, html_path=args.html)
+    rows = result["rows"]
     print(format_table(result["correlations"]))
     for key, metric in result["best"].items():
         print(f"best predictor of {key}: {metric}")
+    for layout in dict.fromkeys(r["layout"] for r in rows):
+        print(f"\n{layout} trees only:")
+        print(format_table(correlations([r for r in rows if r["layout"] == layout])))
+    for ray_set, tally in disagreements(rows).items():
+        print(
+            f"{ray_set} rays: {tally['pairs']} pairs of trees that SAH and EPO order oppositely;"
+            f" the count cost sides with SAH in {tally['sah']}, with EPO in {tally['epo']}"
+        )
+    print("\nsbvh against binned 8 (binary trees): relative change")
+    for c in changes(rows):
+        print("  " + " ".join(f"{k} {v:+.1%}" if k != "mesh" else v for k, v in c.items()))
     return 0
 
 
@@ -393,6 +405,48 @@ def format_table(table: Sequence[dict]) -> str:
             f"{r['slope']:7.3f}"
         )
     return "\n".join(lines)
+
+
+def disagreements(rows: Sequence[dict], first: str = "sah", second: str = "epo") -> dict:
+    """Pairs of trees of one (mesh, layout) that two metrics order oppositely, and which metric
+    the measured count cost sides with: ``{ray set: {"pairs", first, second}}``.
+
+    The paper's question in numbers: where EPO and SAH disagree about which of two trees is
+    better, is EPO the one the traversal agrees with? Pairs whose count costs are equal count
+    for neither.
+    """
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["mesh"], r["layout"]), []).append(r)
+    out = {}
+    for ray_set in RAY_SETS:
+        tally = {"pairs": 0, first: 0, second: 0}
+        for group in groups.values():
+            x = np.array([r[_metric_key(first, ray_set)] for r in group], np.float64)
+            y = np.array([r[_metric_key(second, ray_set)] for r in group], np.float64)
+            c = np.array([r[f"cost_{ray_set}"] for r in group], np.float64)
+            i, j = np.triu_indices(len(group), 1)
+            dx, dy, dc = x[i] - x[j], y[i] - y[j], c[i] - c[j]
+            opposite = (dx * dy < 0) & (dc != 0)
+            tally["pairs"] += int(opposite.sum())
+            tally[first] += int((opposite & (dx * dc > 0)).sum())
+            tally[second] += int((opposite & (dy * dc > 0)).sum())
+        out[ray_set] = tally
+    return out
+
+
+def changes(rows: Sequence[dict], setting: str = "sbvh", against: str = "binned 8") -> list[dict]:
+    """Per mesh (binary trees): the relative change of SAH, EPO and each ray set's count cost
+    from the ``against`` tree to the ``setting`` tree (``0.05`` is 5% more)."""
+    keys = ["sah", "epo", *(f"cost_{s}" for s in RAY_SETS)]
+    found = {(r["mesh"], r["setting"]): r for r in rows if r["layout"] == "bvh2"}
+    out = []
+    for mesh in dict.fromkeys(r["mesh"] for r in rows):
+        a, b = found.get((mesh, against)), found.get((mesh, setting))
+        if a is None or b is None:
+            continue
+        out.append({"mesh": mesh, **{k: (b[k] / a[k] - 1.0) if a[k] else 0.0 for k in keys}})
+    return out
 
 
 def format_rows(rows: Sequence[dict]) -> str:
