@@ -464,3 +464,19 @@ def test_study_counts_which_metric_the_cost_sides_with():
     assert metric_study.disagreements(rows)["primary"] == {"pairs": 2, "sah": 1, "epo": 1}
     change = metric_study.changes(rows, setting="c", against="a")
     assert change[0]["sah"] == pytest.approx(0.5) and change[0]["epo"] == pytest.approx(-2 / 3)
+
+
+def test_compare_metrics_takes_a_builder_subset_and_the_epo_backend(tmp_path):
+    import json
+
+    from bvhlab.cli import main
+
+    j = tmp_path / "m.json"
+    args = ["compare", "spiky:120", "--metrics", "--size", "2", "--backends", "--html", ""]
+    args += ["--builders", "lbvh", "naive", "--epo-backend", "numpy", "--json", str(j)]
+    assert main(args) == 0
+    rows = json.loads(j.read_text())["rows"]
+    assert [r["setting"] for r in rows] == ["naive", "lbvh"]
+    assert {r["epo_backend"] for r in rows} == {"numpy"}
+    assert not any(k.startswith("ns_") for k in rows[0])  # nothing timed
+    assert main(["compare", "spiky:120", "--metrics", "--builders", "bvh9", "--html", ""]) != 0
