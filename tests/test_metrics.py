@@ -118,6 +118,93 @@ def test_wide_tree_metrics_agree_with_the_binary_tree_where_they_must():
     assert metrics.epo(w1) == pytest.approx((0.5 + 1.0) / 8.5)
 
 
+def test_leaf_ranges_find_each_leafs_ancestors():
+    tree = build_bvh(make_shape("spiky:300"), "binned", bins=8)
+    for t in (tree, wide.collapse(tree, "bvh4")):
+        table = metrics.node_table(t)
+        offset, n_leaves = metrics.leaf_ranges(table)
+        used = np.flatnonzero(table.used)
+        leaves = np.flatnonzero(table.leaf & table.used)
+        assert sorted(offset[leaves]) == list(range(len(leaves)))  # each leaf its own number
+        leaf_of = metrics.slot_leaves(table)
+        for node in used[:: max(1, len(used) // 10)]:
+            # the leaves under node, found by its subtree's slots
+            under = np.unique(leaf_of[metrics.subtree_slots(table, node)])
+            path = metrics.on_leaf_path(offset, n_leaves, np.full(len(leaves), node), leaves)
+            assert np.array_equal(leaves[path], under)
+
+
+def test_epo_of_a_wide_tree_matches_brute_force():
+    tree = build_bvh(make_shape("spiky:200"), "binned", bins=8)
+    w = wide.collapse(tree, "bvh4")
+    table = metrics.node_table(w)
+    area = metrics.epo_areas(w)
+    assert area[0] == 0 and area.max() > 0
+    for node in np.flatnonzero(table.used)[1::9]:
+        own = table.tri[metrics.subtree_slots(table, node)]
+        c = w.mesh.corners[np.setdiff1d(np.arange(len(w.mesh)), own)]
+        lo = np.broadcast_to(table.lo[node], (len(c), 3))
+        hi = np.broadcast_to(table.hi[node], (len(c), 3))
+        want = metrics.clipped_areas(c[:, 0], c[:, 1], c[:, 2], lo, hi).sum()
+        assert area[node] == pytest.approx(want, rel=1e-9, abs=1e-12)
+    # a wide node is one traversal step: c(n) = C_TRAV per wide node, C_INT per triangle
+    cost = table.cost()
+    assert metrics.epo(w) == pytest.approx((cost * area).sum() / metrics.surface_area(w.mesh))
+
+
+def test_epo_areas_of_chosen_nodes_only():
+    tree = build_bvh(make_shape("spiky:120"), "binned", bins=8)
+    full = metrics.epo_areas(tree)
+    pick = np.flatnonzero(full > 0)[::3]
+    part = metrics.epo_areas(tree, nodes=pick)
+    assert np.array_equal(part[pick], full[pick])
+    assert np.count_nonzero(part) == len(pick)
+    with pytest.raises(ValueError, match="rows"):
+        metrics.epo_areas(tree, nodes=[len(tree.nodes)])
+
+
+# ---- the warp kernel of EPO against the numpy reference ----------------------------------
+
+
+@pytest.fixture(scope="module")
+def warp_metrics():
+    pytest.importorskip("warp")
+    from bvhlab.backends import warp_metrics
+
+    return warp_metrics
+
+
+@pytest.mark.parametrize(
+    "shape, method, layout",
+    [
+        ("spiky:200", "binned", "bvh2"),
+        ("spiky:150", "sbvh", "bvh2"),  # references clipped to their leaves' boxes
+        ("spiky:150", "lbvh", "bvh4"),
+        ("icosphere:80", "binned", "bvh8"),
+        ("spiky:150", "ploc", "cwbvh"),
+    ],
+)
+def test_warp_epo_equals_numpy(warp_metrics, shape, method, layout):
+    tree = build_bvh(make_shape(shape), method)
+    if layout != "bvh2":
+        tree = wide.collapse(tree, layout)
+    want = metrics.epo_areas(tree)
+    got = warp_metrics.epo_areas(tree)
+    assert want.max() > 0
+    # float64 both; only the order of the additions differs
+    assert got == pytest.approx(want, rel=1e-12, abs=1e-15)
+    assert warp_metrics.epo(tree) == pytest.approx(metrics.epo(tree), rel=1e-12)
+
+
+def test_warp_epo_on_hand_trees_and_chosen_nodes(warp_metrics):
+    assert np.all(warp_metrics.epo_areas(hand_tree(APART, [[0], [1]])) == 0)
+    nested = hand_tree(NESTED, [[0], [1]])
+    assert warp_metrics.epo_areas(nested)[[0, 2, 3]] == pytest.approx([0.0, 0.5, 1.0])
+    assert warp_metrics.epo_areas(nested, nodes=[3])[[0, 2, 3]] == pytest.approx([0, 0, 1.0])
+    with pytest.raises(ValueError, match="backend"):
+        warp_metrics.epo_areas(nested, backend="numpy")
+
+
 def down_rays(points):
     """Rays straight down -z onto the z = 0 plane from z = 1."""
     p = np.asarray(points, np.float64)
@@ -232,6 +319,13 @@ def test_epo_equals_tinybvh_epocost(tinybvh_library, method):
     assert theirs.epo_cost == pytest.approx(metrics.sah_epo(tree), rel=2e-5)
 
 
+def test_warp_epo_equals_tinybvh_epocost(tinybvh_library, warp_metrics):
+    tree = build_bvh(make_shape("spiky:2000"), "binned")
+    theirs = tinybvh_library.TinyBVH.from_bvh(tree)
+    mine = metrics.sah_epo(tree, epo_value=warp_metrics.epo(tree))
+    assert theirs.epo_cost == pytest.approx(mine, rel=2e-5)
+
+
 # ---- the notebook's check: the reference passes, each known mistake fails -----------------
 
 sys.path.insert(0, str(ROOT / "tutorials"))
@@ -310,3 +404,79 @@ def test_compare_metrics_writes_the_table_and_a_plot_per_metric(tmp_path, monkey
     for metric in metric_study.METRICS:
         assert f'data-plot="metric-{metric}"' in page
     assert "best predictor of primary/cost" in capsys.readouterr().out
+
+
+def test_study_combines_runs_made_apart(tmp_path):
+    import json
+
+    from bvhlab.lab import metric_study
+
+    rows = []
+    for mesh, scale in (("a", 1.0), ("b", 3.0), ("c", 7.0)):
+        for k in range(4):
+            row = {"mesh": mesh, "layout": "bvh2", "setting": f"tree {k}"}
+            row["sah"], row["epo"], row["sah_epo"] = scale * (1 + k), scale * (4 - k), 1.0 + k
+            for rays in metric_study.RAY_SETS:
+                row[f"cost_{rays}"] = scale * (1 + k * k)
+                row[f"ns_numpy_{rays}"] = 10.0 + k
+                row[f"rd_{rays}"] = row[f"rd_full_{rays}"] = scale * (1 + k)
+                row[f"lcv_{rays}"] = 1.0 + k % 2
+            rows.append(row)
+    first, second = tmp_path / "one.json", tmp_path / "two.json"
+    metric_study.summarise(rows[:8], ["numpy"], json_path=first)
+    metric_study.summarise(rows[8:], ["numpy"], json_path=second)
+    out = tmp_path / "all.json"
+    combined = metric_study.combine([first, second], json_path=out)
+    assert combined["correlations"] == metric_study.correlations(rows, ["cost", "ns_numpy"])
+    assert len(json.loads(out.read_text())["rows"]) == 12
+    get = {(t["rays"], t["target"], t["metric"]): t for t in combined["correlations"]}
+    assert get[("primary", "cost", "sah")]["groups"] == 3
+    assert get[("primary", "cost", "epo")]["spearman_within"] == pytest.approx(-1.0)
+
+
+def test_study_builder_subsets_and_large_mesh_skips():
+    from bvhlab.lab import metric_study
+
+    chosen = metric_study.settings_named(["ploc", "naive"])
+    assert [s.label for s in chosen] == ["naive", "ploc"]  # the study's order
+    assert metric_study.settings_named(None) == metric_study.SETTINGS
+    with pytest.raises(ValueError, match="unknown builder 'bvh9'"):
+        metric_study.settings_named(["bvh9"])
+    small = metric_study.Setting("binned 8", "binned", 8, max_triangles=100)
+    assert metric_study.untimed_cell("spiky:300", small, "bvh2", 2, "numpy") is None
+    with pytest.raises(ValueError, match="epo_backend"):
+        metric_study.run(["spiky:100"], epo_backend="cuda", progress=False)
+
+
+def test_study_counts_which_metric_the_cost_sides_with():
+    from bvhlab.lab import metric_study
+
+    def row(setting, sah, epo, cost):
+        r = {"mesh": "m", "layout": "bvh2", "setting": setting, "sah": sah, "epo": epo}
+        return r | {f"cost_{s}": cost for s in metric_study.RAY_SETS}
+
+    # a and b: SAH prefers a, EPO prefers b, the cost b; b and c: both prefer c, as the cost
+    rows = [row("a", 1.0, 3.0, 5.0), row("b", 2.0, 2.0, 4.0), row("c", 1.5, 1.0, 3.0)]
+    tally = metric_study.disagreements(rows)["primary"]
+    # opposite pairs: (a, b) and (a, c) (SAH a, EPO c; the cost c): EPO both times
+    assert tally == {"pairs": 2, "sah": 0, "epo": 2}
+    rows[1]["cost_primary"] = 6.0  # now (a, b) sides with SAH
+    assert metric_study.disagreements(rows)["primary"] == {"pairs": 2, "sah": 1, "epo": 1}
+    change = metric_study.changes(rows, setting="c", against="a")
+    assert change[0]["sah"] == pytest.approx(0.5) and change[0]["epo"] == pytest.approx(-2 / 3)
+
+
+def test_compare_metrics_takes_a_builder_subset_and_the_epo_backend(tmp_path):
+    import json
+
+    from bvhlab.cli import main
+
+    j = tmp_path / "m.json"
+    args = ["compare", "spiky:120", "--metrics", "--size", "2", "--backends", "--html", ""]
+    args += ["--builders", "lbvh", "naive", "--epo-backend", "numpy", "--json", str(j)]
+    assert main(args) == 0
+    rows = json.loads(j.read_text())["rows"]
+    assert [r["setting"] for r in rows] == ["naive", "lbvh"]
+    assert {r["epo_backend"] for r in rows} == {"numpy"}
+    assert not any(k.startswith("ns_") for k in rows[0])  # nothing timed
+    assert main(["compare", "spiky:120", "--metrics", "--builders", "bvh9", "--html", ""]) != 0

@@ -16,6 +16,10 @@ normalised count cost, a marker per builder, the fit line, r in the legend.
 
 Runs like :mod:`bvhlab.lab.compare`: the untimed work (builds, metrics, counters) one job a
 cell through joblib (``n_jobs`` workers), then the timings one cell at a time in this process.
+Every layout of a (mesh, builder) is collapsed from one binary build; EPO is computed by the
+warp kernel on the CPU by default (:data:`EPO_BACKENDS`). Runs made apart (a large mesh beside
+the small ones, say) become one study with :func:`combine`
+(``python -m bvhlab.lab.metric_study A.json B.json --json J --html H``).
 """
 
 from __future__ import annotations
@@ -60,13 +64,20 @@ TIMING_REPEATS = 3
 
 @dataclass(frozen=True)
 class Setting:
-    """A builder with its options (one tree per mesh)."""
+    """A builder with its options (one tree per mesh); ``max_triangles``: skipped on larger
+    meshes (a build too slow for the study there)."""
 
     label: str
     method: str
     bins: int | None = None
     optimize: bool = False
+    max_triangles: int | None = None
 
+
+#: Meshes above this many triangles skip SBVH and the reinsertion optimiser: their numpy
+#: builds take many minutes there (SBVH's per-node spatial bins, reinsertion's rounds over
+#: every node), longer than the rest of a mesh's cells together.
+LARGE_MESH = 200_000
 
 #: Every builder of the study: the article builders, binned 4 to 32 bins, SBVH, the reinsertion
 #: optimiser on binned 8, LBVH and PLOC.
@@ -74,11 +85,30 @@ SETTINGS = (
     Setting("naive", "naive"),
     Setting("sah (full sweep)", "sah"),
     *(Setting(f"binned {b}", "binned", b) for b in (4, 8, 16, 32)),
-    Setting("sbvh", "sbvh"),
-    Setting("binned 8 + reinsertion", "binned", 8, optimize=True),
+    Setting("sbvh", "sbvh", max_triangles=LARGE_MESH),
+    Setting("binned 8 + reinsertion", "binned", 8, optimize=True, max_triangles=LARGE_MESH),
     Setting("lbvh", "lbvh"),
     Setting("ploc", "ploc"),
 )
+
+
+def settings_named(labels: Sequence[str] | None) -> tuple[Setting, ...]:
+    """The :data:`SETTINGS` of these labels, in the study's order (None: all of them)."""
+    if labels is None:
+        return SETTINGS
+    known = {s.label: s for s in SETTINGS}
+    unknown = [label for label in labels if label not in known]
+    if unknown:
+        raise ValueError(
+            f"unknown builder {unknown[0]!r}; choose from {', '.join(map(repr, known))}"
+        )
+    return tuple(s for s in SETTINGS if s.label in set(labels))
+
+
+#: Where the EPO areas are computed: the warp kernel on the CPU (:mod:`bvhlab.kernels.metrics`,
+#: the same areas as the numpy reference, orders of magnitude sooner on large trees), or
+#: ``"numpy"`` (:func:`bvhlab.metrics.epo_areas`).
+EPO_BACKENDS = ("warp-cpu", "warp-cuda", "numpy")
 
 
 @functools.lru_cache(maxsize=16)
@@ -96,29 +126,50 @@ def ray_sets(mesh, size: int) -> dict[str, Rays]:
 
 @functools.lru_cache(maxsize=512)
 def _cached_tree(name: str, setting: Setting, layout: str):
-    """Trees are deterministic: with ``n_jobs=1`` the timed pass reuses the untimed pass's."""
-    return _tree(_mesh(name), setting, layout)
+    """Trees are deterministic: with ``n_jobs=1`` the timed pass reuses the untimed pass's, and
+    every layout collapses the one binary build."""
+    if layout == "bvh2":
+        return _binary_tree(_mesh(name), setting)
+    return wide.collapse(_cached_tree(name, setting, "bvh2"), layout)
 
 
-def _tree(mesh, setting: Setting, layout: str):
+def _binary_tree(mesh, setting: Setting):
     params = {} if setting.bins is None else {"bins": setting.bins}
     if setting.optimize:
         params["optimize"] = True
-    tree = build_bvh(mesh, setting.method, **params)
-    return tree if layout == "bvh2" else wide.collapse(tree, layout)
+    return build_bvh(mesh, setting.method, **params)
 
 
-def untimed_cell(name: str, setting: Setting, layout: str, size: int) -> dict | None:
+def _epo_areas(tree, backend: str) -> np.ndarray:
+    if backend == "numpy":
+        return metrics.epo_areas(tree)
+    from bvhlab.backends import warp_metrics
+
+    return warp_metrics.epo_areas(tree, backend=backend)
+
+
+def untimed_cell(
+    name: str, setting: Setting, layout: str, size: int, epo_backend: str = "warp-cpu"
+) -> dict | None:
     """Metrics and counters of one (mesh, setting, layout); None where the layout cannot hold
-    the tree (a wide collapse of a tree with spatial splits)."""
+    the tree (a wide collapse of a tree with spatial splits) or the mesh is over the setting's
+    ``max_triangles``."""
     mesh = _mesh(name)
+    if setting.max_triangles is not None and len(mesh) > setting.max_triangles:
+        log.warning(
+            "%s, %s: skipped (%d triangles, more than its %d)",
+            name, setting.label, len(mesh), setting.max_triangles,
+        )  # fmt: skip
+        return None
     try:
         tree = _cached_tree(name, setting, layout)
     except (ValueError, AssertionError) as err:
         log.warning("%s, %s, %s: skipped (%s)", name, setting.label, layout, err)
         return None
     start = time.perf_counter()
-    values = metrics.tree_metrics(tree, ray_sets(mesh, size))
+    areas = _epo_areas(tree, epo_backend)
+    epo_seconds = time.perf_counter() - start
+    values = metrics.tree_metrics(tree, ray_sets(mesh, size), areas=areas)
     return {
         "mesh": mesh.name,
         "source": name,
@@ -127,6 +178,8 @@ def untimed_cell(name: str, setting: Setting, layout: str, size: int) -> dict | 
         "triangles": len(mesh),
         **values,
         "metrics_seconds": time.perf_counter() - start,
+        "epo_seconds": epo_seconds,
+        "epo_backend": epo_backend,
         "cell_host": socket.gethostname(),
     }
 
@@ -164,6 +217,7 @@ def run(
     timings: bool = True,
     settings: Sequence[Setting] | None = None,
     progress: bool = True,
+    epo_backend: str = "warp-cpu",
 ) -> dict:
     """The study on ``meshes``; returns ``{"rows", "correlations", "best"}`` (also the JSON).
 
@@ -184,6 +238,8 @@ def run(
         Time each cell (else only the count costs are measured).
     settings : list of Setting, optional
         The trees (default :data:`SETTINGS`).
+    epo_backend : str
+        One of :data:`EPO_BACKENDS`: where the EPO areas are computed.
     """
     from joblib import Parallel, delayed
 
@@ -194,10 +250,12 @@ def run(
         if layout not in wide.LAYOUTS:
             raise ValueError(f"unknown layout {layout!r}; choose from {', '.join(wide.LAYOUTS)}")
     backends = tuple(backends) if timings else ()
+    if epo_backend not in EPO_BACKENDS:
+        raise ValueError(f"epo_backend must be one of {EPO_BACKENDS}, got {epo_backend!r}")
     _cached_tree.cache_clear()
     settings = SETTINGS if settings is None else tuple(settings)
     cells = [(m, s, lay) for m in meshes for s in settings for lay in layouts]
-    jobs = [delayed(untimed_cell)(m, s, lay, size) for m, s, lay in cells]
+    jobs = [delayed(untimed_cell)(m, s, lay, size, epo_backend) for m, s, lay in cells]
     runner = Parallel(n_jobs=n_jobs, return_as="generator")
     untimed = list(tqdm(runner(jobs), total=len(jobs), desc="metrics", disable=not progress))
     rows = []
@@ -208,6 +266,14 @@ def run(
             row.update(timed_cell(m, s, lay, size, backends))
         rows.append({**row, "host": socket.gethostname()})
     _cached_tree.cache_clear()
+    return summarise(rows, backends, json_path=json_path, html_path=html_path)
+
+
+def summarise(rows: Sequence[dict], backends: Sequence[str] = (), *, json_path=None,
+              html_path=None) -> dict:  # fmt: skip
+    """``{"rows", "correlations", "best"}`` of finished rows (written to ``json_path`` and
+    ``html_path`` when given): the correlations with the count cost and each backend's time."""
+    rows = list(rows)
     targets = ["cost"] + [f"ns_{b}" for b in backends]
     table = correlations(rows, targets)
     result = {"rows": rows, "correlations": table, "best": best_metrics(table)}
@@ -216,6 +282,52 @@ def run(
     if html_path:
         write_text(html_path, report_page(result))
     return result
+
+
+def combine(paths: Sequence[str | os.PathLike], *, json_path=None, html_path=None) -> dict:
+    """One study of the rows of several earlier runs' JSON files (meshes run apart, say a large
+    one beside the small ones): the rows concatenated, the correlations computed afresh over
+    all of them, with the timed backends every file has."""
+    rows, backends = [], None
+    for path in paths:
+        with open(path, encoding="utf-8") as f:
+            found = json.load(f)["rows"]
+        rows += found
+        timed = {k[3 : -len("_primary")] for r in found for k in r
+                 if k.startswith("ns_") and k.endswith("_primary")}  # fmt: skip
+        backends = timed if backends is None else backends & timed
+    return summarise(rows, sorted(backends or ()), json_path=json_path, html_path=html_path)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m bvhlab.lab.metric_study A.json B.json --json J --html H``: :func:`combine`,
+    printing the table and the best metric as ``bvhlab compare --metrics`` does."""
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m bvhlab.lab.metric_study", description=combine.__doc__
+    )
+    p.add_argument("inputs", nargs="+", help="JSON files of bvhlab compare --metrics")
+    p.add_argument("--json", default=None)
+    p.add_argument("--html", default=None)
+    args = p.parse_args(argv)
+    result = combine(args.inputs, json_path=args.json, html_path=args.html)
+    rows = result["rows"]
+    print(format_table(result["correlations"]))
+    for key, metric in result["best"].items():
+        print(f"best predictor of {key}: {metric}")
+    for layout in dict.fromkeys(r["layout"] for r in rows):
+        print(f"\n{layout} trees only:")
+        print(format_table(correlations([r for r in rows if r["layout"] == layout])))
+    for ray_set, tally in disagreements(rows).items():
+        print(
+            f"{ray_set} rays: {tally['pairs']} pairs of trees that SAH and EPO order oppositely;"
+            f" the count cost sides with SAH in {tally['sah']}, with EPO in {tally['epo']}"
+        )
+    print("\nsbvh against binned 8 (binary trees): relative change")
+    for c in changes(rows):
+        print("  " + " ".join(f"{k} {v:+.1%}" if k != "mesh" else v for k, v in c.items()))
+    return 0
 
 
 def _metric_key(metric: str, ray_set: str) -> str:
@@ -293,6 +405,48 @@ def format_table(table: Sequence[dict]) -> str:
             f"{r['slope']:7.3f}"
         )
     return "\n".join(lines)
+
+
+def disagreements(rows: Sequence[dict], first: str = "sah", second: str = "epo") -> dict:
+    """Pairs of trees of one (mesh, layout) that two metrics order oppositely, and which metric
+    the measured count cost sides with: ``{ray set: {"pairs", first, second}}``.
+
+    The paper's question in numbers: where EPO and SAH disagree about which of two trees is
+    better, is EPO the one the traversal agrees with? Pairs whose count costs are equal count
+    for neither.
+    """
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["mesh"], r["layout"]), []).append(r)
+    out = {}
+    for ray_set in RAY_SETS:
+        tally = {"pairs": 0, first: 0, second: 0}
+        for group in groups.values():
+            x = np.array([r[_metric_key(first, ray_set)] for r in group], np.float64)
+            y = np.array([r[_metric_key(second, ray_set)] for r in group], np.float64)
+            c = np.array([r[f"cost_{ray_set}"] for r in group], np.float64)
+            i, j = np.triu_indices(len(group), 1)
+            dx, dy, dc = x[i] - x[j], y[i] - y[j], c[i] - c[j]
+            opposite = (dx * dy < 0) & (dc != 0)
+            tally["pairs"] += int(opposite.sum())
+            tally[first] += int((opposite & (dx * dc > 0)).sum())
+            tally[second] += int((opposite & (dy * dc > 0)).sum())
+        out[ray_set] = tally
+    return out
+
+
+def changes(rows: Sequence[dict], setting: str = "sbvh", against: str = "binned 8") -> list[dict]:
+    """Per mesh (binary trees): the relative change of SAH, EPO and each ray set's count cost
+    from the ``against`` tree to the ``setting`` tree (``0.05`` is 5% more)."""
+    keys = ["sah", "epo", *(f"cost_{s}" for s in RAY_SETS)]
+    found = {(r["mesh"], r["setting"]): r for r in rows if r["layout"] == "bvh2"}
+    out = []
+    for mesh in dict.fromkeys(r["mesh"] for r in rows):
+        a, b = found.get((mesh, against)), found.get((mesh, setting))
+        if a is None or b is None:
+            continue
+        out.append({"mesh": mesh, **{k: (b[k] / a[k] - 1.0) if a[k] else 0.0 for k in keys}})
+    return out
 
 
 def format_rows(rows: Sequence[dict]) -> str:
@@ -426,3 +580,7 @@ figure svg{{max-width:100%;height:auto}} figcaption{{max-width:44em;font-size:90
 {row_body}</table>
 </body></html>
 """
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
