@@ -1,0 +1,418 @@
+"""warp kernels over the two-box layout of :mod:`bvhlab.twobox`: closest hit and any hit.
+
+The binary tree of :mod:`bvhlab.kernels.traverse`, stored the way Aila and Laine store it for
+GPUs ("Understanding the Efficiency of Ray Traversal on GPUs", HPG 2009; tinybvh's ``BVH_GPU``):
+a 64-byte :class:`TwoBoxNode` per *interior* node holds the boxes of both its children, each
+with a reference (a node, or a leaf's first triangle and count). One visit is one fetch: both
+child boxes are tested, the ray goes on to the near one and pushes only the far one; a leaf is
+never fetched as a node, its triangles are read straight from the reference.
+
+The steps, their order and their arithmetic are those of ``traverse_one`` and so of the numpy
+reference (:mod:`bvhlab.traverse`): the root box first; at an interior node both children are
+slab-tested against the closest hit so far (Ize's ``far_scale`` included), the near (or left)
+one that is hit is next, the other one pushed; a leaf's triangles are tested in slot order and
+a hit replaces the best so far by ``improves``. So the hits are the same bit for bit, and the
+counters count the same nodes (a leaf reached counts as a visit, as in the 32-byte layout).
+
+What differs is the cost of a step:
+
+* one 64-byte read per interior node (the 32-byte layout reads the node, then both children);
+* the triangles in leaf order in the record the test reads (:class:`TriEdges`, vertex 0 and
+  the two edges, for Möller–Trumbore; the three corners, :class:`TriCorners`, for the
+  watertight test): 36 bytes, no centroid;
+* the test is chosen at compile time (one kernel per test, ``wp.static``), and everything that
+  depends only on the ray (the reciprocal direction, each slab's near plane, the watertight
+  test's axes and shear) is computed once per ray, not once per box or per leaf;
+* the stack holds (reference, count) pairs, so a popped leaf is tested without a fetch.
+
+The constants and the box test's semantics come from :mod:`bvhlab.kernels.traverse`. One source
+serves CPU and CUDA.
+"""
+
+import warp as wp
+
+from bvhlab.kernels.traverse import MISS, NO_HIT, STACK_SIZE, Hit, hit_record
+
+wp.set_module_options({"enable_backward": False, "optimization_level": 3})
+
+
+@wp.struct
+class TwoBoxNode:
+    """``bvhlab.twobox.TWOBOX_DTYPE``: 64 bytes, the two children of one interior node.
+
+    ``*_ref`` is a node index when ``*_count`` is 0, else the leaf's first triangle slot."""
+
+    left_min: wp.vec3
+    left_ref: wp.int32
+    left_max: wp.vec3
+    left_count: wp.int32
+    right_min: wp.vec3
+    right_ref: wp.int32
+    right_max: wp.vec3
+    right_count: wp.int32
+
+
+@wp.struct
+class TriEdges:
+    """Möller–Trumbore's record: vertex 0 and the edges ``v1 - v0``, ``v2 - v0`` (float32, as
+    the 32-byte layout's kernel computes them)."""
+
+    vertex0: wp.vec3
+    edge1: wp.vec3
+    edge2: wp.vec3
+
+
+@wp.struct
+class TriCorners:
+    """The watertight test's record: the three corners."""
+
+    vertex0: wp.vec3
+    vertex1: wp.vec3
+    vertex2: wp.vec3
+
+
+@wp.func
+def pick(v: wp.vec3, k: int):
+    """``v[k]`` for a ``k`` fixed per ray, as selects (no indexed load through memory)."""
+    return wp.where(k == 0, v[0], wp.where(k == 1, v[1], v[2]))
+
+
+@wp.func
+def enter_box(
+    origin: wp.vec3,
+    inv_direction: wp.vec3,
+    negative: wp.vec3i,
+    box_min: wp.vec3,
+    box_max: wp.vec3,
+    far_scale: float,
+    t_min: float,
+    t_best_far: float,
+):
+    """``traverse.intersect_box`` with the near planes chosen by the ray's signs (``negative``,
+    fixed per ray) and ``t_best * far_scale`` computed once per visit (``t_best_far``): entry
+    distance or NO_HIT, the same arithmetic."""
+    t_near = -NO_HIT
+    t_far = NO_HIT
+    for k in range(3):  # the three slabs (unrolled)
+        near_plane = wp.where(negative[k] != 0, box_max[k], box_min[k])
+        far_plane = wp.where(negative[k] != 0, box_min[k], box_max[k])
+        t = (near_plane - origin[k]) * inv_direction[k]
+        if t > t_near:
+            t_near = t
+        t = (far_plane - origin[k]) * inv_direction[k]
+        if t < t_far:
+            t_far = t
+    t_far = t_far * far_scale
+    if t_far >= t_near and t_near <= t_best_far and t_far >= t_min:
+        return t_near
+    return NO_HIT
+
+
+def make_closest_hit(WATERTIGHT: bool):
+    """The kernel for one triangle test (a Python constant: the other test is not compiled in)."""
+    Tri = TriCorners if WATERTIGHT else TriEdges
+
+    @wp.func
+    def leaf_watertight(
+        tris: wp.array(dtype=Tri),
+        first: int,
+        count: int,
+        origin: wp.vec3,
+        kx: int,
+        ky: int,
+        kz: int,
+        dz: float,
+        sx: float,
+        sy: float,
+        t_min: float,
+        t_best: float,
+        found: int,
+    ):
+        """``traverse.test_leaf`` with ``intersect_triangle_watertight``: (t, u, v, slot)."""
+        best_u = float(0.0)
+        best_v = float(0.0)
+        best_slot = int(-1)
+        zero = wp.float64(0.0)
+        for slot in range(first, first + count):
+            tri = tris[slot]
+            ra = tri.vertex0 - origin
+            rb = tri.vertex1 - origin
+            rc = tri.vertex2 - origin
+            ra_z = pick(ra, kz)
+            rb_z = pick(rb, kz)
+            rc_z = pick(rc, kz)
+            ax = wp.float64(pick(ra, kx) - sx * ra_z)
+            ay = wp.float64(pick(ra, ky) - sy * ra_z)
+            bx = wp.float64(pick(rb, kx) - sx * rb_z)
+            by = wp.float64(pick(rb, ky) - sy * rb_z)
+            cx = wp.float64(pick(rc, kx) - sx * rc_z)
+            cy = wp.float64(pick(rc, ky) - sy * rc_z)
+            U = cx * by - cy * bx
+            V = ax * cy - ay * cx
+            W = bx * ay - by * ax
+            if (U < zero or V < zero or W < zero) and (U > zero or V > zero or W > zero):
+                continue
+            det = U + V + W
+            if det == zero:
+                continue
+            za = wp.float64(ra_z / dz)
+            zb = wp.float64(rb_z / dz)
+            zc = wp.float64(rc_z / dz)
+            t = wp.float32((U * za + V * zb + W * zc) / det)
+            if not (t >= t_min):
+                continue
+            if t < t_best or (found == 0 and t <= t_best):  # improves (t is finite here)
+                t_best = t
+                best_u = wp.float32(V / det)
+                best_v = wp.float32(W / det)
+                best_slot = slot
+                found = 1
+        return t_best, best_u, best_v, best_slot
+
+    @wp.func
+    def leaf_moller(
+        tris: wp.array(dtype=Tri),
+        first: int,
+        count: int,
+        origin: wp.vec3,
+        direction: wp.vec3,
+        t_min: float,
+        det_epsilon: float,
+        two_sided: int,
+        t_best: float,
+        found: int,
+    ):
+        """``traverse.test_leaf`` with ``intersect_triangle`` on precomputed edges: the same
+        products in the same order; a test stops at the first bound it fails."""
+        best_u = float(0.0)
+        best_v = float(0.0)
+        best_slot = int(-1)
+        for slot in range(first, first + count):
+            tri = tris[slot]
+            edge1 = tri.edge1
+            edge2 = tri.edge2
+            h = wp.cross(direction, edge2)
+            det = wp.dot(edge1, h)
+            if two_sided != 0:
+                if (det > -det_epsilon and det < det_epsilon) or det == 0.0:
+                    continue
+            elif wp.abs(det) < det_epsilon or det == 0.0:
+                continue
+            f = 1.0 / det
+            s = origin - tri.vertex0
+            u = f * wp.dot(s, h)
+            if u < 0.0 or u > 1.0:
+                continue
+            q = wp.cross(s, edge1)
+            v = f * wp.dot(direction, q)
+            if v < 0.0 or u + v > 1.0:
+                continue
+            t = f * wp.dot(edge2, q)
+            if not (t >= t_min):
+                continue
+            if t < NO_HIT and (t < t_best or (found == 0 and t <= t_best)):  # improves
+                t_best = t
+                best_u = u
+                best_v = v
+                best_slot = slot
+                found = 1
+        return t_best, best_u, best_v, best_slot
+
+    @wp.kernel
+    def closest_hit(
+        nodes: wp.array(dtype=TwoBoxNode),
+        tris: wp.array(dtype=Tri),
+        tri_index: wp.array(dtype=wp.uint32),
+        root_min: wp.vec3,
+        root_max: wp.vec3,
+        root_ref: int,
+        root_count: int,
+        origins: wp.array(dtype=wp.vec3),
+        directions: wp.array(dtype=wp.vec3),
+        t_mins: wp.array(dtype=float),
+        t_maxs: wp.array(dtype=float),
+        det_epsilon: float,
+        far_scale: float,
+        two_sided: int,
+        min_start: float,
+        near_first: int,
+        any_hit: int,
+        counters: int,
+        hits: wp.array(dtype=Hit),
+        visited: wp.array(dtype=wp.int32),
+        tested: wp.array(dtype=wp.int32),
+        overflow: wp.array(dtype=wp.int32),
+    ):
+        """One thread per ray over ``max(t_min, min_start) <= t <= t_max``; writes the 16-byte
+        hit record (inst_prim = ``tri_index[slot]``, or MISS) and, with ``counters``, the nodes
+        visited and triangles tested."""
+        i = wp.tid()
+        origin = origins[i]
+        direction = directions[i]
+        t_min = wp.max(t_mins[i], min_start)
+        t_best = t_maxs[i]
+        # ray constants: the reciprocal direction and the slab signs ...
+        inv_direction = wp.vec3(1.0 / direction[0], 1.0 / direction[1], 1.0 / direction[2])
+        negative = wp.vec3i(
+            int(inv_direction[0] < 0.0), int(inv_direction[1] < 0.0), int(inv_direction[2] < 0.0)
+        )
+        # ... and the watertight test's frame: kz the dominant axis, kx and ky keep the winding
+        kz = int(0)
+        if wp.abs(direction[1]) > wp.abs(direction[kz]):
+            kz = 1
+        if wp.abs(direction[2]) > wp.abs(direction[kz]):
+            kz = 2
+        kx = (kz + 1) % 3
+        ky = (kx + 1) % 3
+        if pick(direction, kz) < 0.0:
+            swap = kx
+            kx = ky
+            ky = swap
+        dz = pick(direction, kz)
+        sx = pick(direction, kx) / dz
+        sy = pick(direction, ky) / dz
+
+        hit_u = float(0.0)
+        hit_v = float(0.0)
+        hit_slot = int(-1)
+        n_visited = int(0)
+        n_tested = int(0)
+        stack_ref = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+        stack_count = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+        depth = int(0)
+
+        ref = int(-1)  # the next node (count 0) or leaf (count > 0); -1: done
+        count = int(0)
+        if (
+            enter_box(
+                origin,
+                inv_direction,
+                negative,
+                root_min,
+                root_max,
+                far_scale,
+                t_min,
+                t_best * far_scale,
+            )
+            < NO_HIT
+        ):
+            ref = root_ref
+            count = root_count
+        while ref >= 0:  # a loop over traversal steps
+            n_visited += 1
+            if count > 0:
+                # a leaf: its triangles, in slot order; then pop
+                n_tested += count
+                slot = int(-1)
+                t = float(0.0)
+                u = float(0.0)
+                v = float(0.0)
+                if wp.static(WATERTIGHT):
+                    t, u, v, slot = leaf_watertight(
+                        tris,
+                        ref,
+                        count,
+                        origin,
+                        kx,
+                        ky,
+                        kz,
+                        dz,
+                        sx,
+                        sy,
+                        t_min,
+                        t_best,
+                        int(hit_slot >= 0),
+                    )
+                else:
+                    t, u, v, slot = leaf_moller(
+                        tris,
+                        ref,
+                        count,
+                        origin,
+                        direction,
+                        t_min,
+                        det_epsilon,
+                        two_sided,
+                        t_best,
+                        int(hit_slot >= 0),
+                    )
+                if slot >= 0:
+                    t_best = t
+                    hit_u = u
+                    hit_v = v
+                    hit_slot = slot
+                    if any_hit != 0:  # a ray with a hit is done
+                        break
+                if depth == 0:
+                    break
+                depth -= 1
+                ref = stack_ref[depth]
+                count = stack_count[depth]
+                continue
+            # an interior node: one fetch, both child boxes
+            node = nodes[ref]
+            t_best_far = t_best * far_scale
+            d0 = enter_box(
+                origin,
+                inv_direction,
+                negative,
+                node.left_min,
+                node.left_max,
+                far_scale,
+                t_min,
+                t_best_far,
+            )
+            d1 = enter_box(
+                origin,
+                inv_direction,
+                negative,
+                node.right_min,
+                node.right_max,
+                far_scale,
+                t_min,
+                t_best_far,
+            )
+            if d0 < NO_HIT:
+                if d1 < NO_HIT:
+                    # both: the near (or left) one next, the other pushed
+                    far_ref = node.right_ref
+                    far_count = node.right_count
+                    ref = node.left_ref
+                    count = node.left_count
+                    if near_first != 0 and d1 < d0:
+                        far_ref = node.left_ref
+                        far_count = node.left_count
+                        ref = node.right_ref
+                        count = node.right_count
+                    if depth < STACK_SIZE:
+                        stack_ref[depth] = far_ref
+                        stack_count[depth] = far_count
+                        depth += 1
+                    else:
+                        wp.atomic_add(overflow, 0, 1)
+                else:
+                    ref = node.left_ref
+                    count = node.left_count
+            elif d1 < NO_HIT:
+                ref = node.right_ref
+                count = node.right_count
+            elif depth == 0:
+                ref = -1
+            else:
+                depth -= 1
+                ref = stack_ref[depth]
+                count = stack_count[depth]
+        prim = MISS
+        if hit_slot >= 0:
+            prim = tri_index[hit_slot]
+        hits[i] = hit_record(hit_slot >= 0, t_best, hit_u, hit_v, prim)
+        if counters != 0:
+            visited[i] = n_visited
+            tested[i] = n_tested
+
+    return closest_hit
+
+
+#: The kernel with the watertight test, and the one with Möller–Trumbore.
+closest_hit_watertight = make_closest_hit(True)
+closest_hit_moller = make_closest_hit(False)
