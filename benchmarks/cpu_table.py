@@ -20,8 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bvhlab import oracle, wide
+from bvhlab import oracle, twobox, wide
 from bvhlab.backends.warp_trace import Launch
+from bvhlab.backends.warp_twobox import TwoBoxLaunch
 from bvhlab.backends.warp_wide import WideLaunch
 from bvhlab.builders import build_bvh
 from bvhlab.core.loaders import load
@@ -42,6 +43,14 @@ def engines(mesh, tree):
             if layout == "bvh2":
                 launch = Launch(
                     tree, rays, backend="warp-cpu", intersection=intersection, counters=counters
+                )
+            elif layout == "twobox":
+                launch = TwoBoxLaunch(
+                    twobox.from_bvh(tree),
+                    rays,
+                    backend="warp-cpu",
+                    intersection=intersection,
+                    counters=counters,
                 )
             else:
                 launch = WideLaunch(
@@ -72,8 +81,9 @@ def engines(mesh, tree):
         rows.append(("embreex", peer(peers.embree(mesh))))
     except peers.Unavailable as err:
         print(f"  (skipped embreex: {err})")
-    for intersection in ("watertight-conservative", "mt"):
-        rows.append((f"bvhlab bvh2 {intersection}", ours("bvh2", intersection)))
+    for layout in ("bvh2", "twobox"):
+        for intersection in ("watertight-conservative", "mt"):
+            rows.append((f"bvhlab {layout} {intersection}", ours(layout, intersection)))
     for layout in ("bvh4", "bvh8", "cwbvh"):
         rows.append(
             (f"bvhlab {layout} watertight-conservative", ours(layout, "watertight-conservative"))

@@ -90,22 +90,20 @@ def enter_box(
 ):
     """``traverse.intersect_box`` with the near planes chosen by the ray's signs (``negative``,
     fixed per ray) and ``t_best * far_scale`` computed once per visit (``t_best_far``): entry
-    distance or NO_HIT, the same arithmetic."""
+    distance or NO_HIT, the same arithmetic. Both planes' distances are computed and the near
+    one selected (the same values as selecting the plane first), without branches."""
+    t_lo = wp.cw_mul(box_min - origin, inv_direction)
+    t_hi = wp.cw_mul(box_max - origin, inv_direction)
     t_near = -NO_HIT
     t_far = NO_HIT
-    for k in range(3):  # the three slabs (unrolled)
-        near_plane = wp.where(negative[k] != 0, box_max[k], box_min[k])
-        far_plane = wp.where(negative[k] != 0, box_min[k], box_max[k])
-        t = (near_plane - origin[k]) * inv_direction[k]
-        if t > t_near:
-            t_near = t
-        t = (far_plane - origin[k]) * inv_direction[k]
-        if t < t_far:
-            t_far = t
+    for k in range(3):  # the three slabs (unrolled); ``t > t_near`` skips a NaN
+        near = wp.where(negative[k] != 0, t_hi[k], t_lo[k])
+        far = wp.where(negative[k] != 0, t_lo[k], t_hi[k])
+        t_near = wp.where(near > t_near, near, t_near)
+        t_far = wp.where(far < t_far, far, t_far)
     t_far = t_far * far_scale
-    if t_far >= t_near and t_near <= t_best_far and t_far >= t_min:
-        return t_near
-    return NO_HIT
+    ok = int(t_far >= t_near) & int(t_near <= t_best_far) & int(t_far >= t_min)
+    return wp.where(ok != 0, t_near, NO_HIT)
 
 
 def make_closest_hit(WATERTIGHT: bool):
@@ -201,14 +199,11 @@ def make_closest_hit(WATERTIGHT: bool):
             f = 1.0 / det
             s = origin - tri.vertex0
             u = f * wp.dot(s, h)
-            if u < 0.0 or u > 1.0:
-                continue
             q = wp.cross(s, edge1)
             v = f * wp.dot(direction, q)
-            if v < 0.0 or u + v > 1.0:
-                continue
             t = f * wp.dot(edge2, q)
-            if not (t >= t_min):
+            miss = int(u < 0.0) | int(u > 1.0) | int(v < 0.0) | int(u + v > 1.0)
+            if miss != 0 or not (t >= t_min):
                 continue
             if t < NO_HIT and (t < t_best or (found == 0 and t <= t_best)):  # improves
                 t_best = t
@@ -265,9 +260,9 @@ def make_closest_hit(WATERTIGHT: bool):
         kx = (kz + 1) % 3
         ky = (kx + 1) % 3
         if pick(direction, kz) < 0.0:
-            swap = kx
+            kx_was = kx
             kx = ky
-            ky = swap
+            ky = kx_was
         dz = pick(direction, kz)
         sx = pick(direction, kx) / dz
         sy = pick(direction, ky) / dz
