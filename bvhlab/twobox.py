@@ -123,14 +123,28 @@ def _convert(bvh: BVH) -> tuple[np.ndarray, int, int]:
     count = src["tri_count"].astype(np.int64)
     first = src["left_first"].astype(np.int64)
     # the interior nodes reached from the root, a level at a time (the tree is checked)
-    interior = np.zeros(n, bool)
+    levels = []
     level = np.array([ROOT], np.int64)
     while len(level):  # a loop over tree levels
         parents = level[count[level] == 0]
-        interior[parents] = True
+        if len(parents):
+            levels.append(parents)
         level = np.concatenate([first[parents], first[parents] + 1])
-    rank = np.cumsum(interior) - 1  # two-box index of each interior node
+    interior = np.zeros(n, bool)
+    # interior nodes in each subtree, bottom-up ...
+    size = np.zeros(n, np.int64)
+    for parents in reversed(levels):  # a loop over tree levels
+        interior[parents] = True
+        size[parents] = 1 + size[first[parents]] + size[first[parents] + 1]
+    # ... then depth-first order, top-down: a node, its left subtree, its right subtree, so the
+    # left child's node is the next record (the cache line after its parent's)
+    rank = np.zeros(n, np.int64)
+    for parents in levels:  # a loop over tree levels
+        left, right = first[parents], first[parents] + 1
+        rank[left] = rank[parents] + 1
+        rank[right] = rank[parents] + 1 + size[left]
     parents = np.flatnonzero(interior)
+    parents = parents[np.argsort(rank[parents])]
     out = np.zeros(len(parents), TWOBOX_DTYPE)
     for side, child in (("left", first[parents]), ("right", first[parents] + 1)):
         out[f"{side}_min"] = src["aabb_min"][child]
