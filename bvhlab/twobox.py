@@ -34,7 +34,7 @@ import numpy as np
 from bvhlab import traverse
 from bvhlab.core.bvh import BVH, ROOT, ensure_checked
 from bvhlab.core.intersection import TraceOptions, options_from
-from bvhlab.core.mesh import frozen
+from bvhlab.core.mesh import frozen, is_frozen
 from bvhlab.core.rays import Hits, Rays
 
 #: The 64-byte node: the left child's box and reference, then the right child's.
@@ -69,16 +69,27 @@ class TwoBoxBVH:
         The root as a reference: a node index (count 0) or a leaf's slots.
     """
 
-    def __init__(self, bvh: BVH, nodes: np.ndarray, root_ref: int, root_count: int):
-        self.bvh = bvh
-        self.nodes = frozen(np.asarray(nodes), copy=False)
-        self.root_box = frozen(
-            np.stack([bvh.nodes["aabb_min"][ROOT], bvh.nodes["aabb_max"][ROOT]]).astype(np.float32),
-            copy=False,
+    def __init__(
+        self, bvh: BVH, nodes: np.ndarray, root_ref: int, root_count: int, *, _built_here=False
+    ):
+        if not isinstance(bvh, BVH):
+            raise ValueError(f"bvh must be a bvhlab BVH, got {type(bvh).__name__}")
+        state = self.__dict__
+        state["bvh"] = bvh
+        state["nodes"] = frozen(np.asarray(nodes), copy=not _built_here)
+        root = np.stack([bvh.nodes["aabb_min"][ROOT], bvh.nodes["aabb_max"][ROOT]])
+        state["root_box"] = frozen(root.astype(np.float32), copy=False)
+        state["root_ref"] = int(root_ref)
+        state["root_count"] = int(root_count)
+        state["_version"] = bvh.version
+        # from_bvh's trees need no check; any other is checked once, before its first launch
+        state["_checked"] = bool(_built_here)
+
+    def __setattr__(self, key, value):
+        raise AttributeError(
+            f"TwoBoxBVH.{key} is read-only: caches of this tree depend on it; make a new one "
+            "(bvhlab.twobox.from_bvh)"
         )
-        self.root_ref = int(root_ref)
-        self.root_count = int(root_count)
-        self._version = bvh.version
 
     @property
     def version(self) -> int:
@@ -169,7 +180,7 @@ def from_bvh(bvh: BVH) -> TwoBoxBVH:
     cached = _layouts.get(bvh)
     if cached is not None and cached[0] == bvh.version:
         return cached[1]
-    two = TwoBoxBVH(bvh, *_convert(bvh))
+    two = TwoBoxBVH(bvh, *_convert(bvh), _built_here=True)
     _layouts[bvh] = (bvh.version, two)
     return two
 
@@ -195,13 +206,26 @@ def check_structure(two: TwoBoxBVH) -> None:
         raise ValueError(
             f"nodes must be {nodes.shape[0]} TWOBOX_DTYPE records, got {got.shape} {got.dtype}"
         )
-    for name in TWOBOX_DTYPE.names:
+    for name in TWOBOX_DTYPE.names if len(got) else ():
         a, b = got[name].reshape(len(got), -1), nodes[name].reshape(len(nodes), -1)
         bad = ~((a == b) | (np.isnan(a) & np.isnan(b)) if a.dtype.kind == "f" else a == b)
         bad = bad.any(axis=1)
         if bad.any():
             k = int(np.flatnonzero(bad)[0])
             raise ValueError(f"node {k}: {name} is not its binary tree's")
+
+
+def ensure_twobox_checked(two: TwoBoxBVH) -> None:
+    """Make sure ``two`` is safe to launch: free for trees from :func:`from_bvh` and trees
+    already checked, else :func:`check_structure` (once)."""
+    if not isinstance(two, TwoBoxBVH):
+        raise ValueError(f"expected a TwoBoxBVH (twobox.from_bvh), got {type(two).__name__}")
+    ensure_checked(two.bvh)
+    state = two.__dict__
+    if state.get("_checked") and is_frozen(state.get("nodes")) and two.version == two.bvh.version:
+        return
+    check_structure(two)
+    state["_checked"] = True
 
 
 def intersect(

@@ -77,36 +77,47 @@ def pick(v: wp.vec3, k: int):
     return wp.where(k == 0, v[0], wp.where(k == 1, v[1], v[2]))
 
 
-@wp.func
-def enter_box(
-    origin: wp.vec3,
-    inv_direction: wp.vec3,
-    negative: wp.vec3i,
-    box_min: wp.vec3,
-    box_max: wp.vec3,
-    far_scale: float,
-    t_min: float,
-    t_best_far: float,
-):
-    """``traverse.intersect_box`` with the near planes chosen by the ray's signs (``negative``,
-    fixed per ray) and ``t_best * far_scale`` computed once per visit (``t_best_far``): entry
-    distance or NO_HIT, the same arithmetic. Both planes' distances are computed and the near
-    one selected (the same values as selecting the plane first), without branches."""
-    t_lo = wp.cw_mul(box_min - origin, inv_direction)
-    t_hi = wp.cw_mul(box_max - origin, inv_direction)
-    t_near = -NO_HIT
-    t_far = NO_HIT
-    for k in range(3):  # the three slabs (unrolled); ``t > t_near`` skips a NaN
-        near = wp.where(negative[k] != 0, t_hi[k], t_lo[k])
-        far = wp.where(negative[k] != 0, t_lo[k], t_hi[k])
-        t_near = wp.where(near > t_near, near, t_near)
-        t_far = wp.where(far < t_far, far, t_far)
-    t_far = t_far * far_scale
-    ok = int(t_far >= t_near) & int(t_near <= t_best_far) & int(t_far >= t_min)
-    return wp.where(ok != 0, t_near, NO_HIT)
+def make_enter_box(OCTANT: int):
+    """The slab test of ``traverse.intersect_box`` for rays of one octant (``OCTANT`` bit k set:
+    direction k negative, a Python constant, so the near planes are chosen while warp generates
+    the code), or for any ray (``OCTANT = -1``: the planes chosen by ``negative``, per ray).
+    Entry distance or NO_HIT, the same arithmetic: both planes' distances are computed and the
+    near one taken (the same values as choosing the plane first), without branches;
+    ``t_best_far`` is ``t_best * far_scale``, computed once per visit."""
+
+    @wp.func
+    def enter_box(
+        origin: wp.vec3,
+        inv_direction: wp.vec3,
+        negative: wp.vec3i,
+        box_min: wp.vec3,
+        box_max: wp.vec3,
+        far_scale: float,
+        t_min: float,
+        t_best_far: float,
+    ):
+        t_lo = wp.cw_mul(box_min - origin, inv_direction)
+        t_hi = wp.cw_mul(box_max - origin, inv_direction)
+        flip = negative
+        if wp.static(OCTANT >= 0):
+            flip = wp.vec3i(
+                wp.static(OCTANT & 1), wp.static((OCTANT >> 1) & 1), wp.static(OCTANT >> 2)
+            )
+        t_near = -NO_HIT
+        t_far = NO_HIT
+        for k in range(3):  # the three slabs (unrolled); ``t > t_near`` skips a NaN
+            near = wp.where(flip[k] != 0, t_hi[k], t_lo[k])
+            far = wp.where(flip[k] != 0, t_lo[k], t_hi[k])
+            t_near = wp.where(near > t_near, near, t_near)
+            t_far = wp.where(far < t_far, far, t_far)
+        t_far = t_far * far_scale
+        ok = int(t_far >= t_near) & int(t_near <= t_best_far) & int(t_far >= t_min)
+        return wp.where(ok != 0, t_near, NO_HIT)
+
+    return enter_box
 
 
-def make_closest_hit(WATERTIGHT: bool):
+def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
     """The kernel for one triangle test (a Python constant: the other test is not compiled in)."""
     Tri = TriCorners if WATERTIGHT else TriEdges
 
@@ -213,6 +224,177 @@ def make_closest_hit(WATERTIGHT: bool):
                 found = 1
         return t_best, best_u, best_v, best_slot
 
+    def make_walk(OCTANT: int):
+        """The traversal of one ray, for one octant (or any, ``OCTANT = -1``): returns
+        (t, u, v, slot, nodes visited, triangles tested)."""
+        enter = make_enter_box(OCTANT)
+
+        def walk(
+            nodes: wp.array(dtype=TwoBoxNode),
+            tris: wp.array(dtype=Tri),
+            root_min: wp.vec3,
+            root_max: wp.vec3,
+            root_ref: int,
+            root_count: int,
+            origin: wp.vec3,
+            direction: wp.vec3,
+            inv_direction: wp.vec3,
+            negative: wp.vec3i,
+            kx: int,
+            ky: int,
+            kz: int,
+            dz: float,
+            sx: float,
+            sy: float,
+            t_min: float,
+            t_max: float,
+            det_epsilon: float,
+            far_scale: float,
+            two_sided: int,
+            near_first: int,
+            any_hit: int,
+            overflow: wp.array(dtype=wp.int32),
+        ):
+            hit_u = float(0.0)
+            hit_v = float(0.0)
+            hit_slot = int(-1)
+            n_visited = int(0)
+            n_tested = int(0)
+            stack_ref = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+            stack_count = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+            depth = int(0)
+
+            ref = int(-1)  # the next node (count 0) or leaf (count > 0); -1: done
+            count = int(0)
+            t_best = t_max
+            if (
+                enter(
+                    origin,
+                    inv_direction,
+                    negative,
+                    root_min,
+                    root_max,
+                    far_scale,
+                    t_min,
+                    t_best * far_scale,
+                )
+                < NO_HIT
+            ):
+                ref = root_ref
+                count = root_count
+            while ref >= 0:  # a loop over traversal steps
+                n_visited += 1
+                if count > 0:
+                    # a leaf: its triangles, in slot order; then pop
+                    n_tested += count
+                    slot = int(-1)
+                    t = float(0.0)
+                    u = float(0.0)
+                    v = float(0.0)
+                    if wp.static(WATERTIGHT):
+                        t, u, v, slot = leaf_watertight(
+                            tris,
+                            ref,
+                            count,
+                            origin,
+                            kx,
+                            ky,
+                            kz,
+                            dz,
+                            sx,
+                            sy,
+                            t_min,
+                            t_best,
+                            int(hit_slot >= 0),
+                        )
+                    else:
+                        t, u, v, slot = leaf_moller(
+                            tris,
+                            ref,
+                            count,
+                            origin,
+                            direction,
+                            t_min,
+                            det_epsilon,
+                            two_sided,
+                            t_best,
+                            int(hit_slot >= 0),
+                        )
+                    if slot >= 0:
+                        t_best = t
+                        hit_u = u
+                        hit_v = v
+                        hit_slot = slot
+                        if any_hit != 0:  # a ray with a hit is done
+                            break
+                    if depth == 0:
+                        break
+                    depth -= 1
+                    ref = stack_ref[depth]
+                    count = stack_count[depth]
+                    continue
+                # an interior node: one fetch, both child boxes
+                node = nodes[ref]
+                t_best_far = t_best * far_scale
+                d0 = enter(
+                    origin,
+                    inv_direction,
+                    negative,
+                    node.left_min,
+                    node.left_max,
+                    far_scale,
+                    t_min,
+                    t_best_far,
+                )
+                d1 = enter(
+                    origin,
+                    inv_direction,
+                    negative,
+                    node.right_min,
+                    node.right_max,
+                    far_scale,
+                    t_min,
+                    t_best_far,
+                )
+                if d0 < NO_HIT:
+                    if d1 < NO_HIT:
+                        # both: the near (or left) one next, the other pushed
+                        far_ref = node.right_ref
+                        far_count = node.right_count
+                        ref = node.left_ref
+                        count = node.left_count
+                        if near_first != 0 and d1 < d0:
+                            far_ref = node.left_ref
+                            far_count = node.left_count
+                            ref = node.right_ref
+                            count = node.right_count
+                        if depth < STACK_SIZE:
+                            stack_ref[depth] = far_ref
+                            stack_count[depth] = far_count
+                            depth += 1
+                        else:
+                            wp.atomic_add(overflow, 0, 1)
+                    else:
+                        ref = node.left_ref
+                        count = node.left_count
+                elif d1 < NO_HIT:
+                    ref = node.right_ref
+                    count = node.right_count
+                elif depth == 0:
+                    ref = -1
+                else:
+                    depth -= 1
+                    ref = stack_ref[depth]
+                    count = stack_count[depth]
+            return t_best, hit_u, hit_v, hit_slot, n_visited, n_tested
+
+        walk.__name__ = walk.__qualname__ = (
+            f"walk_{'watertight' if WATERTIGHT else 'moller'}_{OCTANT + 1}"
+        )
+        return wp.func(walk)
+
+    walks = [make_walk(octant) for octant in range(8)] if SPECIALISE else [make_walk(-1)]
+
     @wp.kernel
     def closest_hit(
         nodes: wp.array(dtype=TwoBoxNode),
@@ -267,140 +449,261 @@ def make_closest_hit(WATERTIGHT: bool):
         sx = pick(direction, kx) / dz
         sy = pick(direction, ky) / dz
 
-        hit_u = float(0.0)
-        hit_v = float(0.0)
-        hit_slot = int(-1)
+        t = float(0.0)
+        u = float(0.0)
+        v = float(0.0)
+        slot = int(-1)
         n_visited = int(0)
         n_tested = int(0)
-        stack_ref = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
-        stack_count = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
-        depth = int(0)
-
-        ref = int(-1)  # the next node (count 0) or leaf (count > 0); -1: done
-        count = int(0)
-        if (
-            enter_box(
-                origin,
-                inv_direction,
-                negative,
+        if wp.static(not SPECIALISE):
+            t, u, v, slot, n_visited, n_tested = wp.static(walks[0])(
+                nodes,
+                tris,
                 root_min,
                 root_max,
-                far_scale,
-                t_min,
-                t_best * far_scale,
-            )
-            < NO_HIT
-        ):
-            ref = root_ref
-            count = root_count
-        while ref >= 0:  # a loop over traversal steps
-            n_visited += 1
-            if count > 0:
-                # a leaf: its triangles, in slot order; then pop
-                n_tested += count
-                slot = int(-1)
-                t = float(0.0)
-                u = float(0.0)
-                v = float(0.0)
-                if wp.static(WATERTIGHT):
-                    t, u, v, slot = leaf_watertight(
-                        tris,
-                        ref,
-                        count,
-                        origin,
-                        kx,
-                        ky,
-                        kz,
-                        dz,
-                        sx,
-                        sy,
-                        t_min,
-                        t_best,
-                        int(hit_slot >= 0),
-                    )
-                else:
-                    t, u, v, slot = leaf_moller(
-                        tris,
-                        ref,
-                        count,
-                        origin,
-                        direction,
-                        t_min,
-                        det_epsilon,
-                        two_sided,
-                        t_best,
-                        int(hit_slot >= 0),
-                    )
-                if slot >= 0:
-                    t_best = t
-                    hit_u = u
-                    hit_v = v
-                    hit_slot = slot
-                    if any_hit != 0:  # a ray with a hit is done
-                        break
-                if depth == 0:
-                    break
-                depth -= 1
-                ref = stack_ref[depth]
-                count = stack_count[depth]
-                continue
-            # an interior node: one fetch, both child boxes
-            node = nodes[ref]
-            t_best_far = t_best * far_scale
-            d0 = enter_box(
+                root_ref,
+                root_count,
                 origin,
+                direction,
                 inv_direction,
                 negative,
-                node.left_min,
-                node.left_max,
-                far_scale,
+                kx,
+                ky,
+                kz,
+                dz,
+                sx,
+                sy,
                 t_min,
-                t_best_far,
-            )
-            d1 = enter_box(
-                origin,
-                inv_direction,
-                negative,
-                node.right_min,
-                node.right_max,
+                t_best,
+                det_epsilon,
                 far_scale,
-                t_min,
-                t_best_far,
+                two_sided,
+                near_first,
+                any_hit,
+                overflow,
             )
-            if d0 < NO_HIT:
-                if d1 < NO_HIT:
-                    # both: the near (or left) one next, the other pushed
-                    far_ref = node.right_ref
-                    far_count = node.right_count
-                    ref = node.left_ref
-                    count = node.left_count
-                    if near_first != 0 and d1 < d0:
-                        far_ref = node.left_ref
-                        far_count = node.left_count
-                        ref = node.right_ref
-                        count = node.right_count
-                    if depth < STACK_SIZE:
-                        stack_ref[depth] = far_ref
-                        stack_count[depth] = far_count
-                        depth += 1
-                    else:
-                        wp.atomic_add(overflow, 0, 1)
-                else:
-                    ref = node.left_ref
-                    count = node.left_count
-            elif d1 < NO_HIT:
-                ref = node.right_ref
-                count = node.right_count
-            elif depth == 0:
-                ref = -1
-            else:
-                depth -= 1
-                ref = stack_ref[depth]
-                count = stack_count[depth]
+        else:
+            octant = negative[0] + 2 * negative[1] + 4 * negative[2]
+            if octant == 0:
+                t, u, v, slot, n_visited, n_tested = wp.static(walks[0])(
+                    nodes,
+                    tris,
+                    root_min,
+                    root_max,
+                    root_ref,
+                    root_count,
+                    origin,
+                    direction,
+                    inv_direction,
+                    negative,
+                    kx,
+                    ky,
+                    kz,
+                    dz,
+                    sx,
+                    sy,
+                    t_min,
+                    t_best,
+                    det_epsilon,
+                    far_scale,
+                    two_sided,
+                    near_first,
+                    any_hit,
+                    overflow,
+                )
+            elif octant == 1:
+                t, u, v, slot, n_visited, n_tested = wp.static(walks[1])(
+                    nodes,
+                    tris,
+                    root_min,
+                    root_max,
+                    root_ref,
+                    root_count,
+                    origin,
+                    direction,
+                    inv_direction,
+                    negative,
+                    kx,
+                    ky,
+                    kz,
+                    dz,
+                    sx,
+                    sy,
+                    t_min,
+                    t_best,
+                    det_epsilon,
+                    far_scale,
+                    two_sided,
+                    near_first,
+                    any_hit,
+                    overflow,
+                )
+            elif octant == 2:
+                t, u, v, slot, n_visited, n_tested = wp.static(walks[2])(
+                    nodes,
+                    tris,
+                    root_min,
+                    root_max,
+                    root_ref,
+                    root_count,
+                    origin,
+                    direction,
+                    inv_direction,
+                    negative,
+                    kx,
+                    ky,
+                    kz,
+                    dz,
+                    sx,
+                    sy,
+                    t_min,
+                    t_best,
+                    det_epsilon,
+                    far_scale,
+                    two_sided,
+                    near_first,
+                    any_hit,
+                    overflow,
+                )
+            elif octant == 3:
+                t, u, v, slot, n_visited, n_tested = wp.static(walks[3])(
+                    nodes,
+                    tris,
+                    root_min,
+                    root_max,
+                    root_ref,
+                    root_count,
+                    origin,
+                    direction,
+                    inv_direction,
+                    negative,
+                    kx,
+                    ky,
+                    kz,
+                    dz,
+                    sx,
+                    sy,
+                    t_min,
+                    t_best,
+                    det_epsilon,
+                    far_scale,
+                    two_sided,
+                    near_first,
+                    any_hit,
+                    overflow,
+                )
+            elif octant == 4:
+                t, u, v, slot, n_visited, n_tested = wp.static(walks[4])(
+                    nodes,
+                    tris,
+                    root_min,
+                    root_max,
+                    root_ref,
+                    root_count,
+                    origin,
+                    direction,
+                    inv_direction,
+                    negative,
+                    kx,
+                    ky,
+                    kz,
+                    dz,
+                    sx,
+                    sy,
+                    t_min,
+                    t_best,
+                    det_epsilon,
+                    far_scale,
+                    two_sided,
+                    near_first,
+                    any_hit,
+                    overflow,
+                )
+            elif octant == 5:
+                t, u, v, slot, n_visited, n_tested = wp.static(walks[5])(
+                    nodes,
+                    tris,
+                    root_min,
+                    root_max,
+                    root_ref,
+                    root_count,
+                    origin,
+                    direction,
+                    inv_direction,
+                    negative,
+                    kx,
+                    ky,
+                    kz,
+                    dz,
+                    sx,
+                    sy,
+                    t_min,
+                    t_best,
+                    det_epsilon,
+                    far_scale,
+                    two_sided,
+                    near_first,
+                    any_hit,
+                    overflow,
+                )
+            elif octant == 6:
+                t, u, v, slot, n_visited, n_tested = wp.static(walks[6])(
+                    nodes,
+                    tris,
+                    root_min,
+                    root_max,
+                    root_ref,
+                    root_count,
+                    origin,
+                    direction,
+                    inv_direction,
+                    negative,
+                    kx,
+                    ky,
+                    kz,
+                    dz,
+                    sx,
+                    sy,
+                    t_min,
+                    t_best,
+                    det_epsilon,
+                    far_scale,
+                    two_sided,
+                    near_first,
+                    any_hit,
+                    overflow,
+                )
+            elif octant == 7:
+                t, u, v, slot, n_visited, n_tested = wp.static(walks[7])(
+                    nodes,
+                    tris,
+                    root_min,
+                    root_max,
+                    root_ref,
+                    root_count,
+                    origin,
+                    direction,
+                    inv_direction,
+                    negative,
+                    kx,
+                    ky,
+                    kz,
+                    dz,
+                    sx,
+                    sy,
+                    t_min,
+                    t_best,
+                    det_epsilon,
+                    far_scale,
+                    two_sided,
+                    near_first,
+                    any_hit,
+                    overflow,
+                )
         prim = MISS
-        if hit_slot >= 0:
-            prim = tri_index[hit_slot]
-        hits[i] = hit_record(hit_slot >= 0, t_best, hit_u, hit_v, prim)
+        if slot >= 0:
+            prim = tri_index[slot]
+        hits[i] = hit_record(slot >= 0, t, u, v, prim)
         if counters != 0:
             visited[i] = n_visited
             tested[i] = n_tested

@@ -29,9 +29,9 @@ def _kernels():
 
 def twobox_arrays(two: twobox.TwoBoxBVH, device: str, watertight: bool) -> dict:
     """warp arrays of ``two`` on ``device`` for the watertight test or Möller–Trumbore
-    (:meth:`TwoBoxBVH.arrays`); checked first (:func:`bvhlab.twobox.check_structure`), cached
-    per device, test and version."""
-    twobox.check_structure(two)
+    (:meth:`TwoBoxBVH.arrays`); checked first (:func:`bvhlab.twobox.ensure_twobox_checked`:
+    free for trees from :func:`bvhlab.twobox.from_bvh`), cached per device, test and version."""
+    twobox.ensure_twobox_checked(two)
     per_device = _device_arrays.setdefault(two, {})
     key = warp_trace.fresh_key(per_device, (device, two.version))
     if key not in per_device:
