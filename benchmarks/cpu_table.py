@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import platform
+import time
 from pathlib import Path
 
 import numpy as np
@@ -100,9 +101,20 @@ def main():
     ap.add_argument("--sample", type=int, default=2000, help="rays checked against the oracle")
     ap.add_argument("--build-mesh", default="sphere:1300000", help="'' to skip the big build")
     ap.add_argument("--json", default=None)
+    ap.add_argument(
+        "--clock",
+        choices=("thread", "wall"),
+        default="thread",
+        help="thread: the calling thread's CPU time (every engine runs on it; time spent waiting "
+        "for a core on a loaded machine is left out); wall: elapsed time",
+    )
     args = ap.parse_args()
+    clock = time.thread_time if args.clock == "thread" else time.perf_counter
     out = {"host": platform.node(), "cpu": platform.processor(), "tinybvh": tb.VERSION, "rows": []}
-    print(f"one thread each; best of {args.repeat}; tinybvh {tb.VERSION} ({tb.COMMIT[:7]})")
+    print(
+        f"one thread each; best of {args.repeat} rounds over all engines ({args.clock} time); "
+        f"tinybvh {tb.VERSION} ({tb.COMMIT[:7]})"
+    )
     for name in args.meshes:
         mesh = load(name)
         tree = build_bvh(mesh, "binned")
@@ -116,13 +128,12 @@ def main():
         for key, rays in sets.items():
             sample = rng.choice(len(rays), min(args.sample, len(rays)), replace=False)
             ref = oracle.intersect_brute(mesh, rays[sample])[1]
+            prepared = [(label, *prepare(rays)) for label, prepare in rows]
+            seconds = _best_of_rounds([run for _, run, _ in prepared], args.repeat, clock)
             rates = {}
-            for label, prepare in rows:
-                run, fetch = prepare(rays)
-                seconds = best_of(run, args.repeat, warm_up=True)[0]
-                got = fetch()
-                ok = float(oracle.agreement(_t(got)[sample], ref).mean())
-                rates[label] = len(rays) / seconds / 1e6
+            for (label, _, fetch), best in zip(prepared, seconds):
+                ok = float(oracle.agreement(_t(fetch())[sample], ref).mean())
+                rates[label] = len(rays) / best / 1e6
                 out["rows"].append(
                     {
                         "mesh": mesh.name,
@@ -132,8 +143,9 @@ def main():
                         "agreement": ok,
                     }
                 )
+            del prepared
             counted = {}
-            for layout in ("bvh2", "bvh4", "bvh8"):
+            for layout in ("bvh2", "twobox", "bvh4", "bvh8"):
                 run, fetch = ours(layout, "watertight-conservative", counters=True)(rays)
                 run()
                 hits = fetch()
@@ -152,9 +164,17 @@ def main():
                     f"oracle {row['agreement']:.4f}"
                 )
             for layout, (nv, nt) in counted.items():
+                cost = ""
+                for test in ("watertight-conservative", "mt"):
+                    r = rates.get(f"bvhlab {layout} {test}")
+                    if r:  # a ray's time over its visits: what one visit costs, leaves included
+                        cost += f", {test} {1e3 / r / nv:.1f} ns a visit"
                 print(
-                    f"    bvhlab {layout}: {nv:.1f} nodes visited, {nt:.1f} triangles tested a ray"
+                    f"    bvhlab {layout}: {nv:.1f} nodes visited, {nt:.1f} triangles tested "
+                    f"a ray{cost}"
                 )
+            if base:
+                print(f"    tinybvh BVH (scalar): {1e3 / base:.0f} ns a ray")
     if args.build_mesh:
         print("\nbuilds (one thread for tinybvh's Build and Embree; bvhlab numpy binned 8)")
         for name in [*args.meshes[:1], args.build_mesh]:
@@ -188,6 +208,20 @@ def main():
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=1))
+
+
+def _best_of_rounds(runs, repeat: int, clock) -> list[float]:
+    """The shortest time of each of ``runs`` over ``repeat`` rounds, each round running every
+    one once (after one untimed round): a change of load hits all engines alike."""
+    for run in runs:
+        run()
+    best = [np.inf] * len(runs)
+    for _ in range(max(1, repeat)):  # a loop over rounds
+        for k, run in enumerate(runs):
+            start = clock()
+            run()
+            best[k] = min(best[k], clock() - start)
+    return best
 
 
 def _t(got):
