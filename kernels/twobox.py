@@ -117,6 +117,25 @@ def make_enter_box(OCTANT: int):
     return enter_box
 
 
+@wp.func
+def watertight_frame(direction: wp.vec3):
+    """The watertight test's ray frame (``traverse.intersect_triangles_watertight``): kz the
+    dominant axis, kx and ky keeping the winding, and the shear: (kx, ky, kz, dz, sx, sy)."""
+    kz = int(0)
+    if wp.abs(direction[1]) > wp.abs(direction[kz]):
+        kz = 1
+    if wp.abs(direction[2]) > wp.abs(direction[kz]):
+        kz = 2
+    kx = (kz + 1) % 3
+    ky = (kx + 1) % 3
+    if pick(direction, kz) < 0.0:
+        kx_was = kx
+        kx = ky
+        ky = kx_was
+    dz = pick(direction, kz)
+    return kx, ky, kz, dz, pick(direction, kx) / dz, pick(direction, ky) / dz
+
+
 def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
     """The kernel for one triangle test (a Python constant: the other test is not compiled in)."""
     Tri = TriCorners if WATERTIGHT else TriEdges
@@ -127,17 +146,15 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
         first: int,
         count: int,
         origin: wp.vec3,
-        kx: int,
-        ky: int,
-        kz: int,
-        dz: float,
-        sx: float,
-        sy: float,
+        direction: wp.vec3,
         t_min: float,
         t_best: float,
         found: int,
     ):
-        """``traverse.test_leaf`` with ``intersect_triangle_watertight``: (t, u, v, slot)."""
+        """``traverse.test_leaf`` with ``intersect_triangle_watertight``: (t, u, v, slot). The
+        ray's frame is worked out here, once a leaf, as the binary kernel does: kept through the
+        whole traversal it would hold six registers that the box tests need."""
+        kx, ky, kz, dz, sx, sy = watertight_frame(direction)
         best_u = float(0.0)
         best_v = float(0.0)
         best_slot = int(-1)
@@ -240,12 +257,6 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
             direction: wp.vec3,
             inv_direction: wp.vec3,
             negative: wp.vec3i,
-            kx: int,
-            ky: int,
-            kz: int,
-            dz: float,
-            sx: float,
-            sy: float,
             t_min: float,
             t_max: float,
             det_epsilon: float,
@@ -297,12 +308,7 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                             ref,
                             count,
                             origin,
-                            kx,
-                            ky,
-                            kz,
-                            dz,
-                            sx,
-                            sy,
+                            direction,
                             t_min,
                             t_best,
                             int(hit_slot >= 0),
@@ -428,27 +434,11 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
         direction = directions[i]
         t_min = wp.max(t_mins[i], min_start)
         t_best = t_maxs[i]
-        # ray constants: the reciprocal direction and the slab signs ...
+        # ray constants: the reciprocal direction and the slab signs
         inv_direction = wp.vec3(1.0 / direction[0], 1.0 / direction[1], 1.0 / direction[2])
         negative = wp.vec3i(
             int(inv_direction[0] < 0.0), int(inv_direction[1] < 0.0), int(inv_direction[2] < 0.0)
         )
-        # ... and the watertight test's frame: kz the dominant axis, kx and ky keep the winding
-        kz = int(0)
-        if wp.abs(direction[1]) > wp.abs(direction[kz]):
-            kz = 1
-        if wp.abs(direction[2]) > wp.abs(direction[kz]):
-            kz = 2
-        kx = (kz + 1) % 3
-        ky = (kx + 1) % 3
-        if pick(direction, kz) < 0.0:
-            kx_was = kx
-            kx = ky
-            ky = kx_was
-        dz = pick(direction, kz)
-        sx = pick(direction, kx) / dz
-        sy = pick(direction, ky) / dz
-
         t = float(0.0)
         u = float(0.0)
         v = float(0.0)
@@ -467,12 +457,6 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                 direction,
                 inv_direction,
                 negative,
-                kx,
-                ky,
-                kz,
-                dz,
-                sx,
-                sy,
                 t_min,
                 t_best,
                 det_epsilon,
@@ -496,12 +480,6 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                     direction,
                     inv_direction,
                     negative,
-                    kx,
-                    ky,
-                    kz,
-                    dz,
-                    sx,
-                    sy,
                     t_min,
                     t_best,
                     det_epsilon,
@@ -523,12 +501,6 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                     direction,
                     inv_direction,
                     negative,
-                    kx,
-                    ky,
-                    kz,
-                    dz,
-                    sx,
-                    sy,
                     t_min,
                     t_best,
                     det_epsilon,
@@ -550,12 +522,6 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                     direction,
                     inv_direction,
                     negative,
-                    kx,
-                    ky,
-                    kz,
-                    dz,
-                    sx,
-                    sy,
                     t_min,
                     t_best,
                     det_epsilon,
@@ -577,12 +543,6 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                     direction,
                     inv_direction,
                     negative,
-                    kx,
-                    ky,
-                    kz,
-                    dz,
-                    sx,
-                    sy,
                     t_min,
                     t_best,
                     det_epsilon,
@@ -604,12 +564,6 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                     direction,
                     inv_direction,
                     negative,
-                    kx,
-                    ky,
-                    kz,
-                    dz,
-                    sx,
-                    sy,
                     t_min,
                     t_best,
                     det_epsilon,
@@ -631,12 +585,6 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                     direction,
                     inv_direction,
                     negative,
-                    kx,
-                    ky,
-                    kz,
-                    dz,
-                    sx,
-                    sy,
                     t_min,
                     t_best,
                     det_epsilon,
@@ -658,12 +606,6 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                     direction,
                     inv_direction,
                     negative,
-                    kx,
-                    ky,
-                    kz,
-                    dz,
-                    sx,
-                    sy,
                     t_min,
                     t_best,
                     det_epsilon,
@@ -685,12 +627,6 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                     direction,
                     inv_direction,
                     negative,
-                    kx,
-                    ky,
-                    kz,
-                    dz,
-                    sx,
-                    sy,
                     t_min,
                     t_best,
                     det_epsilon,
