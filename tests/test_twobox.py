@@ -3,7 +3,7 @@ as the binary one, the same hits bit for bit as the numpy reference, agreeing wi
 
 import numpy as np
 import pytest
-from conftest import SCENES, SHARED_MESHES, mesh_named, oracle_answers
+from conftest import SCENES, mesh_named, oracle_answers
 
 from bvhlab import binned, oracle, traverse, twobox
 from bvhlab.core.bvh import BVH, NODE_DTYPE
@@ -14,6 +14,8 @@ from bvhlab.core.rays import Rays
 pytest.importorskip("warp", reason="warp-lang is not installed")
 from bvhlab.backends import warp_trace, warp_twobox  # noqa: E402
 
+# the scenes, and the shared meshes the wide layouts' and the any-hit tests read too
+MESHES = [*SCENES, "armadillo.tri", "bunny.obj"]
 _trees = {}
 
 
@@ -87,7 +89,7 @@ def test_a_changed_node_is_refused_before_any_launch():
     assert np.array_equal(warp_twobox.intersect(good, rays).record, ref.record)
 
 
-@pytest.mark.parametrize("name", SHARED_MESHES + SCENES)
+@pytest.mark.parametrize("name", MESHES)
 def test_warp_cpu_equals_the_binary_kernel_and_oracle(name):
     # the 32-byte layout's kernel is bit for bit numpy's (test_kernels); the numpy reference
     # itself is compared below on the small scenes
