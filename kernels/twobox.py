@@ -20,9 +20,14 @@ What differs is the cost of a step:
 * the triangles in leaf order in the record the test reads (:class:`TriEdges`, vertex 0 and
   the two edges, for Möller–Trumbore; the three corners, :class:`TriCorners`, for the
   watertight test): 36 bytes, no centroid;
-* the test is chosen at compile time (one kernel per test, ``wp.static``), and everything that
-  depends only on the ray (the reciprocal direction, each slab's near plane, the watertight
-  test's axes and shear) is computed once per ray, not once per box or per leaf;
+* the kernel is compiled per triangle test and per ray octant (``wp.static``): one kernel per
+  test, and in it one traversal per octant, in which each slab's near plane is known while
+  warp generates the code (tinybvh specialises its scalar traversal the same way); a ray picks
+  its octant's traversal once. The reciprocal direction is computed once a ray; the watertight
+  test's axes and shear once a leaf, as in the 32-byte kernel (kept through the whole
+  traversal, they would hold registers that the box tests need);
+* the slab test computes both planes' distances and takes the near one without branches (the
+  same values as choosing the plane first);
 * the stack holds (reference, count) pairs, so a popped leaf is tested without a fetch.
 
 The constants and the box test's semantics come from :mod:`bvhlab.kernels.traverse`. One source
