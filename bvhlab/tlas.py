@@ -374,7 +374,9 @@ def _candidates(tlas: TLAS, rays: Rays, t_min: np.ndarray, far_scale=1.0):
     ray = np.arange(len(rays))
     node = np.zeros(len(rays), np.int64)
     visited = np.zeros(len(rays), np.int32)
-    out_ray, out_inst, out_t = [], [], []
+    # each list starts with an empty part, so that a batch of no rays gives empty results
+    out_ray, out_inst = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
+    out_t = [np.zeros(0, np.float32)]
     for _ in range(MAX_TREE_DEPTH + 1):  # a loop over TLAS levels
         if not len(ray):
             break

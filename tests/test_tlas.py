@@ -133,3 +133,14 @@ def test_trace_takes_a_tlas_on_every_backend_with_counters(backend, intersection
     # the counters: at least the TLAS root a ray enters, a triangle test for every hit
     assert hits.nodes_visited.shape == (len(rays),) and hits.tris_tested.shape == (len(rays),)
     assert np.all(hits.nodes_visited[hits.hit] >= 2) and np.all(hits.tris_tested[hits.hit] >= 1)
+
+
+def test_an_empty_batch_of_rays_gives_empty_hits():
+    """A renderer's last bounce may have no rays left: no error, no hits, both query kinds."""
+    from bvhlab.core.shapes import quad
+
+    top = tlas.build(Instances.of(binned.build(quad((0, 0, 0), (1, 0, 0), (0, 1, 0))), np.eye(4)))
+    none = Rays(np.zeros((0, 3), np.float32), np.ones((0, 3), np.float32))
+    for any_hit in (False, True):
+        hits = tlas.intersect(top, none, any_hit=any_hit)
+        assert len(hits) == 0 and hits.hit.shape == (0,)
