@@ -512,7 +512,7 @@ def _check_accumulate(f):
 # ---------------------------------------------------------------------------------------------
 # the closing exercise: how much of the article's view is in shadow?
 
-SHARE_SIZE = 64
+SHARE_SIZE = 48
 
 
 @functools.lru_cache(maxsize=1)
