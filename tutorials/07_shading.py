@@ -338,6 +338,51 @@ print(
     f"{np.unique(hits3.inst[hits3.hit]).size} instances seen"
 )
 
+# %% [markdown]
+# ## The float accumulator
+#
+# Article 7 also prepares the application side for what follows: instead of writing each
+# pixel's colour straight into the 8-bit screen, the tracer writes into a **floating-point
+# frame buffer**, three floats per pixel, which the article calls the **accumulator**. Only
+# when the frame is shown is it converted to 8 bits a channel, once. Two reasons:
+#
+# * **range.** Light has no upper bound: a highlight or the sky can be brighter than white. An
+#   8-bit channel stops at 255, and what was clamped there is lost for every later step (a
+#   mirror that reflects half of it, a tone curve, an average);
+# * **precision.** 8 bits hold 256 levels. Stored as *linear* light, the dark end gets very few
+#   of them, and the display's curve (sRGB, or the article's square root) then stretches those
+#   few levels over a wide range of shades: visible **bands**. Sums and averages of such values
+#   also round at every step; notebook 8 averages jittered frames in this buffer and shows where
+#   8-bit rounding leads.
+#
+# Here is the textured grid above, lit ten times more dimly (a dark scene, or the shadowed
+# parts of a bright one): converted to 8 bits as linear values and then shown through the sRGB
+# curve (left), and kept in float until the one conversion at the end (right).
+
+# %%
+dim = 0.1 * shading.shade_scene(grid, hits3, rays3, "textured").reshape(H, W, 3)
+stored_8bit = np.minimum(255, (255 * dim).astype(np.int32)) / 255  # article 7's conversion
+banded = linear_to_srgb(stored_8bit.astype(np.float32))
+smooth = np.round(255 * linear_to_srgb(dim)) / 255
+colours = [
+    np.unique(np.round(255 * img).reshape(-1, 3), axis=0).shape[0] for img in (banded, smooth)
+]
+show(
+    [banded, smooth],
+    [
+        f"linear in 8 bits, then sRGB: {colours[0]} colours",
+        f"float until the end: {colours[1]} colours",
+    ],
+    linear=False,
+    width=5.2,
+)
+
+# %% [markdown]
+# Stored as linear 8-bit values, the dim image keeps only the colours counted in the left title;
+# the background's smooth gradient turns into steps, and the shading on the teapots into flat
+# patches. Kept in float, every shade survives until the single conversion for the screen.
+
+# %% [markdown]
 # ## Exercise: the normal to world space
 #
 # Write `normal_to_world(normals, matrix)`: unit object-space normals $(K, 3)$ and an
