@@ -194,8 +194,8 @@ plt.show()
 #   a ray started there can hit the very triangle it leaves, at $t \approx 0$, and shade the
 #   point as its own shadow (**shadow acne**). bvhlab's renderer starts it at $x$ moved off the
 #   surface along the geometric normal $n_g$ on the ray's side, each coordinate by
-#   $\epsilon_i = 2^{-18} \max(|x_i|, 1)$ (`whitted.offset_points`; the last section shows why
-#   the offset grows with the coordinate);
+#   $\epsilon_i = 2^{-18} \max(|x_i|, 1)$ (`whitted.offset_points`; the section on self-intersection
+#   below shows why the offset grows with the coordinate);
 # * **where it ends.** With the unnormalised direction $D = p_\ell - x'$ from the moved start
 #   $x'$, the light sits at $t = 1$, and the ray's interval is
 #
@@ -238,10 +238,10 @@ check_whitted("direct_light", whitted_solutions.direct_light)
 
 # %% [markdown]
 # The article's scene, seen from its camera: 16 teapots, some hovering, lit by the one light
-# above. Below, the direct light at each diffuse hit point (mirrors are left black), as
-# article 8 computes it (no shadow ray) and with shadow rays (yours, or the reference if yours
-# is not written yet). The right panel marks the points that differ: lit by the article, but in
-# the shadow of another teapot or of the teapot's own lid and spout.
+# above. Below, the direct light at each diffuse hit point (mirrors and the sky are left
+# black), as article 8 computes it (no shadow ray) and with shadow rays (yours, or the
+# reference if yours is not written yet). The right panel marks the points that differ: they
+# face the light, but another teapot, or another part of the same one, stands in the way.
 
 # %%
 yours = check_whitted("direct_light", direct_light).ok
@@ -286,8 +286,8 @@ show(
 # same view comes out mirrored; every picture of the article's scene here is flipped back.) The
 # camera sits below the teapots (at $y = -2$) and looks up at the sky, so most of what it sees
 # of the diffuse teapots are their undersides, turned away from the light above and dark either
-# way. Where a surface does face the light, the shadow rays find that a good part of it is
-# covered: by the lid over the body, by the spout, by a hovering teapot over its neighbour.
+# way. Where a surface does face the light, the shadow rays find part of it covered, mostly
+# near the teapots' lower edges and where one teapot hovers over another.
 
 # %% [markdown]
 # ## The loop: mirrors, the depth limit and the sky
@@ -352,12 +352,13 @@ check_whitted("whitted_loop", whitted_solutions.whitted_loop)
 show_source(checks_whitted.article8_scene)
 
 # %%
+teapot_mesh = article.instances.blas[0].mesh
 helpers.table(
     [
         {
             "": "teapots",
             "article 8": "16 (1,024 triangles each)",
-            "here": f"{len(article.instances)} ({len(article.instances.blas[0].mesh):,} triangles each)",
+            "here": f"{len(article.instances)} {teapot_mesh.name} ({len(teapot_mesh):,} triangles each)",
         },
         {
             "": "mirrors",
@@ -387,6 +388,16 @@ helpers.table(
         },
         {"": "sky", "article 8": "HDR photograph, sqrt, x 0.65", "here": "procedural"},
         {"": "texture lookup", "article 8": "nearest texel", "here": "bilinear"},
+        {
+            "": "texture colours",
+            "article 8": "8-bit values used as linear",
+            "here": "sRGB decoded to linear",
+        },
+        {
+            "": "display",
+            "article 8": "square root of the 8-bit value",
+            "here": "sRGB curve, then 8 bits",
+        },
     ]
 )
 
@@ -410,12 +421,20 @@ show(
     ],
     colorbar="|difference|",
     cmap="viridis",
+    vmax=1e-4,
     width=4.2,
 )
 print(
     f"largest difference {gap.max():.2e} (tolerance 1e-4: float32 rounding); pixels beyond "
     f"1e-4: {int((gap > 1e-4).sum())} of {AW * AH}"
 )
+
+# %% [markdown]
+# What to see: the mirror teapots are the grey and sky-blue ones; they show the sky and, where a
+# neighbour stands in the reflected direction, that neighbour's bricks, sometimes reflected
+# again. The right panel is the difference between the two renders on a colour scale that ends
+# at the tolerance; the line under it gives the largest difference and the number of pixels
+# beyond the tolerance.
 
 # %% [markdown]
 # ## The Whitted scene, depth by depth
@@ -552,8 +571,8 @@ show([kept[k][crop] for k in kept], [f"after {k} frame{'s' * (k > 1)}" for k in 
 # Why not keep the running mean in 8 bits, as the screen stores it? The step a new frame adds,
 # $(C_k - \bar C_{k-1}) / (k + 1)$, shrinks as the frames add up; once it is below half of
 # $1/255$ it rounds to nothing, and the 8-bit mean stops moving: it freezes wherever it
-# happened to be instead of converging. Below, the same 16 frames of one pixel row's
-# samples averaged both ways, against the exact mean:
+# happened to be instead of converging. Below, the same 16 frames averaged both ways (the 8-bit
+# one also clamps each frame at 1, as an 8-bit screen must), against the exact mean:
 
 # %%
 exact = (
