@@ -403,20 +403,24 @@ helpers.table(
 
 # %% [markdown]
 # Your loop (or the reference) and `bvhlab.render` (the numpy backend, the same wavefront)
-# render the article's view at depth 8. They follow the same formulas in the same order, so the
-# two images should agree to float32 rounding:
+# render the article's view at depth 4 (to keep this notebook quick; bvhlab allows 8, the
+# article 10: try `whitted.MAX_PATH_DEPTH`). They follow the same formulas in the same order, so the
+# two images should agree to float32 rounding. The warp kernel (the fast backend, a thread per
+# path, walking it depth first) must agree with both, though not bit for bit: it computes the
+# same formulas in a different order of operations.
 
 # %%
 yours = check_whitted("whitted_loop", whitted_loop).ok
 loop_fn = whitted_loop if yours else whitted_solutions.whitted_loop
-mine = loop_fn(article, a_rays, whitted.MAX_PATH_DEPTH, light_fn).reshape(AH, AW, 3)
-library = render(article, AW, AH, depth=whitted.MAX_PATH_DEPTH, backend="numpy", progress=False)
+DEPTH = 4
+mine = loop_fn(article, a_rays, DEPTH, light_fn).reshape(AH, AW, 3)
+library = render(article, AW, AH, depth=DEPTH, backend="numpy", progress=False)
 gap = np.abs(mine - library.image).max(axis=2)
 show(
     [np.fliplr(mine), np.fliplr(library.image), np.fliplr(gap)],
     [
-        f"{'your' if yours else 'the reference'} whitted_loop, depth 8",
-        "bvhlab.render, numpy, depth 8",
+        f"{'your' if yours else 'the reference'} whitted_loop, depth {DEPTH}",
+        f"bvhlab.render, numpy, depth {DEPTH}",
         "largest channel difference",
     ],
     colorbar="|difference|",
@@ -424,17 +428,22 @@ show(
     vmax=1e-4,
     width=4.2,
 )
+kernel = render(article, AW, AH, depth=DEPTH, backend=backend, progress=False)
+kernel_gap = np.abs(kernel.image - library.image).max(axis=2)
 print(
-    f"largest difference {gap.max():.2e} (tolerance 1e-4: float32 rounding); pixels beyond "
-    f"1e-4: {int((gap > 1e-4).sum())} of {AW * AH}"
+    f"yours against numpy: largest difference {gap.max():.2e} (tolerance 1e-4: float32 "
+    f"rounding); pixels beyond 1e-4: {int((gap > 1e-4).sum())} of {AW * AH}\n"
+    f"{backend} against numpy: largest difference {kernel_gap.max():.2e}, mean "
+    f"{kernel_gap.mean():.1e}; pixels beyond 1e-4: {int((kernel_gap > 1e-4).sum())}; rays cast "
+    f"{kernel.rays_cast} and {library.rays_cast}"
 )
 
 # %% [markdown]
 # What to see: the mirror teapots are the grey and sky-blue ones; they show the sky and, where a
 # neighbour stands in the reflected direction, that neighbour's bricks, sometimes reflected
 # again. The right panel is the difference between the two renders on a colour scale that ends
-# at the tolerance; the line under it gives the largest difference and the number of pixels
-# beyond the tolerance.
+# at the tolerance; the lines under it give the largest differences and the number of pixels
+# beyond the tolerance, for your loop and for the warp kernel.
 
 # %% [markdown]
 # ## The Whitted scene, depth by depth
@@ -450,13 +459,12 @@ print(
 )
 scene = scenes.make("whitted")
 print(f"{len(scene.instances)} instances; mirror {scene.mirror}, ior {scene.ior}")
-frame = render(scene, 320, 180, depth=4, backend=backend, progress=False)
-print(f"{frame.rays_cast} rays in {frame.seconds:.2f} s: {frame.mrays_per_s:.2f} Mrays/s")
-show(frame.image, "whitted scene, depth 4, sRGB", width=8)
-
-# %%
 depths = (0, 1, 2, 4)
 panels = [render(scene, 240, 135, depth=k, backend=backend, progress=False) for k in depths]
+frame = panels[-1]
+print(f"depth 4: {frame.rays_cast} rays in {frame.seconds:.2f} s: {frame.mrays_per_s:.2f} Mrays/s")
+
+# %%
 show(
     [p.image for p in panels[:2]],
     [f"depth {k}: {p.rays_cast} rays" for k, p in zip(depths[:2], panels[:2])],
@@ -480,21 +488,7 @@ show(
 # inside the sphere or between sphere and mirror (the sky now shows in the sphere's lower
 # half, reflected inside the glass). The ray counts grow more slowly each step, because most
 # paths have already left the scene.
-#
-# The numpy wavefront is the readable reference, the warp kernel the fast one; they must
-# agree. They do to float32 rounding (not bit for bit: the two compute the same formulas in a
-# different order of operations):
 
-# %%
-a = render(scene, 96, 54, backend="numpy", progress=False)
-b = render(scene, 96, 54, backend=backend, progress=False)
-diff = np.abs(a.image - b.image)
-print(
-    f"numpy against {backend}: largest difference {diff.max():.2e}, mean {diff.mean():.2e}; "
-    f"rays cast {a.rays_cast} and {b.rays_cast}"
-)
-
-# %% [markdown]
 # %% [markdown]
 # ## Jittered primary rays and the float accumulator
 #
@@ -544,19 +538,17 @@ check_whitted("accumulate", whitted_solutions.accumulate)
 # %% [markdown]
 # Sixteen jittered frames of the article's view, one sample per pixel each, averaged with your
 # `accumulate` (or the reference). The crops are magnified so that single pixels show: after
-# 1 frame the teapots' edges are stairs and noisy, after 4 and 16 they settle into smooth
-# partial coverage.
+# 1 frame each pixel shows one random point of itself, so the teapots' edges are ragged and the
+# bricks speckled; after 4 and 16 frames the edge pixels settle into blends of teapot and sky
+# (partial coverage) and the speckles into the bricks' average colour.
 
 # %%
 yours = check_whitted("accumulate", accumulate).ok
 acc_fn = accumulate if yours else whitted_solutions.accumulate
 FRAMES, JW = 16, 64
 jittered = article.default_rays(JW, JW, spp=FRAMES, seed=8)  # frame f: rays f*JW*JW ...
-if backend == "numpy":
-    samples, _ = whitted.trace_paths(article, jittered, depth=4)
-else:
-    warp_render.prepare(article, backend)
-    samples, _ = warp_render.trace_paths_warp(article, jittered, 4, "scaled", backend)
+warp_render.prepare(article, backend)  # the kernel renders the frames: quicker than numpy
+samples, _ = warp_render.trace_paths_warp(article, jittered, 4, "scaled", backend)
 samples = samples.reshape(FRAMES, JW, JW, 3)
 mean = np.zeros((JW, JW, 3), np.float32)
 kept = {}
@@ -640,7 +632,7 @@ from bvhlab import shading, tlas
 from bvhlab.traverse import intersect_triangles
 
 far = scenes.make("whitted+10000")
-FW, FH = 240, 135
+FW, FH = 192, 108
 far_rays = far.default_rays(FW, FH)
 far_hits = tlas.intersect(far.tlas, far_rays)
 surf = shading.surface_at(far, far_hits, far_rays.origins, far_rays.directions)
@@ -706,10 +698,11 @@ check("critical_angle", solutions.critical_angle(whitted.refract))
 #
 # Article 8's diffuse shading has no shadow ray. Render the article's scene
 # (`checks_whitted.article8_scene()`) from its camera at **48 x 48** pixels, one ray through
-# each pixel centre (`scene.default_rays(48, 48)`), and take the diffuse hit points whose
-# shading normal faces the light ($n \cdot (p_\ell - x') > 0$, with $x'$ the start of the shadow
-# ray). What share of them (a number between 0 and 1) does a shadow ray find blocked? Those are
-# the points the article lights wrongly. Your `direct_light` gives 0 exactly there.
+# each pixel centre (`scene.default_rays(48, 48)`), and take the diffuse hit points
+# (`scene.mirror < 1` for their instance) whose shading normal faces the light
+# ($n \cdot (p_\ell - x') > 0$, with $x'$ the start of the shadow ray). What share of them (a
+# number between 0 and 1) does a shadow ray find blocked? Those are the points the article
+# lights wrongly; among them, your `direct_light` gives 0 exactly where the ray is blocked.
 
 # %%
 answer = None  # the share, between 0 and 1
