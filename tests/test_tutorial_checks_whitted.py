@@ -98,7 +98,7 @@ def _loop(scene, rays, depth, light, *, rounds=None, sign="right", twice=False, 
 LOOP_CASES = [
     (lambda *a: _loop(*a), None),  # the same loop without mistakes passes (the harness is fair)
     (lambda *a: _loop(*a, rounds=lambda depth: depth), "one bounce short"),
-    (lambda *a: _loop(*a, rounds=lambda depth: 1000), "does not change with depth"),
+    (lambda *a: _loop(*a, rounds=lambda depth: whitted.MAX_PATH_DEPTH + 1), "with depth"),
     (lambda *a: _loop(*a, sign="flipped"), "head back into the mirror"),
     (lambda *a: _loop(*a, twice=True), "applied twice"),
     (lambda *a: _loop(*a, offset=False), "starts exactly on the mirror"),

@@ -399,16 +399,20 @@ def _loop_inputs():
 
 
 @functools.cache
-def _loop_of(mistake):
+def _loop_of(mistake, depth):
     scene, rays = _loop_inputs()
-    return tuple(_loop_variant(scene, rays, depth, mistake) for depth in LOOP_DEPTHS)
+    return _loop_variant(scene, rays, depth, mistake)
+
+
+#: Mistakes that change nothing before the first reflection (depth 0 is right with them).
+AFTER_FIRST_HIT = {"flipped", "twice", "unweighted", "no offset"}
 
 
 @_register("whitted_loop", "whitted_loop(scene, rays, depth, light)")
 def _check_whitted_loop(f):
     scene, rays = _loop_inputs()
     got = [np.asarray(f(scene, rays, depth, ws.direct_light), np.float64) for depth in LOOP_DEPTHS]
-    want = _loop_of(None)
+    want = [_loop_of(None, depth) for depth in LOOP_DEPTHS]
     if got[0].shape != want[0].shape:
         return False, f"returns shape {got[0].shape}, expected {want[0].shape} (RGB per ray)"
     same = [_close_rows(g, w, rtol=1e-3).mean() for g, w in zip(got, want)]
@@ -417,8 +421,18 @@ def _check_whitted_loop(f):
             f"{len(rays)} paths at depths {', '.join(map(str, LOOP_DEPTHS))} over mirrors, a "
             "half mirror, diffuse surfaces and the sky agree with the reference"
         )
+    first_right = same[0] >= 0.99
+    # only the mistakes that fit the first hits (right or wrong), at the depths that tell
+    depths = [k for k, depth in enumerate(LOOP_DEPTHS) if depth > 0 or not first_right]
     for mistake, why in LOOP_MISTAKES.items():
-        if _matches(np.concatenate(got), np.concatenate(want), np.concatenate(_loop_of(mistake))):
+        if (mistake in AFTER_FIRST_HIT) != first_right:
+            continue
+        variant = [_loop_of(mistake, LOOP_DEPTHS[k]) for k in depths]
+        if _matches(
+            np.concatenate([got[k] for k in depths]),
+            np.concatenate([want[k] for k in depths]),
+            np.concatenate(variant),
+        ):
             return False, why
     first = next(k for k, s in enumerate(same) if s < 0.99)
     return False, (
