@@ -86,6 +86,7 @@ from helpers import show, show_source
 from bvhlab import scenes, shading, tlas, whitted
 from bvhlab.backends import warp_render
 from bvhlab.backends.warp_trace import cuda_available
+from bvhlab.core.image import linear_to_srgb
 from bvhlab.core.rays import Rays  # noqa: F401 (for your cells)
 from bvhlab.render import render
 
@@ -247,7 +248,7 @@ check_whitted("direct_light", whitted_solutions.direct_light)
 yours = check_whitted("direct_light", direct_light).ok
 light_fn = direct_light if yours else whitted_solutions.direct_light
 article = checks_whitted.article8_scene()
-AW = AH = 64
+AW = AH = 48
 a_rays = article.default_rays(AW, AH)
 a_hits = tlas.intersect(article.tlas, a_rays)
 a_surf = shading.surface_at(article, a_hits, a_rays.origins, a_rays.directions)
@@ -466,14 +467,9 @@ print(f"depth 4: {frame.rays_cast} rays in {frame.seconds:.2f} s: {frame.mrays_p
 
 # %%
 show(
-    [p.image for p in panels[:2]],
-    [f"depth {k}: {p.rays_cast} rays" for k, p in zip(depths[:2], panels[:2])],
-    width=5.5,
-)
-show(
-    [p.image for p in panels[2:]],
-    [f"depth {k}: {p.rays_cast} rays" for k, p in zip(depths[2:], panels[2:])],
-    width=5.5,
+    [p.image for p in panels],
+    [f"depth {k}: {p.rays_cast} rays" for k, p in zip(depths, panels)],
+    width=3.6,
 )
 
 # %% [markdown]
@@ -537,7 +533,7 @@ check_whitted("accumulate", whitted_solutions.accumulate)
 
 # %% [markdown]
 # Sixteen jittered frames of the article's view, one sample per pixel each, averaged with your
-# `accumulate` (or the reference). The crops are magnified so that single pixels show: after
+# `accumulate` (or the reference). In the crops below, magnified so that single pixels show: after
 # 1 frame each pixel shows one random point of itself, so the teapots' edges are ragged and the
 # bricks speckled; after 4 and 16 frames the edge pixels settle into blends of teapot and sky
 # (partial coverage) and the speckles into the bricks' average colour.
@@ -557,14 +553,14 @@ for frame in range(FRAMES):  # a loop over frames
     if frame + 1 in (1, 4, 16):
         kept[frame + 1] = np.fliplr(mean)
 crop = (slice(28, 60), slice(8, 40))
-show([kept[k][crop] for k in kept], [f"after {k} frame{'s' * (k > 1)}" for k in kept], width=3.6)
 
 # %% [markdown]
 # Why not keep the running mean in 8 bits, as the screen stores it? The step a new frame adds,
 # $(C_k - \bar C_{k-1}) / (k + 1)$, shrinks as the frames add up; once it is below half of
 # $1/255$ it rounds to nothing, and the 8-bit mean stops moving: it freezes wherever it
-# happened to be instead of converging. Below, the same 16 frames averaged both ways (the 8-bit
-# one also clamps each frame at 1, as an 8-bit screen must), against the exact mean:
+# happened to be instead of converging. Below, beside the crops after 1, 4 and 16 frames, the
+# same 16 frames averaged both ways (the 8-bit one also clamps each frame at 1, as an 8-bit
+# screen must), against the exact mean:
 
 # %%
 exact = (
@@ -580,7 +576,11 @@ for frame in range(FRAMES):  # a loop over frames
     target = np.clip(exact[frame], 0, 1)
     errors["float32 accumulator"].append(np.abs(np.clip(float_mean, 0, 1) - target).mean() * 255)
     errors["8-bit accumulator"].append(np.abs(byte_mean / 255 - target).mean() * 255)
-fig, ax = plt.subplots(figsize=(6.5, 3.4))
+fig, axes = plt.subplots(1, 4, figsize=(15, 3.4), width_ratios=(1, 1, 1, 1.6))
+for ax, k in zip(axes, kept):
+    ax.imshow(linear_to_srgb(kept[k][crop]))
+    ax.set(title=f"after {k} frame{'s' * (k > 1)}", xticks=[], yticks=[])
+ax = axes[-1]
 for label, err in errors.items():
     ax.plot(range(1, FRAMES + 1), err, marker="o", label=label)
 ax.set(
@@ -589,6 +589,7 @@ ax.set(
     title="running mean against the exact mean",
 )
 ax.legend()
+fig.tight_layout()
 plt.show()
 print(
     f"after {FRAMES} frames the 8-bit accumulator is {errors['8-bit accumulator'][-1]:.2f} "
