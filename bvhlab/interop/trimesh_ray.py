@@ -251,10 +251,10 @@ class RayMeshIntersector:
 
     def _distinct_hits(self, state: _Tree, origins, directions, valid):
         """All hits of the valid rays as distinct locations: (ray, tri, t), by ray then t."""
-        if state.bvh is None or not valid.any():
+        if state.bvh is None or (valid is not None and not valid.any()):
             empty = np.zeros(0, np.int64)
             return empty, empty, np.zeros(0)
-        rays = np.flatnonzero(valid) if not valid.all() else None
+        rays = None if valid is None or valid.all() else np.flatnonzero(valid)
         o = origins if rays is None else origins[rays]
         d = directions if rays is None else directions[rays]
         n = len(o)
@@ -268,17 +268,19 @@ class RayMeshIntersector:
             ray = rays[ray]
         return ray, tri, t
 
-    def _first_hits(self, state: _Tree, origins, directions, valid, any_hit=False):
-        """(n,) t (inf on a miss) and (n,) triangle (-1) of each ray's nearest (or any) hit."""
+    def _first_hits(self, state: _Tree, origins, directions, valid, any_hit=False, want_t=True):
+        """(n,) t (inf on a miss; ``None`` where ``want_t`` is false and the backend need not
+        compute it) and (n,) triangle (-1) of each ray's nearest (or any) hit."""
         n = len(origins)
-        t = np.full(n, np.inf)
-        tri = np.full(n, -1, np.int64)
-        if state.bvh is None or not valid.any():
-            return t, tri
+        every = valid is None
+        if state.bvh is None or (not every and not valid.any()):
+            return np.full(n, np.inf), np.full(n, -1, np.int64)
         if self.backend == "numpy":
             ray, hit_tri, hit_t = self._distinct_hits(state, origins, directions, valid)
             first = np.ones(len(ray), bool)
             first[1:] = ray[1:] != ray[:-1]
+            t = np.full(n, np.inf)
+            tri = np.full(n, -1, np.int64)
             t[ray[first]] = hit_t[first]
             tri[ray[first]] = hit_tri[first]
             return t, tri
@@ -286,17 +288,24 @@ class RayMeshIntersector:
             from bvhlab.interop.warp_query import WarpQuery
 
             state.warp = WarpQuery(state.bvh, self.backend)
-        rays = np.flatnonzero(valid) if not valid.all() else slice(None)
+        rays = slice(None) if every or valid.all() else np.flatnonzero(valid)
         o, d = origins[rays], directions[rays]
-        t32, prim = state.warp.closest(o, d, any_hit=any_hit)
-        t_rays = t32.astype(np.float64)
-        hit = prim >= 0
-        if hit.any():  # the distance again in float64, on the hit triangle's plane
-            normal, offset = state.planes()
-            t_rays[hit] = _plane_distance(
-                normal[prim[hit]], offset[prim[hit]], o[hit], d[hit], t_rays[hit]
-            )
-        t[rays], tri[rays] = t_rays, prim
+        t32, prim = state.warp.closest(o, d, any_hit=any_hit, want_t=want_t)
+        if want_t:
+            t_rays = t32.astype(np.float64)
+            hit = prim >= 0
+            if hit.any():  # the distance again in float64, on the hit triangle's plane
+                normal, offset = state.planes()
+                t_rays[hit] = _plane_distance(
+                    normal[prim[hit]], offset[prim[hit]], o[hit], d[hit], t_rays[hit]
+                )
+        if isinstance(rays, slice):
+            return (t_rays if want_t else None), prim
+        t = np.full(n, np.inf)
+        tri = np.full(n, -1, np.int64)
+        tri[rays] = prim
+        if want_t:
+            t[rays] = t_rays
         return t, tri
 
     def intersects_id(
@@ -358,12 +367,15 @@ class RayMeshIntersector:
     def intersects_first(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) int64: the first triangle each ray hits, -1 for a miss."""
         origins, directions, valid = _prepare(ray_origins, ray_directions)
-        return self._first_hits(self._tree(), origins, directions, valid)[1]
+        return self._first_hits(self._tree(), origins, directions, valid, want_t=False)[1]
 
     def intersects_any(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) bool: whether each ray hits the mesh."""
         origins, directions, valid = _prepare(ray_origins, ray_directions)
-        return self._first_hits(self._tree(), origins, directions, valid, any_hit=True)[1] >= 0
+        state = self._tree()
+        return (
+            self._first_hits(state, origins, directions, valid, any_hit=True, want_t=False)[1] >= 0
+        )
 
     def contains_points(self, points) -> np.ndarray:
         """(n,) bool: points inside a closed mesh (trimesh's ray-parity rule, on these rays)."""
@@ -438,23 +450,31 @@ def _same_faces(bvh: BVH, faces: np.ndarray) -> bool:
 
 
 def _prepare(origins, directions):
-    """float64 (n, 3) origins and unit directions, and which rays can be traced at all."""
-    origins = np.array(origins, dtype=np.float64)
-    directions = np.array(directions, dtype=np.float64)
-    if origins.ndim == 1 and origins.size == 3:
-        origins = origins.reshape(1, 3)
-    if directions.ndim == 1 and directions.size == 3:
-        directions = directions.reshape(1, 3)
-    if origins.size == 0 and directions.size == 0:
-        origins, directions = origins.reshape(0, 3), directions.reshape(0, 3)
-    if origins.shape != directions.shape:
-        raise ValueError(
-            f"ray origins and directions must have the same shape, got {origins.shape} and "
-            f"{directions.shape}"
-        )
+    """float64 (n, 3) origins and unit directions, and which rays can be traced at all: an
+    (n,) bool mask, or ``None`` when every ray can (the common case, checked with whole-array
+    tests; the per-ray mask is made only when one fails). The origins may be the caller's own
+    array (nothing writes into them)."""
+    origins = np.asarray(origins, dtype=np.float64)
+    directions = np.asarray(directions, dtype=np.float64)
+    if origins.shape != directions.shape or origins.ndim != 2:
+        if origins.ndim == 1 and origins.size == 3:
+            origins = origins.reshape(1, 3)
+        if directions.ndim == 1 and directions.size == 3:
+            directions = directions.reshape(1, 3)
+        if origins.size == 0 and directions.size == 0:
+            origins, directions = origins.reshape(0, 3), directions.reshape(0, 3)
+        if origins.shape != directions.shape:
+            raise ValueError(
+                f"ray origins and directions must have the same shape, got {origins.shape} and "
+                f"{directions.shape}"
+            )
     if origins.ndim != 2 or origins.shape[1] != 3:
         raise ValueError(f"rays must be (n, 3) arrays, got shape {origins.shape}")
     length = np.sqrt(np.einsum("ij,ij->i", directions, directions))
+    # one finiteness test for all: a sum of non-negative numbers is finite only if each is
+    # (an overflow of the sum only sends the rays to the exact test below)
+    if len(length) and length.min() > 0 and np.isfinite(length.sum() + np.abs(origins).sum()):
+        return origins, directions / length[:, None], None
     valid = (length > 0) & np.isfinite(length) & np.isfinite(origins).all(axis=1)
     if not valid.all():
         bad = int((~valid).sum())

@@ -2,15 +2,19 @@
 
 A batch of rays goes through :class:`bvhlab.backends.warp_trace.Launch` as any bvhlab trace
 does. What a one-ray query costs there is set-up, not traversal: wrapping every buffer in a warp
-array, slicing it per chunk and packing the kernel's arguments. :class:`WarpQuery` pays that
-once per tree: it keeps a :class:`~bvhlab.backends.warp_trace.Launch` over a buffer of
-:data:`SMALL_BATCH` rays whose numpy arrays the warp arrays alias (on the CPU), records its
-kernel launch (``wp.launch(..., record_cmd=True)``), and for a query of up to
-:data:`SMALL_BATCH` rays writes the rays into the buffer, sets the launch's size and replays it.
-Larger queries take the ordinary chunked, multi-threaded path.
+array, slicing it per chunk, packing the kernel's arguments into a C struct and the checks of a
+launch. :class:`WarpQuery` pays that once per tree: it keeps a
+:class:`~bvhlab.backends.warp_trace.Launch` over a buffer of :data:`SMALL_BATCH` rays whose numpy
+arrays the warp arrays alias (on the CPU), records its kernel launch (``wp.launch(...,
+record_cmd=True)``) and packs the recorded arguments once. A query of up to :data:`SMALL_BATCH`
+rays writes the rays into the buffer and calls the compiled kernel with the packed arguments (the
+call a recorded CPU launch makes, without packing them again); the launch size is set only when it
+changes. Larger queries take the ordinary chunked, multi-threaded path.
 """
 
 from __future__ import annotations
+
+import ctypes
 
 import numpy as np
 
@@ -38,6 +42,49 @@ class _Recorder:
         return self.command
 
 
+class _Replay:
+    """One recorded CPU launch over the small-query buffer, replayed for ``n`` rays.
+
+    The kernel's arguments are packed into warp's C argument struct once (warp's own packing,
+    :func:`warp._src.context._build_cpu_args_structs`); a replay calls the compiled forward
+    function with it, as ``Launch.launch`` does on the CPU. Where warp's inside is not what this
+    expects (another warp version, a cooperative CPU launch), it replays through
+    ``Launch.launch``, which packs the arguments on every call.
+    """
+
+    def __init__(self, command, buffer: Rays, record: np.ndarray, overflow: np.ndarray):
+        self.command = command
+        self.buffer = buffer
+        self.record = record
+        self.overflow = overflow
+        self.n = None
+        self._forward = None
+        try:
+            from warp._src.context import _build_cpu_args_structs
+
+            if command.block_dim <= 1 and not command.adjoint and command.device.is_cpu:
+                args, _ = _build_cpu_args_structs(
+                    command.kernel, command.hooks, command.params, False
+                )
+                self._args = args  # the byref below does not keep it alive on its own
+                self._args_ref = ctypes.byref(args)
+                self._forward = command.hooks.forward
+        except (ImportError, AttributeError, TypeError):
+            self._forward = None
+
+    def __call__(self, n: int) -> None:
+        if self.n != n:  # set_dim validates: worth skipping when unchanged
+            self.command.set_dim(n)
+            self.n = n
+            self._bounds_ref = ctypes.byref(self.command.bounds)
+        if self._forward is not None:
+            self._forward(self._bounds_ref, self._args_ref)
+        else:
+            self.command.launch()
+        if self.overflow[0]:
+            raise RuntimeError("traversal stack overflow: the tree is deeper than the kernel's")
+
+
 class WarpQuery:
     """Closest-hit and any-hit launches of one tree on a warp backend.
 
@@ -51,14 +98,13 @@ class WarpQuery:
         self.bvh = bvh
         self.backend = backend
         self._small = {}
-        self._dims = {}
         if warp_trace.device_name(backend) == "cpu":
             for any_hit in (False, True):
                 self._small[any_hit] = self._recorded(any_hit)
 
-    def _recorded(self, any_hit: bool):
-        """(launch, recorded command, rays buffer) for up to SMALL_BATCH rays, or None where the
-        Launch's inside is not what this expects (then every query takes the ordinary path)."""
+    def _recorded(self, any_hit: bool) -> _Replay | None:
+        """The replay of a launch for up to SMALL_BATCH rays, or None where the Launch's inside
+        is not what this expects (then every query takes the ordinary path)."""
         buffer = Rays(np.zeros((SMALL_BATCH, 3)), np.tile([0.0, 0.0, 1.0], (SMALL_BATCH, 1)))
         launch = warp_trace.Launch(self.bvh, buffer, backend=self.backend, any_hit=any_hit)
         try:
@@ -73,29 +119,30 @@ class WarpQuery:
             return None
         if command is None or not hasattr(command, "set_dim"):
             return None
-        return command, buffer, record, overflow
+        replay = _Replay(command, buffer, record, overflow)
+        replay.launch = launch  # keeps the device arrays the command points at alive
+        return replay
 
-    def closest(self, origins: np.ndarray, directions: np.ndarray, any_hit: bool = False):
-        """``(t, prim)`` of the nearest (or any) hit: (n,) float32 (inf on a miss) and (n,) int64
-        (-1 on a miss). ``origins``, ``directions`` (n, 3); directions nonzero."""
+    def closest(
+        self, origins: np.ndarray, directions: np.ndarray, any_hit: bool = False, want_t=True
+    ):
+        """``(t, prim)`` of the nearest (or any) hit: (n,) float32 (inf on a miss; ``None``
+        without ``want_t``) and (n,) int64 (-1 on a miss). ``origins``, ``directions`` (n, 3);
+        directions nonzero."""
         n = len(origins)
         small = self._small.get(any_hit)
         if small is not None and 0 < n <= SMALL_BATCH:
-            command, buffer, record, overflow = small
-            buffer.origins[:n] = origins
-            buffer.directions[:n] = directions
-            if self._dims.get(any_hit) != n:  # set_dim validates: worth skipping when unchanged
-                command.set_dim(n)
-                self._dims[any_hit] = n
-            command.launch()
-            if overflow[0]:
-                raise RuntimeError("traversal stack overflow: the tree is deeper than the kernel's")
-            t = record["t"][:n].copy()
-            prim = record["inst_prim"][:n]
+            small.buffer.origins[:n] = origins
+            small.buffer.directions[:n] = directions
+            small(n)
+            record = small.record[:n]
+            t, prim = record["t"], record["inst_prim"]
         else:
             hits = warp_trace.intersect(
                 self.bvh, Rays(origins, directions), backend=self.backend, any_hit=any_hit
             )
             t, prim = hits.t, hits.record["inst_prim"]
-        hit = prim != MISS
-        return np.where(hit, t, np.inf), np.where(hit, prim.astype(np.int64), -1)
+        miss = prim == MISS
+        prim = prim.astype(np.int64)
+        prim[miss] = -1
+        return (np.where(miss, np.inf, t) if want_t else None), prim
