@@ -309,3 +309,41 @@ def flatten(
     nodes[3 + 2 * k] = node_record(child_b[k], n, lo, hi)
     if k == 0:
         nodes[0] = node_record(0, n, lo, hi)
+
+
+@wp.kernel
+def boxes_and_nodes_up_from_leaves(
+    box_lo: wp.array(dtype=wp.vec3),
+    box_hi: wp.array(dtype=wp.vec3),
+    ids: wp.array(dtype=wp.int32),
+    n: int,
+    child_a: wp.array(dtype=wp.int32),
+    child_b: wp.array(dtype=wp.int32),
+    parent: wp.array(dtype=wp.int32),
+    arrivals: wp.array(dtype=wp.int32),
+    lo: wp.array(dtype=wp.vec3),
+    hi: wp.array(dtype=wp.vec3),
+    nodes: wp.array(dtype=Node),
+):
+    # The LBVH's boxes and flat nodes in one launch, for the CPU only: thread p places leaf p
+    # and walks up; at each interior node the first child's thread to arrive stops and the
+    # second (both children's boxes are then done) fits the node's box, writes its children's
+    # records (as flatten does) and goes on up. warp runs a CPU launch's threads one after
+    # another, so the second arrival reads boxes the first wrote; on a GPU that needs a memory
+    # fence between the box writes and the counter, which warp kernels cannot place, so CUDA
+    # builds keep the per-level passes (interior_boxes_at) and flatten.
+    p = wp.tid()
+    k = n - 1 + p
+    lo[k] = box_lo[ids[p]]
+    hi[k] = box_hi[ids[p]]
+    while k != 0:
+        k = parent[k]
+        if wp.atomic_add(arrivals, k, 1) == 0:
+            return
+        a = child_a[k]
+        b = child_b[k]
+        lo[k] = wp.min(lo[a], lo[b])
+        hi[k] = wp.max(hi[a], hi[b])
+        nodes[2 + 2 * k] = node_record(a, n, lo, hi)
+        nodes[3 + 2 * k] = node_record(b, n, lo, hi)
+    nodes[0] = node_record(0, n, lo, hi)

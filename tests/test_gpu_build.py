@@ -108,6 +108,21 @@ def test_bad_arguments():
         gpu_build.lbvh("article1", backend="numpy")
 
 
+def test_lbvh_one_pass_box_fit_writes_the_nodes_of_the_level_passes():
+    # the CPU's one launch up from the leaves against the per-level passes and flatten (the
+    # CUDA path): the same bytes, also where equal Morton codes leave only the tie-break
+    rng = np.random.default_rng(4)
+    for n, spread in ((2, 1.0), (3, 1.0), (37, 1.0), (700, 1.0), (300, 0.0)):
+        centres = (rng.normal(size=(n, 3)) * spread).astype(np.float32)
+        lo = warp.array(centres - 0.01, dtype=warp.vec3, device="cpu")
+        size = 0.02 + spread * rng.random((n, 3), np.float32)  # spread 0: one box n times
+        hi = warp.array(centres + size, dtype=warp.vec3, device="cpu")
+        one = warp_build.build_on_device(lo, hi, "lbvh", one_pass=True)
+        levels = warp_build.build_on_device(lo, hi, "lbvh", one_pass=False)
+        assert one.nodes.numpy().tobytes() == levels.nodes.numpy().tobytes(), n
+        assert np.array_equal(one.order.numpy(), levels.order.numpy())
+
+
 @pytest.mark.skipif(not warp_trace.cuda_available(), reason="no CUDA device")
 @pytest.mark.parametrize("method", gpu_build.METHODS)
 def test_cuda_builds_the_same_tree_as_the_cpu(method):

@@ -40,10 +40,21 @@ class DeviceTree:
     phases: dict
 
 
-def build_on_device(box_lo, box_hi, method: str, radius: int = PLOC_RADIUS) -> DeviceTree:
-    """Build over boxes already on a device (``wp.array(dtype=wp.vec3)``, ``n >= 2``)."""
+def build_on_device(
+    box_lo, box_hi, method: str, radius: int = PLOC_RADIUS, *, one_pass: bool | None = None
+) -> DeviceTree:
+    """Build over boxes already on a device (``wp.array(dtype=wp.vec3)``, ``n >= 2``).
+
+    ``one_pass`` (LBVH only; default: on the CPU) fits the boxes and writes the flat nodes in
+    one launch up from the leaves (``boxes_and_nodes_up_from_leaves``) instead of one launch a
+    tree level, a copy of the depths to the host and a flatten launch; the two give the same
+    nodes. It needs a CPU device (see the kernel)."""
     wp, k = _warp(), _kernels()
     device = box_lo.device
+    if one_pass is None:
+        one_pass = device.is_cpu
+    if one_pass and not device.is_cpu:
+        raise ValueError("the one-pass LBVH box fit runs on the CPU only")
     n = box_lo.shape[0]
     phases = {}
     clock = time.perf_counter()
@@ -69,6 +80,22 @@ def build_on_device(box_lo, box_hi, method: str, radius: int = PLOC_RADIUS) -> D
     hi = wp.empty(total, dtype=wp.vec3, device=device)
     child_a = wp.empty(n - 1, dtype=wp.int32, device=device)
     child_b = wp.empty(n - 1, dtype=wp.int32, device=device)
+    if method == "lbvh" and one_pass:
+        parent = wp.empty(total, dtype=wp.int32, device=device)
+        wp.launch(
+            k.radix_tree, dim=n - 1, inputs=[codes, n, child_a, child_b, parent], device=device
+        )
+        arrivals = wp.zeros(n - 1, dtype=wp.int32, device=device)
+        nodes = wp.zeros(2 * n, dtype=k.Node, device=device)
+        wp.launch(
+            k.boxes_and_nodes_up_from_leaves,
+            dim=n,
+            inputs=[box_lo, box_hi, ids, n, child_a, child_b, parent, arrivals, lo, hi, nodes],
+            device=device,
+        )
+        lap("tree")
+        phases["flatten"] = 0.0  # written on the way up
+        return DeviceTree(nodes, ids[:n], phases)
     wp.launch(k.leaf_boxes, dim=n, inputs=[box_lo, box_hi, ids, n, lo, hi], device=device)
     if method == "lbvh":
         parent = wp.empty(total, dtype=wp.int32, device=device)

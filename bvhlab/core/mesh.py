@@ -141,11 +141,15 @@ class Mesh:
             self.uv = _check_float_array(self.uv, 2, "uv", rows=len(self.vertices))
         if self.normals is not None:
             self.normals = _check_float_array(self.normals, 3, "normals", rows=len(self.vertices))
-        corners = self.vertices[self.faces]  # (F, 3, 3)
+        corners = np.take(self.vertices, self.faces, axis=0)  # (F, 3, 3); take: faster than []
+        # TRI_DTYPE is 12 packed float32s: the corners fill the first 9 of each row in one copy
         self.tri = np.empty(len(self.faces), TRI_DTYPE)
-        self.tri["vertex0"], self.tri["vertex1"], self.tri["vertex2"] = corners.transpose(1, 0, 2)
-        # centroid in float64 then rounded, so it does not depend on the corner order
-        self.tri["centroid"] = corners.astype(np.float64).mean(axis=1)
+        self.tri.view(np.float32).reshape(-1, 12)[:, :9] = corners.reshape(-1, 9)
+        # centroid in float64 then rounded, so it does not depend on the corner order (the
+        # sum written out is the mean's own, (c0 + c1) + c2, without a reduction over an axis
+        # of 3, which numpy runs slowly)
+        c64 = corners.astype(np.float64)
+        self.tri["centroid"] = (c64[:, 0] + c64[:, 1] + c64[:, 2]) / 3
         self.tri_ex = None
         if self.uv is not None or self.normals is not None:
             self.tri_ex = np.zeros(len(self.faces), TRI_EX_DTYPE)
@@ -302,6 +306,8 @@ def _check_float_array(a, width: int, what: str, rows: int | None = None) -> np.
         raise ValueError(f"{what} is empty: a mesh needs at least one triangle")
     if not is_frozen(a) or a.dtype != np.float32:
         a = np.array(a, dtype=np.float32, order="C", copy=True)  # ours, not the caller's
+    if np.isfinite(a).all():  # the whole array at once; rows only to name a bad one
+        return a
     bad = ~np.isfinite(a).all(axis=1)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
@@ -322,9 +328,16 @@ def _check_magnitude(vertices: np.ndarray, name: str) -> None:
 def _check_resolution(vertices, faces: np.ndarray, name: str) -> None:
     """A :class:`PrecisionWarning` when float32 cannot resolve the mesh's typical triangle (its
     median longest edge, from the vertices as given) at its largest coordinate."""
-    c = np.asarray(vertices, np.float64)[faces]
-    edges = np.stack([c[:, 1] - c[:, 0], c[:, 2] - c[:, 1], c[:, 0] - c[:, 2]], axis=1)
-    longest = np.sqrt((edges**2).sum(axis=2)).max(axis=1)
+    c = np.take(np.asarray(vertices, np.float64), faces, axis=0)
+
+    def squared_length(edge):  # written out: numpy reduces an axis of 3 slowly
+        return edge[:, 0] * edge[:, 0] + edge[:, 1] * edge[:, 1] + edge[:, 2] * edge[:, 2]
+
+    a, b, d = c[:, 0], c[:, 1], c[:, 2]
+    longest_squared = np.maximum(
+        np.maximum(squared_length(b - a), squared_length(d - b)), squared_length(a - d)
+    )
+    longest = np.sqrt(longest_squared)  # the square root keeps order: the longest edge's length
     median_edge = float(np.median(longest))
     largest = np.float32(np.abs(c).max())
     spacing = float(np.spacing(largest))

@@ -48,9 +48,11 @@ def descendant_table(left_first: np.ndarray, is_leaf: np.ndarray, levels: int) -
         valid = table >= 0
         node = np.where(valid, table, 0)
         opens = valid & ~is_leaf[node]
-        first = np.where(opens, left_first[node], table)
-        second = np.where(opens, left_first[node] + 1, -1)
-        table = np.stack([first, second], axis=-1).reshape(len(table), -1)
+        left = left_first[node]
+        wider = np.empty((len(table), 2 * table.shape[1]), np.int64)  # each entry's two
+        wider[:, 0::2] = np.where(opens, left, table)  # children side by side (a leaf: itself
+        wider[:, 1::2] = np.where(opens, left + 1, -1)  # and a pad)
+        table = wider
     return table
 
 
@@ -137,19 +139,13 @@ class HitEngine:
         order = np.lexsort((index_tri, t, index_ray))
         return index_ray[order], index_tri[order], t[order]
 
-    def _chunk(self, o_all, d_all, t_min, t_max):
-        d_safe = np.where(np.abs(d_all) < TINY_COMPONENT, TINY_COMPONENT, d_all)
-        ray_data = np.empty((len(o_all), 8))  # one gather per step instead of four
-        ray_data[:, 0:3] = o_all
-        ray_data[:, 3:6] = 1.0 / d_safe
-        ray_data[:, 6] = t_min
-        ray_data[:, 7] = t_max
-        ray = np.arange(len(o_all))
-        node = np.zeros(len(o_all), np.int64)
+    def _leaves_of_rays(self, ray_data, table):
+        """(ray, leaf) pairs whose leaf box the ray meets, walking ``table``'s steps."""
+        ray = np.arange(len(ray_data))
+        node = np.zeros(len(ray_data), np.int64)
         keep = self._boxes_hit(ray_data, node)
         ray, node = ray[keep], node[keep]
         leaf_rays, leaf_nodes = [], []
-        table = self.table if len(o_all) <= SMALL_BATCH else self.children
         width = table.shape[1]
         while len(ray):  # a loop over traversal steps (at most the tree's depth)
             leaf = self.is_leaf[node]
@@ -166,6 +162,38 @@ class HitEngine:
             ray, node = ray[keep], node[keep]
         ray = np.concatenate(leaf_rays) if leaf_rays else np.zeros(0, np.int64)
         node = np.concatenate(leaf_nodes) if leaf_nodes else np.zeros(0, np.int64)
+        return ray, node
+
+    def _leaves_of_one_ray(self, ray_data, table):
+        """:meth:`_leaves_of_rays` for one ray: the same leaves, without the per-pair ray
+        index (the ray's row broadcasts against every node), so a step is fewer numpy calls."""
+        node = np.zeros(1, np.int64)
+        node = node[self._boxes_hit(ray_data, node)]
+        leaf_nodes = []
+        while len(node):  # a loop over traversal steps (at most the tree's depth)
+            leaf = self.is_leaf[node]
+            leaf_nodes.append(node[leaf])
+            node = node[~leaf]
+            if not len(node):
+                break
+            below = table[node].ravel()
+            below = below[below >= 0]
+            node = below[self._boxes_hit(ray_data, below)]
+        node = np.concatenate(leaf_nodes) if leaf_nodes else np.zeros(0, np.int64)
+        return np.zeros(len(node), np.int64), node
+
+    def _chunk(self, o_all, d_all, t_min, t_max):
+        d_safe = np.where(np.abs(d_all) < TINY_COMPONENT, TINY_COMPONENT, d_all)
+        ray_data = np.empty((len(o_all), 8))  # one gather per step instead of four
+        ray_data[:, 0:3] = o_all
+        ray_data[:, 3:6] = 1.0 / d_safe
+        ray_data[:, 6] = t_min
+        ray_data[:, 7] = t_max
+        table = self.table if len(o_all) <= SMALL_BATCH else self.children
+        if len(o_all) == 1:
+            ray, node = self._leaves_of_one_ray(ray_data, table)
+        else:
+            ray, node = self._leaves_of_rays(ray_data, table)
         sizes = self.count[node]
         pair_ray = np.repeat(ray, sizes)
         firsts = np.repeat(self.left_first[node] - (np.cumsum(sizes) - sizes), sizes)
@@ -189,12 +217,20 @@ def watertight(origins, directions, corners, pair_ray, pair_slot) -> np.ndarray:
     flip = d[np.arange(len(d)), kz] < 0  # keep the winding: swap x and y
     kx, ky = np.where(flip, ky, kx), np.where(flip, kx, ky)
     axes = np.stack([kx, ky, kz], axis=1)  # (n, 3): the ray's frame
-    frame_d = np.take_along_axis(d, axes, axis=1)
-    shear = np.stack([frame_d[:, 0] / frame_d[:, 2], frame_d[:, 1] / frame_d[:, 2]], axis=1)
-    rel = corners[pair_slot] - origins[pair_ray][:, None, :]  # (k, 3 corners, 3)
-    rel = np.take_along_axis(rel, axes[pair_ray][:, None, :], axis=2)
+    if len(d) == 1:  # one ray, one frame: plain indexing, the same numbers
+        frame_d = d[:, axes[0]]
+        shear = np.stack([frame_d[:, 0] / frame_d[:, 2], frame_d[:, 1] / frame_d[:, 2]], axis=1)
+        rel = np.take(corners, pair_slot, axis=0)[:, :, axes[0]] - origins[0, axes[0]]
+        s = shear
+        d_z = frame_d[0, 2]
+    else:
+        frame_d = np.take_along_axis(d, axes, axis=1)
+        shear = np.stack([frame_d[:, 0] / frame_d[:, 2], frame_d[:, 1] / frame_d[:, 2]], axis=1)
+        rel = np.take(corners, pair_slot, axis=0) - origins[pair_ray][:, None, :]  # (k, 3, 3)
+        rel = np.take_along_axis(rel, axes[pair_ray][:, None, :], axis=2)
+        s = shear[pair_ray]
+        d_z = frame_d[pair_ray, 2]
     z = rel[:, :, 2]
-    s = shear[pair_ray]
     x = rel[:, :, 0] - s[:, :1] * z
     y = rel[:, :, 1] - s[:, 1:] * z
     # edge functions: each edge's value is the same, sign flipped, for both its triangles
@@ -206,7 +242,7 @@ def watertight(origins, directions, corners, pair_ray, pair_slot) -> np.ndarray:
     ok = inside & (det != 0)
     det = np.where(ok, det, 1.0)
     with np.errstate(over="ignore", invalid="ignore"):
-        t = (u * z[:, 0] + v * z[:, 1] + w * z[:, 2]) / (det * frame_d[pair_ray, 2])
+        t = (u * z[:, 0] + v * z[:, 1] + w * z[:, 2]) / (det * d_z)
     return np.where(ok, t, np.inf)
 
 

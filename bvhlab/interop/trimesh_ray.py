@@ -222,7 +222,7 @@ class RayMeshIntersector:
         if len(faces) == 0:
             return _Tree(None, np.zeros((0, 3, 3)), keys, scale)
         mesh = Mesh(vertices, faces, name="trimesh")
-        corners = vertices[faces]
+        corners = np.take(vertices, faces, axis=0)
         if self._given_bvh is not None and _same_faces(self._given_bvh, faces):
             bvh, self._given_bvh = self._given_bvh, None
         else:
@@ -240,7 +240,7 @@ class RayMeshIntersector:
         self.refits += 1
         # the nearest earlier state with an engine lends its tables (one state kept, no chain)
         donor = state if state.engine is not None else state.refitted_from
-        return _Tree(bvh, vertices[faces], keys, _scale(vertices), refitted=donor)
+        return _Tree(bvh, np.take(vertices, faces, axis=0), keys, _scale(vertices), refitted=donor)
 
     @property
     def bvh(self) -> BVH | None:
@@ -410,20 +410,25 @@ def _build_tree(mesh: Mesh, method: str, params: dict, corners=None) -> BVH:
     """The tree over ``mesh``: the warp builders with all their options (``collapse`` too), the
     others by name. An uncollapsed warp build over given float64 ``corners`` (F, 3, 3) goes
     straight to the device builder with the triangles' boxes taken from them (their float32
-    rounding is the box of the float32 triangles: rounding keeps order)."""
+    rounding is the box of the float32 triangles: rounding keeps order), and is handed over
+    as :mod:`bvhlab.gpu_build` hands over its trees (:meth:`BVH.built`: a builder's tree, not
+    checked again)."""
     if method in gpu_build.METHODS:
         options = {"backend": "warp-cpu", "collapse": True, **params}
         if corners is None or options["collapse"] or len(corners) < 2:
             return getattr(gpu_build, method)(mesh, **options)
         start = time.perf_counter()
-        lo = corners.min(axis=1).astype(np.float32)
-        hi = corners.max(axis=1).astype(np.float32)
+        a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]  # not a reduction over 3 corners:
+        lo = np.minimum(np.minimum(a, b), c).astype(np.float32)  # numpy runs those slowly
+        hi = np.maximum(np.maximum(a, b), c).astype(np.float32)
         extra = {k: v for k, v in options.items() if k not in ("backend", "collapse")}
-        nodes, index, _ = warp_build.build_boxes(
+        nodes, index, phases = warp_build.build_boxes(
             lo, hi, method, backend=options["backend"], **extra
         )
         seconds = time.perf_counter() - start
-        return BVH(mesh, nodes, index, method, {**options}, seconds)
+        bvh = BVH.built(mesh, nodes, index, method, {**options}, seconds)
+        bvh.device_phases = phases
+        return bvh
     return build_bvh(mesh, method, **params)
 
 
@@ -442,7 +447,10 @@ def _scale(vertices: np.ndarray) -> float:
     """trimesh's ``mesh.scale``: the diagonal of the vertices' box (1 for an empty mesh)."""
     if len(vertices) == 0:
         return 1.0
-    return float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0))) or 1.0
+    # one coordinate a contiguous row: numpy reduces an (n, 3) array's columns slowly
+    columns = np.ascontiguousarray(np.asarray(vertices).T)
+    span = columns.max(axis=1) - columns.min(axis=1)
+    return float(np.linalg.norm(span)) or 1.0
 
 
 def _same_faces(bvh: BVH, faces: np.ndarray) -> bool:
