@@ -357,6 +357,49 @@ def test_backends_answer_the_same_and_one_ray_at_a_time():
     assert np.array_equal(batch_any, numpy_first[:40] >= 0)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_small_queries_follow_an_edit_and_leave_the_callers_arrays_alone(backend):
+    # the one-ray path keeps a packed launch (warp) and tables (numpy) per tree: an edit
+    # between two calls must still move the answer, and the caller's arrays are read only
+    tm = trimesh.creation.icosphere(subdivisions=2)
+    ours = RayMeshIntersector(tm, backend=backend)
+    origin, direction = np.array([[0.0, 0, -5]]), np.array([[0, 0, 2.0]])
+    kept = origin.copy(), direction.copy()
+    before = ours.intersects_location(origin, direction, multiple_hits=False)[0]
+    np.testing.assert_allclose(before, [[0, 0, -1]], atol=2e-2)
+    tm.vertices[:, 2] += 0.5  # in place, between two one-ray calls
+    after = ours.intersects_location(origin, direction, multiple_hits=False)[0]
+    np.testing.assert_allclose(after, before + [0, 0, 0.5], atol=1e-9)
+    assert ours.intersects_first(origin + [5, 0, 0], direction).tolist() == [-1]
+    assert np.array_equal(origin, kept[0]) and np.array_equal(direction, kept[1])
+    # sizes changing from call to call answer as one batch does (a batch past the small path)
+    origins, directions = random_rays(tm, n=70, seed=5)
+    batch = ours.intersects_first(origins, directions)
+    for lo, hi in ((0, 1), (1, 4), (4, 5), (5, 70)):
+        assert np.array_equal(
+            ours.intersects_first(origins[lo:hi], directions[lo:hi]), batch[lo:hi]
+        )
+    with pytest.warns(RuntimeWarning, match="1 of 1 rays"):  # the whole-array check falls back
+        assert ours.intersects_any([[np.inf, 0, -5]], direction).tolist() == [False]
+
+
+def test_the_engine_walks_one_ray_as_it_walks_many():
+    tm = trimesh.creation.icosphere(subdivisions=3)
+    engine = RayMeshIntersector(tm, backend="numpy")._tree().hit_engine()
+    origins, directions = random_rays(tm, n=40, seed=6)
+    t_min, t_max = np.full(40, -1e-9), np.full(40, np.inf)
+    together = engine.hits(origins, directions, t_min, t_max)
+    alone = [
+        engine.hits(origins[i : i + 1], directions[i : i + 1], t_min[:1], t_max[:1])
+        for i in range(40)
+    ]
+    assert np.array_equal(
+        together[0], np.concatenate([np.full(len(a[0]), i) for i, a in enumerate(alone)])
+    )
+    assert np.array_equal(together[1], np.concatenate([a[1] for a in alone]))
+    assert np.array_equal(together[2], np.concatenate([a[2] for a in alone]))  # bit for bit
+
+
 def test_the_engine_steps_several_levels_without_losing_a_box():
     mesh = mesh_named("soup:3000")
     from bvhlab import binned
