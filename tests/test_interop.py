@@ -351,10 +351,11 @@ def test_backends_answer_the_same_and_one_ray_at_a_time():
         warp.intersects_first(o[None], d[None])[0] for o, d in zip(origins[:40], directions[:40])
     ]
     assert np.array_equal(one_by_one, numpy_first[:40])
-    small = warp._tree().warp._small
-    assert small[False] is not None and small[True] is not None  # the recorded launches exist
     batch_any = warp.intersects_any(origins[:40], directions[:40])
     assert np.array_equal(batch_any, numpy_first[:40] >= 0)
+    small = warp._tree().warp._small
+    assert small[False] is not None and small[True] is not None  # the recorded launches exist
+    assert small[False]._forward is not None  # and replay through the packed arguments
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

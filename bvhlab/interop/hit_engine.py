@@ -91,7 +91,7 @@ class HitEngine:
         self.tri_index = bvh.tri_index.astype(np.int64)
         if corners is None:
             corners = bvh.mesh.corners
-        self.corners = np.ascontiguousarray(np.asarray(corners, np.float64)[self.tri_index])
+        self.corners = np.take(np.asarray(corners, np.float64), self.tri_index, axis=0)
 
     def _boxes_hit(self, ray_data: np.ndarray, node: np.ndarray) -> np.ndarray:
         """Slab test of (ray, node) pairs; ``ray_data`` (k, 8): origin, 1 / direction, t_min,
@@ -102,7 +102,10 @@ class HitEngine:
         near = np.maximum(np.maximum(enter[:, 0], enter[:, 1]), enter[:, 2])
         far = np.minimum(np.minimum(leave[:, 0], leave[:, 1]), leave[:, 2])
         far += BOX_SLACK * np.abs(far)
-        return (near <= far) & (far >= ray_data[:, 6]) & (near <= ray_data[:, 7])
+        # the box's span clipped to the ray's interval, non-empty: near <= far, far >= t_min
+        # and near <= t_max in two calls fewer (it also drops every box of a ray whose
+        # t_min > t_max, which has no hit to find)
+        return np.maximum(near, ray_data[:, 6]) <= np.minimum(far, ray_data[:, 7])
 
     def hits(
         self, origins: np.ndarray, directions: np.ndarray, t_min: np.ndarray, t_max: np.ndarray
@@ -134,7 +137,10 @@ class HitEngine:
         if not found[0]:
             empty = np.zeros(0, np.int64)
             return empty, empty, np.zeros(0)
-        index_ray, slot, t = (np.concatenate(f) for f in found)
+        if len(found[0]) == 1:  # one chunk (every small query): nothing to join
+            index_ray, slot, t = (f[0] for f in found)
+        else:
+            index_ray, slot, t = (np.concatenate(f) for f in found)
         index_tri = self.tri_index[slot]
         order = np.lexsort((index_tri, t, index_ray))
         return index_ray[order], index_tri[order], t[order]

@@ -97,10 +97,8 @@ class WarpQuery:
     def __init__(self, bvh: BVH, backend: str):
         self.bvh = bvh
         self.backend = backend
-        self._small = {}
-        if warp_trace.device_name(backend) == "cpu":
-            for any_hit in (False, True):
-                self._small[any_hit] = self._recorded(any_hit)
+        self._small = {}  # any_hit -> its replay (None: not possible), made on first use
+        self._cpu = warp_trace.device_name(backend) == "cpu"
 
     def _recorded(self, any_hit: bool) -> _Replay | None:
         """The replay of a launch for up to SMALL_BATCH rays, or None where the Launch's inside
@@ -130,8 +128,12 @@ class WarpQuery:
         without ``want_t``) and (n,) int64 (-1 on a miss). ``origins``, ``directions`` (n, 3);
         directions nonzero."""
         n = len(origins)
-        small = self._small.get(any_hit)
-        if small is not None and 0 < n <= SMALL_BATCH:
+        small = None
+        if self._cpu and 0 < n <= SMALL_BATCH:
+            if any_hit not in self._small:
+                self._small[any_hit] = self._recorded(any_hit)
+            small = self._small[any_hit]
+        if small is not None:
             small.buffer.origins[:n] = origins
             small.buffer.directions[:n] = directions
             small(n)
