@@ -82,6 +82,7 @@ class HitEngine:
         self.left_first = nodes["left_first"].astype(np.int64)
         self.count = nodes["tri_count"].astype(np.int64)
         self.is_leaf = self.count > 0
+        self.one_per_leaf = bool((self.count[self.is_leaf] == 1).all())
         same = topology is not None and np.array_equal(topology.left_first, self.left_first)
         if same and np.array_equal(topology.count, self.count):
             self.table, self.children = topology.table, topology.children
@@ -171,21 +172,16 @@ class HitEngine:
         return ray, node
 
     def _leaves_of_one_ray(self, ray_data, table):
-        """:meth:`_leaves_of_rays` for one ray: the same leaves, without the per-pair ray
-        index (the ray's row broadcasts against every node), so a step is fewer numpy calls."""
+        """:meth:`_leaves_of_rays` for one ray: the same leaves, in fewer numpy calls a step. The
+        ray's row broadcasts against every node (no per-pair ray index), and a leaf is not set
+        aside when met: its table row holds only itself, so it is carried (and its box tested
+        again, with the same answer) until every node left is a leaf."""
         node = np.zeros(1, np.int64)
         node = node[self._boxes_hit(ray_data, node)]
-        leaf_nodes = []
-        while len(node):  # a loop over traversal steps (at most the tree's depth)
-            leaf = self.is_leaf[node]
-            leaf_nodes.append(node[leaf])
-            node = node[~leaf]
-            if not len(node):
-                break
+        while len(node) and not self.is_leaf[node].all():  # a loop over traversal steps
             below = table[node].ravel()
             below = below[below >= 0]
             node = below[self._boxes_hit(ray_data, below)]
-        node = np.concatenate(leaf_nodes) if leaf_nodes else np.zeros(0, np.int64)
         return np.zeros(len(node), np.int64), node
 
     def _chunk(self, o_all, d_all, t_min, t_max):
@@ -200,10 +196,13 @@ class HitEngine:
             ray, node = self._leaves_of_one_ray(ray_data, table)
         else:
             ray, node = self._leaves_of_rays(ray_data, table)
-        sizes = self.count[node]
-        pair_ray = np.repeat(ray, sizes)
-        firsts = np.repeat(self.left_first[node] - (np.cumsum(sizes) - sizes), sizes)
-        pair_slot = firsts + np.arange(int(sizes.sum()))
+        if self.one_per_leaf:  # every leaf holds one triangle: a pair a leaf
+            pair_ray, pair_slot = ray, self.left_first[node]
+        else:
+            sizes = self.count[node]
+            pair_ray = np.repeat(ray, sizes)
+            firsts = np.repeat(self.left_first[node] - (np.cumsum(sizes) - sizes), sizes)
+            pair_slot = firsts + np.arange(int(sizes.sum()))
         t = watertight(o_all, d_all, self.corners, pair_ray, pair_slot)
         hit = np.isfinite(t) & (t >= t_min[pair_ray]) & (t <= t_max[pair_ray])
         return pair_ray[hit], pair_slot[hit], t[hit]
@@ -217,39 +216,56 @@ def watertight(origins, directions, corners, pair_ray, pair_slot) -> np.ndarray:
     ``pair_slot`` (k,) int64 index them.
     """
     d = directions
-    kz = np.abs(d).argmax(axis=1)
-    kx = (kz + 1) % 3
-    ky = (kx + 1) % 3
-    flip = d[np.arange(len(d)), kz] < 0  # keep the winding: swap x and y
-    kx, ky = np.where(flip, ky, kx), np.where(flip, kx, ky)
-    axes = np.stack([kx, ky, kz], axis=1)  # (n, 3): the ray's frame
-    if len(d) == 1:  # one ray, one frame: plain indexing, the same numbers
-        frame_d = d[:, axes[0]]
-        shear = np.stack([frame_d[:, 0] / frame_d[:, 2], frame_d[:, 1] / frame_d[:, 2]], axis=1)
-        rel = np.take(corners, pair_slot, axis=0)[:, :, axes[0]] - origins[0, axes[0]]
-        s = shear
-        d_z = frame_d[0, 2]
+    if len(d) == 1:  # one ray, one frame: set up in Python floats (the same float64 numbers)
+        axes, shear_x, shear_y, d_z = _ray_frame(d[0].tolist())
+        rel = np.take(corners, pair_slot, axis=0)[:, :, axes] - origins[0, axes]
+        z = rel[:, :, 2]
+        x = rel[:, :, 0] - shear_x * z
+        y = rel[:, :, 1] - shear_y * z
     else:
+        kz = np.abs(d).argmax(axis=1)
+        kx = (kz + 1) % 3
+        ky = (kx + 1) % 3
+        flip = d[np.arange(len(d)), kz] < 0  # keep the winding: swap x and y
+        kx, ky = np.where(flip, ky, kx), np.where(flip, kx, ky)
+        axes = np.stack([kx, ky, kz], axis=1)  # (n, 3): the ray's frame
         frame_d = np.take_along_axis(d, axes, axis=1)
         shear = np.stack([frame_d[:, 0] / frame_d[:, 2], frame_d[:, 1] / frame_d[:, 2]], axis=1)
         rel = np.take(corners, pair_slot, axis=0) - origins[pair_ray][:, None, :]  # (k, 3, 3)
         rel = np.take_along_axis(rel, axes[pair_ray][:, None, :], axis=2)
         s = shear[pair_ray]
         d_z = frame_d[pair_ray, 2]
-    z = rel[:, :, 2]
-    x = rel[:, :, 0] - s[:, :1] * z
-    y = rel[:, :, 1] - s[:, 1:] * z
+        z = rel[:, :, 2]
+        x = rel[:, :, 0] - s[:, :1] * z
+        y = rel[:, :, 1] - s[:, 1:] * z
     # edge functions: each edge's value is the same, sign flipped, for both its triangles
     u = x[:, 2] * y[:, 1] - y[:, 2] * x[:, 1]
     v = x[:, 0] * y[:, 2] - y[:, 0] * x[:, 2]
     w = x[:, 1] * y[:, 0] - y[:, 1] * x[:, 0]
-    inside = ((u >= 0) & (v >= 0) & (w >= 0)) | ((u <= 0) & (v <= 0) & (w <= 0))
+    # all three >= 0 or all three <= 0 (edges count as inside), as the smallest and largest
+    inside = (np.minimum(np.minimum(u, v), w) >= 0) | (np.maximum(np.maximum(u, v), w) <= 0)
     det = u + v + w
     ok = inside & (det != 0)
     det = np.where(ok, det, 1.0)
     with np.errstate(over="ignore", invalid="ignore"):
         t = (u * z[:, 0] + v * z[:, 1] + w * z[:, 2]) / (det * d_z)
     return np.where(ok, t, np.inf)
+
+
+def _ray_frame(d: list) -> tuple[list, float, float, float]:
+    """:func:`watertight`'s frame of one direction ``d`` (3 floats): the axes (x, y, z of the
+    frame; z the largest component, the first on a tie, as ``argmax``; x and y swapped where that
+    component is negative, to keep the winding), the two shears and the z component."""
+    kz = 0
+    if abs(d[1]) > abs(d[kz]):
+        kz = 1
+    if abs(d[2]) > abs(d[kz]):
+        kz = 2
+    kx = (kz + 1) % 3
+    ky = (kx + 1) % 3
+    if d[kz] < 0:
+        kx, ky = ky, kx
+    return [kx, ky, kz], d[kx] / d[kz], d[ky] / d[kz], d[kz]
 
 
 def all_hits(bvh: BVH, rays) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

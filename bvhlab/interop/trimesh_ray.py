@@ -277,6 +277,10 @@ class RayMeshIntersector:
             return np.full(n, np.inf), np.full(n, -1, np.int64)
         if self.backend == "numpy":
             ray, hit_tri, hit_t = self._distinct_hits(state, origins, directions, valid)
+            if n == 1:  # one ray: its nearest hit is the first
+                return (
+                    (hit_t[:1], hit_tri[:1]) if len(ray) else (np.full(1, np.inf), np.full(1, -1))
+                )
             first = np.ones(len(ray), bool)
             first[1:] = ray[1:] != ray[:-1]
             t = np.full(n, np.inf)
