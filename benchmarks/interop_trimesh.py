@@ -3,9 +3,10 @@
 For one small mesh (an icosphere, 5,120 triangles by default) it times, for each intersector:
 
 * **build**: what the first query pays for the acceleration structure (bvhlab's tree, trimesh's
-  r-tree of triangle boxes, Embree's scene), best of ``--repeat`` on fresh meshes;
+  r-tree of triangle boxes, Embree's scene), best of ``4 * --repeat`` on fresh meshes, wall
+  clock and (in brackets) the process's CPU time, which a loaded machine inflates less;
 * **1 ray**: one ``intersects_first`` call with one ray, and one ``intersects_location`` call
-  (all hits) with one ray, on a built structure (best of many calls);
+  (all hits) with one ray, on a built structure (best of ``200 * --repeat`` calls);
 * **many rays**: the same two calls with ``--rays`` random rays through the mesh, reported per
   million rays. Where that would take minutes, a call takes fewer rays and is scaled to a
   million (each cell says how many it took): ``--rays-slow`` for bvhlab's float64 all-hits
@@ -97,24 +98,26 @@ def main():
         f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}"
     )
     header = (
-        "| intersector | build (ms) | 1-ray first (ms) | 1-ray all hits (ms) | "
+        "| intersector | build (ms; CPU ms) | 1-ray first (ms) | 1-ray all hits (ms) | "
         "first, per 1M rays (s) | all hits, per 1M rays (s) |"
     )
     print(header)
     print("|" + " --- |" * 6)
     sizes = {"fast": args.rays, "slow": args.rays_slow, "python": args.rays_python}
     for name, (make, build, speeds) in engines(mesh_factory).items():
-        builds = []
-        for _ in range(args.repeat + 1):  # the first one warms up (warp compiles, caches)
+        builds, build_cpu = [], []
+        for _ in range(4 * args.repeat + 1):  # the first one warms up (warp compiles, caches)
             mesh = mesh_factory()
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             build(make(mesh))
             builds.append(time.perf_counter() - start)
-        build_s = min(builds[1:])
+            build_cpu.append(time.process_time() - start_cpu)
+        build_s, build_cpu_s = min(builds[1:]), min(build_cpu[1:])
         intersector = make(mesh_factory())
         build(intersector)
-        first_1 = best_of(lambda: intersector.intersects_first(one_o, one_d), 50 * args.repeat)
-        all_1 = best_of(lambda: intersector.intersects_location(one_o, one_d), 50 * args.repeat)
+        calls = 200 * args.repeat  # a one-ray call is short: many, so one runs undisturbed
+        first_1 = best_of(lambda: intersector.intersects_first(one_o, one_d), calls)
+        all_1 = best_of(lambda: intersector.intersects_location(one_o, one_d), calls)
         per_million = []
         for query, speed in zip(("intersects_first", "intersects_location"), speeds):
             n = sizes[speed]
@@ -125,7 +128,8 @@ def main():
             seconds = (time.perf_counter() - start) * 1e6 / n
             per_million.append(f"{seconds:.2f}" + ("" if n == 1_000_000 else f" ({n:,} rays)"))
         print(
-            f"| {name} | {build_s * 1e3:.2f} | {first_1 * 1e3:.3f} | {all_1 * 1e3:.3f} | "
+            f"| {name} | {build_s * 1e3:.2f} ({build_cpu_s * 1e3:.2f}) | {first_1 * 1e3:.3f} | "
+            f"{all_1 * 1e3:.3f} | "
             f"{per_million[0]} | {per_million[1]} |",
             flush=True,
         )
