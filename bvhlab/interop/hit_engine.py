@@ -48,9 +48,11 @@ def descendant_table(left_first: np.ndarray, is_leaf: np.ndarray, levels: int) -
         valid = table >= 0
         node = np.where(valid, table, 0)
         opens = valid & ~is_leaf[node]
-        first = np.where(opens, left_first[node], table)
-        second = np.where(opens, left_first[node] + 1, -1)
-        table = np.stack([first, second], axis=-1).reshape(len(table), -1)
+        left = left_first[node]
+        wider = np.empty((len(table), 2 * table.shape[1]), np.int64)  # each entry's two
+        wider[:, 0::2] = np.where(opens, left, table)  # children side by side (a leaf: itself
+        wider[:, 1::2] = np.where(opens, left + 1, -1)  # and a pad)
+        table = wider
     return table
 
 
@@ -80,6 +82,7 @@ class HitEngine:
         self.left_first = nodes["left_first"].astype(np.int64)
         self.count = nodes["tri_count"].astype(np.int64)
         self.is_leaf = self.count > 0
+        self.one_per_leaf = bool((self.count[self.is_leaf] == 1).all())
         same = topology is not None and np.array_equal(topology.left_first, self.left_first)
         if same and np.array_equal(topology.count, self.count):
             self.table, self.children = topology.table, topology.children
@@ -89,7 +92,7 @@ class HitEngine:
         self.tri_index = bvh.tri_index.astype(np.int64)
         if corners is None:
             corners = bvh.mesh.corners
-        self.corners = np.ascontiguousarray(np.asarray(corners, np.float64)[self.tri_index])
+        self.corners = np.take(np.asarray(corners, np.float64), self.tri_index, axis=0)
 
     def _boxes_hit(self, ray_data: np.ndarray, node: np.ndarray) -> np.ndarray:
         """Slab test of (ray, node) pairs; ``ray_data`` (k, 8): origin, 1 / direction, t_min,
@@ -100,7 +103,10 @@ class HitEngine:
         near = np.maximum(np.maximum(enter[:, 0], enter[:, 1]), enter[:, 2])
         far = np.minimum(np.minimum(leave[:, 0], leave[:, 1]), leave[:, 2])
         far += BOX_SLACK * np.abs(far)
-        return (near <= far) & (far >= ray_data[:, 6]) & (near <= ray_data[:, 7])
+        # the box's span clipped to the ray's interval, non-empty: near <= far, far >= t_min
+        # and near <= t_max in two calls fewer (it also drops every box of a ray whose
+        # t_min > t_max, which has no hit to find)
+        return np.maximum(near, ray_data[:, 6]) <= np.minimum(far, ray_data[:, 7])
 
     def hits(
         self, origins: np.ndarray, directions: np.ndarray, t_min: np.ndarray, t_max: np.ndarray
@@ -132,24 +138,21 @@ class HitEngine:
         if not found[0]:
             empty = np.zeros(0, np.int64)
             return empty, empty, np.zeros(0)
-        index_ray, slot, t = (np.concatenate(f) for f in found)
+        if len(found[0]) == 1:  # one chunk (every small query): nothing to join
+            index_ray, slot, t = (f[0] for f in found)
+        else:
+            index_ray, slot, t = (np.concatenate(f) for f in found)
         index_tri = self.tri_index[slot]
         order = np.lexsort((index_tri, t, index_ray))
         return index_ray[order], index_tri[order], t[order]
 
-    def _chunk(self, o_all, d_all, t_min, t_max):
-        d_safe = np.where(np.abs(d_all) < TINY_COMPONENT, TINY_COMPONENT, d_all)
-        ray_data = np.empty((len(o_all), 8))  # one gather per step instead of four
-        ray_data[:, 0:3] = o_all
-        ray_data[:, 3:6] = 1.0 / d_safe
-        ray_data[:, 6] = t_min
-        ray_data[:, 7] = t_max
-        ray = np.arange(len(o_all))
-        node = np.zeros(len(o_all), np.int64)
+    def _leaves_of_rays(self, ray_data, table):
+        """(ray, leaf) pairs whose leaf box the ray meets, walking ``table``'s steps."""
+        ray = np.arange(len(ray_data))
+        node = np.zeros(len(ray_data), np.int64)
         keep = self._boxes_hit(ray_data, node)
         ray, node = ray[keep], node[keep]
         leaf_rays, leaf_nodes = [], []
-        table = self.table if len(o_all) <= SMALL_BATCH else self.children
         width = table.shape[1]
         while len(ray):  # a loop over traversal steps (at most the tree's depth)
             leaf = self.is_leaf[node]
@@ -166,10 +169,40 @@ class HitEngine:
             ray, node = ray[keep], node[keep]
         ray = np.concatenate(leaf_rays) if leaf_rays else np.zeros(0, np.int64)
         node = np.concatenate(leaf_nodes) if leaf_nodes else np.zeros(0, np.int64)
-        sizes = self.count[node]
-        pair_ray = np.repeat(ray, sizes)
-        firsts = np.repeat(self.left_first[node] - (np.cumsum(sizes) - sizes), sizes)
-        pair_slot = firsts + np.arange(int(sizes.sum()))
+        return ray, node
+
+    def _leaves_of_one_ray(self, ray_data, table):
+        """:meth:`_leaves_of_rays` for one ray: the same leaves, in fewer numpy calls a step. The
+        ray's row broadcasts against every node (no per-pair ray index), and a leaf is not set
+        aside when met: its table row holds only itself, so it is carried (and its box tested
+        again, with the same answer) until every node left is a leaf."""
+        node = np.zeros(1, np.int64)
+        node = node[self._boxes_hit(ray_data, node)]
+        while len(node) and not self.is_leaf[node].all():  # a loop over traversal steps
+            below = table[node].ravel()
+            below = below[below >= 0]
+            node = below[self._boxes_hit(ray_data, below)]
+        return np.zeros(len(node), np.int64), node
+
+    def _chunk(self, o_all, d_all, t_min, t_max):
+        d_safe = np.where(np.abs(d_all) < TINY_COMPONENT, TINY_COMPONENT, d_all)
+        ray_data = np.empty((len(o_all), 8))  # one gather per step instead of four
+        ray_data[:, 0:3] = o_all
+        ray_data[:, 3:6] = 1.0 / d_safe
+        ray_data[:, 6] = t_min
+        ray_data[:, 7] = t_max
+        table = self.table if len(o_all) <= SMALL_BATCH else self.children
+        if len(o_all) == 1:
+            ray, node = self._leaves_of_one_ray(ray_data, table)
+        else:
+            ray, node = self._leaves_of_rays(ray_data, table)
+        if self.one_per_leaf:  # every leaf holds one triangle: a pair a leaf
+            pair_ray, pair_slot = ray, self.left_first[node]
+        else:
+            sizes = self.count[node]
+            pair_ray = np.repeat(ray, sizes)
+            firsts = np.repeat(self.left_first[node] - (np.cumsum(sizes) - sizes), sizes)
+            pair_slot = firsts + np.arange(int(sizes.sum()))
         t = watertight(o_all, d_all, self.corners, pair_ray, pair_slot)
         hit = np.isfinite(t) & (t >= t_min[pair_ray]) & (t <= t_max[pair_ray])
         return pair_ray[hit], pair_slot[hit], t[hit]
@@ -183,31 +216,56 @@ def watertight(origins, directions, corners, pair_ray, pair_slot) -> np.ndarray:
     ``pair_slot`` (k,) int64 index them.
     """
     d = directions
-    kz = np.abs(d).argmax(axis=1)
-    kx = (kz + 1) % 3
-    ky = (kx + 1) % 3
-    flip = d[np.arange(len(d)), kz] < 0  # keep the winding: swap x and y
-    kx, ky = np.where(flip, ky, kx), np.where(flip, kx, ky)
-    axes = np.stack([kx, ky, kz], axis=1)  # (n, 3): the ray's frame
-    frame_d = np.take_along_axis(d, axes, axis=1)
-    shear = np.stack([frame_d[:, 0] / frame_d[:, 2], frame_d[:, 1] / frame_d[:, 2]], axis=1)
-    rel = corners[pair_slot] - origins[pair_ray][:, None, :]  # (k, 3 corners, 3)
-    rel = np.take_along_axis(rel, axes[pair_ray][:, None, :], axis=2)
-    z = rel[:, :, 2]
-    s = shear[pair_ray]
-    x = rel[:, :, 0] - s[:, :1] * z
-    y = rel[:, :, 1] - s[:, 1:] * z
+    if len(d) == 1:  # one ray, one frame: set up in Python floats (the same float64 numbers)
+        axes, shear_x, shear_y, d_z = _ray_frame(d[0].tolist())
+        rel = np.take(corners, pair_slot, axis=0)[:, :, axes] - origins[0, axes]
+        z = rel[:, :, 2]
+        x = rel[:, :, 0] - shear_x * z
+        y = rel[:, :, 1] - shear_y * z
+    else:
+        kz = np.abs(d).argmax(axis=1)
+        kx = (kz + 1) % 3
+        ky = (kx + 1) % 3
+        flip = d[np.arange(len(d)), kz] < 0  # keep the winding: swap x and y
+        kx, ky = np.where(flip, ky, kx), np.where(flip, kx, ky)
+        axes = np.stack([kx, ky, kz], axis=1)  # (n, 3): the ray's frame
+        frame_d = np.take_along_axis(d, axes, axis=1)
+        shear = np.stack([frame_d[:, 0] / frame_d[:, 2], frame_d[:, 1] / frame_d[:, 2]], axis=1)
+        rel = np.take(corners, pair_slot, axis=0) - origins[pair_ray][:, None, :]  # (k, 3, 3)
+        rel = np.take_along_axis(rel, axes[pair_ray][:, None, :], axis=2)
+        s = shear[pair_ray]
+        d_z = frame_d[pair_ray, 2]
+        z = rel[:, :, 2]
+        x = rel[:, :, 0] - s[:, :1] * z
+        y = rel[:, :, 1] - s[:, 1:] * z
     # edge functions: each edge's value is the same, sign flipped, for both its triangles
     u = x[:, 2] * y[:, 1] - y[:, 2] * x[:, 1]
     v = x[:, 0] * y[:, 2] - y[:, 0] * x[:, 2]
     w = x[:, 1] * y[:, 0] - y[:, 1] * x[:, 0]
-    inside = ((u >= 0) & (v >= 0) & (w >= 0)) | ((u <= 0) & (v <= 0) & (w <= 0))
+    # all three >= 0 or all three <= 0 (edges count as inside), as the smallest and largest
+    inside = (np.minimum(np.minimum(u, v), w) >= 0) | (np.maximum(np.maximum(u, v), w) <= 0)
     det = u + v + w
     ok = inside & (det != 0)
     det = np.where(ok, det, 1.0)
     with np.errstate(over="ignore", invalid="ignore"):
-        t = (u * z[:, 0] + v * z[:, 1] + w * z[:, 2]) / (det * frame_d[pair_ray, 2])
+        t = (u * z[:, 0] + v * z[:, 1] + w * z[:, 2]) / (det * d_z)
     return np.where(ok, t, np.inf)
+
+
+def _ray_frame(d: list) -> tuple[list, float, float, float]:
+    """:func:`watertight`'s frame of one direction ``d`` (3 floats): the axes (x, y, z of the
+    frame; z the largest component, the first on a tie, as ``argmax``; x and y swapped where that
+    component is negative, to keep the winding), the two shears and the z component."""
+    kz = 0
+    if abs(d[1]) > abs(d[kz]):
+        kz = 1
+    if abs(d[2]) > abs(d[kz]):
+        kz = 2
+    kx = (kz + 1) % 3
+    ky = (kx + 1) % 3
+    if d[kz] < 0:
+        kx, ky = ky, kx
+    return [kx, ky, kz], d[kx] / d[kz], d[ky] / d[kz], d[kz]
 
 
 def all_hits(bvh: BVH, rays) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -222,7 +222,7 @@ class RayMeshIntersector:
         if len(faces) == 0:
             return _Tree(None, np.zeros((0, 3, 3)), keys, scale)
         mesh = Mesh(vertices, faces, name="trimesh")
-        corners = vertices[faces]
+        corners = np.take(vertices, faces, axis=0)
         if self._given_bvh is not None and _same_faces(self._given_bvh, faces):
             bvh, self._given_bvh = self._given_bvh, None
         else:
@@ -240,7 +240,7 @@ class RayMeshIntersector:
         self.refits += 1
         # the nearest earlier state with an engine lends its tables (one state kept, no chain)
         donor = state if state.engine is not None else state.refitted_from
-        return _Tree(bvh, vertices[faces], keys, _scale(vertices), refitted=donor)
+        return _Tree(bvh, np.take(vertices, faces, axis=0), keys, _scale(vertices), refitted=donor)
 
     @property
     def bvh(self) -> BVH | None:
@@ -251,10 +251,10 @@ class RayMeshIntersector:
 
     def _distinct_hits(self, state: _Tree, origins, directions, valid):
         """All hits of the valid rays as distinct locations: (ray, tri, t), by ray then t."""
-        if state.bvh is None or not valid.any():
+        if state.bvh is None or (valid is not None and not valid.any()):
             empty = np.zeros(0, np.int64)
             return empty, empty, np.zeros(0)
-        rays = np.flatnonzero(valid) if not valid.all() else None
+        rays = None if valid is None or valid.all() else np.flatnonzero(valid)
         o = origins if rays is None else origins[rays]
         d = directions if rays is None else directions[rays]
         n = len(o)
@@ -268,17 +268,23 @@ class RayMeshIntersector:
             ray = rays[ray]
         return ray, tri, t
 
-    def _first_hits(self, state: _Tree, origins, directions, valid, any_hit=False):
-        """(n,) t (inf on a miss) and (n,) triangle (-1) of each ray's nearest (or any) hit."""
+    def _first_hits(self, state: _Tree, origins, directions, valid, any_hit=False, want_t=True):
+        """(n,) t (inf on a miss; ``None`` where ``want_t`` is false and the backend need not
+        compute it) and (n,) triangle (-1) of each ray's nearest (or any) hit."""
         n = len(origins)
-        t = np.full(n, np.inf)
-        tri = np.full(n, -1, np.int64)
-        if state.bvh is None or not valid.any():
-            return t, tri
+        every = valid is None
+        if state.bvh is None or (not every and not valid.any()):
+            return np.full(n, np.inf), np.full(n, -1, np.int64)
         if self.backend == "numpy":
             ray, hit_tri, hit_t = self._distinct_hits(state, origins, directions, valid)
+            if n == 1:  # one ray: its nearest hit is the first
+                return (
+                    (hit_t[:1], hit_tri[:1]) if len(ray) else (np.full(1, np.inf), np.full(1, -1))
+                )
             first = np.ones(len(ray), bool)
             first[1:] = ray[1:] != ray[:-1]
+            t = np.full(n, np.inf)
+            tri = np.full(n, -1, np.int64)
             t[ray[first]] = hit_t[first]
             tri[ray[first]] = hit_tri[first]
             return t, tri
@@ -286,17 +292,24 @@ class RayMeshIntersector:
             from bvhlab.interop.warp_query import WarpQuery
 
             state.warp = WarpQuery(state.bvh, self.backend)
-        rays = np.flatnonzero(valid) if not valid.all() else slice(None)
+        rays = slice(None) if every or valid.all() else np.flatnonzero(valid)
         o, d = origins[rays], directions[rays]
-        t32, prim = state.warp.closest(o, d, any_hit=any_hit)
-        t_rays = t32.astype(np.float64)
-        hit = prim >= 0
-        if hit.any():  # the distance again in float64, on the hit triangle's plane
-            normal, offset = state.planes()
-            t_rays[hit] = _plane_distance(
-                normal[prim[hit]], offset[prim[hit]], o[hit], d[hit], t_rays[hit]
-            )
-        t[rays], tri[rays] = t_rays, prim
+        t32, prim = state.warp.closest(o, d, any_hit=any_hit, want_t=want_t)
+        if want_t:
+            t_rays = t32.astype(np.float64)
+            hit = prim >= 0
+            if hit.any():  # the distance again in float64, on the hit triangle's plane
+                normal, offset = state.planes()
+                t_rays[hit] = _plane_distance(
+                    normal[prim[hit]], offset[prim[hit]], o[hit], d[hit], t_rays[hit]
+                )
+        if isinstance(rays, slice):
+            return (t_rays if want_t else None), prim
+        t = np.full(n, np.inf)
+        tri = np.full(n, -1, np.int64)
+        tri[rays] = prim
+        if want_t:
+            t[rays] = t_rays
         return t, tri
 
     def intersects_id(
@@ -358,12 +371,15 @@ class RayMeshIntersector:
     def intersects_first(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) int64: the first triangle each ray hits, -1 for a miss."""
         origins, directions, valid = _prepare(ray_origins, ray_directions)
-        return self._first_hits(self._tree(), origins, directions, valid)[1]
+        return self._first_hits(self._tree(), origins, directions, valid, want_t=False)[1]
 
     def intersects_any(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) bool: whether each ray hits the mesh."""
         origins, directions, valid = _prepare(ray_origins, ray_directions)
-        return self._first_hits(self._tree(), origins, directions, valid, any_hit=True)[1] >= 0
+        state = self._tree()
+        return (
+            self._first_hits(state, origins, directions, valid, any_hit=True, want_t=False)[1] >= 0
+        )
 
     def contains_points(self, points) -> np.ndarray:
         """(n,) bool: points inside a closed mesh (trimesh's ray-parity rule, on these rays)."""
@@ -398,20 +414,25 @@ def _build_tree(mesh: Mesh, method: str, params: dict, corners=None) -> BVH:
     """The tree over ``mesh``: the warp builders with all their options (``collapse`` too), the
     others by name. An uncollapsed warp build over given float64 ``corners`` (F, 3, 3) goes
     straight to the device builder with the triangles' boxes taken from them (their float32
-    rounding is the box of the float32 triangles: rounding keeps order)."""
+    rounding is the box of the float32 triangles: rounding keeps order), and is handed over
+    as :mod:`bvhlab.gpu_build` hands over its trees (:meth:`BVH.built`: a builder's tree, not
+    checked again)."""
     if method in gpu_build.METHODS:
         options = {"backend": "warp-cpu", "collapse": True, **params}
         if corners is None or options["collapse"] or len(corners) < 2:
             return getattr(gpu_build, method)(mesh, **options)
         start = time.perf_counter()
-        lo = corners.min(axis=1).astype(np.float32)
-        hi = corners.max(axis=1).astype(np.float32)
+        a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]  # not a reduction over 3 corners:
+        lo = np.minimum(np.minimum(a, b), c).astype(np.float32)  # numpy runs those slowly
+        hi = np.maximum(np.maximum(a, b), c).astype(np.float32)
         extra = {k: v for k, v in options.items() if k not in ("backend", "collapse")}
-        nodes, index, _ = warp_build.build_boxes(
+        nodes, index, phases = warp_build.build_boxes(
             lo, hi, method, backend=options["backend"], **extra
         )
         seconds = time.perf_counter() - start
-        return BVH(mesh, nodes, index, method, {**options}, seconds)
+        bvh = BVH.built(mesh, nodes, index, method, {**options}, seconds)
+        bvh.device_phases = phases
+        return bvh
     return build_bvh(mesh, method, **params)
 
 
@@ -430,7 +451,10 @@ def _scale(vertices: np.ndarray) -> float:
     """trimesh's ``mesh.scale``: the diagonal of the vertices' box (1 for an empty mesh)."""
     if len(vertices) == 0:
         return 1.0
-    return float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0))) or 1.0
+    # one coordinate a contiguous row: numpy reduces an (n, 3) array's columns slowly
+    columns = np.ascontiguousarray(np.asarray(vertices).T)
+    span = columns.max(axis=1) - columns.min(axis=1)
+    return float(np.linalg.norm(span)) or 1.0
 
 
 def _same_faces(bvh: BVH, faces: np.ndarray) -> bool:
@@ -438,23 +462,31 @@ def _same_faces(bvh: BVH, faces: np.ndarray) -> bool:
 
 
 def _prepare(origins, directions):
-    """float64 (n, 3) origins and unit directions, and which rays can be traced at all."""
-    origins = np.array(origins, dtype=np.float64)
-    directions = np.array(directions, dtype=np.float64)
-    if origins.ndim == 1 and origins.size == 3:
-        origins = origins.reshape(1, 3)
-    if directions.ndim == 1 and directions.size == 3:
-        directions = directions.reshape(1, 3)
-    if origins.size == 0 and directions.size == 0:
-        origins, directions = origins.reshape(0, 3), directions.reshape(0, 3)
-    if origins.shape != directions.shape:
-        raise ValueError(
-            f"ray origins and directions must have the same shape, got {origins.shape} and "
-            f"{directions.shape}"
-        )
+    """float64 (n, 3) origins and unit directions, and which rays can be traced at all: an
+    (n,) bool mask, or ``None`` when every ray can (the common case, checked with whole-array
+    tests; the per-ray mask is made only when one fails). The origins may be the caller's own
+    array (nothing writes into them)."""
+    origins = np.asarray(origins, dtype=np.float64)
+    directions = np.asarray(directions, dtype=np.float64)
+    if origins.shape != directions.shape or origins.ndim != 2:
+        if origins.ndim == 1 and origins.size == 3:
+            origins = origins.reshape(1, 3)
+        if directions.ndim == 1 and directions.size == 3:
+            directions = directions.reshape(1, 3)
+        if origins.size == 0 and directions.size == 0:
+            origins, directions = origins.reshape(0, 3), directions.reshape(0, 3)
+        if origins.shape != directions.shape:
+            raise ValueError(
+                f"ray origins and directions must have the same shape, got {origins.shape} and "
+                f"{directions.shape}"
+            )
     if origins.ndim != 2 or origins.shape[1] != 3:
         raise ValueError(f"rays must be (n, 3) arrays, got shape {origins.shape}")
     length = np.sqrt(np.einsum("ij,ij->i", directions, directions))
+    # one finiteness test for all: a sum of non-negative numbers is finite only if each is
+    # (an overflow of the sum only sends the rays to the exact test below)
+    if len(length) and length.min() > 0 and np.isfinite(length.sum() + np.abs(origins).sum()):
+        return origins, directions / length[:, None], None
     valid = (length > 0) & np.isfinite(length) & np.isfinite(origins).all(axis=1)
     if not valid.all():
         bad = int((~valid).sum())
