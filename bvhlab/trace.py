@@ -11,8 +11,8 @@ the same hits on the same rays, with the same options (:class:`TraceOptions`), r
 from __future__ import annotations
 
 from bvhlab import tlas as _tlas
-from bvhlab import traverse, wide
-from bvhlab.backends import warp_trace, warp_wide
+from bvhlab import traverse, twobox, wide
+from bvhlab.backends import warp_trace, warp_twobox, warp_wide
 from bvhlab.core.bvh import BVH, ensure_checked
 from bvhlab.core.intersection import (
     DEFAULT_INTERSECTION,
@@ -25,8 +25,20 @@ from bvhlab.core.rays import Hits, Rays
 
 #: The backends, by name: the one list the CLI, the benchmarks and the renderer read.
 BACKENDS = ("numpy", "warp-cpu", "warp-cuda")
+#: The node layouts a BVH can be traced in: the binary tree, its wide collapses
+#: (:data:`bvhlab.wide.LAYOUTS`) and the two-box layout (:mod:`bvhlab.twobox`).
+TRACE_LAYOUTS = (*wide.LAYOUTS, "twobox")
 
-__all__ = ["BACKENDS", "DEFAULT_INTERSECTION", "INTERSECTIONS", "ORDERS", "TraceOptions", "trace"]
+__all__ = [
+    "BACKENDS",
+    "TRACE_LAYOUTS",
+    "in_layout",
+    "DEFAULT_INTERSECTION",
+    "INTERSECTIONS",
+    "ORDERS",
+    "TraceOptions",
+    "trace",
+]
 
 
 def check_backend(backend: str) -> str:
@@ -34,6 +46,23 @@ def check_backend(backend: str) -> str:
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
     return backend
+
+
+def in_layout(bvh: BVH, layout: str) -> BVH | wide.WideBVH | twobox.TwoBoxBVH:
+    """``bvh`` in node layout ``layout`` (one of :data:`TRACE_LAYOUTS`; cached per tree).
+
+    Raises
+    ------
+    ValueError
+        For a layout that is not one of :data:`TRACE_LAYOUTS`.
+    """
+    if layout not in TRACE_LAYOUTS:
+        raise ValueError(f"unknown layout {layout!r}; choose from {', '.join(TRACE_LAYOUTS)}")
+    if layout == "bvh2":
+        return bvh
+    if layout == "twobox":
+        return twobox.from_bvh(bvh)
+    return wide.layout_of(bvh, layout)
 
 
 def trace(
@@ -49,14 +78,16 @@ def trace(
 
     Parameters
     ----------
-    target : BVH, TLAS or WideBVH
-        One mesh's tree, a TLAS over instances (``inst_prim`` then packs the instance id), or a
-        wide tree of :mod:`bvhlab.wide`.
+    target : BVH, TLAS, WideBVH or TwoBoxBVH
+        One mesh's tree, a TLAS over instances (``inst_prim`` then packs the instance id), a
+        wide tree of :mod:`bvhlab.wide` or a two-box tree of :mod:`bvhlab.twobox`.
     rays : Rays
     backend : {"numpy", "warp-cpu", "warp-cuda"}
-    layout : {"bvh2", "bvh4", "bvh8", "cwbvh"}
-        For a BVH target: trace the binary tree as it is (``"bvh2"``) or its collapse into a
-        wide layout (:func:`bvhlab.wide.layout_of`, cached per tree).
+    layout : {"bvh2", "bvh4", "bvh8", "cwbvh", "twobox"}
+        For a BVH target: trace the binary tree as it is (``"bvh2"``), its collapse into a
+        wide layout (:func:`bvhlab.wide.layout_of`, cached per tree) or its two-box layout
+        (:func:`bvhlab.twobox.from_bvh`, cached per tree: the same nodes, both child boxes in
+        the parent).
     options : TraceOptions, optional
         ``any_hit``, ``order``, ``intersection`` (a name of :data:`INTERSECTIONS`; default
         ``"watertight-conservative"``, the series' test is ``"mt-series"``), ``counters``,
@@ -78,8 +109,12 @@ def trace(
     """
     options = options_from(options, kwargs)
     check_backend(backend)
-    if isinstance(target, BVH) and layout != "bvh2":
-        target = wide.layout_of(target, layout)
+    if isinstance(target, BVH):
+        target = in_layout(target, layout)
+    if isinstance(target, twobox.TwoBoxBVH):
+        if backend == "numpy":
+            return twobox.intersect(target, rays, options=options)
+        return warp_twobox.intersect(target, rays, backend=backend, options=options)
     if isinstance(target, wide.WideBVH):
         if backend == "numpy":
             return wide.intersect(target, rays, options=options)
@@ -94,6 +129,6 @@ def trace(
             return traverse.intersect(target, rays, options=options)
         return warp_trace.intersect(target, rays, backend=backend, options=options)
     raise ValueError(
-        f"trace needs a BVH, a TLAS or a WideBVH, got {type(target).__name__} "
+        f"trace needs a BVH, a TLAS, a WideBVH or a TwoBoxBVH, got {type(target).__name__} "
         "(build one first, e.g. bvhlab.builders.build_bvh(mesh, 'binned'))"
     )

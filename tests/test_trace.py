@@ -55,7 +55,7 @@ def test_options_object_and_keywords_give_the_same_hits():
 def test_trace_refuses_what_it_cannot_trace():
     tree = binned.build(mesh_named("article1"))
     rays = Rays([[0, 0, 5]], [[0, 0, -1]])
-    with pytest.raises(ValueError, match="needs a BVH, a TLAS or a WideBVH"):
+    with pytest.raises(ValueError, match="needs a BVH, a TLAS, a WideBVH or a TwoBoxBVH"):
         trace(tree.mesh, rays)
     with pytest.raises(ValueError, match="unknown layout"):
         trace(tree, rays, layout="bvh16")
@@ -97,3 +97,44 @@ def test_the_thread_pool_keeps_order_and_checks_threads():
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="threads"):
             parallel.resolve_threads(bad)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+def test_every_layout_traces_through_the_one_call(backend):
+    from bvhlab.trace import TRACE_LAYOUTS, in_layout
+    from bvhlab.twobox import TwoBoxBVH
+
+    if backend == "warp-cpu":
+        pytest.importorskip("warp")
+    mesh = mesh_named("spiky:2000")
+    tree = binned.build(mesh)
+    rays = Rays.random(mesh.bounds, 256, seed=11)
+    binary = trace(tree, rays, backend=backend)
+    assert binary.hit.any() and not binary.hit.all()
+    for layout in TRACE_LAYOUTS:
+        hits = trace(tree, rays, backend=backend, layout=layout)
+        np.testing.assert_array_equal(hits.prim, binary.prim, err_msg=layout)
+        np.testing.assert_array_equal(hits.t, binary.t, err_msg=layout)
+    assert isinstance(in_layout(tree, "twobox"), TwoBoxBVH)
+    assert in_layout(tree, "bvh2") is tree
+    with pytest.raises(ValueError, match="unknown layout 'bvh3'.*twobox"):
+        trace(tree, rays, backend=backend, layout="bvh3")
+
+
+def test_the_trace_command_takes_the_twobox_layout(tmp_path):
+    from bvhlab.cli import main
+    from bvhlab.core.loaders import load
+
+    pytest.importorskip("warp")
+    rays = Rays.random(load("icosphere:2000").bounds, 200, seed=3)
+    np.savez(tmp_path / "rays.npz", origins=rays.origins, directions=rays.directions)
+    outs = {}
+    for layout in ("bvh2", "twobox"):
+        outs[layout] = tmp_path / f"{layout}.npz"
+        argv = ["trace", "icosphere:2000", "--rays", str(tmp_path / "rays.npz")]
+        argv += ["--out", str(outs[layout]), "--backend", "warp-cpu", "--layout", layout]
+        assert main(argv) == 0
+    a, b = np.load(outs["bvh2"]), np.load(outs["twobox"])
+    assert np.isfinite(a["t"]).any()
+    np.testing.assert_array_equal(a["t"], b["t"])
+    np.testing.assert_array_equal(a["prim"], b["prim"])

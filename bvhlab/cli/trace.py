@@ -19,8 +19,7 @@ from bvhlab.cli.common import (
 from bvhlab.core.bvh import BVH
 from bvhlab.core.io import atomic_write, prepare_output, writes_in_place
 from bvhlab.core.rays import Rays
-from bvhlab.trace import BACKENDS, trace
-from bvhlab.wide import LAYOUTS, layout_of
+from bvhlab.trace import BACKENDS, TRACE_LAYOUTS, in_layout, trace
 
 #: The arrays a rays file must have, and the one it may have.
 REQUIRED_KEYS = ("origins", "directions")
@@ -37,7 +36,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", required=True, help=".npz to write t, prim, u, v")
     p.add_argument("--backend", choices=BACKENDS, default="numpy")
-    p.add_argument("--layout", choices=LAYOUTS, default="bvh2", help="node layout (bvhlab.wide)")
+    p.add_argument(
+        "--layout",
+        choices=TRACE_LAYOUTS,
+        default="bvh2",
+        help="node layout (bvhlab.wide, bvhlab.twobox)",
+    )
     add_intersect_arg(p)
     p.set_defaults(func=run)
 
@@ -92,9 +96,9 @@ def run(args: argparse.Namespace) -> int:
     bvh = build_from_args(args)
     if not isinstance(bvh, BVH):  # the API's trace() owns this check too (see the arch helper)
         raise ValueError(f"trace needs a BVH, got {type(bvh).__name__}")
-    bvh = layout_of(bvh, args.layout)
+    target = in_layout(bvh, args.layout)
     start = time.perf_counter()
-    hits = trace(bvh, rays, backend=args.backend, intersection=args.intersect)
+    hits = trace(target, rays, backend=args.backend, intersection=args.intersect)
     seconds = time.perf_counter() - start
     with atomic_write(out, "wb") as f:
         np.savez(f, t=hits.t, prim=hits.prim, u=hits.u, v=hits.v)
