@@ -1,0 +1,244 @@
+"""Glue for the warp binned SAH builder (:mod:`bvhlab.warp_binned`): device arrays and the launch
+sequence of :mod:`bvhlab.kernels.binned_build`, one round of launches per tree level.
+
+Everything stays on the device between levels. Per level the host reads back one small vector
+(five int32: the next level's split nodes, nodes, slots, items and multi-item items), which sets
+the next launches' sizes and the next free node id.
+
+warp runs a CPU launch on one thread, and its CPU atomics are plain read-modify-writes; the
+kernels use no atomics and each thread writes only what its own item or node owns, so on
+``"warp-cpu"`` every launch is cut into ``threads`` pieces that run side by side on a thread pool
+(warp releases the GIL during a launch); the tree does not depend on the number of threads.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from bvhlab.backends.warp_trace import _warp, device_name
+from bvhlab.core.bvh import MAX_TREE_DEPTH, NODE_DTYPE, ROOT
+from bvhlab.core.parallel import resolve_threads
+
+#: Slots per item on the CPU: big enough that per-item overhead vanishes, small enough that the
+#: root's items spread over the threads.
+CPU_CHUNK = 1 << 15
+#: Slots per item on CUDA: one thread per item, so many small items keep the GPU busy.
+CUDA_CHUNK = 256
+
+
+def _kernels():
+    from bvhlab.kernels import binned_build as kernels
+
+    return kernels
+
+
+class _Launcher:
+    """``launch(kernel, dim, inputs)``: one launch, or ``threads`` pieces on a pool (CPU)."""
+
+    def __init__(self, wp, device, threads: int):
+        self.wp, self.device, self.threads = wp, device, threads
+        self.pool = ThreadPoolExecutor(threads) if threads > 1 else None
+        self.seconds: dict[str, float] = {}
+
+    def __call__(self, kernel, dim: int, inputs: list, *, split: bool = True):
+        start = time.perf_counter()
+        wp = self.wp
+        if dim > 0:
+            pieces = self.threads if (self.pool is not None and split and dim >= 64) else 1
+            if pieces == 1:
+                wp.launch(kernel, dim=dim, inputs=[0, *inputs], device=self.device)
+            else:
+                bounds = np.linspace(0, dim, pieces + 1).astype(int)
+
+                def run(piece):
+                    lo, hi = int(bounds[piece]), int(bounds[piece + 1])
+                    if hi > lo:
+                        wp.launch(kernel, dim=hi - lo, inputs=[lo, *inputs], device=self.device)
+
+                list(self.pool.map(run, range(pieces)))
+        name = kernel.key
+        self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - start
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.shutdown()
+
+
+def build_corners(
+    corners: np.ndarray,
+    *,
+    bins: int,
+    c_trav: float,
+    c_int: float,
+    backend: str = "warp-cpu",
+    threads: int | None = None,
+    chunk: int | None = None,
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Build a binned SAH tree over triangles given by their corners, on ``backend``.
+
+    Parameters
+    ----------
+    corners : (n, 3, 3) float32
+        Each triangle's three corners.
+    bins : int
+        Bins per axis, ``2 .. kernels.MAX_BINS``.
+    c_trav, c_int : float
+        The cost rule's traversal and intersection costs.
+    backend : {"warp-cpu", "warp-cuda"}
+    threads : int or None
+        CPU threads (``None``: one per core); ignored on CUDA.
+    chunk : int or None
+        Slots per item (``None``: :data:`CPU_CHUNK` or :data:`CUDA_CHUNK`).
+
+    Returns
+    -------
+    nodes : (N,) NODE_DTYPE
+        The tree, root at 0, padding slot 1.
+    tri_index : (n,) uint32
+        Triangle ids in leaf order.
+    phases : dict
+        Seconds per kernel (host clock around the launches; on CPU the launch is the work),
+        ``levels`` and ``total``.
+    """
+    wp, k = _warp(), _kernels()
+    device = device_name(backend)
+    on_cpu = backend == "warp-cpu"
+    threads = resolve_threads(threads) if on_cpu else 1
+    chunk = int(chunk or (CPU_CHUNK if on_cpu else CUDA_CHUNK))
+    n = len(corners)
+    if n == 1:
+        nodes = np.zeros(1, NODE_DTYPE)
+        nodes["aabb_min"][0] = corners[0].min(axis=0)
+        nodes["aabb_max"][0] = corners[0].max(axis=0)
+        nodes["tri_count"][0] = 1
+        return nodes, np.zeros(1, np.uint32), {}
+    start = time.perf_counter()
+    launch = _Launcher(wp, device, threads)
+    try:
+        return _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start)
+    finally:
+        launch.close()
+
+
+def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
+    vec3, i32 = wp.vec3, wp.int32
+
+    def empty(size, dtype=i32):
+        return wp.empty(max(int(size), 1), dtype=dtype, device=device)
+
+    flat_corners = np.ascontiguousarray(corners, np.float32).reshape(-1, 3)
+    corner_arr = wp.array(flat_corners, dtype=vec3, device=device, copy=device != "cpu")
+    slots = [
+        {"lo": empty(n, vec3), "hi": empty(n, vec3), "prim": empty(n)} for _ in range(2)
+    ]
+    s_max = n // 2 + 1  # every node of a level holds at least two slots
+    i_max = s_max + n // chunk + 2
+    p_max = 2 * (n // chunk) + 2
+
+    def node_arrays():
+        names = ("first", "count", "id", "out", "item0", "items")
+        arrays = {name: empty(s_max) for name in names}
+        arrays.update({name: empty(s_max, vec3) for name in ("lo", "hi", "cen_lo", "cen_hi")})
+        return arrays
+
+    def item_arrays():
+        return {name: empty(i_max) for name in ("node", "begin", "end", "multi")}
+
+    level_nodes = [node_arrays(), node_arrays()]
+    level_items = [item_arrays(), item_arrays()]
+    decision = empty(s_max, k.Decision)
+    wins, final_split, final_left = empty(s_max), empty(s_max), empty(s_max)
+    plan, plan_end = empty(s_max, k.PLAN), empty(s_max, k.PLAN)
+    child_next = empty(s_max, wp.vec2i)
+    item_left = empty(i_max)
+    part_cnt = empty(p_max * 3 * k.MAX_BINS)
+    part_lo = empty(p_max * 3 * k.MAX_BINS, vec3)
+    part_hi = empty(p_max * 3 * k.MAX_BINS, vec3)
+    part_bounds = empty(8 * p_max, vec3)
+    nodes = wp.empty(2 * n, dtype=k.Node, device=device)
+    nodes[ROOT + 1 : ROOT + 2].zero_()  # the padding slot: every other slot is written
+    tri_index = empty(n)
+
+    # the root: one node of every triangle, cut into items
+    cur = slots[0]
+    launch(k.prim_boxes, n, [corner_arr, cur["lo"], cur["hi"], cur["prim"]])
+    items = -(-n // chunk)
+    begin = np.arange(items, dtype=np.int32) * chunk
+    root_items = {
+        "node": np.zeros(items, np.int32),
+        "begin": begin,
+        "end": np.minimum(begin + chunk, n).astype(np.int32),
+        "multi": np.arange(items, dtype=np.int32) if items > 1 else np.full(1, -1, np.int32),
+    }
+    it = level_items[0]
+    for name, values in root_items.items():
+        it[name][:items].assign(values)
+    nd = level_nodes[0]
+    for name, value in (("first", 0), ("count", n), ("id", ROOT), ("out", 0), ("item0", 0),
+                        ("items", items)):  # fmt: skip
+        nd[name][:1].fill_(value)
+    launch(k.item_bounds, items, [it["begin"], it["end"], cur["lo"], cur["hi"], part_bounds])
+    wp.launch(
+        k.merge_root_bounds,
+        dim=1,
+        inputs=[items, part_bounds, nd["lo"], nd["hi"], nd["cen_lo"], nd["cen_hi"]],
+        device=device,
+    )
+
+    S, I, multi_items = 1, items, (items if items > 1 else 0)
+    next_free = ROOT + 2
+    levels = 0
+    for depth in range(MAX_TREE_DEPTH):  # a loop over tree depth
+        levels += 1
+        nd, nx = level_nodes[depth % 2], level_nodes[(depth + 1) % 2]
+        it, ix = level_items[depth % 2], level_items[(depth + 1) % 2]
+        cur, nxt = slots[depth % 2], slots[(depth + 1) % 2]
+        splits_left = MAX_TREE_DEPTH - 1 - depth
+        if splits_left > 0:
+            launch(k.bin_items, I, [bins, c_trav, c_int, it["node"], it["begin"], it["end"],
+                                    it["multi"], nd["count"], nd["lo"], nd["hi"], nd["cen_lo"],
+                                    nd["cen_hi"], cur["lo"], cur["hi"], part_cnt, part_lo,
+                                    part_hi, decision, wins])  # fmt: skip
+            if multi_items:
+                launch(k.choose_multi, S, [bins, c_trav, c_int, nd["count"], nd["item0"],
+                                           nd["items"], it["multi"], nd["lo"], nd["hi"],
+                                           nd["cen_lo"], nd["cen_hi"], part_cnt, part_lo,
+                                           part_hi, decision, wins, item_left])  # fmt: skip
+        launch(k.plan_nodes, S, [splits_left, chunk, nd["count"], nd["id"], nd["out"], nd["lo"],
+                                 nd["hi"], decision, wins, final_split, final_left, plan,
+                                 nodes])  # fmt: skip
+        scan_start = time.perf_counter()
+        wp.utils.array_scan(plan[:S], plan_end[:S], inclusive=True)
+        totals = plan_end[S - 1 : S].numpy()[0].astype(np.int64)  # the one readback per level
+        launch.seconds["scan"] = launch.seconds.get("scan", 0.0) + time.perf_counter() - scan_start
+        launch(k.emit_children, S, [chunk, next_free, nd["count"], nd["id"], nd["out"],
+                                    final_split, final_left, plan, plan_end, child_next, nodes,
+                                    nx["first"], nx["count"], nx["id"], nx["out"], nx["item0"],
+                                    nx["items"], ix["node"], ix["begin"], ix["end"],
+                                    ix["multi"]])  # fmt: skip
+        launch(k.partition_items, I, [bins, next_free, it["node"], it["begin"], it["end"],
+                                      it["multi"], item_left, nd["first"], nd["count"],
+                                      nd["out"], nd["cen_lo"], nd["cen_hi"], decision,
+                                      final_split, final_left, plan, plan_end, child_next,
+                                      nx["first"], cur["lo"], cur["hi"], cur["prim"], nxt["lo"],
+                                      nxt["hi"], nxt["prim"], tri_index, nodes, nx["lo"],
+                                      nx["hi"], nx["cen_lo"], nx["cen_hi"],
+                                      part_bounds])  # fmt: skip
+        if multi_items:
+            launch(k.merge_child_bounds, S, [nd["item0"], nd["items"], it["multi"], final_split,
+                                             child_next, part_bounds, nx["lo"], nx["hi"],
+                                             nx["cen_lo"], nx["cen_hi"]])  # fmt: skip
+        n_split, S, _, I, multi_items = (int(v) for v in totals)
+        next_free += 2 * n_split
+        if S == 0:
+            break
+    wp.synchronize_device(device)
+    out_nodes = nodes[:next_free].numpy().view(NODE_DTYPE).reshape(-1).copy()
+    out_index = tri_index.numpy().astype(np.uint32)
+    phases = dict(launch.seconds)
+    phases["levels"] = levels
+    phases["total"] = time.perf_counter() - start
+    return out_nodes, out_index, phases

@@ -1,0 +1,737 @@
+"""warp kernels of the binned SAH builder: the numpy builder of :mod:`bvhlab.binned` (with the
+engine of :mod:`bvhlab.build`), one tree level per round of launches.
+
+Read this beside the numpy reference: the same bins, the same float32 (and float64) arithmetic
+in the same order, the same cost rule, leaf rule and limits, the same stable partition and the
+same node numbering, so the tree comes out the same.
+
+Work is cut into *items*: an item is a run of at most ``chunk`` consecutive slots of one node
+(a node of ``count`` slots has ``ceil(count / chunk)`` items). One thread takes one item and
+loops over its slots, accumulating in registers (no atomics at all): a node of one item decides
+its split in that same thread; the items of a bigger node write their bins to a partial record
+(``multi`` index) that a per-node kernel merges. Every kernel writes only what its own node or
+item owns, so a launch may be cut into pieces that run side by side (the CPU path runs them on
+several threads), and the result does not depend on how it is cut.
+
+Per level ``S`` nodes, ``I`` items, ``m`` slots; the launches are, in order:
+
+1. :func:`bin_items` (I): bin the centroids on all three axes; single-item nodes choose;
+2. :func:`choose_multi` (S, only when some node has several items): merge and choose;
+3. :func:`plan_nodes` (S): the engine's limits (no empty child, leaf size, depth), the node's
+   record, and per node the counts the prefix sum turns into offsets;
+4. a prefix sum (``wp.utils.array_scan``) over the node counts;
+5. :func:`emit_children` (S): the next level's nodes and items;
+6. :func:`partition_items` (I): the stable partition into the next level's slots, leaves'
+   triangles, one-triangle children, and the children's boxes and centroid bounds;
+7. :func:`merge_child_bounds` (S, only with multi-item nodes).
+"""
+
+from typing import Any
+
+import warp as wp
+
+from bvhlab.kernels.traverse import Node
+
+wp.set_module_options({"enable_backward": False, "optimization_level": 3})
+
+#: The most bins per axis the kernels hold per thread (registers / stack).
+MAX_BINS = 32
+MAXB = wp.constant(MAX_BINS)
+BIN_SLOTS = wp.constant(3 * MAX_BINS)
+#: The most primitives one leaf may hold (:data:`bvhlab.build.MAX_LEAF_SIZE`).
+LEAF_CAP = wp.constant(16)
+#: Components of a node's plan vector (scanned into offsets).
+PLAN = wp.types.vector(length=5, dtype=wp.int32)
+PLAN_SPLIT, PLAN_NODES, PLAN_SLOTS, PLAN_ITEMS, PLAN_MULTI = 0, 1, 2, 3, 4
+INF = wp.constant(float("inf"))
+
+
+@wp.func
+def pow2_scale(e: float):
+    # bvhlab.build.power_of_two_scale: the power of two s = 2^p, p = clip(-x, -126, 127), where
+    # e = f 2^x with f in [0.5, 1); 1 for e <= 0. An estimate from log2, then exact corrections.
+    if not (e > 0.0):
+        return float(1.0)
+    p = -int(wp.floor(wp.log2(e))) - 1
+    p = wp.clamp(p, -126, 127)
+    s = wp.pow(2.0, float(p))
+    for _ in range(2):
+        v = e * s
+        if v >= 1.0 and p > -126:
+            p = p - 1
+            s = s * 0.5
+        elif v < 0.5 and p < 127:
+            p = p + 1
+            s = s * 2.0
+    return s
+
+
+@wp.func
+def scaled_area(lo: wp.vec3, hi: wp.vec3, scale: float):
+    # bvhlab.core.bvh.box_area in float32 with a scale: max(hi - lo, 0) * scale, then
+    # 2 (x y + y z + z x), in that order
+    x = wp.max(hi[0] - lo[0], 0.0) * scale
+    y = wp.max(hi[1] - lo[1], 0.0) * scale
+    z = wp.max(hi[2] - lo[2], 0.0) * scale
+    xy = x * y
+    yz = y * z
+    zx = z * x
+    s = xy + yz
+    s = s + zx
+    return 2.0 * s
+
+
+@wp.func
+def node_bins(count: int, bins: int):
+    # bvhlab.binned.choose_split: min(bins, the next power of two >= max(count, 2))
+    b = int(2)
+    while b < count and b < bins:
+        b = b * 2
+    return wp.min(b, bins)
+
+
+@wp.func
+def centre(lo: wp.vec3, hi: wp.vec3):
+    # bvhlab.build._prim_rows: 0.5 lo + 0.5 hi (float32, box centre)
+    a = lo * 0.5
+    b = hi * 0.5
+    return a + b
+
+
+@wp.func
+def bin_scale(c_lo: float, c_hi: float, nb: int):
+    # bvhlab.binned.bin_level: (up, scale); scale 0 on a flat axis (everything in bin 0)
+    extent = c_hi - c_lo
+    up = wp.max(pow2_scale(extent), 1.0)
+    scale = float(0.0)
+    if extent > 0.0:
+        denom = extent * up
+        scale = float(nb) / denom
+    return wp.vec2(up, scale)
+
+
+@wp.func
+def bin_of(c: float, c_lo: float, us: wp.vec2, nb: int):
+    d = c - c_lo
+    d = d * us[0]
+    d = d * us[1]
+    return wp.min(int(d), nb - 1)
+
+
+@wp.struct
+class Decision:
+    axis: int
+    plane: int
+    n_left: int
+    cost: float  # n_L A_L + n_R A_R at the node scale, inf if no plane
+
+
+@wp.func
+def evaluate(
+    cnt: Any,
+    blo: Any,
+    bhi: Any,
+    nb: int,
+    flat: wp.vec3i,
+    node_scale: float,
+):
+    # bvhlab.binned._choose_uniform over one node: the left and right sweeps per axis, then the
+    # first minimum over (axis, plane) in axis-major order, as np.argmin
+    left_n = wp.zeros(shape=MAXB, dtype=int)
+    left_a = wp.zeros(shape=MAXB, dtype=float)
+    best = Decision()
+    best.axis = 0
+    best.plane = 0
+    best.n_left = 0
+    best.cost = INF
+    for k in range(3):
+        base = k * MAXB
+        n = int(0)
+        rlo = wp.vec3(INF)
+        rhi = wp.vec3(-INF)
+        for j in range(nb - 1):
+            n += cnt[base + j]
+            rlo = wp.min(rlo, blo[base + j])
+            rhi = wp.max(rhi, bhi[base + j])
+            left_n[j] = n
+            left_a[j] = scaled_area(rlo, rhi, node_scale)
+        n = int(0)
+        rlo = wp.vec3(INF)
+        rhi = wp.vec3(-INF)
+        axis_cost = float(INF)
+        axis_plane = int(0)
+        for jj in range(nb - 1):
+            j = nb - 1 - jj  # bins j .. nb-1 are right of plane j - 1
+            n += cnt[base + j]
+            rlo = wp.min(rlo, blo[base + j])
+            rhi = wp.max(rhi, bhi[base + j])
+            p = j - 1
+            right_a = scaled_area(rlo, rhi, node_scale)
+            # numpy: int64 counts times float32 areas are float64, stored as float32
+            c = wp.float32(
+                wp.float64(left_n[p]) * wp.float64(left_a[p])
+                + wp.float64(n) * wp.float64(right_a)
+            )
+            if left_n[p] == 0 or n == 0 or flat[k] != 0:
+                c = INF
+            if c <= axis_cost:  # descending planes: <= keeps the lowest plane of a tie
+                axis_cost = c
+                axis_plane = p
+        if axis_cost < best.cost:
+            best.cost = axis_cost
+            best.axis = k
+            best.plane = axis_plane
+    # n_left of the chosen plane (also when nothing beats inf: plane 0 of axis 0, as argmin)
+    base = best.axis * MAXB
+    n = int(0)
+    for j in range(best.plane + 1):
+        n += cnt[base + j]
+    best.n_left = n
+    return best
+
+
+@wp.func
+def flat_axes(c_lo: wp.vec3, c_hi: wp.vec3):
+    f = wp.vec3i(0)
+    for k in range(3):
+        if not (c_hi[k] - c_lo[k] > 0.0):
+            f[k] = 1
+    return f
+
+
+@wp.func
+def node_scale_of(lo: wp.vec3, hi: wp.vec3):
+    # bvhlab.build.extent_scale of the node box
+    e = hi - lo
+    return pow2_scale(wp.max(wp.max(e[0], e[1]), e[2]))
+
+
+@wp.func
+def split_wins(d: Decision, lo: wp.vec3, hi: wp.vec3, count: int, c_trav: float, c_int: float):
+    # bvhlab.binned._choose_uniform's test: c_trav A + c_int cost < c_int n A, the left side in
+    # float32 and the right in float64 (numpy's promotion of the int64 count)
+    area = scaled_area(lo, hi, node_scale_of(lo, hi))
+    a = c_trav * area
+    b = c_int * d.cost
+    left = a + b
+    right = wp.float64(c_int) * wp.float64(count)
+    right = right * wp.float64(area)
+    return wp.float64(left) < right
+
+
+@wp.kernel
+def item_bounds(
+    offset: int,
+    item_begin: wp.array(dtype=int),
+    item_end: wp.array(dtype=int),
+    slot_lo: wp.array(dtype=wp.vec3),
+    slot_hi: wp.array(dtype=wp.vec3),
+    part_bounds: wp.array(dtype=wp.vec3),  # 4 per item: box lo, hi, centroid lo, hi
+):
+    # the root's box and centroid bounds, per item (then summed by merge_root_bounds)
+    i = wp.tid() + offset
+    blo = wp.vec3(INF)
+    bhi = wp.vec3(-INF)
+    clo = wp.vec3(INF)
+    chi = wp.vec3(-INF)
+    for s in range(item_begin[i], item_end[i]):
+        lo = slot_lo[s]
+        hi = slot_hi[s]
+        c = centre(lo, hi)
+        blo = wp.min(blo, lo)
+        bhi = wp.max(bhi, hi)
+        clo = wp.min(clo, c)
+        chi = wp.max(chi, c)
+    part_bounds[4 * i + 0] = blo
+    part_bounds[4 * i + 1] = bhi
+    part_bounds[4 * i + 2] = clo
+    part_bounds[4 * i + 3] = chi
+
+
+@wp.kernel
+def merge_root_bounds(
+    items: int,
+    part_bounds: wp.array(dtype=wp.vec3),
+    node_lo: wp.array(dtype=wp.vec3),
+    node_hi: wp.array(dtype=wp.vec3),
+    cen_lo: wp.array(dtype=wp.vec3),
+    cen_hi: wp.array(dtype=wp.vec3),
+):
+    blo = wp.vec3(INF)
+    bhi = wp.vec3(-INF)
+    clo = wp.vec3(INF)
+    chi = wp.vec3(-INF)
+    for i in range(items):
+        blo = wp.min(blo, part_bounds[4 * i + 0])
+        bhi = wp.max(bhi, part_bounds[4 * i + 1])
+        clo = wp.min(clo, part_bounds[4 * i + 2])
+        chi = wp.max(chi, part_bounds[4 * i + 3])
+    node_lo[0] = blo
+    node_hi[0] = bhi
+    cen_lo[0] = clo
+    cen_hi[0] = chi
+
+
+@wp.kernel
+def prim_boxes(
+    offset: int,
+    corners: wp.array(dtype=wp.vec3),
+    slot_lo: wp.array(dtype=wp.vec3),
+    slot_hi: wp.array(dtype=wp.vec3),
+    slot_prim: wp.array(dtype=int),
+):
+    # bvhlab.build._prim_rows: each triangle's box from its three corners
+    i = wp.tid() + offset
+    a = corners[3 * i]
+    b = corners[3 * i + 1]
+    c = corners[3 * i + 2]
+    slot_lo[i] = wp.min(wp.min(a, b), c)
+    slot_hi[i] = wp.max(wp.max(a, b), c)
+    slot_prim[i] = i
+
+
+@wp.kernel
+def bin_items(
+    offset: int,
+    bins: int,
+    c_trav: float,
+    c_int: float,
+    item_node: wp.array(dtype=int),
+    item_begin: wp.array(dtype=int),
+    item_end: wp.array(dtype=int),
+    item_multi: wp.array(dtype=int),
+    node_count: wp.array(dtype=int),
+    node_lo: wp.array(dtype=wp.vec3),
+    node_hi: wp.array(dtype=wp.vec3),
+    cen_lo: wp.array(dtype=wp.vec3),
+    cen_hi: wp.array(dtype=wp.vec3),
+    slot_lo: wp.array(dtype=wp.vec3),
+    slot_hi: wp.array(dtype=wp.vec3),
+    part_cnt: wp.array(dtype=int),
+    part_lo: wp.array(dtype=wp.vec3),
+    part_hi: wp.array(dtype=wp.vec3),
+    decision: wp.array(dtype=Decision),
+    wins: wp.array(dtype=int),
+):
+    i = wp.tid() + offset
+    s = item_node[i]
+    count = node_count[s]
+    nb = node_bins(count, bins)
+    c_lo = cen_lo[s]
+    c_hi = cen_hi[s]
+    us0 = bin_scale(c_lo[0], c_hi[0], nb)
+    us1 = bin_scale(c_lo[1], c_hi[1], nb)
+    us2 = bin_scale(c_lo[2], c_hi[2], nb)
+    cnt = wp.empty(shape=BIN_SLOTS, dtype=int)
+    blo = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
+    bhi = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
+    for k in range(3):
+        for j in range(nb):
+            cnt[k * MAXB + j] = 0
+            blo[k * MAXB + j] = wp.vec3(INF)
+            bhi[k * MAXB + j] = wp.vec3(-INF)
+    for slot in range(item_begin[i], item_end[i]):
+        lo = slot_lo[slot]
+        hi = slot_hi[slot]
+        c = centre(lo, hi)
+        b0 = bin_of(c[0], c_lo[0], us0, nb)
+        b1 = MAXB + bin_of(c[1], c_lo[1], us1, nb)
+        b2 = 2 * MAXB + bin_of(c[2], c_lo[2], us2, nb)
+        cnt[b0] += 1
+        cnt[b1] += 1
+        cnt[b2] += 1
+        blo[b0] = wp.min(blo[b0], lo)
+        bhi[b0] = wp.max(bhi[b0], hi)
+        blo[b1] = wp.min(blo[b1], lo)
+        bhi[b1] = wp.max(bhi[b1], hi)
+        blo[b2] = wp.min(blo[b2], lo)
+        bhi[b2] = wp.max(bhi[b2], hi)
+    multi = item_multi[i]
+    if multi < 0:
+        lo = node_lo[s]
+        hi = node_hi[s]
+        d = evaluate(cnt, blo, bhi, nb, flat_axes(c_lo, c_hi), node_scale_of(lo, hi))
+        decision[s] = d
+        wins[s] = int(split_wins(d, lo, hi, count, c_trav, c_int))
+    else:
+        for k in range(3):
+            for j in range(nb):
+                src = k * MAXB + j
+                dst = multi * 3 * MAXB + src
+                part_cnt[dst] = cnt[src]
+                part_lo[dst] = blo[src]
+                part_hi[dst] = bhi[src]
+
+
+@wp.kernel
+def choose_multi(
+    offset: int,
+    bins: int,
+    c_trav: float,
+    c_int: float,
+    node_count: wp.array(dtype=int),
+    node_item0: wp.array(dtype=int),
+    node_items: wp.array(dtype=int),
+    item_multi: wp.array(dtype=int),
+    node_lo: wp.array(dtype=wp.vec3),
+    node_hi: wp.array(dtype=wp.vec3),
+    cen_lo: wp.array(dtype=wp.vec3),
+    cen_hi: wp.array(dtype=wp.vec3),
+    part_cnt: wp.array(dtype=int),
+    part_lo: wp.array(dtype=wp.vec3),
+    part_hi: wp.array(dtype=wp.vec3),
+    decision: wp.array(dtype=Decision),
+    wins: wp.array(dtype=int),
+    item_left: wp.array(dtype=int),
+):
+    s = wp.tid() + offset
+    n_items = node_items[s]
+    if n_items < 2:
+        return
+    count = node_count[s]
+    nb = node_bins(count, bins)
+    first_item = node_item0[s]
+    cnt = wp.empty(shape=BIN_SLOTS, dtype=int)
+    blo = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
+    bhi = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
+    for k in range(3):
+        for j in range(nb):
+            cnt[k * MAXB + j] = 0
+            blo[k * MAXB + j] = wp.vec3(INF)
+            bhi[k * MAXB + j] = wp.vec3(-INF)
+    for it in range(first_item, first_item + n_items):
+        base = item_multi[it] * 3 * MAXB
+        for k in range(3):
+            for j in range(nb):
+                src = k * MAXB + j
+                cnt[src] += part_cnt[base + src]
+                blo[src] = wp.min(blo[src], part_lo[base + src])
+                bhi[src] = wp.max(bhi[src], part_hi[base + src])
+    lo = node_lo[s]
+    hi = node_hi[s]
+    d = evaluate(cnt, blo, bhi, nb, flat_axes(cen_lo[s], cen_hi[s]), node_scale_of(lo, hi))
+    decision[s] = d
+    wins[s] = int(split_wins(d, lo, hi, count, c_trav, c_int))
+    # each item's lefts before it: its slots' rank among the node's lefts starts there
+    run = int(0)
+    for it in range(first_item, first_item + n_items):
+        item_left[it] = run
+        base = item_multi[it] * 3 * MAXB + d.axis * MAXB
+        for j in range(d.plane + 1):
+            run += part_cnt[base + j]
+
+
+@wp.kernel
+def plan_nodes(
+    offset: int,
+    splits_left: int,
+    chunk: int,
+    node_count: wp.array(dtype=int),
+    node_id: wp.array(dtype=int),
+    node_out: wp.array(dtype=int),
+    node_lo: wp.array(dtype=wp.vec3),
+    node_hi: wp.array(dtype=wp.vec3),
+    decision: wp.array(dtype=Decision),
+    wins: wp.array(dtype=int),
+    final_split: wp.array(dtype=int),  # 0 leaf, 1 split by the plane, 2 halved by slot order
+    final_left: wp.array(dtype=int),
+    plan: wp.array(dtype=PLAN),
+    nodes: wp.array(dtype=Node),
+):
+    # bvhlab.build._enforce_limits, and the node's own record
+    s = wp.tid() + offset
+    count = node_count[s]
+    split = int(0)
+    n_left = int(0)
+    if splits_left > 0:
+        n_left = decision[s].n_left
+        split = wins[s]
+        if n_left < 1 or n_left >= count:
+            split = 0
+        child_limit = LEAF_CAP << wp.min(splits_left - 1, 26)
+        biggest = wp.max(n_left, count - n_left)
+        if (split == 0 and count > LEAF_CAP) or (split != 0 and biggest > child_limit):
+            split = 2
+            n_left = count / 2
+    final_split[s] = split
+    final_left[s] = n_left
+    rec = Node()
+    rec.aabb_min = node_lo[s]
+    rec.aabb_max = node_hi[s]
+    p = PLAN()
+    if split == 0:
+        rec.left_first = wp.uint32(node_out[s])
+        rec.tri_count = wp.uint32(count)
+    else:
+        rec.left_first = wp.uint32(0)  # the children's id: emit_children
+        rec.tri_count = wp.uint32(0)
+        p[PLAN_SPLIT] = 1
+        for side in range(2):
+            c = n_left
+            if side == 1:
+                c = count - n_left
+            if c > 1:
+                items = (c + chunk - 1) / chunk
+                p[PLAN_NODES] += 1
+                p[PLAN_SLOTS] += c
+                p[PLAN_ITEMS] += items
+                if items > 1:
+                    p[PLAN_MULTI] += items
+    nodes[node_id[s]] = rec
+    plan[s] = p
+
+
+@wp.kernel
+def emit_children(
+    offset: int,
+    chunk: int,
+    next_free: int,
+    node_count: wp.array(dtype=int),
+    node_id: wp.array(dtype=int),
+    node_out: wp.array(dtype=int),
+    final_split: wp.array(dtype=int),
+    final_left: wp.array(dtype=int),
+    plan: wp.array(dtype=PLAN),
+    plan_end: wp.array(dtype=PLAN),  # the inclusive scan of plan
+    child_next: wp.array(dtype=wp.vec2i),  # next-level index of each child, -1 if a leaf
+    nodes: wp.array(dtype=Node),
+    next_first: wp.array(dtype=int),
+    next_count: wp.array(dtype=int),
+    next_id: wp.array(dtype=int),
+    next_out: wp.array(dtype=int),
+    next_item0: wp.array(dtype=int),
+    next_items: wp.array(dtype=int),
+    item_node: wp.array(dtype=int),
+    item_begin: wp.array(dtype=int),
+    item_end: wp.array(dtype=int),
+    item_multi: wp.array(dtype=int),
+):
+    s = wp.tid() + offset
+    cn = wp.vec2i(-1, -1)
+    if final_split[s] != 0:
+        before = plan_end[s] - plan[s]  # exclusive offsets
+        first_id = next_free + 2 * before[PLAN_SPLIT]
+        nodes[node_id[s]].left_first = wp.uint32(first_id)
+        count = node_count[s]
+        n_left = final_left[s]
+        node_idx = before[PLAN_NODES]
+        slot = before[PLAN_SLOTS]
+        item = before[PLAN_ITEMS]
+        multi = before[PLAN_MULTI]
+        for side in range(2):
+            c = n_left
+            out = node_out[s]
+            if side == 1:
+                c = count - n_left
+                out = out + n_left
+            if c > 1:
+                items = (c + chunk - 1) / chunk
+                next_first[node_idx] = slot
+                next_count[node_idx] = c
+                next_id[node_idx] = first_id + side
+                next_out[node_idx] = out
+                next_item0[node_idx] = item
+                next_items[node_idx] = items
+                for t in range(items):
+                    item_node[item + t] = node_idx
+                    item_begin[item + t] = slot + t * chunk
+                    item_end[item + t] = wp.min(slot + (t + 1) * chunk, slot + c)
+                    if items > 1:
+                        item_multi[item + t] = multi + t
+                    else:
+                        item_multi[item + t] = -1
+                cn[side] = node_idx
+                node_idx += 1
+                slot += c
+                item += items
+                if items > 1:
+                    multi += items
+    child_next[s] = cn
+
+
+@wp.kernel
+def partition_items(
+    offset: int,
+    bins: int,
+    next_free: int,
+    item_node: wp.array(dtype=int),
+    item_begin: wp.array(dtype=int),
+    item_end: wp.array(dtype=int),
+    item_multi: wp.array(dtype=int),
+    item_left: wp.array(dtype=int),
+    node_first: wp.array(dtype=int),
+    node_count: wp.array(dtype=int),
+    node_out: wp.array(dtype=int),
+    cen_lo: wp.array(dtype=wp.vec3),
+    cen_hi: wp.array(dtype=wp.vec3),
+    decision: wp.array(dtype=Decision),
+    final_split: wp.array(dtype=int),
+    final_left: wp.array(dtype=int),
+    plan: wp.array(dtype=PLAN),
+    plan_end: wp.array(dtype=PLAN),
+    child_next: wp.array(dtype=wp.vec2i),
+    next_first: wp.array(dtype=int),
+    slot_lo: wp.array(dtype=wp.vec3),
+    slot_hi: wp.array(dtype=wp.vec3),
+    slot_prim: wp.array(dtype=int),
+    out_lo: wp.array(dtype=wp.vec3),
+    out_hi: wp.array(dtype=wp.vec3),
+    out_prim: wp.array(dtype=int),
+    tri_index: wp.array(dtype=int),
+    nodes: wp.array(dtype=Node),
+    next_lo: wp.array(dtype=wp.vec3),
+    next_hi: wp.array(dtype=wp.vec3),
+    next_cen_lo: wp.array(dtype=wp.vec3),
+    next_cen_hi: wp.array(dtype=wp.vec3),
+    part_bounds: wp.array(dtype=wp.vec3),  # 8 per multi item: (box lo, hi, cen lo, hi) x side
+):
+    # bvhlab.build._partition: a stable partition (lefts in slot order, then rights)
+    i = wp.tid() + offset
+    s = item_node[i]
+    first = node_first[s]
+    count = node_count[s]
+    begin = item_begin[i]
+    end = item_end[i]
+    split = final_split[s]
+    if split == 0:  # a leaf: its triangles go to tri_index in slot order
+        out = node_out[s] - first
+        for slot in range(begin, end):
+            tri_index[out + slot] = slot_prim[slot]
+        return
+    n_left = final_left[s]
+    multi = item_multi[i]
+    lefts_before = int(0)
+    if split == 2:
+        lefts_before = wp.min(begin - first, n_left)
+    elif multi >= 0:
+        lefts_before = item_left[i]
+    rights_before = (begin - first) - lefts_before
+    cn = child_next[s]
+    before = plan_end[s] - plan[s]
+    first_id = next_free + 2 * before[PLAN_SPLIT]
+    left_out = node_out[s]
+    right_out = left_out + n_left
+    left_cursor = int(0)
+    right_cursor = int(0)
+    if cn[0] >= 0:
+        left_cursor = next_first[cn[0]] + lefts_before
+    if cn[1] >= 0:
+        right_cursor = next_first[cn[1]] + rights_before
+    d = decision[s]
+    axis = d.axis
+    nb = node_bins(count, bins)
+    c_lo = cen_lo[s]
+    us = bin_scale(c_lo[axis], cen_hi[s][axis], nb)
+    box_lo0 = wp.vec3(INF)
+    box_hi0 = wp.vec3(-INF)
+    cen_lo0 = wp.vec3(INF)
+    cen_hi0 = wp.vec3(-INF)
+    box_lo1 = wp.vec3(INF)
+    box_hi1 = wp.vec3(-INF)
+    cen_lo1 = wp.vec3(INF)
+    cen_hi1 = wp.vec3(-INF)
+    for slot in range(begin, end):
+        lo = slot_lo[slot]
+        hi = slot_hi[slot]
+        prim = slot_prim[slot]
+        c = centre(lo, hi)
+        left = bool(False)
+        if split == 2:
+            left = slot - first < n_left
+        else:
+            left = bin_of(c[axis], c_lo[axis], us, nb) <= d.plane
+        if left:
+            box_lo0 = wp.min(box_lo0, lo)
+            box_hi0 = wp.max(box_hi0, hi)
+            cen_lo0 = wp.min(cen_lo0, c)
+            cen_hi0 = wp.max(cen_hi0, c)
+            if cn[0] >= 0:
+                out_lo[left_cursor] = lo
+                out_hi[left_cursor] = hi
+                out_prim[left_cursor] = prim
+                left_cursor += 1
+            else:  # a one-triangle child: a leaf now
+                tri_index[left_out] = prim
+                rec = Node()
+                rec.aabb_min = lo
+                rec.aabb_max = hi
+                rec.left_first = wp.uint32(left_out)
+                rec.tri_count = wp.uint32(1)
+                nodes[first_id] = rec
+        else:
+            box_lo1 = wp.min(box_lo1, lo)
+            box_hi1 = wp.max(box_hi1, hi)
+            cen_lo1 = wp.min(cen_lo1, c)
+            cen_hi1 = wp.max(cen_hi1, c)
+            if cn[1] >= 0:
+                out_lo[right_cursor] = lo
+                out_hi[right_cursor] = hi
+                out_prim[right_cursor] = prim
+                right_cursor += 1
+            else:
+                tri_index[right_out] = prim
+                rec = Node()
+                rec.aabb_min = lo
+                rec.aabb_max = hi
+                rec.left_first = wp.uint32(right_out)
+                rec.tri_count = wp.uint32(1)
+                nodes[first_id + 1] = rec
+    if multi >= 0:
+        base = 8 * multi
+        part_bounds[base + 0] = box_lo0
+        part_bounds[base + 1] = box_hi0
+        part_bounds[base + 2] = cen_lo0
+        part_bounds[base + 3] = cen_hi0
+        part_bounds[base + 4] = box_lo1
+        part_bounds[base + 5] = box_hi1
+        part_bounds[base + 6] = cen_lo1
+        part_bounds[base + 7] = cen_hi1
+    else:
+        if cn[0] >= 0:
+            next_lo[cn[0]] = box_lo0
+            next_hi[cn[0]] = box_hi0
+            next_cen_lo[cn[0]] = cen_lo0
+            next_cen_hi[cn[0]] = cen_hi0
+        if cn[1] >= 0:
+            next_lo[cn[1]] = box_lo1
+            next_hi[cn[1]] = box_hi1
+            next_cen_lo[cn[1]] = cen_lo1
+            next_cen_hi[cn[1]] = cen_hi1
+
+
+@wp.kernel
+def merge_child_bounds(
+    offset: int,
+    node_item0: wp.array(dtype=int),
+    node_items: wp.array(dtype=int),
+    item_multi: wp.array(dtype=int),
+    final_split: wp.array(dtype=int),
+    child_next: wp.array(dtype=wp.vec2i),
+    part_bounds: wp.array(dtype=wp.vec3),
+    next_lo: wp.array(dtype=wp.vec3),
+    next_hi: wp.array(dtype=wp.vec3),
+    next_cen_lo: wp.array(dtype=wp.vec3),
+    next_cen_hi: wp.array(dtype=wp.vec3),
+):
+    s = wp.tid() + offset
+    n_items = node_items[s]
+    if n_items < 2 or final_split[s] == 0:
+        return
+    cn = child_next[s]
+    first_item = node_item0[s]
+    for side in range(2):
+        if cn[side] >= 0:
+            blo = wp.vec3(INF)
+            bhi = wp.vec3(-INF)
+            clo = wp.vec3(INF)
+            chi = wp.vec3(-INF)
+            for it in range(first_item, first_item + n_items):
+                base = 8 * item_multi[it] + 4 * side
+                blo = wp.min(blo, part_bounds[base + 0])
+                bhi = wp.max(bhi, part_bounds[base + 1])
+                clo = wp.min(clo, part_bounds[base + 2])
+                chi = wp.max(chi, part_bounds[base + 3])
+            next_lo[cn[side]] = blo
+            next_hi[cn[side]] = bhi
+            next_cen_lo[cn[side]] = clo
+            next_cen_hi[cn[side]] = chi
