@@ -49,21 +49,49 @@ INF = wp.constant(float("inf"))
 @wp.func
 def pow2_scale(e: float):
     # bvhlab.build.power_of_two_scale: the power of two s = 2^p, p = clip(-x, -126, 127), where
-    # e = f 2^x with f in [0.5, 1); 1 for e <= 0. An estimate from log2, then exact corrections.
+    # e = f 2^x with f in [0.5, 1), taken of 1 where e <= 0 (so 0.5), and 1 for e = inf (frexp's
+    # exponent 0). A binary search over the exponent in float64 (every step multiplies by a power
+    # of two, exactly): no libm call.
     if not (e > 0.0):
+        return float(0.5)
+    if e == INF:
         return float(1.0)
-    p = -int(wp.floor(wp.log2(e))) - 1
-    p = wp.clamp(p, -126, 127)
-    s = wp.pow(2.0, float(p))
-    for _ in range(2):
-        v = e * s
-        if v >= 1.0 and p > -126:
-            p = p - 1
-            s = s * 0.5
-        elif v < 0.5 and p < 127:
-            p = p + 1
-            s = s * 2.0
-    return s
+    v = wp.float64(e)
+    s = wp.float64(1.0)
+    p = int(0)
+    if v >= wp.float64(1.0):
+        # the most halvings r with v 2^-r >= 1, then one more: p = -(r + 1)
+        k = int(64)
+        step = wp.float64(5.421010862427522e-20)  # 2^-64
+        while k >= 1:
+            if v * step >= wp.float64(1.0):
+                v = v * step
+                s = s * step
+                p = p - k
+            k = k / 2
+            step = wp.sqrt(step)
+        p = p - 1
+        s = s * wp.float64(0.5)
+        if p < -126:
+            p = -126
+            s = wp.float64(1.1754943508222875e-38)  # 2^-126
+    elif v < wp.float64(0.5):
+        # the most doublings q with v 2^q < 0.5, then one more: p = q + 1
+        k = int(64)
+        step = wp.float64(1.8446744073709552e19)  # 2^64
+        while k >= 1:
+            if v * step < wp.float64(0.5):
+                v = v * step
+                s = s * step
+                p = p + k
+            k = k / 2
+            step = wp.sqrt(step)
+        p = p + 1
+        s = s * wp.float64(2.0)
+        if p > 127:
+            p = 127
+            s = wp.float64(1.7014118346046923e38)  # 2^127
+    return wp.float32(s)
 
 
 @wp.func
@@ -128,17 +156,17 @@ class Decision:
 
 @wp.func
 def evaluate(
-    cnt: Any,
-    blo: Any,
-    bhi: Any,
+    cnt: wp.array(dtype=int),
+    blo: wp.array(dtype=wp.vec3),
+    bhi: wp.array(dtype=wp.vec3),
     nb: int,
     flat: wp.vec3i,
     node_scale: float,
 ):
     # bvhlab.binned._choose_uniform over one node: the left and right sweeps per axis, then the
     # first minimum over (axis, plane) in axis-major order, as np.argmin
-    left_n = wp.zeros(shape=MAXB, dtype=int)
-    left_a = wp.zeros(shape=MAXB, dtype=float)
+    left_n = wp.empty(shape=MAXB, dtype=int)
+    left_a = wp.empty(shape=MAXB, dtype=float)
     best = Decision()
     best.axis = 0
     best.plane = 0
@@ -207,10 +235,12 @@ def node_scale_of(lo: wp.vec3, hi: wp.vec3):
 
 
 @wp.func
-def split_wins(d: Decision, lo: wp.vec3, hi: wp.vec3, count: int, c_trav: float, c_int: float):
+def split_wins(
+    d: Decision, lo: wp.vec3, hi: wp.vec3, scale: float, count: int, c_trav: float, c_int: float
+):
     # bvhlab.binned._choose_uniform's test: c_trav A + c_int cost < c_int n A, the left side in
     # float32 and the right in float64 (numpy's promotion of the int64 count)
-    area = scaled_area(lo, hi, node_scale_of(lo, hi))
+    area = scaled_area(lo, hi, scale)
     a = c_trav * area
     b = c_int * d.cost
     left = a + b
@@ -312,6 +342,9 @@ def bin_items(
     part_hi: wp.array(dtype=wp.vec3),
     decision: wp.array(dtype=Decision),
     wins: wp.array(dtype=int),
+    node_first: wp.array(dtype=int),
+    node_up: wp.array(dtype=wp.vec3),
+    node_bin_scale: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid() + offset
     s = item_node[i]
@@ -322,6 +355,9 @@ def bin_items(
     us0 = bin_scale(c_lo[0], c_hi[0], nb)
     us1 = bin_scale(c_lo[1], c_hi[1], nb)
     us2 = bin_scale(c_lo[2], c_hi[2], nb)
+    if item_begin[i] == node_first[s]:  # one item per node keeps the scales for the partition
+        node_up[s] = wp.vec3(us0[0], us1[0], us2[0])
+        node_bin_scale[s] = wp.vec3(us0[1], us1[1], us2[1])
     cnt = wp.empty(shape=BIN_SLOTS, dtype=int)
     blo = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
     bhi = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
@@ -350,9 +386,10 @@ def bin_items(
     if multi < 0:
         lo = node_lo[s]
         hi = node_hi[s]
-        d = evaluate(cnt, blo, bhi, nb, flat_axes(c_lo, c_hi), node_scale_of(lo, hi))
+        scale = node_scale_of(lo, hi)
+        d = evaluate(cnt, blo, bhi, nb, flat_axes(c_lo, c_hi), scale)
         decision[s] = d
-        wins[s] = int(split_wins(d, lo, hi, count, c_trav, c_int))
+        wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
     else:
         for k in range(3):
             for j in range(nb):
@@ -409,9 +446,10 @@ def choose_multi(
                 bhi[src] = wp.max(bhi[src], part_hi[base + src])
     lo = node_lo[s]
     hi = node_hi[s]
-    d = evaluate(cnt, blo, bhi, nb, flat_axes(cen_lo[s], cen_hi[s]), node_scale_of(lo, hi))
+    scale = node_scale_of(lo, hi)
+    d = evaluate(cnt, blo, bhi, nb, flat_axes(cen_lo[s], cen_hi[s]), scale)
     decision[s] = d
-    wins[s] = int(split_wins(d, lo, hi, count, c_trav, c_int))
+    wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
     # each item's lefts before it: its slots' rank among the node's lefts starts there
     run = int(0)
     for it in range(first_item, first_item + n_items):
@@ -563,7 +601,8 @@ def partition_items(
     node_count: wp.array(dtype=int),
     node_out: wp.array(dtype=int),
     cen_lo: wp.array(dtype=wp.vec3),
-    cen_hi: wp.array(dtype=wp.vec3),
+    node_up: wp.array(dtype=wp.vec3),
+    node_bin_scale: wp.array(dtype=wp.vec3),
     decision: wp.array(dtype=Decision),
     final_split: wp.array(dtype=int),
     final_left: wp.array(dtype=int),
@@ -621,7 +660,7 @@ def partition_items(
     axis = d.axis
     nb = node_bins(count, bins)
     c_lo = cen_lo[s]
-    us = bin_scale(c_lo[axis], cen_hi[s][axis], nb)
+    us = wp.vec2(node_up[s][axis], node_bin_scale[s][axis])
     box_lo0 = wp.vec3(INF)
     box_hi0 = wp.vec3(-INF)
     cen_lo0 = wp.vec3(INF)

@@ -141,7 +141,8 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
     def node_arrays():
         names = ("first", "count", "id", "out", "item0", "items")
         arrays = {name: empty(s_max) for name in names}
-        arrays.update({name: empty(s_max, vec3) for name in ("lo", "hi", "cen_lo", "cen_hi")})
+        vectors = ("lo", "hi", "cen_lo", "cen_hi", "up", "bin_scale")
+        arrays.update({name: empty(s_max, vec3) for name in vectors})
         return arrays
 
     def item_arrays():
@@ -201,7 +202,8 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
             launch(k.bin_items, I, [bins, c_trav, c_int, it["node"], it["begin"], it["end"],
                                     it["multi"], nd["count"], nd["lo"], nd["hi"], nd["cen_lo"],
                                     nd["cen_hi"], cur["lo"], cur["hi"], part_cnt, part_lo,
-                                    part_hi, decision, wins])  # fmt: skip
+                                    part_hi, decision, wins, nd["first"], nd["up"],
+                                    nd["bin_scale"]])  # fmt: skip
             if multi_items:
                 launch(k.choose_multi, S, [bins, c_trav, c_int, nd["count"], nd["item0"],
                                            nd["items"], it["multi"], nd["lo"], nd["hi"],
@@ -221,7 +223,8 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
                                     ix["multi"]])  # fmt: skip
         launch(k.partition_items, I, [bins, next_free, it["node"], it["begin"], it["end"],
                                       it["multi"], item_left, nd["first"], nd["count"],
-                                      nd["out"], nd["cen_lo"], nd["cen_hi"], decision,
+                                      nd["out"], nd["cen_lo"], nd["up"], nd["bin_scale"],
+                                      decision,
                                       final_split, final_left, plan, plan_end, child_next,
                                       nx["first"], cur["lo"], cur["hi"], cur["prim"], nxt["lo"],
                                       nxt["hi"], nxt["prim"], tri_index, nodes, nx["lo"],
