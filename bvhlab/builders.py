@@ -8,7 +8,7 @@ optimiser of :mod:`bvhlab.optimize`: the tree keeps its leaves, its SAH cost dro
 
 from __future__ import annotations
 
-from bvhlab import binned, gpu_build, naive, sah, sbvh
+from bvhlab import binned, gpu_build, naive, sah, sbvh, warp_binned
 from bvhlab.optimize import optimize as _optimize
 
 
@@ -30,6 +30,7 @@ _REGISTRY = {
     "sbvh": (sbvh.build, ("bins", "spatial_bins", "alpha", "max_duplicates", "rule")),
     "lbvh": (_gpu("lbvh"), ("backend",)),
     "ploc": (_gpu("ploc"), ("backend", "radius")),
+    "binned-warp": (warp_binned.build, ("bins", "rule", "backend", "threads")),
 }
 #: The numpy builders (no warp needed).
 NUMPY_BUILDERS = ("naive", "sah", "binned", "sbvh")

@@ -26,8 +26,6 @@ Per level ``S`` nodes, ``I`` items, ``m`` slots; the launches are, in order:
 7. :func:`merge_child_bounds` (S, only with multi-item nodes).
 """
 
-from typing import Any
-
 import warp as wp
 
 from bvhlab.kernels.traverse import Node
@@ -197,8 +195,7 @@ def evaluate(
             right_a = scaled_area(rlo, rhi, node_scale)
             # numpy: int64 counts times float32 areas are float64, stored as float32
             c = wp.float32(
-                wp.float64(left_n[p]) * wp.float64(left_a[p])
-                + wp.float64(n) * wp.float64(right_a)
+                wp.float64(left_n[p]) * wp.float64(left_a[p]) + wp.float64(n) * wp.float64(right_a)
             )
             if left_n[p] == 0 or n == 0 or flat[k] != 0:
                 c = INF

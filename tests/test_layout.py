@@ -20,7 +20,13 @@ LAYERS = [
     "cli",
 ]
 # entry points that choose a backend or a builder by name: above the stages and the glue
-FRONT = {"bvhlab.trace", "bvhlab.gpu_build", "bvhlab.render", "bvhlab.builders"}
+FRONT = {
+    "bvhlab.trace",
+    "bvhlab.gpu_build",
+    "bvhlab.warp_binned",
+    "bvhlab.render",
+    "bvhlab.builders",
+}
 
 
 def module_name(path: Path) -> str:

@@ -22,6 +22,9 @@ from bvhlab.backends.warp_trace import _warp, device_name
 from bvhlab.core.bvh import MAX_TREE_DEPTH, NODE_DTYPE, ROOT
 from bvhlab.core.parallel import resolve_threads
 
+#: The most bins per axis: each thread holds its bins in registers or on its stack
+#: (:data:`bvhlab.kernels.binned_build.MAX_BINS`).
+MAX_BINS = 32
 #: Slots per item on the CPU: big enough that per-item overhead vanishes, small enough that the
 #: root's items spread over the threads.
 CPU_CHUNK = 1 << 15
@@ -32,6 +35,7 @@ CUDA_CHUNK = 256
 def _kernels():
     from bvhlab.kernels import binned_build as kernels
 
+    assert kernels.MAX_BINS == MAX_BINS
     return kernels
 
 
@@ -131,9 +135,7 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
 
     flat_corners = np.ascontiguousarray(corners, np.float32).reshape(-1, 3)
     corner_arr = wp.array(flat_corners, dtype=vec3, device=device, copy=device != "cpu")
-    slots = [
-        {"lo": empty(n, vec3), "hi": empty(n, vec3), "prim": empty(n)} for _ in range(2)
-    ]
+    slots = [{"lo": empty(n, vec3), "hi": empty(n, vec3), "prim": empty(n)} for _ in range(2)]
     s_max = n // 2 + 1  # every node of a level holds at least two slots
     i_max = s_max + n // chunk + 2
     p_max = 2 * (n // chunk) + 2

@@ -1,0 +1,131 @@
+"""The warp binned SAH builder (:mod:`bvhlab.warp_binned`) against the numpy binned builder.
+
+The kernels do the numpy builder's arithmetic in the same order and hand out node ids the same
+way, so the claim tested here is the strongest one: the node array and ``tri_index`` are equal,
+byte for byte (which makes the SAH costs equal, not merely within 1%). The small ``chunk`` runs
+cut every node into several items, so the paths of big nodes (partial bins merged per node,
+children's bounds merged per node) run on small meshes too.
+"""
+
+import numpy as np
+import pytest
+from builders_common import DEGENERATE, check_degenerate
+from conftest import mesh_named, oracle_answers
+
+pytest.importorskip("warp")
+
+from bvhlab import binned, oracle, traverse, warp_binned  # noqa: E402
+from bvhlab.backends import warp_binned as backend  # noqa: E402
+from bvhlab.backends import warp_trace  # noqa: E402
+from bvhlab.builders import build_bvh, options  # noqa: E402
+from bvhlab.core.bvh import check, sah_cost  # noqa: E402
+from bvhlab.core.mesh import Mesh  # noqa: E402
+
+MESHES = ["bunny.obj", "spiky:2000", "icosphere:2000", "sphere:1500", "soup:3000"]
+
+
+def assert_same_tree(tree, reference):
+    assert tree.nodes.dtype == reference.nodes.dtype
+    assert tree.nodes.tobytes() == reference.nodes.tobytes()
+    assert np.array_equal(tree.tri_index, reference.tri_index)
+    assert sah_cost(tree) == sah_cost(reference)
+
+
+@pytest.mark.parametrize("name", MESHES)
+def test_the_tree_is_the_numpy_binned_tree(name):
+    mesh = mesh_named(name)
+    tree = warp_binned.build(mesh)
+    check(tree)
+    assert tree.method == "binned-warp" and tree.params["backend"] == "warp-cpu"
+    assert_same_tree(tree, binned.build(mesh))
+
+
+@pytest.mark.parametrize(("bins", "rule"), [(2, "sah"), (4, "article3"), (32, "sah")])
+def test_every_bin_count_and_rule_gives_the_numpy_tree(bins, rule):
+    mesh = mesh_named("spiky:2000")
+    tree = warp_binned.build(mesh, bins=bins, rule=rule)
+    assert_same_tree(tree, binned.build(mesh, bins=bins, rule=rule))
+
+
+@pytest.mark.parametrize(("chunk", "threads"), [(7, 1), (64, 2), (1000, 3)])
+def test_items_and_threads_do_not_change_the_tree(chunk, threads):
+    mesh = mesh_named("icosphere:2000")
+    nodes, index, phases = backend.build_corners(
+        mesh.corners, bins=8, c_trav=1.0, c_int=1.0, threads=threads, chunk=chunk
+    )
+    reference = binned.build(mesh)
+    assert nodes.tobytes() == reference.nodes.tobytes()
+    assert np.array_equal(index, reference.tri_index)
+    if chunk < len(mesh):  # the root was cut into several items: the merge kernels ran
+        assert phases["choose_multi"] >= 0 and phases["merge_child_bounds"] >= 0
+
+
+def test_the_root_split_is_node_bins_choice():
+    mesh = mesh_named("spiky:2000")
+    root = binned.node_bins(mesh)
+    tree = warp_binned.build(mesh)
+    left = tree.nodes[tree.nodes[0]["left_first"]]
+    assert root.split and tree.nodes[0]["tri_count"] == 0
+    # the left child holds the triangles of bins 0 .. best_plane along best_axis
+    assert int(root.n_left[root.best_axis, root.best_plane]) == _triangles_below(tree, left)
+
+
+def _triangles_below(tree, node):
+    """Triangles in the subtree of ``node`` (a record of ``tree.nodes``)."""
+    stack, total = [node], 0
+    while stack:  # a loop over the subtree's nodes: test code on a 2000-triangle mesh
+        record = stack.pop()
+        if record["tri_count"]:
+            total += int(record["tri_count"])
+        else:
+            first = int(record["left_first"])
+            stack += [tree.nodes[first], tree.nodes[first + 1]]
+    return total
+
+
+@pytest.mark.parametrize("name", ["spiky:2000", "icosphere:2000"])
+def test_traversal_of_the_warp_tree_agrees_with_the_oracle(name):
+    tree = warp_binned.build(mesh_named(name))
+    for key, (rays, t_ref) in oracle_answers(name).items():
+        assert oracle.agreement(traverse.intersect(tree, rays), t_ref).all(), key
+        assert oracle.agreement(warp_trace.intersect(tree, rays), t_ref).all(), key
+
+
+@pytest.mark.parametrize("name", sorted(DEGENERATE))
+def test_degenerate_inputs_give_valid_numpy_trees(name):
+    tree = check_degenerate(warp_binned.build, name)
+    assert_same_tree(tree, binned.build(DEGENERATE[name]))
+
+
+def test_flat_meshes_give_the_numpy_tree():
+    rng = np.random.default_rng(5)
+    corners = rng.uniform(-1, 1, (500, 3, 3))
+    corners[..., 2] = 0.25  # every triangle in the plane z = 0.25
+    mesh = Mesh.from_triangles(corners)
+    tree = warp_binned.build(mesh)
+    check(tree)
+    assert_same_tree(tree, binned.build(mesh))
+
+
+def test_the_registry_names_it():
+    assert options("binned-warp") == ("bins", "rule", "backend", "threads")
+    mesh = mesh_named("icosphere:2000")
+    tree = build_bvh(mesh, "binned-warp", 4, threads=1)
+    assert tree.params == {"bins": 4, "rule": "sah", "backend": "warp-cpu"}
+    assert_same_tree(tree, binned.build(mesh, bins=4))
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"bins": 1},
+        {"bins": 33},
+        {"bins": 8.0},
+        {"rule": "fast"},
+        {"backend": "numpy"},
+        {"threads": 0},
+    ],  # fmt: skip
+)
+def test_bad_options_are_value_errors(bad):
+    with pytest.raises(ValueError):
+        warp_binned.build(mesh_named("article1"), **bad)
