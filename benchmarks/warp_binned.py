@@ -1,0 +1,113 @@
+"""The warp binned SAH builder against the numpy binned build and tinybvh's, in one run.
+
+    .venv/bin/python benchmarks/warp_binned.py [MESH ...] [--repeat 3] [--numpy-repeat 1]
+        [--threads 1 2] [--json out/warp_binned.json]
+
+Per mesh (default armadillo and sphere:1300000): the numpy binned build (``bvhlab.binned``,
+8 bins, cost rule "sah"), the warp build on ``"warp-cpu"`` with each thread count of
+``--threads`` (the first call, which compiles or loads the kernels, is not timed; best of
+``--repeat``), and tinybvh's binned ``Build`` on one thread (skipped with a message where it
+cannot be compiled). Prints wall seconds, the process's CPU seconds of the best warp run, the
+ratios to numpy and to tinybvh, the SAH costs (``bvhlab.core.bvh.sah_cost``; tinybvh's own
+``SAHCost``), whether the warp tree equals the numpy tree, the seconds per kernel of the best warp
+run (summed over the levels), and the load average before and after. Machines are shared and
+noisy: read the ratios of one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+from bvhlab import binned, warp_binned
+from bvhlab.core.bvh import sah_cost
+from bvhlab.core.loaders import load
+from bvhlab.lab import tinybvh as tb
+
+DEFAULT_MESHES = ("armadillo.tri", "sphere:1300000")
+
+
+def timed(fn, repeat: int):
+    """``(wall seconds, cpu seconds, result)`` of the fastest of ``repeat`` calls."""
+    best = (float("inf"), float("inf"), None)
+    for _ in range(max(1, repeat)):  # a loop over repeats
+        wall, cpu = time.perf_counter(), time.process_time()
+        result = fn()
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        if wall < best[0]:
+            best = (wall, cpu, result)
+    return best
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("meshes", nargs="*", default=list(DEFAULT_MESHES))
+    parser.add_argument("--repeat", type=int, default=3, help="timed warp and tinybvh builds")
+    parser.add_argument("--numpy-repeat", type=int, default=1, help="timed numpy builds")
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, os.cpu_count() or 1])
+    parser.add_argument("--json", help="write the rows here")
+    args = parser.parse_args(argv)
+    rows = []
+    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    for name in args.meshes:  # a loop over meshes
+        mesh = load(name)
+        row = {"mesh": mesh.name, "triangles": len(mesh)}
+        t_np, cpu_np, reference = timed(lambda: binned.build(mesh), args.numpy_repeat)
+        row.update(numpy_s=t_np, numpy_cpu_s=cpu_np, numpy_sah=sah_cost(reference))
+        print(f"\n{mesh.name}: {len(mesh):,} triangles")
+        print(
+            f"  numpy binned 8        {t_np:8.3f} s  (cpu {cpu_np:.3f} s)  SAH {row['numpy_sah']:.4f}"
+        )
+        try:
+            peer, _ = tb.timed_build(mesh, "binned")
+            t_tb = min(tb.timed_build(mesh, "binned")[1] for _ in range(max(1, args.repeat)))
+            row.update(tinybvh_s=t_tb, tinybvh_sah=peer.sah_cost)
+            print(
+                f"  tinybvh binned        {t_tb:8.3f} s  SAH {peer.sah_cost:.4f} (its own SAHCost)"
+            )
+        except tb.Unavailable as err:
+            t_tb = None
+            print(f"  (skipped tinybvh: {err})")
+        for threads in args.threads:  # a loop over thread counts
+
+            def build(threads=threads):
+                return warp_binned.build(mesh, threads=threads)
+
+            build()  # compiles the kernels (or loads them from warp's cache): not timed
+            t_w, cpu_w, tree = timed(build, args.repeat)
+            same = (
+                tree.nodes.tobytes() == reference.nodes.tobytes()
+                and (tree.tri_index == reference.tri_index).all()
+            )
+            sah = sah_cost(tree)
+            key = f"warp_{threads}t"
+            row.update({f"{key}_s": t_w, f"{key}_cpu_s": cpu_w, f"{key}_sah": sah})
+            row[f"{key}_same_tree"] = bool(same)
+            phases = {k: v for k, v in tree.device_phases.items() if k not in ("total",)}
+            row[f"{key}_phases"] = phases
+            vs_tb = f", {t_w / t_tb:.2f}x tinybvh" if t_tb else ""
+            print(
+                f"  warp-cpu {threads} thread{'s' if threads > 1 else ' '}    {t_w:8.3f} s  "
+                f"(cpu {cpu_w:.3f} s)  {t_np / t_w:.2f}x faster than numpy{vs_tb}  "
+                f"SAH {sah:.4f} ({sah / row['numpy_sah']:.4f}x numpy, same tree: {same})"
+            )
+            print(
+                "      per kernel: "
+                + ", ".join(
+                    f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
+                    for k, v in phases.items()
+                )
+            )
+        rows.append(row)
+    print(f"\nload average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    main()
