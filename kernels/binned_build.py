@@ -48,47 +48,19 @@ INF = wp.constant(float("inf"))
 def pow2_scale(e: float):
     # bvhlab.build.power_of_two_scale: the power of two s = 2^p, p = clip(-x, -126, 127), where
     # e = f 2^x with f in [0.5, 1), taken of 1 where e <= 0 (so 0.5), and 1 for e = inf (frexp's
-    # exponent 0). A binary search over the exponent in float64 (every step multiplies by a power
-    # of two, exactly): no libm call.
+    # exponent 0). log2 gives the exponent to within one; the check in float64 (e s exact) then
+    # fixes it, so a rounded log2 cannot change the answer.
     if not (e > 0.0):
         return float(0.5)
     if e == INF:
         return float(1.0)
-    v = wp.float64(e)
-    s = wp.float64(1.0)
-    p = int(0)
-    if v >= wp.float64(1.0):
-        # the most halvings r with v 2^-r >= 1, then one more: p = -(r + 1)
-        k = int(64)
-        step = wp.float64(5.421010862427522e-20)  # 2^-64
-        while k >= 1:
-            if v * step >= wp.float64(1.0):
-                v = v * step
-                s = s * step
-                p = p - k
-            k = k / 2
-            step = wp.sqrt(step)
-        p = p - 1
+    p = wp.clamp(-int(wp.floor(wp.log2(e))) - 1, -126, 127)
+    s = wp.float64(wp.pow(2.0, float(p)))
+    v = wp.float64(e) * s
+    if v >= wp.float64(1.0) and p > -126:
         s = s * wp.float64(0.5)
-        if p < -126:
-            p = -126
-            s = wp.float64(1.1754943508222875e-38)  # 2^-126
-    elif v < wp.float64(0.5):
-        # the most doublings q with v 2^q < 0.5, then one more: p = q + 1
-        k = int(64)
-        step = wp.float64(1.8446744073709552e19)  # 2^64
-        while k >= 1:
-            if v * step < wp.float64(0.5):
-                v = v * step
-                s = s * step
-                p = p + k
-            k = k / 2
-            step = wp.sqrt(step)
-        p = p + 1
+    elif v < wp.float64(0.5) and p < 127:
         s = s * wp.float64(2.0)
-        if p > 127:
-            p = 127
-            s = wp.float64(1.7014118346046923e38)  # 2^127
     return wp.float32(s)
 
 

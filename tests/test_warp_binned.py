@@ -129,3 +129,24 @@ def test_the_registry_names_it():
 def test_bad_options_are_value_errors(bad):
     with pytest.raises(ValueError):
         warp_binned.build(mesh_named("article1"), **bad)
+
+
+def test_the_kernels_power_of_two_scale_is_numpys():
+    import warp as wp
+
+    from bvhlab.build import power_of_two_scale
+    from bvhlab.kernels import binned_build as kernels
+
+    @wp.kernel
+    def scales(x: wp.array(dtype=float), y: wp.array(dtype=float)):
+        i = wp.tid()
+        y[i] = kernels.pow2_scale(x[i])
+
+    rng = np.random.default_rng(1)
+    bits = rng.integers(0, 0x7F800000, 20000, dtype=np.int64).astype(np.uint32)
+    edges = [0, -1, 1e-45, 3.4e38, 0.5, 1, 2, 0.49999997, 0.99999994, 2**-126, 2**-127, 2**127]
+    x = np.concatenate([bits.view(np.float32), np.float32([*edges, np.inf])])
+    x_dev = wp.array(x, dtype=float, device="cpu")
+    y_dev = wp.zeros(len(x), dtype=float, device="cpu")
+    wp.launch(scales, dim=len(x), inputs=[x_dev, y_dev], device="cpu")
+    assert np.array_equal(y_dev.numpy(), power_of_two_scale(x))
