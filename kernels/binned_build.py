@@ -143,6 +143,8 @@ def evaluate(
     best.n_left = 0
     best.cost = INF
     for k in range(3):
+        if flat[k] != 0:  # every plane of a flat axis costs inf: nothing to sweep
+            continue
         base = k * MAXB
         n = int(0)
         rlo = wp.vec3(INF)
@@ -152,7 +154,8 @@ def evaluate(
             rlo = wp.min(rlo, blo[base + j])
             rhi = wp.max(rhi, bhi[base + j])
             left_n[j] = n
-            left_a[j] = scaled_area(rlo, rhi, node_scale)
+            if n > 0:  # an empty side's plane costs inf: its area is never read
+                left_a[j] = scaled_area(rlo, rhi, node_scale)
         n = int(0)
         rlo = wp.vec3(INF)
         rhi = wp.vec3(-INF)
@@ -164,13 +167,14 @@ def evaluate(
             rlo = wp.min(rlo, blo[base + j])
             rhi = wp.max(rhi, bhi[base + j])
             p = j - 1
-            right_a = scaled_area(rlo, rhi, node_scale)
-            # numpy: int64 counts times float32 areas are float64, stored as float32
-            c = wp.float32(
-                wp.float64(left_n[p]) * wp.float64(left_a[p]) + wp.float64(n) * wp.float64(right_a)
-            )
-            if left_n[p] == 0 or n == 0 or flat[k] != 0:
-                c = INF
+            c = float(INF)
+            if left_n[p] > 0 and n > 0:
+                right_a = scaled_area(rlo, rhi, node_scale)
+                # numpy: int64 counts times float32 areas are float64, stored as float32
+                c = wp.float32(
+                    wp.float64(left_n[p]) * wp.float64(left_a[p])
+                    + wp.float64(n) * wp.float64(right_a)
+                )
             if c <= axis_cost:  # descending planes: <= keeps the lowest plane of a tie
                 axis_cost = c
                 axis_plane = p
