@@ -45,6 +45,23 @@ INF = wp.constant(float("inf"))
 
 
 @wp.func
+def exact_power_of_two(p: int):
+    # 2^p in float64 by squaring (|p| <= 127: at most 7 exact products), not libm's pow, whose
+    # result need not be exact on every device
+    base = wp.float64(2.0)
+    if p < 0:
+        base = wp.float64(0.5)
+    k = wp.abs(p)
+    s = wp.float64(1.0)
+    while k > 0:
+        if k % 2 == 1:
+            s = s * base
+        base = base * base
+        k = k / 2
+    return s
+
+
+@wp.func
 def pow2_scale(e: float):
     # bvhlab.build.power_of_two_scale: the power of two s = 2^p, p = clip(-x, -126, 127), where
     # e = f 2^x with f in [0.5, 1), taken of 1 where e <= 0 (so 0.5), and 1 for e = inf (frexp's
@@ -55,7 +72,7 @@ def pow2_scale(e: float):
     if e == INF:
         return float(1.0)
     p = wp.clamp(-int(wp.floor(wp.log2(e))) - 1, -126, 127)
-    s = wp.float64(wp.pow(2.0, float(p)))
+    s = exact_power_of_two(p)
     v = wp.float64(e) * s
     if v >= wp.float64(1.0) and p > -126:
         s = s * wp.float64(0.5)
