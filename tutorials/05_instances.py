@@ -288,12 +288,17 @@ ax.set(
 )
 ax.legend()
 plt.show()
-print(f"at 45°, the corner box has {loose[9] / tight[9]:.2f} x the area of the tight one")
+widest = int(np.argmax(loose))
+print(
+    f"the corner box swells by up to {loose[widest] / loose[0] - 1:.0%} at {angles[widest]:.0f}°"
+    f" ({loose[widest] / tight[widest]:.2f} x the area of the tight box there), while the tight"
+    f" box's area changes by at most {np.abs(tight / tight[0] - 1).max():.0%}"
+)
 
 # %% [markdown]
 # At 0°, 90° and 180° the two agree (a quarter turn about $y$ maps an axis-aligned box onto an
-# axis-aligned box); in between, the corner box swells, by up to 58% at 45°, while the mesh's
-# own extent changes by a few percent. By the surface area
+# axis-aligned box); in between, the corner box swells far more than the mesh's own extent
+# changes (the line under the plot gives both). By the surface area
 # heuristic, a box with more area is hit by more rays, so a turned instance costs more rays
 # entering its BLAS for nothing. Refitting the world box from the transformed *vertices* would be
 # tight, but it costs a pass over all vertices per instance and frame: exactly what instancing
