@@ -372,15 +372,28 @@ show(
     width=5,
     vmax=1,
 )
+tile_hits = fast.hit.reshape(H // 4, 4, W // 8, 8).transpose(0, 2, 1, 3).reshape(H // 4, W // 8, 32)
+hits_per_tile = tile_hits.sum(axis=2)
+for where, name in (
+    (busy & (hits_per_tile > 0) & (hits_per_tile < 32), "straddle the silhouette (some rays hit)"),
+    (busy & (hits_per_tile == 32), "lie inside the body (every ray hits)"),
+    (busy & (hits_per_tile == 0), "lie in the background (every ray misses)"),
+):
+    low, high = np.percentile(efficiency[where], [25, 75])
+    print(
+        f"{where.sum():4d} tiles {name}: the middle half have E from {low:.2f} to {high:.2f},"
+        f" {np.mean(efficiency[where] == 1):.0%} have E = 1"
+    )
 
 # %% [markdown]
 # The visits are highest along the silhouette, where rays graze the surface and pass through
 # many boxes before they hit or leave; a tile that straddles the silhouette mixes rays that hit
-# early with rays that search long and miss, and its efficiency drops to 0.3 to 0.5. Tiles in
-# the background have $E = 1$: their rays all enter the same few boxes at the top of the tree
-# and leave (the blank tiles at the bottom right miss even the root box). Tiles inside the
-# body sit in between, at 0.5 to 0.8: the rays hit nearby triangles, but through boxes of
-# different depth. Now the same count of rays arranged three ways: coherent tiles, the same
+# early with rays that search long and miss, and its efficiency is the lowest (the lines under
+# the figures give the range of each kind of tile). Tiles far out in the background have
+# $E = 1$: their rays all enter the same few boxes at the top of the tree and leave (the blank
+# tiles at the bottom right miss even the root box); background tiles near the body hold rays
+# that search deeper boxes before they miss, and drop lower. Tiles inside the body sit in
+# between: the rays hit nearby triangles, but through boxes of different depth. Now the same count of rays arranged three ways: coherent tiles, the same
 # primary rays in random order (each warp a random set of pixels), and random rays from random
 # points in random directions, like the bounces of a path tracer.
 
@@ -394,11 +407,13 @@ arrangements = {
     "primary, shuffled": rng.permutation(fast.nodes_visited),
     "random rays": random_visits,
 }
+mean_efficiency = {}
 fig, ax = plt.subplots(figsize=(7, 3.8))
 for name, v in arrangements.items():
     per_warp = v.reshape(-1, 32).astype(float)
     top = per_warp.max(axis=1)
     e = per_warp[top > 0].mean(axis=1) / top[top > 0]
+    mean_efficiency[name] = e.mean()
     ax.hist(
         e,
         bins=np.linspace(0, 1, 41),
@@ -409,10 +424,16 @@ for name, v in arrangements.items():
 ax.set(xlabel="warp efficiency E", ylabel="warps", title="divergence: 32 rays a warp")
 ax.legend(loc="upper left")
 plt.show()
+tiled, shuffled, scattered = mean_efficiency.values()
+print(
+    f"mean E: {tiled:.2f} in tiles, {shuffled:.2f} shuffled ({shuffled / tiled:.2f} x the tiles'),"
+    f" {scattered:.2f} for random rays"
+)
 
 # %% [markdown]
-# Tiles of neighbouring pixels give a mean $E$ of about two thirds (the spike at 1 is the
-# background). Shuffling the very same rays halves that: each warp now mixes background rays (a
+# Tiles of neighbouring pixels give the highest mean $E$ (the spike at 1 is the background).
+# Shuffling the very same rays lowers it (the line under the histogram gives the means and
+# their ratio): each warp now mixes background rays (a
 # few visits) with silhouette rays (many), and waits for the worst. Random rays are incoherent by
 # nature and worse still. On a GPU the lost share is time: a warp at $E = 0.5$ leaves half its
 # lanes idle. This is why the series' kernels process pixels in tiles, and why GPU path tracers
