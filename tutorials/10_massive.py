@@ -117,13 +117,19 @@ helpers.table(
         },
     ]
 )
+matrix_bytes = crowd.transforms.nbytes + crowd.inverses.nbytes
+print(
+    f"instanced: {instanced_bytes / 1e6:.1f} MB ({matrix_bytes / instanced_bytes:.0%} of it the"
+    f" instances' matrices), flattened: {flat_bytes / 1e9:.1f} GB, {flat_bytes / instanced_bytes:,.0f}"
+    f" x as much; the TLAS over {len(crowd):,} boxes built in {1e3 * top.build_seconds:.0f} ms"
+)
 
 # %% [markdown]
-# The counts are the series' (11,042 instances, 213,463,944 instanced triangles), and the
-# instanced scene takes a few megabytes, most of them the instances' matrices, against ten
-# gigabytes flattened. The windowed agglomerative TLAS of notebook 6 builds over the 11,042
-# boxes in a fraction of a second; the article's $O(N^2)$ loop would need on the order of
-# $10^8$ area evaluations.
+# With `dragon.obj` the counts are the series' (11,042 instances, 213,463,944 instanced
+# triangles, the article's numbers in the last column). The line under the table weighs the
+# instanced scene against the flattened one and times the windowed agglomerative TLAS of
+# notebook 6 over the instance boxes; the article's $O(N^2)$ loop would need on the order of
+# $10^8$ area evaluations for 11,042 boxes.
 #
 # ### Your turn: the bit split
 #
@@ -201,8 +207,9 @@ print(
 # its instance id from blue (the first vertex of `dragon.obj`) to red (the last); the close-up
 # shows single dragons. The colours come in patches: the file lists its vertices roughly region
 # by region, so neighbouring dragons have nearby ids (the key under the pictures maps colour to
-# id). The rays do not see all the instanced triangles of the table: each one visits a few dozen TLAS nodes, enters the few instances whose
-# world boxes it crosses, and walks their BLAS in object space.
+# id). The rays do not see all the instanced triangles of the table: each one walks down the
+# TLAS, enters the few instances whose world boxes it crosses, and walks their BLAS in object
+# space.
 #
 # ## The series' 12-bit field on this scene
 #
@@ -223,14 +230,14 @@ print(
 wrong_image = shading.shade_scene(scene, series_hits, rays, "textured").reshape(H, W, 3)
 show(
     [image, wrong_image],
-    ["instance ids in 17 bits (bvhlab)", "in 12 bits (the series' split)"],
+    [f"instance ids in {32 - top.prim_bits} bits (bvhlab)", "in 12 bits (the series' split)"],
     width=6.5,
 )
 
 # %%
 ids = np.arange(count)
 fig, ax = plt.subplots(figsize=(8, 3.4))
-ax.plot(ids, ids, color="tab:blue", label="bvhlab: 15 + 17 bits")
+ax.plot(ids, ids, color="tab:blue", label=f"bvhlab: {top.prim_bits} + {32 - top.prim_bits} bits")
 ax.plot(ids, ids % 4096, color="tab:red", label="series: 20 + 12 bits, i mod 4096")
 ax.axhline(4095, color="grey", ls=":", lw=1)
 ax.set(
@@ -242,8 +249,8 @@ ax.legend()
 plt.show()
 
 # %% [markdown]
-# With the series' split, about two thirds of the hit pixels (those of every dragon from 4,096
-# on, the warm colours) report the wrong instance, printed above. The geometry is right, since
+# With the series' split, the hit pixels of every dragon from 4,096 on (the warm colours) report
+# the wrong instance (their share is printed above). The geometry is right, since
 # traversal never reads the packed word, only the shading after it: the wrong dragon's colour,
 # and its transform for the normal, so the lighting of those dragons comes from another
 # dragon's orientation. In the right-hand picture the red and yellow parts of the body turn
