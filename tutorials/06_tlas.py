@@ -140,11 +140,16 @@ ax.xaxis.set_minor_formatter(plt.NullFormatter())
 ax.legend()
 plt.show()
 print(dict(zip(sizes, article)))
+print(
+    f"at {sizes[-1]} boxes: {article[-1]:,} union areas for the best-match loop, {windowed[-1]:,}"
+    f" for the windowed rounds ({article[-1] / windowed[-1]:.0f} x fewer)"
+)
 
 # %% [markdown]
 # The article's loop follows the $N^2$ line: on boxes scattered at random the chains between
 # merges stay short, so the $N^3$ worst case does not show. bvhlab's windowed rounds grow linearly (times a $\log N$ for the
-# sorts, not counted here), so at 512 boxes they already do far less work. The price: a
+# sorts, not counted here), so at 512 boxes they already do far less work (the last line
+# above). The price: a
 # cluster's true best match may lie outside its window, so the windowed tree is a slightly
 # different one. The GPU builders take the same road: **PLOC** (`gpu_build.ploc`,
 # `gpu_build.tlas(method="ploc")`, Meister and Bittner 2018) is exactly this, one thread per
@@ -425,7 +430,7 @@ print(
 # and it never looks at the SAH itself, which weighs a node's area by what lies below it, while
 # the top-down binned builder chooses each split by that weight. LBVH is the worst: its Morton
 # splits ignore the boxes' sizes. So why do builders use agglomeration at all? Because it is
-# fast and parallel (the windowed rounds, PLOC on the GPU), and the gap is a few percent; the
+# fast and parallel (the windowed rounds, PLOC on the GPU), and the gap is the few percent printed above; the
 # lesson is to **measure** the tree, not trust the name. (The "Warp CUDA warning" above only
 # says that warp found no GPU here: the PLOC and LBVH kernels ran on warp-cpu, and build the
 # same trees there.)
@@ -460,5 +465,15 @@ check("cheapest_window", solutions.cheapest_window(costs))
 # %% [markdown]
 # The costs go up and down with the window: the widest window (the article's exact best
 # matches) is not the cheapest. That is the greedy heuristic again: a "better" best match at one
-# merge can leave worse pairs for the merges after it. Windows of 8 and 16 come within about 5%
-# of the cheapest tree for a fraction of the search, which is why bvhlab uses 8.
+# merge can leave worse pairs for the merges after it. Windows of 8 and 16 come close to the
+# cheapest tree for a fraction of the search (the line below says how close), which is why
+# bvhlab uses 8.
+
+# %%
+cheapest_cost = min(costs.values())
+print(
+    ", ".join(
+        f"window {w}: {costs[w] / cheapest_cost - 1:.1%} above the cheapest tree"
+        for w in (8, 16, max(costs))
+    )
+)
