@@ -12,7 +12,7 @@
 #
 # $$T_{\text{node}} = O(n^2), \qquad T_{\text{build}} = O(n^2) \text{ for the root alone.}$$
 #
-# For the car's 12,582 triangles the root costs about half a billion triangle visits. Article 3
+# For the car's 12,582 triangles the root costs $3n^2$, about half a billion triangle visits. Article 3
 # fixes that with **binning** (Wald 2007): look at only a few planes, equally spaced.
 #
 # ## The article's plane evaluation
@@ -140,7 +140,7 @@ print(f"doubling n from 400 to 800 multiplies the full evaluation's time by {rat
 # *object* split), so it has every plane's candidate and a few more; its tree is never worse.
 #
 # In the timing plot, the full evaluation's line is twice as steep as the others: double the
-# node, four times the time. (The sweep's timing leaves out its sort, which the engine pays once
+# node, four times the time (the line under the plot gives this run's factor). (The sweep's timing leaves out its sort, which the engine pays once
 # for the whole build, not per node.) At the root of the car, $n = 12{,}582$, the full
 # evaluation would take about $(12582/800)^2 \approx 250$ times the last point. That is what
 # article 3 set out to fix.
@@ -313,14 +313,23 @@ ax.set(
 )
 ax.legend()
 plt.show()
+by_builder = {r["builder"]: r for r in rows}
+print(
+    "; ".join(
+        f"{b}: {by_builder[b]['cost / sweep'] - 1:.1%} costlier tree in "
+        f"{by_builder[b]['time / sweep']:.2f} x the sweep's build time"
+        for b in ("8 bins", "16 bins", "64 bins")
+    )
+    + " (this run)"
+)
 
 # %% [markdown]
 # This output needs explaining, because it seems to contradict the article. More bins make
-# better trees, as expected: the cost falls towards the sweep's, within a few percent from 8 bins
-# on. But binning is **not** the "much less work" the article promises: with 8 bins it saves
-# about half the build time, its time grows with $B$, and at 64 bins it is about as slow as the
-# sweep or slower (timings are noisy on a shared machine; rerun the cell to see the spread, the
-# trend stays).
+# better trees, as expected: the cost falls towards the sweep's as $B$ grows. But binning is
+# **not** the "much less work" the article promises: with 8 bins it saves only part of the
+# build time, its time grows with $B$, and at 64 bins it is about as slow as the sweep or slower
+# (the line under the figure gives this run's ratios; timings are noisy on a shared machine:
+# rerun the cell to see the spread, the trend stays).
 #
 # The article compares binning with its $O(n^2)$ evaluation, and against that, binning wins by
 # orders of magnitude (the timing figure above). bvhlab's sweep is not that evaluation: the
