@@ -155,6 +155,10 @@ print(
     f"refit {1e3 * np.median([r[1] for r in rows]):.1f} ms, rebuild {1e3 * np.median([r[2] for r in rows]):.0f} ms "
     f"(medians over {len(rows)} frames)"
 )
+print(
+    f"SAH cost, refitted / rebuilt: {min(ratios):.3f} to {max(ratios):.3f}; the refitted tree is"
+    f" the cheaper one at {sum(r < 1 for r in ratios)} of the {len(ratios)} frames"
+)
 fig, ax = plt.subplots(figsize=(7, 3.5))
 ax.plot(frames, ratios, "o-", label="SAH cost: refitted / rebuilt")
 ax.axhline(1.0, color="k", ls="--", lw=1)
@@ -170,8 +174,8 @@ ax.legend(loc="lower left")
 plt.show()
 
 # %% [markdown]
-# Here is a surprise: over the whole sway the refitted tree stays within a few percent of a
-# fresh build, and at some frames it is even *cheaper*. Is the SAH cost lying? Trace both trees
+# Here is a surprise: over the whole sway the refitted tree stays close to a fresh build, and at
+# some frames it is even *cheaper* (the second line above gives the range). Is the SAH cost lying? Trace both trees
 # at the largest bend to check.
 
 # %%
@@ -192,9 +196,16 @@ for name, t in (("refitted", fitted), ("rebuilt", fresh)):
         }
     )
 helpers.table(table)
+refitted_row, rebuilt_row = table
+print(
+    f"refitted over rebuilt, per ray: {refitted_row['nodes / ray'] / rebuilt_row['nodes / ray']:.2f}"
+    f" x the nodes, {refitted_row['triangles / ray'] / rebuilt_row['triangles / ray']:.2f} x the"
+    " triangles"
+)
 
 # %% [markdown]
-# The rays agree: the two trees do about the same work per ray. Two facts explain it. First, the
+# The rays agree: the two trees do about the same work per ray (the line under the table gives
+# the ratios). Two facts explain it. First, the
 # bend is small and smooth: neighbouring triangles stay neighbours and the storeys stay stacked,
 # so the grouping chosen for the straight tower still fits; its boxes only grow where a storey
 # leans. Second, a top-down SAH build is **greedy**: each split is chosen as if its children
