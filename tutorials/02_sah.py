@@ -284,6 +284,13 @@ print(
     f"{tests['article 1'] / tests['sah']:.0f} times fewer than article 1's and "
     f"{tests['naive'] / tests['sah']:.0f} times fewer than the capped naive tree's"
 )
+print(
+    "near first over unordered, nodes visited per ray: "
+    + ", ".join(
+        f"{name} {counts[name, 'near'][0].mean() / counts[name, 'unordered'][0].mean():.2f}"
+        for name in trees
+    )
+)
 helpers.table(rows)
 
 # %% [markdown]
@@ -311,7 +318,8 @@ print(
 # becomes a leaf, however many triangles it holds (the next cell counts them), and a ray that
 # reaches it tests them all. bvhlab's naive builder halves such nodes instead, which alone cuts
 # its triangle tests by a large factor; the SAH's small leaves in tight boxes do several times
-# better still. Ordered traversal halves the nodes visited for every tree. (The "build ms" of article
+# better still. Ordered traversal about halves the nodes visited for every tree (the third line
+# above the table gives the ratios). (The "build ms" of article
 # 1's builder times a Python loop over the nodes and is not comparable with the others.)
 #
 # The heat maps show where the work goes: triangles tested per ray, on one colour scale.
