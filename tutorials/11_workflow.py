@@ -101,6 +101,9 @@ rows = json.loads((out / "rows.json").read_text())
 rows = rows["rows"] if isinstance(rows, dict) else rows
 rows = [r for r in rows if "sah_cost" in r]  # one row per mesh and setting (the trees)
 print(f"{len(rows)} rows; the page is {(out / 'report.html').stat().st_size // 1024} KiB")
+print(
+    f"agree: from {min(r['agreement'] for r in rows):.3f} to {max(r['agreement'] for r in rows):.3f}"
+)
 
 # %% [markdown]
 # That is the report's table, one row per mesh and setting. How to read it, column by column:
@@ -110,7 +113,8 @@ print(f"{len(rows)} rows; the page is {(out / 'report.html').stat().st_size // 1
 # measure of numpy overheads as much as of the tree); `B/tri` the tree's memory per triangle;
 # `agree` the share of rays whose closest hit equals the oracle's. Three things stand out:
 #
-# * **agree is 1.000 everywhere**: every builder gives correct trees; the rest is speed.
+# * **agree is 1.000 everywhere** (the last line above gives its range): every builder gives
+#   correct trees; the rest is speed.
 # * **LBVH and PLOC** build one triangle a leaf ($2n$ nodes for $n$ triangles), then collapse
 #   every subtree that the SAH says is cheaper as one leaf (`gpu_build.collapse_leaves`), so
 #   their bytes per triangle end up near the SAH builders'; LBVH's Morton-order splits still
@@ -363,7 +367,7 @@ plt.show()
 # slower builds pay quickly (the table's last column counts in frames of 1920 x 1080). But the saving per ray is only the few percent of
 # SAH cost that the better tree has, and a compiled tracer spends far less time per ray: its
 # $k$ is a hundred times smaller or more, and every $R$ grows by as much (the line under the
-# table). There, a build that takes hundreds of milliseconds longer pays only for a scene that
+# table). There, a build that takes much longer (the table's extra build ms) pays only for a scene that
 # stays still over many frames, and a tree rebuilt every frame wants the fast end of the front:
 # the decision above, in numbers. (Where the setting builds faster as well, the question does
 # not arise.)
