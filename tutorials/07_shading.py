@@ -280,7 +280,10 @@ show(
     cmap="viridis",
     width=5.5,
 )
-print(f"median angle {np.median(angle[ray]):.1f} degrees, largest {angle[ray].max():.1f}")
+print(
+    f"median angle {np.median(angle[ray]):.1f} degrees, largest {angle[ray].max():.1f};"
+    f" {np.mean(angle[ray] > 90):.0%} of the hit pixels over 90 degrees"
+)
 
 # %% [markdown]
 # Squashed to 0.4 of its height, the teapot's surfaces face mostly up or down, and the right
@@ -288,9 +291,9 @@ print(f"median angle {np.median(angle[ray]):.1f} degrees, largest {angle[ray].ma
 # multiplies the normal's $x$ by 2.5 and its $y$ by 0.4, tipping the normals towards the sides
 # the teapot was stretched along, so the left flank turns away from the sun and goes dark, and
 # the body shows hard bands of light where the normals swing round. The angle map says how
-# far off the wrong normals are: tens of degrees at the median (printed under the map), most on the flanks and the rim
-# (over 90 degrees there, where the wrong normal even faces away from the ray and is turned
-# round), least on the nearly flat lid, whose normal lies close to the $y$ axis, where a scale
+# far off the wrong normals are: tens of degrees at the median (printed under the map), most on
+# the flanks and the rim (over 90 degrees in places, the share under the map, where the wrong
+# normal even faces away from the ray and is turned round), least on the nearly flat lid, whose normal lies close to the $y$ axis, where a scale
 # only changes a normal's length. `bvhlab.shading.surface_at` always uses the inverse transpose, with each instance's
 # stored inverse, so no matrix is inverted per hit.
 #
