@@ -471,6 +471,13 @@ show(
     [f"depth {k}: {p.rays_cast} rays" for k, p in zip(depths, panels)],
     width=3.6,
 )
+print(
+    "rays added per level of depth: "
+    + ", ".join(
+        f"depth {k0} to {k1}: {(p1.rays_cast - p0.rays_cast) / (k1 - k0):,.0f}"
+        for k0, k1, p0, p1 in zip(depths, depths[1:], panels, panels[1:])
+    )
+)
 
 # %% [markdown]
 # At depth 0 nothing is reflected or refracted. The glass sphere (`ior` 1.5) takes no direct
@@ -482,8 +489,9 @@ show(
 # a second time to get out, and has no bounce left. Depth 2 lets those rays leave: the floor
 # appears through the sphere upside down, as through a lens. Depth 4 adds rays that bounce
 # inside the sphere or between sphere and mirror (the sky now shows in the sphere's lower
-# half, reflected inside the glass). The ray counts grow more slowly each step, because most
-# paths have already left the scene.
+# half, reflected inside the glass). The ray counts grow more slowly each step (the line under
+# the pictures gives what each level of depth adds), because most paths have already left the
+# scene.
 
 # %% [markdown]
 # ## Jittered primary rays and the float accumulator
@@ -632,27 +640,42 @@ print(
 from bvhlab import shading, tlas
 from bvhlab.traverse import intersect_triangles
 
-far = scenes.make("whitted+10000")
 FW, FH = 192, 108
-far_rays = far.default_rays(FW, FH)
-far_hits = tlas.intersect(far.tlas, far_rays)
-surf = shading.surface_at(far, far_hits, far_rays.origins, far_rays.directions)
-inst = surf.inst
-m = far.instances.transforms[inst].astype(np.float32)
-own = far.corners[far.triangle(inst, far_hits.prim[surf.ray])]  # object space, (K, 3, 3)
-world = np.einsum("kab,kcb->kca", m[:, :3, :3], own) + m[:, None, :3, 3]
-to_light = far.light_position[0] - surf.point
-to_light /= np.linalg.norm(to_light, axis=1, keepdims=True)
-side = np.where((surf.outward * to_light).sum(1) > 0, 1, -1)[:, None].astype(np.float32)
+OFFSETS = ("no offset", "fixed 1e-4", "scaled")
+
+
+def own_triangle_hits(scene):
+    """Primary hits of ``scene`` and, per offset rule, whether the shadow ray from each float32
+    hit point towards the first light meets the very triangle it leaves."""
+    rays = scene.default_rays(FW, FH)
+    hits = tlas.intersect(scene.tlas, rays)
+    surf = shading.surface_at(scene, hits, rays.origins, rays.directions)
+    m = scene.instances.transforms[surf.inst].astype(np.float32)
+    own = scene.corners[scene.triangle(surf.inst, hits.prim[surf.ray])]  # object space (K, 3, 3)
+    world = np.einsum("kab,kcb->kca", m[:, :3, :3], own) + m[:, None, :3, 3]
+    to_light = scene.light_position[0] - surf.point
+    to_light /= np.linalg.norm(to_light, axis=1, keepdims=True)
+    side = np.where((surf.outward * to_light).sum(1) > 0, 1, -1)[:, None].astype(np.float32)
+    self_hits = {}
+    for name, eps in zip(
+        OFFSETS,
+        (
+            np.float32(0),
+            np.float32(1e-4),
+            whitted.offset_distance(surf.point, whitted.OFFSET_RELATIVE, 0.0),
+        ),
+    ):
+        start = surf.point + eps * side * surf.outward
+        t, _, _ = intersect_triangles(
+            start, to_light, world[:, 0], world[:, 1], world[:, 2], t_min=0.0
+        )
+        self_hits[name] = np.isfinite(t)
+    return surf, self_hits
+
+
+surf, far_self_hits = own_triangle_hits(scenes.make("whitted+10000"))
 panels, labels = [], []
-for name, eps in (
-    ("no offset", np.float32(0)),
-    ("fixed 1e-4", np.float32(1e-4)),
-    ("scaled", whitted.offset_distance(surf.point, whitted.OFFSET_RELATIVE, 0.0)),
-):
-    start = surf.point + eps * side * surf.outward
-    t, _, _ = intersect_triangles(start, to_light, world[:, 0], world[:, 1], world[:, 2], t_min=0.0)
-    self_hit = np.isfinite(t)
+for name, self_hit in far_self_hits.items():
     img = np.full((FW * FH, 3), 0.05, np.float32)
     img[surf.ray] = 0.35
     img[surf.ray[self_hit]] = (1.0, 0.1, 0.1)
@@ -660,6 +683,11 @@ for name, eps in (
     labels.append(f"{name}: {self_hit.sum()} of {len(self_hit)} self-hits ({self_hit.mean():.0%})")
 show(panels, labels, linear=False, width=5.5)
 print("; ".join(labels))
+_, near_self_hits = own_triangle_hits(scenes.make("whitted"))
+print(
+    "the same scene at the origin: "
+    + "; ".join(f"{name}: {hit.sum()} self-hits" for name, hit in near_self_hits.items())
+)
 
 # %% [markdown]
 # Red marks the hit points whose shadow ray meets the very triangle it leaves. With no offset
@@ -669,12 +697,13 @@ print("; ".join(labels))
 # arithmetic above at work: what matters is the rounding error *along the normal*. The floor's
 # normal is $y$, and its points have $y \approx 0$, where float32 is fine-grained; the curved
 # surfaces have normals with an $x$ part, and $x \approx 10^4$ is rounded to steps of about
-# $10^{-3}$, ten times the fixed offset. The scaled offset clears every
-# point. In bvhlab's renderer the offset is the only guard (the traversal's interval starts at
+# $10^{-3}$, ten times the fixed offset. The scaled offset leaves only a handful of the
+# thousands (the last count of the first line). In bvhlab's renderer the offset is the only guard (the traversal's interval starts at
 # 0), so it must clear the surface on every secondary ray; it also keeps a ray off neighbouring
 # triangles of a curved surface, and refracted rays (which start *inside* the surface, offset
-# the other way) need it as much. Near the origin all three panels would be clean, which is why acne
-# bugs hide in small test scenes.
+# the other way) need it as much. At the origin (the second line) both offsets are clean and
+# only the missing one shows acne, which is why the bugs of a fixed offset hide in small test
+# scenes.
 #
 # ## Exercise: the critical angle
 #
