@@ -170,11 +170,19 @@ for rays in metric_study.RAY_SETS:
     best = max(scores, key=scores.get)
     ordered = ", ".join(f"{k} {v:.2f}" for k, v in scores.items())
     print(f"{rays} rays: best ray-free predictor {best} (rho within a mesh: {ordered})")
+for name in dict.fromkeys(r["mesh"] for r in rows):
+    sah_of = {r["setting"]: r["sah"] for r in rows if r["mesh"] == name and r["layout"] == "bvh2"}
+    sah_trees = [cost for setting, cost in sah_of.items() if setting != "naive"]
+    print(
+        f"{name.split('/')[-1]}: the SAH builders' trees lie within "
+        f"{max(sah_trees) / min(sah_trees) - 1:.1%} of each other's SAH cost; the naive tree "
+        f"{sah_of['naive'] / min(sah_trees) - 1:.0%} above the cheapest"
+    )
 
 # %% [markdown]
-# On meshes this small and this regular the trees of the SAH builders differ by a few percent,
-# so the ranks among them are fragile; the large gaps (naive, LBVH, PLOC against the SAH
-# builders) every metric gets right. For your own study: measure on the meshes and rays you
+# On meshes this small and this regular the trees of the SAH builders lie close together (the
+# lines above give the spread on each mesh), so the ranks among them are fragile; the naive
+# tree's large gap is the easy part of the ordering. For your own study: measure on the meshes and rays you
 # care about with `bvhlab compare MESH... --metrics`, trust a metric only where its
 # within-mesh $\rho$ is high, and when two trees differ by less than the spread around the fit
 # line, time them instead.
