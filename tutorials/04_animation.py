@@ -98,10 +98,10 @@ check("refit_loop", solutions.refit_loop)
 #
 # $$s = a\,(y - 0.2) \cdot 0.2, \qquad a = 0.5 \sin r, \quad r \leftarrow r + 0.05 \text{ per frame},$$
 #
-# so the tower sways to and fro, its top (at $y \approx 5.4$) turning by up to half a radian
+# so the tower sways to and fro, its top turning by about half a radian at the largest bend
 # (`solutions.series_twist`). The turn is about the $z$ axis through the origin, at the tower's
-# foot, so a turn of half a radian moves the top sideways by more than two units: a strong
-# sway for a tower 5.3 units tall. Here it is at rest, half way and at the article's largest
+# foot, so the top moves sideways by a good part of the tower's height: a strong sway (the line
+# under the figure gives the height, the top's turn and its sideways move). Here it is at rest, half way and at the article's largest
 # bend, with the boxes of depth 6 of the tree (built at rest) refitted to each pose; the view
 # looks along $z$.
 
@@ -135,6 +135,12 @@ for ax, a in zip(axes, (0.0, 0.25, 0.5)):
 axes[0].set_ylabel("y")
 axes[0].legend(loc="lower left", fontsize=8)
 plt.show()
+foot, top_y = tower.vertices[:, 1].min(), tower.vertices[:, 1].max()
+sideways = np.abs(solutions.series_twist(tower, 0.5).vertices[:, 0] - tower.vertices[:, 0]).max()
+print(
+    f"the tower spans y = {foot:.2f} to {top_y:.2f} ({top_y - foot:.2f} tall); at a = 0.5 its top"
+    f" turns by {0.5 * (top_y - 0.2) * 0.2:.2f} rad and moves sideways by up to {sideways:.2f}"
+)
 
 # %% [markdown]
 # The boxes follow the tower: at rest they are tight storeys; bent, each storey's box tilts
