@@ -301,7 +301,7 @@ show(
 
 # %% [markdown]
 # The first picture is the article's view from $(0, 0, -18)$: small scattered triangles, hit by
-# one ray in twenty. The heat maps (one colour scale) show what it hides: rays that hit nothing
+# few of the rays (the share is printed above). The heat maps (one colour scale) show what it hides: rays that hit nothing
 # still enter every box they cross; the bright rectangles are where boxes overlap.
 #
 # The two heat maps look the same, which may surprise. Visiting the nearer child first helps
@@ -309,7 +309,7 @@ show(
 # fail $t_{\text{near}} < t_{\text{best}}$. A ray that hits nothing visits the same boxes in
 # any order, and even the hitting rays here (printed above) meet one small triangle with hardly
 # a box behind it. On a closed mesh, with a surface's worth of boxes behind every hit,
-# near-first halves the nodes visited (stage 2, on the article's car).
+# near-first about halves the nodes visited (stage 2 measures it on the article's car).
 #
 # ## One ray's path through the tree
 #
