@@ -98,10 +98,10 @@ check("refit_loop", solutions.refit_loop)
 #
 # $$s = a\,(y - 0.2) \cdot 0.2, \qquad a = 0.5 \sin r, \quad r \leftarrow r + 0.05 \text{ per frame},$$
 #
-# so the tower sways to and fro, its top (at $y \approx 5.4$) turning by up to half a radian
+# so the tower sways to and fro, its top turning by about half a radian at the largest bend
 # (`solutions.series_twist`). The turn is about the $z$ axis through the origin, at the tower's
-# foot, so a turn of half a radian moves the top sideways by more than two units: a strong
-# sway for a tower 5.3 units tall. Here it is at rest, half way and at the article's largest
+# foot, so the top moves sideways by a good part of the tower's height: a strong sway (the line
+# under the figure gives the height, the top's turn and its sideways move). Here it is at rest, half way and at the article's largest
 # bend, with the boxes of depth 6 of the tree (built at rest) refitted to each pose; the view
 # looks along $z$.
 
@@ -135,6 +135,12 @@ for ax, a in zip(axes, (0.0, 0.25, 0.5)):
 axes[0].set_ylabel("y")
 axes[0].legend(loc="lower left", fontsize=8)
 plt.show()
+foot, top_y = tower.vertices[:, 1].min(), tower.vertices[:, 1].max()
+sideways = np.abs(solutions.series_twist(tower, 0.5).vertices[:, 0] - tower.vertices[:, 0]).max()
+print(
+    f"the tower spans y = {foot:.2f} to {top_y:.2f} ({top_y - foot:.2f} tall); at a = 0.5 its top"
+    f" turns by {0.5 * (top_y - 0.2) * 0.2:.2f} rad and moves sideways by up to {sideways:.2f}"
+)
 
 # %% [markdown]
 # The boxes follow the tower: at rest they are tight storeys; bent, each storey's box tilts
@@ -155,6 +161,10 @@ print(
     f"refit {1e3 * np.median([r[1] for r in rows]):.1f} ms, rebuild {1e3 * np.median([r[2] for r in rows]):.0f} ms "
     f"(medians over {len(rows)} frames)"
 )
+print(
+    f"SAH cost, refitted / rebuilt: {min(ratios):.3f} to {max(ratios):.3f}; the refitted tree is"
+    f" the cheaper one at {sum(r < 1 for r in ratios)} of the {len(ratios)} frames"
+)
 fig, ax = plt.subplots(figsize=(7, 3.5))
 ax.plot(frames, ratios, "o-", label="SAH cost: refitted / rebuilt")
 ax.axhline(1.0, color="k", ls="--", lw=1)
@@ -170,8 +180,8 @@ ax.legend(loc="lower left")
 plt.show()
 
 # %% [markdown]
-# Here is a surprise: over the whole sway the refitted tree stays within a few percent of a
-# fresh build, and at some frames it is even *cheaper*. Is the SAH cost lying? Trace both trees
+# Here is a surprise: over the whole sway the refitted tree stays close to a fresh build, and at
+# some frames it is even *cheaper* (the second line above gives the range). Is the SAH cost lying? Trace both trees
 # at the largest bend to check.
 
 # %%
@@ -192,9 +202,16 @@ for name, t in (("refitted", fitted), ("rebuilt", fresh)):
         }
     )
 helpers.table(table)
+refitted_row, rebuilt_row = table
+print(
+    f"refitted over rebuilt, per ray: {refitted_row['nodes / ray'] / rebuilt_row['nodes / ray']:.2f}"
+    f" x the nodes, {refitted_row['triangles / ray'] / rebuilt_row['triangles / ray']:.2f} x the"
+    " triangles"
+)
 
 # %% [markdown]
-# The rays agree: the two trees do about the same work per ray. Two facts explain it. First, the
+# The rays agree: the two trees do about the same work per ray (the line under the table gives
+# the ratios). Two facts explain it. First, the
 # bend is small and smooth: neighbouring triangles stay neighbours and the storeys stay stacked,
 # so the grouping chosen for the straight tower still fits; its boxes only grow where a storey
 # leans. Second, a top-down SAH build is **greedy**: each split is chosen as if its children
