@@ -401,6 +401,45 @@ def test_the_engine_walks_one_ray_as_it_walks_many():
     assert np.array_equal(together[2], np.concatenate([a[2] for a in alone]))  # bit for bit
 
 
+def test_the_one_ray_walk_in_python_floats_finds_the_numpy_walks_leaves(monkeypatch):
+    from bvhlab.interop import hit_engine
+
+    tm = trimesh.creation.icosphere(subdivisions=3)
+    engine = RayMeshIntersector(tm, backend="numpy")._tree().hit_engine()
+    origins, directions = random_rays(tm, n=30, seed=8)
+    directions[0] = [0.0, 0.0, 1.0]  # zero components: the tiny stand-in's huge 1 / d
+    origins[0] = [0.0, 0.0, -3.0]
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    for o, d in zip(origins, directions):
+        inverse = 1.0 / np.where(
+            np.abs(d) < hit_engine.TINY_COMPONENT, hit_engine.TINY_COMPONENT, d
+        )
+        ray_data = np.concatenate([o, inverse, [-1e-9, np.inf]])[None]
+        leaves = engine._leaves_of_one_ray_scalar(ray_data[0].tolist())
+        assert leaves is not None
+        expected = engine._leaves_of_one_ray(ray_data, engine.table)[1]
+        assert sorted(leaves) == sorted(expected.tolist())
+        slots = engine.left_first[expected]
+        alone = hit_engine.watertight_one_ray(o.tolist(), d.tolist(), engine.corners, slots)
+        pair_ray = np.zeros(len(slots), np.int64)
+        together = hit_engine.watertight(o[None], d[None], engine.corners, pair_ray, slots)
+        assert np.array_equal(alone, together)  # bit for bit, misses (inf) included
+    # a ray that meets more boxes than the Python walk takes goes to the numpy walk, same answer
+    t_min, t_max = np.full(3, -1e-9), np.full(3, np.inf)
+    before = engine.hits(origins[:3], directions[:3], t_min, t_max)
+    monkeypatch.setattr(hit_engine, "SCALAR_BOX_TESTS", 3)
+    assert engine._leaves_of_one_ray_scalar([0, 0, -3, 1e300, 1e300, 1, -1e-9, np.inf]) is None
+    for i in range(3):
+        one = engine.hits(origins[i : i + 1], directions[i : i + 1], t_min[:1], t_max[:1])
+        assert np.array_equal(one[1], before[1][before[0] == i])
+        assert np.array_equal(one[2], before[2][before[0] == i])
+    # a child's box that sticks out of its parent's: the Python walk stands aside
+    loose = hit_engine.HitEngine(RayMeshIntersector(tm, backend="numpy").bvh)
+    leaf = int(np.flatnonzero(loose.is_leaf)[0])
+    loose.boxes[leaf, 1] += 10.0
+    assert loose._scalar_tree() is None
+
+
 def test_the_engine_steps_several_levels_without_losing_a_box():
     mesh = mesh_named("soup:3000")
     from bvhlab import binned

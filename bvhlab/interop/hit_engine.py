@@ -7,7 +7,9 @@ per step for small batches: each interior node lists its descendants up to
 :data:`LEVELS_PER_STEP` levels down (:func:`descendant_table`), and a step tests all of them at
 once. A child's box lies inside its parent's, so skipping the boxes in between culls nothing
 that testing them would have; a one-ray query, whose cost is the number of numpy calls, takes a
-third of the steps. Large batches, whose cost is the number of box tests, step one level. The (ray, leaf) pairs of all steps are collected and
+third of the steps. Large batches, whose cost is the number of box tests, step one level. A
+single ray meeting a few dozen boxes is walked in Python floats instead, with the same float64
+operations (:meth:`HitEngine._leaves_of_one_ray_scalar`), and so are its few triangles. The (ray, leaf) pairs of all steps are collected and
 their triangles are tested at the end in one float64 watertight test
 (:func:`bvhlab.traverse.intersect_triangles_watertight`).
 
@@ -38,6 +40,12 @@ RAYS_PER_CHUNK = 1 << 14
 BOX_SLACK = 1e-12
 #: A direction component below this is treated as this (keeps 0 * inf out of the slab test).
 TINY_COMPONENT = 1e-300
+#: A one-ray walk in Python floats stops after this many box tests and hands the ray to the
+#: numpy walk (a ray grazing a flat mesh may meet many boxes; the numpy walk's cost then is the
+#: smaller); a typical ray meets a few dozen.
+SCALAR_BOX_TESTS = 256
+#: A one-ray query with at most this many (leaf, triangle) pairs tests them in Python floats.
+SCALAR_PAIRS = 32
 
 
 def descendant_table(left_first: np.ndarray, is_leaf: np.ndarray, levels: int) -> np.ndarray:
@@ -89,6 +97,7 @@ class HitEngine:
         else:
             self.table = descendant_table(self.left_first, self.is_leaf, LEVELS_PER_STEP)
             self.children = descendant_table(self.left_first, self.is_leaf, 1)
+        self._scalar = None
         self.tri_index = bvh.tri_index.astype(np.int64)
         if corners is None:
             corners = bvh.mesh.corners
@@ -184,6 +193,74 @@ class HitEngine:
             node = below[self._boxes_hit(ray_data, below)]
         return np.zeros(len(node), np.int64), node
 
+    def _scalar_tree(self):
+        """The tree as Python lists for :meth:`_leaves_of_one_ray_scalar` (made on its first
+        use), or ``None`` where a child's box is not inside its parent's (there, testing every
+        box on the path could cull a leaf that the table's steps keep)."""
+        if self._scalar is None:
+            inside = True
+            node = np.zeros(1, np.int64)
+            while len(node) and inside:  # a loop over tree levels, from the root (the nodes
+                node = node[~self.is_leaf[node]]  # a tree's layout leaves unused hold any box)
+                parent = self.boxes[node]
+                for side in (0, 1):  # a loop over a node's two children
+                    child = self.boxes[self.left_first[node] + side]
+                    inside &= bool(
+                        (child[:, 0] >= parent[:, 0]).all() and (child[:, 1] <= parent[:, 1]).all()
+                    )
+                node = (self.left_first[node][:, None] + np.arange(2)).ravel()
+            self._scalar = (
+                (
+                    self.boxes.reshape(-1, 6).tolist(),
+                    self.left_first.tolist(),
+                    self.is_leaf.tolist(),
+                )
+                if inside
+                else False
+            )
+        return self._scalar or None
+
+    def _leaves_of_one_ray_scalar(self, ray: list):
+        """:meth:`_leaves_of_one_ray` in Python floats, depth first over the binary tree: the
+        same float64 operations as :meth:`_boxes_hit` on the few boxes on the ray's path, where
+        a numpy call each would cost more than the arithmetic. Every box on a leaf's path is
+        tested, not only the table's steps: a child's box lies inside its parent's (checked by
+        :meth:`_scalar_tree`) and the slab test is monotone under rounding, so a leaf whose box
+        the ray meets has every ancestor's met too, and the leaves are the table walk's. ``None``
+        where the tree is not of that kind or the ray meets more than :data:`SCALAR_BOX_TESTS`
+        boxes."""
+        tree = self._scalar_tree()
+        if tree is None:
+            return None
+        boxes, left_first, is_leaf = tree
+        ox, oy, oz, ix, iy, iz, t_min, t_max = ray
+        leaves = []
+        stack = [0]
+        for _ in range(SCALAR_BOX_TESTS):  # a bounded loop over the boxes on the ray's path
+            if not stack:
+                return leaves
+            node = stack.pop()
+            lx, ly, lz, hx, hy, hz = boxes[node]
+            a, b = (lx - ox) * ix, (hx - ox) * ix
+            near, far = (a, b) if a < b else (b, a)
+            a, b = (ly - oy) * iy, (hy - oy) * iy
+            enter, leave = (a, b) if a < b else (b, a)
+            near = enter if enter > near else near
+            far = leave if leave < far else far
+            a, b = (lz - oz) * iz, (hz - oz) * iz
+            enter, leave = (a, b) if a < b else (b, a)
+            near = enter if enter > near else near
+            far = leave if leave < far else far
+            far += BOX_SLACK * abs(far)
+            if (near if near > t_min else t_min) <= (far if far < t_max else t_max):
+                if is_leaf[node]:
+                    leaves.append(node)
+                else:
+                    first = left_first[node]
+                    stack.append(first + 1)
+                    stack.append(first)
+        return leaves if not stack else None
+
     def _chunk(self, o_all, d_all, t_min, t_max):
         d_safe = np.where(np.abs(d_all) < TINY_COMPONENT, TINY_COMPONENT, d_all)
         ray_data = np.empty((len(o_all), 8))  # one gather per step instead of four
@@ -192,7 +269,15 @@ class HitEngine:
         ray_data[:, 6] = t_min
         ray_data[:, 7] = t_max
         table = self.table if len(o_all) <= SMALL_BATCH else self.children
+        leaves = None
         if len(o_all) == 1:
+            values = ray_data[0].tolist()
+            if all(abs(v) < np.inf for v in values[:7]):  # Python's min and max skip no NaN
+                leaves = self._leaves_of_one_ray_scalar(values)
+        if leaves is not None:
+            node = np.array(leaves, np.int64)
+            ray = np.zeros(len(node), np.int64)
+        elif len(o_all) == 1:
             ray, node = self._leaves_of_one_ray(ray_data, table)
         else:
             ray, node = self._leaves_of_rays(ray_data, table)
@@ -203,7 +288,11 @@ class HitEngine:
             pair_ray = np.repeat(ray, sizes)
             firsts = np.repeat(self.left_first[node] - (np.cumsum(sizes) - sizes), sizes)
             pair_slot = firsts + np.arange(int(sizes.sum()))
-        t = watertight(o_all, d_all, self.corners, pair_ray, pair_slot)
+        t = None
+        if leaves is not None and len(pair_slot) <= SCALAR_PAIRS:
+            t = watertight_one_ray(o_all[0].tolist(), d_all[0].tolist(), self.corners, pair_slot)
+        if t is None:
+            t = watertight(o_all, d_all, self.corners, pair_ray, pair_slot)
         hit = np.isfinite(t) & (t >= t_min[pair_ray]) & (t <= t_max[pair_ray])
         return pair_ray[hit], pair_slot[hit], t[hit]
 
@@ -250,6 +339,37 @@ def watertight(origins, directions, corners, pair_ray, pair_slot) -> np.ndarray:
     with np.errstate(over="ignore", invalid="ignore"):
         t = (u * z[:, 0] + v * z[:, 1] + w * z[:, 2]) / (det * d_z)
     return np.where(ok, t, np.inf)
+
+
+def watertight_one_ray(origin: list, direction: list, corners, pair_slot) -> np.ndarray | None:
+    """:func:`watertight` for one ray (``origin``, ``direction``: 3 floats each) and a few
+    triangles, in Python floats: the same float64 operations in the same order, so the same
+    numbers, without a numpy call each. ``None`` where a denominator underflows to zero (Python
+    raises there, numpy answers inf or nan): the caller then uses :func:`watertight`."""
+    (kx, ky, kz), shear_x, shear_y, d_z = _ray_frame(direction)
+    ox, oy, oz = origin[kx], origin[ky], origin[kz]
+    out = []
+    for triangle in np.take(corners, pair_slot, axis=0).tolist():  # a few triangles (bounded)
+        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (
+            (c[kx] - ox, c[ky] - oy, c[kz] - oz) for c in triangle
+        )
+        ax, ay = ax - shear_x * az, ay - shear_y * az
+        bx, by = bx - shear_x * bz, by - shear_y * bz
+        cx, cy = cx - shear_x * cz, cy - shear_y * cz
+        u = cx * by - cy * bx
+        v = ax * cy - ay * cx
+        w = bx * ay - by * ax
+        # a NaN fails both, as it fails numpy's minimum and maximum
+        inside = (u >= 0 and v >= 0 and w >= 0) or (u <= 0 and v <= 0 and w <= 0)
+        det = u + v + w
+        if not (inside and det != 0):
+            out.append(np.inf)
+            continue
+        denominator = det * d_z
+        if denominator == 0:
+            return None
+        out.append((u * az + v * bz + w * cz) / denominator)
+    return np.array(out, np.float64)
 
 
 def _ray_frame(d: list) -> tuple[list, float, float, float]:
