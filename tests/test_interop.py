@@ -433,6 +433,21 @@ def test_the_one_ray_walk_in_python_floats_finds_the_numpy_walks_leaves(monkeypa
         one = engine.hits(origins[i : i + 1], directions[i : i + 1], t_min[:1], t_max[:1])
         assert np.array_equal(one[1], before[1][before[0] == i])
         assert np.array_equal(one[2], before[2][before[0] == i])
+    # leaves of several triangles (the naive tree's), one ray a call: the batch's answers
+    from bvhlab import naive
+
+    mesh = mesh_named("soup:300")
+    several = HitEngine(naive.build(mesh), mesh.corners.astype(np.float64))
+    assert not several.one_per_leaf and several._scalar_tree() is not None
+    rng = np.random.default_rng(2)
+    o, d = rng.random((12, 3)) * 0.2 - 0.1, random_directions(rng, 12).astype(np.float64)
+    lo, hi = np.full(12, -1e-9), np.full(12, np.inf)
+    batch = several.hits(o, d, lo, hi)
+    assert len(batch[0]) > 12
+    for i in range(12):
+        one = several.hits(o[i : i + 1], d[i : i + 1], lo[:1], hi[:1])
+        assert np.array_equal(one[1], batch[1][batch[0] == i])
+        assert np.array_equal(one[2], batch[2][batch[0] == i])
     # a child's box that sticks out of its parent's: the Python walk stands aside
     loose = hit_engine.HitEngine(RayMeshIntersector(tm, backend="numpy").bvh)
     leaf = int(np.flatnonzero(loose.is_leaf)[0])

@@ -9,9 +9,9 @@ once. A child's box lies inside its parent's, so skipping the boxes in between c
 that testing them would have; a one-ray query, whose cost is the number of numpy calls, takes a
 third of the steps. Large batches, whose cost is the number of box tests, step one level. A
 single ray meeting a few dozen boxes is walked in Python floats instead, with the same float64
-operations (:meth:`HitEngine._leaves_of_one_ray_scalar`), and so are its few triangles. The (ray, leaf) pairs of all steps are collected and
-their triangles are tested at the end in one float64 watertight test
-(:func:`bvhlab.traverse.intersect_triangles_watertight`).
+operations (:meth:`HitEngine._leaves_of_one_ray_scalar`), and so are its few triangles. The
+(ray, leaf) pairs of all steps are collected and their triangles are tested at the end in one
+float64 watertight test (:func:`bvhlab.traverse.intersect_triangles_watertight`).
 
 Boxes come from the tree (float32) and are widened by one float32 step, so they hold triangles
 given in float64 (a float32 box rounds each float64 corner by at most half a step); the triangles
@@ -135,6 +135,12 @@ class HitEngine:
             Mesh triangle ids.
         t : (h,) float64
         """
+        if len(origins) == 1:
+            one = self._one_ray(
+                origins[0].tolist(), directions[0].tolist(), float(t_min[0]), float(t_max[0])
+            )
+            if one is not None:
+                return one
         found = [], [], []
         for start in range(0, len(origins), RAYS_PER_CHUNK):  # a loop over chunks of rays
             stop = start + RAYS_PER_CHUNK
@@ -206,7 +212,9 @@ class HitEngine:
                 for side in (0, 1):  # a loop over a node's two children
                     child = self.boxes[self.left_first[node] + side]
                     inside &= bool(
-                        (child[:, 0] >= parent[:, 0]).all() and (child[:, 1] <= parent[:, 1]).all()
+                        (child[:, 0] >= parent[:, 0]).all()
+                        and (child[:, 1] <= parent[:, 1]).all()
+                        and (child[:, 0] <= child[:, 1]).all()
                     )
                 node = (self.left_first[node][:, None] + np.arange(2)).ravel()
             self._scalar = (
@@ -214,6 +222,8 @@ class HitEngine:
                     self.boxes.reshape(-1, 6).tolist(),
                     self.left_first.tolist(),
                     self.is_leaf.tolist(),
+                    self.count.tolist(),
+                    self.tri_index.tolist(),
                 )
                 if inside
                 else False
@@ -232,27 +242,41 @@ class HitEngine:
         tree = self._scalar_tree()
         if tree is None:
             return None
-        boxes, left_first, is_leaf = tree
+        boxes, left_first, is_leaf = tree[:3]
         ox, oy, oz, ix, iy, iz, t_min, t_max = ray
+        # a box's lower corner is ahead of its upper one along a positive component: the slab
+        # test's minimum and maximum of the two plane distances are known before computing them
+        # (rounding keeps order, and every box has lower <= upper, checked by _scalar_tree)
+        near_x, far_x = (0, 3) if ix > 0 else (3, 0)
+        near_y, far_y = (1, 4) if iy > 0 else (4, 1)
+        near_z, far_z = (2, 5) if iz > 0 else (5, 2)
         leaves = []
         stack = [0]
         for _ in range(SCALAR_BOX_TESTS):  # a bounded loop over the boxes on the ray's path
             if not stack:
                 return leaves
             node = stack.pop()
-            lx, ly, lz, hx, hy, hz = boxes[node]
-            a, b = (lx - ox) * ix, (hx - ox) * ix
-            near, far = (a, b) if a < b else (b, a)
-            a, b = (ly - oy) * iy, (hy - oy) * iy
-            enter, leave = (a, b) if a < b else (b, a)
-            near = enter if enter > near else near
-            far = leave if leave < far else far
-            a, b = (lz - oz) * iz, (hz - oz) * iz
-            enter, leave = (a, b) if a < b else (b, a)
-            near = enter if enter > near else near
-            far = leave if leave < far else far
-            far += BOX_SLACK * abs(far)
-            if (near if near > t_min else t_min) <= (far if far < t_max else t_max):
+            box = boxes[node]
+            near = (box[near_x] - ox) * ix
+            far = (box[far_x] - ox) * ix
+            enter = (box[near_y] - oy) * iy
+            leave = (box[far_y] - oy) * iy
+            if enter > near:
+                near = enter
+            if leave < far:
+                far = leave
+            enter = (box[near_z] - oz) * iz
+            leave = (box[far_z] - oz) * iz
+            if enter > near:
+                near = enter
+            if leave < far:
+                far = leave
+            far += BOX_SLACK * (far if far > 0 else -far)
+            if t_min > near:
+                near = t_min
+            if t_max < far:
+                far = t_max
+            if near <= far:
                 if is_leaf[node]:
                     leaves.append(node)
                 else:
@@ -260,6 +284,37 @@ class HitEngine:
                     stack.append(first + 1)
                     stack.append(first)
         return leaves if not stack else None
+
+    def _one_ray(self, origin: list, direction: list, t_min: float, t_max: float):
+        """:meth:`hits` for one ray in Python floats (:meth:`_leaves_of_one_ray_scalar`,
+        :func:`watertight_one_ray`): the same numbers in the same order, or ``None`` where this
+        ray is not for that path (a non-finite number, more boxes or triangles than the bounds,
+        a tree whose boxes do not nest)."""
+        inverse = [1.0 / (c if abs(c) >= TINY_COMPONENT else TINY_COMPONENT) for c in direction]
+        ray = [*origin, *inverse, t_min, t_max]
+        if not all(abs(v) < np.inf for v in ray[:7]):  # Python's min and max skip no NaN
+            return None
+        leaves = self._leaves_of_one_ray_scalar(ray)
+        if leaves is None:
+            return None
+        _, left_first, _, count, tri_index = self._scalar_tree()
+        if self.one_per_leaf:
+            slots = [left_first[node] for node in leaves]
+        else:
+            slots = [s for n in leaves for s in range(left_first[n], left_first[n] + count[n])]
+        if len(slots) > SCALAR_PAIRS:
+            return None
+        distances = watertight_one_ray(origin, direction, self.corners, slots)
+        if distances is None:
+            return None
+        found = sorted(
+            (t, tri_index[slot])  # by t, then triangle
+            for t, slot in zip(distances, slots)
+            if t_min <= t <= t_max and abs(t) < np.inf
+        )
+        index_tri = np.array([tri for _, tri in found], np.int64)
+        t = np.array([t for t, _ in found], np.float64)
+        return np.zeros(len(found), np.int64), index_tri, t
 
     def _chunk(self, o_all, d_all, t_min, t_max):
         d_safe = np.where(np.abs(d_all) < TINY_COMPONENT, TINY_COMPONENT, d_all)
@@ -269,15 +324,7 @@ class HitEngine:
         ray_data[:, 6] = t_min
         ray_data[:, 7] = t_max
         table = self.table if len(o_all) <= SMALL_BATCH else self.children
-        leaves = None
         if len(o_all) == 1:
-            values = ray_data[0].tolist()
-            if all(abs(v) < np.inf for v in values[:7]):  # Python's min and max skip no NaN
-                leaves = self._leaves_of_one_ray_scalar(values)
-        if leaves is not None:
-            node = np.array(leaves, np.int64)
-            ray = np.zeros(len(node), np.int64)
-        elif len(o_all) == 1:
             ray, node = self._leaves_of_one_ray(ray_data, table)
         else:
             ray, node = self._leaves_of_rays(ray_data, table)
@@ -288,11 +335,7 @@ class HitEngine:
             pair_ray = np.repeat(ray, sizes)
             firsts = np.repeat(self.left_first[node] - (np.cumsum(sizes) - sizes), sizes)
             pair_slot = firsts + np.arange(int(sizes.sum()))
-        t = None
-        if leaves is not None and len(pair_slot) <= SCALAR_PAIRS:
-            t = watertight_one_ray(o_all[0].tolist(), d_all[0].tolist(), self.corners, pair_slot)
-        if t is None:
-            t = watertight(o_all, d_all, self.corners, pair_ray, pair_slot)
+        t = watertight(o_all, d_all, self.corners, pair_ray, pair_slot)
         hit = np.isfinite(t) & (t >= t_min[pair_ray]) & (t <= t_max[pair_ray])
         return pair_ray[hit], pair_slot[hit], t[hit]
 
@@ -341,7 +384,7 @@ def watertight(origins, directions, corners, pair_ray, pair_slot) -> np.ndarray:
     return np.where(ok, t, np.inf)
 
 
-def watertight_one_ray(origin: list, direction: list, corners, pair_slot) -> np.ndarray | None:
+def watertight_one_ray(origin: list, direction: list, corners, pair_slot) -> list | None:
     """:func:`watertight` for one ray (``origin``, ``direction``: 3 floats each) and a few
     triangles, in Python floats: the same float64 operations in the same order, so the same
     numbers, without a numpy call each. ``None`` where a denominator underflows to zero (Python
@@ -349,10 +392,10 @@ def watertight_one_ray(origin: list, direction: list, corners, pair_slot) -> np.
     (kx, ky, kz), shear_x, shear_y, d_z = _ray_frame(direction)
     ox, oy, oz = origin[kx], origin[ky], origin[kz]
     out = []
-    for triangle in np.take(corners, pair_slot, axis=0).tolist():  # a few triangles (bounded)
-        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (
-            (c[kx] - ox, c[ky] - oy, c[kz] - oz) for c in triangle
-        )
+    for a, b, c in np.take(corners, pair_slot, axis=0).tolist():  # a few triangles (bounded)
+        ax, ay, az = a[kx] - ox, a[ky] - oy, a[kz] - oz
+        bx, by, bz = b[kx] - ox, b[ky] - oy, b[kz] - oz
+        cx, cy, cz = c[kx] - ox, c[ky] - oy, c[kz] - oz
         ax, ay = ax - shear_x * az, ay - shear_y * az
         bx, by = bx - shear_x * bz, by - shear_y * bz
         cx, cy = cx - shear_x * cz, cy - shear_y * cz
@@ -369,7 +412,7 @@ def watertight_one_ray(origin: list, direction: list, corners, pair_slot) -> np.
         if denominator == 0:
             return None
         out.append((u * az + v * bz + w * cz) / denominator)
-    return np.array(out, np.float64)
+    return out
 
 
 def _ray_frame(d: list) -> tuple[list, float, float, float]:
