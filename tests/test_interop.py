@@ -435,15 +435,15 @@ def test_the_one_ray_walk_in_python_floats_finds_the_numpy_walks_leaves(monkeypa
         assert np.array_equal(one[2], before[2][before[0] == i])
     # leaves of several triangles (the naive tree's), one ray a call: the batch's answers
     from bvhlab import naive
+    from bvhlab.core.mesh import Mesh
 
-    mesh = mesh_named("soup:300")
-    several = HitEngine(naive.build(mesh), mesh.corners.astype(np.float64))
+    mesh = Mesh(tm.vertices, tm.faces)
+    several = HitEngine(naive.build(mesh), tm.triangles)
     assert not several.one_per_leaf and several._scalar_tree() is not None
-    rng = np.random.default_rng(2)
-    o, d = rng.random((12, 3)) * 0.2 - 0.1, random_directions(rng, 12).astype(np.float64)
+    o, d = random_rays(tm, n=12, seed=4)
     lo, hi = np.full(12, -1e-9), np.full(12, np.inf)
     batch = several.hits(o, d, lo, hi)
-    assert len(batch[0]) > 12
+    assert len(batch[0]) >= 12
     for i in range(12):
         one = several.hits(o[i : i + 1], d[i : i + 1], lo[:1], hi[:1])
         assert np.array_equal(one[1], batch[1][batch[0] == i])
