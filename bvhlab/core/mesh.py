@@ -144,12 +144,16 @@ class Mesh:
         corners = np.take(self.vertices, self.faces, axis=0)  # (F, 3, 3); take: faster than []
         # TRI_DTYPE is 12 packed float32s: the corners fill the first 9 of each row in one copy
         self.tri = np.empty(len(self.faces), TRI_DTYPE)
-        self.tri.view(np.float32).reshape(-1, 12)[:, :9] = corners.reshape(-1, 9)
+        rows = self.tri.view(np.float32).reshape(-1, 12)
+        rows[:, :9] = corners.reshape(-1, 9)
         # centroid in float64 then rounded, so it does not depend on the corner order (the
         # sum written out is the mean's own, (c0 + c1) + c2, without a reduction over an axis
-        # of 3, which numpy runs slowly)
-        c64 = corners.astype(np.float64)
-        self.tri["centroid"] = (c64[:, 0] + c64[:, 1] + c64[:, 2]) / 3
+        # of 3, which numpy runs slowly); on (coordinate, corner, face) arrays, whose rows are
+        # contiguous, as numpy runs strided columns slowly too
+        by_face = np.ascontiguousarray(self.faces.T)  # (3, F)
+        columns = np.ascontiguousarray(self.vertices.T, np.float64)  # (3, V)
+        c64 = np.take(columns, by_face, axis=1)  # (3, 3, F)
+        rows[:, 9:12] = ((c64[:, 0] + c64[:, 1] + c64[:, 2]) / 3).T
         self.tri_ex = None
         if self.uv is not None or self.normals is not None:
             self.tri_ex = np.zeros(len(self.faces), TRI_EX_DTYPE)
@@ -159,7 +163,7 @@ class Mesh:
                 if self.normals is not None:
                     self.tri_ex[f"N{k}"] = self.normals[self.faces[:, k]]
 
-        _check_resolution(given, self.faces, self.name)
+        _check_resolution(given, by_face, self.name)
         self._freeze()
 
     def _freeze(self) -> None:
@@ -325,20 +329,26 @@ def _check_magnitude(vertices: np.ndarray, name: str) -> None:
         )
 
 
-def _check_resolution(vertices, faces: np.ndarray, name: str) -> None:
+def _check_resolution(vertices, by_face: np.ndarray, name: str) -> None:
     """A :class:`PrecisionWarning` when float32 cannot resolve the mesh's typical triangle (its
-    median longest edge, from the vertices as given) at its largest coordinate."""
-    c = np.take(np.asarray(vertices, np.float64), faces, axis=0)
+    median longest edge, from the vertices as given) at its largest coordinate. ``by_face``:
+    (3, F) the faces' corner indices, corner by corner."""
+    # (coordinate, corner, face): every operand below a contiguous row of F numbers
+    columns = np.ascontiguousarray(np.asarray(vertices, np.float64).T)  # (3, V)
+    c = np.take(columns, by_face, axis=1)
 
     def squared_length(edge):  # written out: numpy reduces an axis of 3 slowly
-        return edge[:, 0] * edge[:, 0] + edge[:, 1] * edge[:, 1] + edge[:, 2] * edge[:, 2]
+        return edge[0] * edge[0] + edge[1] * edge[1] + edge[2] * edge[2]
 
     a, b, d = c[:, 0], c[:, 1], c[:, 2]
     longest_squared = np.maximum(
         np.maximum(squared_length(b - a), squared_length(d - b)), squared_length(a - d)
     )
-    longest = np.sqrt(longest_squared)  # the square root keeps order: the longest edge's length
-    median_edge = float(np.median(longest))
+    # the median longest edge: the square root keeps order, so the middle lengths are the
+    # roots of the middle squares (np.median of every root, without taking every root)
+    n = len(longest_squared)
+    middle = sorted({(n - 1) // 2, n // 2})
+    median_edge = float(np.mean(np.sqrt(np.partition(longest_squared, middle)[middle])))
     largest = np.float32(np.abs(c).max())
     spacing = float(np.spacing(largest))
     if median_edge > 0 and spacing > RESOLUTION_FRACTION * median_edge:
