@@ -73,7 +73,17 @@ def build_on_device(
     codes = wp.empty(2 * n, dtype=wp.int32, device=device)
     ids = wp.empty(2 * n, dtype=wp.int32, device=device)
     wp.launch(k.morton_codes, dim=n, inputs=[box_lo, box_hi, scene, codes, ids], device=device)
-    wp.utils.radix_sort_pairs(codes, ids, n, 0, 3 * k.MORTON_BITS)
+    if device.is_cpu:
+        # the same order as the radix sort (a stable sort of the codes, ids 0..n-1 in order),
+        # in place through the arrays' host memory: numpy's sort of a few thousand codes is
+        # several times faster than warp's CPU radix sort
+        wp.synchronize_device(device)
+        host_codes, host_ids = codes.numpy()[:n], ids.numpy()[:n]
+        order = np.argsort(host_codes, kind="stable")
+        host_codes[:] = host_codes[order]
+        host_ids[:] = order
+    else:
+        wp.utils.radix_sort_pairs(codes, ids, n, 0, 3 * k.MORTON_BITS)
     lap("morton")
     total = 2 * n - 1
     lo = wp.empty(total, dtype=wp.vec3, device=device)
