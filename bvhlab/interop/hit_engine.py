@@ -7,9 +7,11 @@ per step for small batches: each interior node lists its descendants up to
 :data:`LEVELS_PER_STEP` levels down (:func:`descendant_table`), and a step tests all of them at
 once. A child's box lies inside its parent's, so skipping the boxes in between culls nothing
 that testing them would have; a one-ray query, whose cost is the number of numpy calls, takes a
-third of the steps. Large batches, whose cost is the number of box tests, step one level. The (ray, leaf) pairs of all steps are collected and
-their triangles are tested at the end in one float64 watertight test
-(:func:`bvhlab.traverse.intersect_triangles_watertight`).
+third of the steps. Large batches, whose cost is the number of box tests, step one level. A
+single ray meeting a few dozen boxes is walked in Python floats instead, with the same float64
+operations (:meth:`HitEngine._leaves_of_one_ray_scalar`), and so are its few triangles. The
+(ray, leaf) pairs of all steps are collected and their triangles are tested at the end in one
+float64 watertight test (:func:`bvhlab.traverse.intersect_triangles_watertight`).
 
 Boxes come from the tree (float32) and are widened by one float32 step, so they hold triangles
 given in float64 (a float32 box rounds each float64 corner by at most half a step); the triangles
@@ -38,6 +40,12 @@ RAYS_PER_CHUNK = 1 << 14
 BOX_SLACK = 1e-12
 #: A direction component below this is treated as this (keeps 0 * inf out of the slab test).
 TINY_COMPONENT = 1e-300
+#: A one-ray walk in Python floats stops after this many box tests and hands the ray to the
+#: numpy walk (a ray grazing a flat mesh may meet many boxes; the numpy walk's cost then is the
+#: smaller); a typical ray meets a few dozen.
+SCALAR_BOX_TESTS = 256
+#: A one-ray query with at most this many (leaf, triangle) pairs tests them in Python floats.
+SCALAR_PAIRS = 32
 
 
 def descendant_table(left_first: np.ndarray, is_leaf: np.ndarray, levels: int) -> np.ndarray:
@@ -89,6 +97,7 @@ class HitEngine:
         else:
             self.table = descendant_table(self.left_first, self.is_leaf, LEVELS_PER_STEP)
             self.children = descendant_table(self.left_first, self.is_leaf, 1)
+        self._scalar = None
         self.tri_index = bvh.tri_index.astype(np.int64)
         if corners is None:
             corners = bvh.mesh.corners
@@ -126,6 +135,12 @@ class HitEngine:
             Mesh triangle ids.
         t : (h,) float64
         """
+        if len(origins) == 1:
+            one = self._one_ray(
+                origins[0].tolist(), directions[0].tolist(), float(t_min[0]), float(t_max[0])
+            )
+            if one is not None:
+                return one
         found = [], [], []
         for start in range(0, len(origins), RAYS_PER_CHUNK):  # a loop over chunks of rays
             stop = start + RAYS_PER_CHUNK
@@ -183,6 +198,123 @@ class HitEngine:
             below = below[below >= 0]
             node = below[self._boxes_hit(ray_data, below)]
         return np.zeros(len(node), np.int64), node
+
+    def _scalar_tree(self):
+        """The tree as Python lists for :meth:`_leaves_of_one_ray_scalar` (made on its first
+        use), or ``None`` where a child's box is not inside its parent's (there, testing every
+        box on the path could cull a leaf that the table's steps keep)."""
+        if self._scalar is None:
+            inside = True
+            node = np.zeros(1, np.int64)
+            while len(node) and inside:  # a loop over tree levels, from the root (the nodes
+                node = node[~self.is_leaf[node]]  # a tree's layout leaves unused hold any box)
+                parent = self.boxes[node]
+                for side in (0, 1):  # a loop over a node's two children
+                    child = self.boxes[self.left_first[node] + side]
+                    inside &= bool(
+                        (child[:, 0] >= parent[:, 0]).all()
+                        and (child[:, 1] <= parent[:, 1]).all()
+                        and (child[:, 0] <= child[:, 1]).all()
+                    )
+                node = (self.left_first[node][:, None] + np.arange(2)).ravel()
+            self._scalar = (
+                (
+                    self.boxes.reshape(-1, 6).tolist(),
+                    self.left_first.tolist(),
+                    self.is_leaf.tolist(),
+                    self.count.tolist(),
+                    self.tri_index.tolist(),
+                )
+                if inside
+                else False
+            )
+        return self._scalar or None
+
+    def _leaves_of_one_ray_scalar(self, ray: list):
+        """:meth:`_leaves_of_one_ray` in Python floats, depth first over the binary tree: the
+        same float64 operations as :meth:`_boxes_hit` on the few boxes on the ray's path, where
+        a numpy call each would cost more than the arithmetic. Every box on a leaf's path is
+        tested, not only the table's steps: a child's box lies inside its parent's (checked by
+        :meth:`_scalar_tree`) and the slab test is monotone under rounding, so a leaf whose box
+        the ray meets has every ancestor's met too, and the leaves are the table walk's. ``None``
+        where the tree is not of that kind or the ray meets more than :data:`SCALAR_BOX_TESTS`
+        boxes."""
+        tree = self._scalar_tree()
+        if tree is None:
+            return None
+        boxes, left_first, is_leaf = tree[:3]
+        ox, oy, oz, ix, iy, iz, t_min, t_max = ray
+        # a box's lower corner is ahead of its upper one along a positive component: the slab
+        # test's minimum and maximum of the two plane distances are known before computing them
+        # (rounding keeps order, and every box has lower <= upper, checked by _scalar_tree)
+        near_x, far_x = (0, 3) if ix > 0 else (3, 0)
+        near_y, far_y = (1, 4) if iy > 0 else (4, 1)
+        near_z, far_z = (2, 5) if iz > 0 else (5, 2)
+        leaves = []
+        stack = [0]
+        for _ in range(SCALAR_BOX_TESTS):  # a bounded loop over the boxes on the ray's path
+            if not stack:
+                return leaves
+            node = stack.pop()
+            box = boxes[node]
+            near = (box[near_x] - ox) * ix
+            far = (box[far_x] - ox) * ix
+            enter = (box[near_y] - oy) * iy
+            leave = (box[far_y] - oy) * iy
+            if enter > near:
+                near = enter
+            if leave < far:
+                far = leave
+            enter = (box[near_z] - oz) * iz
+            leave = (box[far_z] - oz) * iz
+            if enter > near:
+                near = enter
+            if leave < far:
+                far = leave
+            far += BOX_SLACK * (far if far > 0 else -far)
+            if t_min > near:
+                near = t_min
+            if t_max < far:
+                far = t_max
+            if near <= far:
+                if is_leaf[node]:
+                    leaves.append(node)
+                else:
+                    first = left_first[node]
+                    stack.append(first + 1)
+                    stack.append(first)
+        return leaves if not stack else None
+
+    def _one_ray(self, origin: list, direction: list, t_min: float, t_max: float):
+        """:meth:`hits` for one ray in Python floats (:meth:`_leaves_of_one_ray_scalar`,
+        :func:`watertight_one_ray`): the same numbers in the same order, or ``None`` where this
+        ray is not for that path (a non-finite number, more boxes or triangles than the bounds,
+        a tree whose boxes do not nest)."""
+        inverse = [1.0 / (c if abs(c) >= TINY_COMPONENT else TINY_COMPONENT) for c in direction]
+        ray = [*origin, *inverse, t_min, t_max]
+        if not all(abs(v) < np.inf for v in ray[:7]):  # Python's min and max skip no NaN
+            return None
+        leaves = self._leaves_of_one_ray_scalar(ray)
+        if leaves is None:
+            return None
+        _, left_first, _, count, tri_index = self._scalar_tree()
+        if self.one_per_leaf:
+            slots = [left_first[node] for node in leaves]
+        else:
+            slots = [s for n in leaves for s in range(left_first[n], left_first[n] + count[n])]
+        if len(slots) > SCALAR_PAIRS:
+            return None
+        distances = watertight_one_ray(origin, direction, self.corners, slots)
+        if distances is None:
+            return None
+        found = sorted(
+            (t, tri_index[slot])  # by t, then triangle
+            for t, slot in zip(distances, slots)
+            if t_min <= t <= t_max and abs(t) < np.inf
+        )
+        index_tri = np.array([tri for _, tri in found], np.int64)
+        t = np.array([t for t, _ in found], np.float64)
+        return np.zeros(len(found), np.int64), index_tri, t
 
     def _chunk(self, o_all, d_all, t_min, t_max):
         d_safe = np.where(np.abs(d_all) < TINY_COMPONENT, TINY_COMPONENT, d_all)
@@ -250,6 +382,37 @@ def watertight(origins, directions, corners, pair_ray, pair_slot) -> np.ndarray:
     with np.errstate(over="ignore", invalid="ignore"):
         t = (u * z[:, 0] + v * z[:, 1] + w * z[:, 2]) / (det * d_z)
     return np.where(ok, t, np.inf)
+
+
+def watertight_one_ray(origin: list, direction: list, corners, pair_slot) -> list | None:
+    """:func:`watertight` for one ray (``origin``, ``direction``: 3 floats each) and a few
+    triangles, in Python floats: the same float64 operations in the same order, so the same
+    numbers, without a numpy call each. ``None`` where a denominator underflows to zero (Python
+    raises there, numpy answers inf or nan): the caller then uses :func:`watertight`."""
+    (kx, ky, kz), shear_x, shear_y, d_z = _ray_frame(direction)
+    ox, oy, oz = origin[kx], origin[ky], origin[kz]
+    out = []
+    for a, b, c in np.take(corners, pair_slot, axis=0).tolist():  # a few triangles (bounded)
+        ax, ay, az = a[kx] - ox, a[ky] - oy, a[kz] - oz
+        bx, by, bz = b[kx] - ox, b[ky] - oy, b[kz] - oz
+        cx, cy, cz = c[kx] - ox, c[ky] - oy, c[kz] - oz
+        ax, ay = ax - shear_x * az, ay - shear_y * az
+        bx, by = bx - shear_x * bz, by - shear_y * bz
+        cx, cy = cx - shear_x * cz, cy - shear_y * cz
+        u = cx * by - cy * bx
+        v = ax * cy - ay * cx
+        w = bx * ay - by * ax
+        # a NaN fails both, as it fails numpy's minimum and maximum
+        inside = (u >= 0 and v >= 0 and w >= 0) or (u <= 0 and v <= 0 and w <= 0)
+        det = u + v + w
+        if not (inside and det != 0):
+            out.append(np.inf)
+            continue
+        denominator = det * d_z
+        if denominator == 0:
+            return None
+        out.append((u * az + v * bz + w * cz) / denominator)
+    return out
 
 
 def _ray_frame(d: list) -> tuple[list, float, float, float]:
