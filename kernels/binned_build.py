@@ -35,11 +35,17 @@ wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 #: The most bins per axis the kernels hold per thread (registers / stack).
 MAX_BINS = 32
 MAXB = wp.constant(MAX_BINS)
-BIN_SLOTS = wp.constant(3 * MAX_BINS)
 #: The most primitives one leaf may hold (:data:`bvhlab.build.MAX_LEAF_SIZE`).
 LEAF_CAP = wp.constant(16)
 #: Components of a node's plan vector (scanned into offsets).
 PLAN = wp.types.vector(length=5, dtype=wp.int32)
+# One thread's bins as local vectors and matrices (bin k * MAX_BINS + j is bin j of axis k; a
+# box is a row): unlike in-kernel arrays, whose every access reloads a runtime stride and shape,
+# these index with compile-time sizes, so the binning loop stays in registers and L1
+BIN_COUNTS = wp.types.vector(length=3 * MAX_BINS, dtype=wp.int32)
+BIN_BOXES = wp.types.matrix(shape=(3 * MAX_BINS, 3), dtype=wp.float32)
+PLANE_COUNTS = wp.types.vector(length=MAX_BINS, dtype=wp.int32)
+PLANE_AREAS = wp.types.vector(length=MAX_BINS, dtype=wp.float32)
 PLAN_SPLIT, PLAN_NODES, PLAN_SLOTS, PLAN_ITEMS, PLAN_MULTI = 0, 1, 2, 3, 4
 INF = wp.constant(float("inf"))
 
@@ -143,17 +149,17 @@ class Decision:
 
 @wp.func
 def evaluate(
-    cnt: wp.array(dtype=int),
-    blo: wp.array(dtype=wp.vec3),
-    bhi: wp.array(dtype=wp.vec3),
+    cnt: BIN_COUNTS,
+    blo: BIN_BOXES,
+    bhi: BIN_BOXES,
     nb: int,
     flat: wp.vec3i,
     node_scale: float,
 ):
     # bvhlab.binned._choose_uniform over one node: the left and right sweeps per axis, then the
     # first minimum over (axis, plane) in axis-major order, as np.argmin
-    left_n = wp.empty(shape=MAXB, dtype=int)
-    left_a = wp.empty(shape=MAXB, dtype=float)
+    left_n = PLANE_COUNTS()
+    left_a = PLANE_AREAS()
     best = Decision()
     best.axis = 0
     best.plane = 0
@@ -348,12 +354,11 @@ def bin_items(
     if item_begin[i] == node_first[s]:  # one item per node keeps the scales for the partition
         node_up[s] = wp.vec3(us0[0], us1[0], us2[0])
         node_bin_scale[s] = wp.vec3(us0[1], us1[1], us2[1])
-    cnt = wp.empty(shape=BIN_SLOTS, dtype=int)
-    blo = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
-    bhi = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
+    cnt = BIN_COUNTS()
+    blo = BIN_BOXES()
+    bhi = BIN_BOXES()
     for k in range(3):
         for j in range(nb):
-            cnt[k * MAXB + j] = 0
             blo[k * MAXB + j] = wp.vec3(INF)
             bhi[k * MAXB + j] = wp.vec3(-INF)
     for slot in range(item_begin[i], item_end[i]):
@@ -418,12 +423,11 @@ def choose_multi(
     count = node_count[s]
     nb = node_bins(count, bins)
     first_item = node_item0[s]
-    cnt = wp.empty(shape=BIN_SLOTS, dtype=int)
-    blo = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
-    bhi = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
+    cnt = BIN_COUNTS()
+    blo = BIN_BOXES()
+    bhi = BIN_BOXES()
     for k in range(3):
         for j in range(nb):
-            cnt[k * MAXB + j] = 0
             blo[k * MAXB + j] = wp.vec3(INF)
             bhi[k * MAXB + j] = wp.vec3(-INF)
     for it in range(first_item, first_item + n_items):
