@@ -145,6 +145,12 @@ class Decision:
     plane: int
     n_left: int
     cost: float  # n_L A_L + n_R A_R at the node scale, inf if no plane
+    # the two sides' boxes (the union of their bins' boxes): the children's boxes when the plane
+    # splits the node, so the partition need not gather them again
+    left_lo: wp.vec3
+    left_hi: wp.vec3
+    right_lo: wp.vec3
+    right_hi: wp.vec3
 
 
 @wp.func
@@ -205,12 +211,27 @@ def evaluate(
             best.cost = axis_cost
             best.axis = k
             best.plane = axis_plane
-    # n_left of the chosen plane (also when nothing beats inf: plane 0 of axis 0, as argmin)
+    # n_left of the chosen plane (also when nothing beats inf: plane 0 of axis 0, as argmin) and
+    # both sides' boxes (min and max are exact, so the order of the bins does not matter)
     base = best.axis * MAXB
     n = int(0)
-    for j in range(best.plane + 1):
-        n += cnt[base + j]
+    llo = wp.vec3(INF)
+    lhi = wp.vec3(-INF)
+    rlo = wp.vec3(INF)
+    rhi = wp.vec3(-INF)
+    for j in range(nb):
+        if j <= best.plane:
+            n += cnt[base + j]
+            llo = wp.min(llo, blo[base + j])
+            lhi = wp.max(lhi, bhi[base + j])
+        else:
+            rlo = wp.min(rlo, blo[base + j])
+            rhi = wp.max(rhi, bhi[base + j])
     best.n_left = n
+    best.left_lo = llo
+    best.left_hi = lhi
+    best.right_lo = rlo
+    best.right_hi = rhi
     return best
 
 
@@ -674,8 +695,9 @@ def partition_items(
         else:
             left = bin_of(c[axis], c_lo[axis], us, nb) <= d.plane
         if left:
-            box_lo0 = wp.min(box_lo0, lo)
-            box_hi0 = wp.max(box_hi0, hi)
+            if split == 2:  # a plane's children take their boxes from its bins (decision)
+                box_lo0 = wp.min(box_lo0, lo)
+                box_hi0 = wp.max(box_hi0, hi)
             cen_lo0 = wp.min(cen_lo0, c)
             cen_hi0 = wp.max(cen_hi0, c)
             if cn[0] >= 0:
@@ -692,8 +714,9 @@ def partition_items(
                 rec.tri_count = wp.uint32(1)
                 nodes[first_id] = rec
         else:
-            box_lo1 = wp.min(box_lo1, lo)
-            box_hi1 = wp.max(box_hi1, hi)
+            if split == 2:
+                box_lo1 = wp.min(box_lo1, lo)
+                box_hi1 = wp.max(box_hi1, hi)
             cen_lo1 = wp.min(cen_lo1, c)
             cen_hi1 = wp.max(cen_hi1, c)
             if cn[1] >= 0:
@@ -709,6 +732,11 @@ def partition_items(
                 rec.left_first = wp.uint32(right_out)
                 rec.tri_count = wp.uint32(1)
                 nodes[first_id + 1] = rec
+    if split == 1:
+        box_lo0 = d.left_lo
+        box_hi0 = d.left_hi
+        box_lo1 = d.right_lo
+        box_hi1 = d.right_hi
     if multi >= 0:
         base = 8 * multi
         part_bounds[base + 0] = box_lo0
