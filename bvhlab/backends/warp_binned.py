@@ -241,8 +241,10 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
         if S == 0:
             break
     wp.synchronize_device(device)
+    # the node buffer holds up to 2n nodes: copy out the used ones; tri_index is all used, so a
+    # view (on the CPU the numpy array keeps warp's buffer alive as its base)
     out_nodes = nodes[:next_free].numpy().view(NODE_DTYPE).reshape(-1).copy()
-    out_index = tri_index.numpy().astype(np.uint32)
+    out_index = tri_index.numpy().view(np.uint32)
     phases = dict(launch.seconds)
     phases["levels"] = levels
     phases["total"] = time.perf_counter() - start
