@@ -375,13 +375,9 @@ def bin_items(
     if item_begin[i] == node_first[s]:  # one item per node keeps the scales for the partition
         node_up[s] = wp.vec3(us0[0], us1[0], us2[0])
         node_bin_scale[s] = wp.vec3(us0[1], us1[1], us2[1])
-    cnt = BIN_COUNTS()
-    blo = BIN_BOXES()
-    bhi = BIN_BOXES()
-    for k in range(3):
-        for j in range(nb):
-            blo[k * MAXB + j] = wp.vec3(INF)
-            bhi[k * MAXB + j] = wp.vec3(-INF)
+    cnt = BIN_COUNTS()  # zeros
+    blo = BIN_BOXES(INF)  # every bin an empty box
+    bhi = BIN_BOXES(-INF)
     for slot in range(item_begin[i], item_end[i]):
         lo = slot_lo[slot]
         hi = slot_hi[slot]
@@ -444,13 +440,9 @@ def choose_multi(
     count = node_count[s]
     nb = node_bins(count, bins)
     first_item = node_item0[s]
-    cnt = BIN_COUNTS()
-    blo = BIN_BOXES()
-    bhi = BIN_BOXES()
-    for k in range(3):
-        for j in range(nb):
-            blo[k * MAXB + j] = wp.vec3(INF)
-            bhi[k * MAXB + j] = wp.vec3(-INF)
+    cnt = BIN_COUNTS()  # zeros
+    blo = BIN_BOXES(INF)  # every bin an empty box
+    bhi = BIN_BOXES(-INF)
     for it in range(first_item, first_item + n_items):
         base = item_multi[it] * 3 * MAXB
         for k in range(3):
