@@ -22,7 +22,8 @@ Per level ``S`` nodes, ``I`` items, ``m`` slots; the launches are, in order:
 4. a prefix sum (``wp.utils.array_scan``) over the node counts;
 5. :func:`emit_children` (S): the next level's nodes and items;
 6. :func:`partition_items` (I): the stable partition into the next level's slots, leaves'
-   triangles, one-triangle children, and the children's boxes and centroid bounds;
+   triangles, one-triangle children, and the children's centroid bounds (their boxes come from
+   the chosen plane's bins, or are gathered here for a split by slot order);
 7. :func:`merge_child_bounds` (S, only with multi-item nodes).
 """
 
