@@ -22,7 +22,8 @@ Per level ``S`` nodes, ``I`` items, ``m`` slots; the launches are, in order:
 4. a prefix sum (``wp.utils.array_scan``) over the node counts;
 5. :func:`emit_children` (S): the next level's nodes and items;
 6. :func:`partition_items` (I): the stable partition into the next level's slots, leaves'
-   triangles, one-triangle children, and the children's boxes and centroid bounds;
+   triangles, one-triangle children, and the children's centroid bounds (their boxes come from
+   the chosen plane's bins, or are gathered here for a split by slot order);
 7. :func:`merge_child_bounds` (S, only with multi-item nodes).
 """
 
@@ -35,11 +36,17 @@ wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 #: The most bins per axis the kernels hold per thread (registers / stack).
 MAX_BINS = 32
 MAXB = wp.constant(MAX_BINS)
-BIN_SLOTS = wp.constant(3 * MAX_BINS)
 #: The most primitives one leaf may hold (:data:`bvhlab.build.MAX_LEAF_SIZE`).
 LEAF_CAP = wp.constant(16)
 #: Components of a node's plan vector (scanned into offsets).
 PLAN = wp.types.vector(length=5, dtype=wp.int32)
+# One thread's bins as local vectors and matrices (bin k * MAX_BINS + j is bin j of axis k; a
+# box is a row): unlike in-kernel arrays, whose every access reloads a runtime stride and shape,
+# these index with compile-time sizes, so the binning loop stays in registers and L1
+BIN_COUNTS = wp.types.vector(length=3 * MAX_BINS, dtype=wp.int32)
+BIN_BOXES = wp.types.matrix(shape=(3 * MAX_BINS, 3), dtype=wp.float32)
+PLANE_COUNTS = wp.types.vector(length=MAX_BINS, dtype=wp.int32)
+PLANE_AREAS = wp.types.vector(length=MAX_BINS, dtype=wp.float32)
 PLAN_SPLIT, PLAN_NODES, PLAN_SLOTS, PLAN_ITEMS, PLAN_MULTI = 0, 1, 2, 3, 4
 INF = wp.constant(float("inf"))
 
@@ -139,21 +146,27 @@ class Decision:
     plane: int
     n_left: int
     cost: float  # n_L A_L + n_R A_R at the node scale, inf if no plane
+    # the two sides' boxes (the union of their bins' boxes): the children's boxes when the plane
+    # splits the node, so the partition need not gather them again
+    left_lo: wp.vec3
+    left_hi: wp.vec3
+    right_lo: wp.vec3
+    right_hi: wp.vec3
 
 
 @wp.func
 def evaluate(
-    cnt: wp.array(dtype=int),
-    blo: wp.array(dtype=wp.vec3),
-    bhi: wp.array(dtype=wp.vec3),
+    cnt: BIN_COUNTS,
+    blo: BIN_BOXES,
+    bhi: BIN_BOXES,
     nb: int,
     flat: wp.vec3i,
     node_scale: float,
 ):
     # bvhlab.binned._choose_uniform over one node: the left and right sweeps per axis, then the
     # first minimum over (axis, plane) in axis-major order, as np.argmin
-    left_n = wp.empty(shape=MAXB, dtype=int)
-    left_a = wp.empty(shape=MAXB, dtype=float)
+    left_n = PLANE_COUNTS()
+    left_a = PLANE_AREAS()
     best = Decision()
     best.axis = 0
     best.plane = 0
@@ -199,12 +212,27 @@ def evaluate(
             best.cost = axis_cost
             best.axis = k
             best.plane = axis_plane
-    # n_left of the chosen plane (also when nothing beats inf: plane 0 of axis 0, as argmin)
+    # n_left of the chosen plane (also when nothing beats inf: plane 0 of axis 0, as argmin) and
+    # both sides' boxes (min and max are exact, so the order of the bins does not matter)
     base = best.axis * MAXB
     n = int(0)
-    for j in range(best.plane + 1):
-        n += cnt[base + j]
+    llo = wp.vec3(INF)
+    lhi = wp.vec3(-INF)
+    rlo = wp.vec3(INF)
+    rhi = wp.vec3(-INF)
+    for j in range(nb):
+        if j <= best.plane:
+            n += cnt[base + j]
+            llo = wp.min(llo, blo[base + j])
+            lhi = wp.max(lhi, bhi[base + j])
+        else:
+            rlo = wp.min(rlo, blo[base + j])
+            rhi = wp.max(rhi, bhi[base + j])
     best.n_left = n
+    best.left_lo = llo
+    best.left_hi = lhi
+    best.right_lo = rlo
+    best.right_hi = rhi
     return best
 
 
@@ -348,14 +376,9 @@ def bin_items(
     if item_begin[i] == node_first[s]:  # one item per node keeps the scales for the partition
         node_up[s] = wp.vec3(us0[0], us1[0], us2[0])
         node_bin_scale[s] = wp.vec3(us0[1], us1[1], us2[1])
-    cnt = wp.empty(shape=BIN_SLOTS, dtype=int)
-    blo = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
-    bhi = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
-    for k in range(3):
-        for j in range(nb):
-            cnt[k * MAXB + j] = 0
-            blo[k * MAXB + j] = wp.vec3(INF)
-            bhi[k * MAXB + j] = wp.vec3(-INF)
+    cnt = BIN_COUNTS()  # zeros
+    blo = BIN_BOXES(INF)  # every bin an empty box
+    bhi = BIN_BOXES(-INF)
     for slot in range(item_begin[i], item_end[i]):
         lo = slot_lo[slot]
         hi = slot_hi[slot]
@@ -418,14 +441,9 @@ def choose_multi(
     count = node_count[s]
     nb = node_bins(count, bins)
     first_item = node_item0[s]
-    cnt = wp.empty(shape=BIN_SLOTS, dtype=int)
-    blo = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
-    bhi = wp.empty(shape=BIN_SLOTS, dtype=wp.vec3)
-    for k in range(3):
-        for j in range(nb):
-            cnt[k * MAXB + j] = 0
-            blo[k * MAXB + j] = wp.vec3(INF)
-            bhi[k * MAXB + j] = wp.vec3(-INF)
+    cnt = BIN_COUNTS()  # zeros
+    blo = BIN_BOXES(INF)  # every bin an empty box
+    bhi = BIN_BOXES(-INF)
     for it in range(first_item, first_item + n_items):
         base = item_multi[it] * 3 * MAXB
         for k in range(3):
@@ -670,8 +688,9 @@ def partition_items(
         else:
             left = bin_of(c[axis], c_lo[axis], us, nb) <= d.plane
         if left:
-            box_lo0 = wp.min(box_lo0, lo)
-            box_hi0 = wp.max(box_hi0, hi)
+            if split == 2:  # a plane's children take their boxes from its bins (decision)
+                box_lo0 = wp.min(box_lo0, lo)
+                box_hi0 = wp.max(box_hi0, hi)
             cen_lo0 = wp.min(cen_lo0, c)
             cen_hi0 = wp.max(cen_hi0, c)
             if cn[0] >= 0:
@@ -688,8 +707,9 @@ def partition_items(
                 rec.tri_count = wp.uint32(1)
                 nodes[first_id] = rec
         else:
-            box_lo1 = wp.min(box_lo1, lo)
-            box_hi1 = wp.max(box_hi1, hi)
+            if split == 2:
+                box_lo1 = wp.min(box_lo1, lo)
+                box_hi1 = wp.max(box_hi1, hi)
             cen_lo1 = wp.min(cen_lo1, c)
             cen_hi1 = wp.max(cen_hi1, c)
             if cn[1] >= 0:
@@ -705,6 +725,11 @@ def partition_items(
                 rec.left_first = wp.uint32(right_out)
                 rec.tri_count = wp.uint32(1)
                 nodes[first_id + 1] = rec
+    if split == 1:
+        box_lo0 = d.left_lo
+        box_hi0 = d.left_hi
+        box_lo1 = d.right_lo
+        box_hi1 = d.right_hi
     if multi >= 0:
         base = 8 * multi
         part_bounds[base + 0] = box_lo0
