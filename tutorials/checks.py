@@ -49,21 +49,26 @@ class Result:
 def check(name: str, value) -> Result:
     """Check ``value`` against check ``name``; returns the :class:`Result`, which shows as one
     line (✔ right, ✘ wrong or … not done, and why) as the last expression of a cell."""
-    if name not in CHECKS:
-        raise KeyError(f"no check named {name!r}; known: {', '.join(sorted(CHECKS))}")
-    about, checker = CHECKS[name]
+    return run_check(CHECKS, name, value)
+
+
+def run_check(checks: dict, name: str, value) -> Result:
+    """Check ``value`` against ``checks[name]`` (``(about, checker)``; the registries of this
+    module and of ``checks_metrics`` / ``checks_whitted``): a stub's ``None`` or ``...`` is "not
+    done", an exception in the student's code is reported, never raised."""
+    if name not in checks:
+        raise KeyError(f"no check named {name!r}; known: {', '.join(sorted(checks))}")
+    about, checker = checks[name]
     not_done = f"not done yet: write {about}, or reveal the reference solution below"
     if value is None or value is Ellipsis:
-        result = Result(name, False, not_done)
-    else:
-        try:
-            ok, why = checker(_guard(value) if _plain_callable(value) else value)
-        except NotDone:
-            ok, why = False, not_done
-        except Exception as err:  # the student's code failed: report it, do not crash the cell
-            ok, why = False, f"your code raised {type(err).__name__}: {err}"
-        result = Result(name, bool(ok), why)
-    return result
+        return Result(name, False, not_done)
+    try:
+        ok, why = checker(_guard(value) if _plain_callable(value) else value)
+    except NotDone:
+        ok, why = False, not_done
+    except Exception as err:  # the student's code failed: report it, do not crash the cell
+        ok, why = False, f"your code raised {type(err).__name__}: {err}"
+    return Result(name, bool(ok), why)
 
 
 def _plain_callable(value) -> bool:

@@ -10,7 +10,7 @@ node's own triangles counted, whole triangles instead of their parts inside the 
 from __future__ import annotations
 
 import numpy as np
-from checks import NotDone, Result, _guard
+from checks import Result, run_check
 
 from bvhlab import metrics
 from bvhlab.builders import build_bvh
@@ -22,19 +22,7 @@ CHECKS: dict = {}
 
 def check(name: str, value) -> Result:
     """Check ``value`` against check ``name`` (as :func:`checks.check`)."""
-    if name not in CHECKS:
-        raise KeyError(f"no check named {name!r}; known: {', '.join(sorted(CHECKS))}")
-    about, checker = CHECKS[name]
-    not_done = f"not done yet: write {about}, or reveal the reference solution below"
-    if value is None or value is Ellipsis:
-        return Result(name, False, not_done)
-    try:
-        ok, why = checker(_guard(value) if callable(value) else value)
-    except NotDone:
-        ok, why = False, not_done
-    except Exception as err:  # the student's code failed: report it, do not crash the cell
-        ok, why = False, f"your code raised {type(err).__name__}: {err}"
-    return Result(name, bool(ok), why)
+    return run_check(CHECKS, name, value)
 
 
 def _register(name: str, about: str):

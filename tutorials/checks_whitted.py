@@ -21,7 +21,7 @@ import functools
 
 import numpy as np
 import whitted_solutions as ws
-from checks import NotDone, Result, _guard
+from checks import Result, run_check
 
 from bvhlab import binned, tlas, whitted
 from bvhlab.core import shapes
@@ -37,19 +37,7 @@ ANSWERS: dict = {}
 
 def check(name: str, value) -> Result:
     """Check ``value`` against check ``name`` (as :func:`checks.check`)."""
-    if name not in CHECKS:
-        raise KeyError(f"no check named {name!r}; known: {', '.join(sorted(CHECKS))}")
-    about, checker = CHECKS[name]
-    not_done = f"not done yet: write {about}, or reveal the reference solution below"
-    if value is None or value is Ellipsis:
-        return Result(name, False, not_done)
-    try:
-        ok, why = checker(_guard(value) if callable(value) else value)
-    except NotDone:
-        ok, why = False, not_done
-    except Exception as err:  # the student's code failed: report it, do not crash the cell
-        ok, why = False, f"your code raised {type(err).__name__}: {err}"
-    return Result(name, bool(ok), why)
+    return run_check(CHECKS, name, value)
 
 
 def _register(name: str, about: str, answer=None):
