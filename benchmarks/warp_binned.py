@@ -48,6 +48,9 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=3, help="timed warp and tinybvh builds")
     parser.add_argument("--numpy-repeat", type=int, default=1, help="timed numpy builds")
     parser.add_argument("--threads", type=int, nargs="+", default=[1, os.cpu_count() or 1])
+    parser.add_argument(
+        "--backend", default="warp-cpu", choices=warp_binned.BACKENDS, help="where warp builds"
+    )
     parser.add_argument("--json", help="write the rows here")
     args = parser.parse_args(argv)
     rows = []
@@ -74,7 +77,7 @@ def main(argv=None):
         for threads in args.threads:  # a loop over thread counts
 
             def build(threads=threads):
-                return warp_binned.build(mesh, threads=threads)
+                return warp_binned.build(mesh, threads=threads, backend=args.backend)
 
             build()  # compiles the kernels (or loads them from warp's cache): not timed
             t_w, cpu_w, tree = timed(build, args.repeat)
@@ -90,7 +93,7 @@ def main(argv=None):
             row[f"{key}_phases"] = phases
             vs_tb = f", {t_w / t_tb:.2f}x tinybvh" if t_tb else ""
             print(
-                f"  warp-cpu {threads} thread{'s' if threads > 1 else ' '}    {t_w:8.3f} s  "
+                f"  {args.backend} {threads} thread{'s' if threads > 1 else ' '}    {t_w:8.3f} s  "
                 f"(cpu {cpu_w:.3f} s)  {t_np / t_w:.2f}x faster than numpy{vs_tb}  "
                 f"SAH {sah:.4f} ({sah / row['numpy_sah']:.4f}x numpy, same tree: {same})"
             )

@@ -150,3 +150,17 @@ def test_the_kernels_power_of_two_scale_is_numpys():
     y_dev = wp.zeros(len(x), dtype=float, device="cpu")
     wp.launch(scales, dim=len(x), inputs=[x_dev, y_dev], device="cpu")
     assert np.array_equal(y_dev.numpy(), power_of_two_scale(x))
+
+
+@pytest.mark.skipif(not warp_trace.cuda_available(), reason="no CUDA device")
+@pytest.mark.parametrize("name", ["spiky:2000", "icosphere:2000", "soup:3000"])
+def test_cuda_builds_a_valid_tree_within_one_percent_of_the_numpy_cost(name):
+    # The GPU compiler may fuse multiply-adds, so the tree need not be numpy's byte for byte; the
+    # contract on CUDA is a valid tree whose SAH cost is within 1% of the numpy binned tree's.
+    mesh = mesh_named(name)
+    tree = warp_binned.build(mesh, backend="warp-cuda")
+    check(tree)
+    assert tree.params["backend"] == "warp-cuda"
+    assert abs(sah_cost(tree) / sah_cost(binned.build(mesh)) - 1.0) < 0.01
+    for key, (rays, t_ref) in oracle_answers(name).items():
+        assert oracle.agreement(traverse.intersect(tree, rays), t_ref).all(), key
