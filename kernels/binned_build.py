@@ -44,11 +44,56 @@ PLAN = wp.types.vector(length=5, dtype=wp.int32)
 # box is a row): unlike in-kernel arrays, whose every access reloads a runtime stride and shape,
 # these index with compile-time sizes, so the binning loop stays in registers and L1
 BIN_COUNTS = wp.types.vector(length=3 * MAX_BINS, dtype=wp.int32)
-BIN_BOXES = wp.types.matrix(shape=(3 * MAX_BINS, 3), dtype=wp.float32)
+BIN_BOXES = wp.types.matrix(shape=(3 * MAX_BINS, 4), dtype=wp.float32)
 PLANE_COUNTS = wp.types.vector(length=MAX_BINS, dtype=wp.int32)
 PLANE_AREAS = wp.types.vector(length=MAX_BINS, dtype=wp.float32)
 PLAN_SPLIT, PLAN_NODES, PLAN_SLOTS, PLAN_ITEMS, PLAN_MULTI = 0, 1, 2, 3, 4
 INF = wp.constant(float("inf"))
+
+
+# wp.min / wp.max on floats follow C's fmin / fmax (a NaN operand is skipped), which costs a
+# second compare and select per component and keeps clang from emitting plain min / max
+# instructions. Nothing here is NaN (boxes of finite corners, empty boxes at +-inf), and where
+# nothing is NaN these are the same values, the same operand on a tie (so signed zeros agree).
+@wp.func
+def fmin(a: float, b: float):
+    return wp.where(b < a, b, a)
+
+
+@wp.func
+def fmax(a: float, b: float):
+    return wp.where(b > a, b, a)
+
+
+@wp.func
+def vmin(a: wp.vec3, b: wp.vec3):
+    return wp.vec3(fmin(a[0], b[0]), fmin(a[1], b[1]), fmin(a[2], b[2]))
+
+
+@wp.func
+def vmax(a: wp.vec3, b: wp.vec3):
+    return wp.vec3(fmax(a[0], b[0]), fmax(a[1], b[1]), fmax(a[2], b[2]))
+
+
+# A bin's box is a row of four floats (the fourth unused): one packed min or max a row
+@wp.func
+def vmin(a: wp.vec4, b: wp.vec4):  # noqa: F811  (an overload for bin rows)
+    return wp.vec4(fmin(a[0], b[0]), fmin(a[1], b[1]), fmin(a[2], b[2]), fmin(a[3], b[3]))
+
+
+@wp.func
+def vmax(a: wp.vec4, b: wp.vec4):  # noqa: F811  (an overload for bin rows)
+    return wp.vec4(fmax(a[0], b[0]), fmax(a[1], b[1]), fmax(a[2], b[2]), fmax(a[3], b[3]))
+
+
+@wp.func
+def row(v: wp.vec3):
+    return wp.vec4(v[0], v[1], v[2], 0.0)
+
+
+@wp.func
+def xyz(r: wp.vec4):
+    return wp.vec3(r[0], r[1], r[2])
 
 
 @wp.func
@@ -92,9 +137,9 @@ def pow2_scale(e: float):
 def scaled_area(lo: wp.vec3, hi: wp.vec3, scale: float):
     # bvhlab.core.bvh.box_area in float32 with a scale: max(hi - lo, 0) * scale, then
     # 2 (x y + y z + z x), in that order
-    x = wp.max(hi[0] - lo[0], 0.0) * scale
-    y = wp.max(hi[1] - lo[1], 0.0) * scale
-    z = wp.max(hi[2] - lo[2], 0.0) * scale
+    x = fmax(hi[0] - lo[0], 0.0) * scale
+    y = fmax(hi[1] - lo[1], 0.0) * scale
+    z = fmax(hi[2] - lo[2], 0.0) * scale
     xy = x * y
     yz = y * z
     zx = z * x
@@ -124,7 +169,7 @@ def centre(lo: wp.vec3, hi: wp.vec3):
 def bin_scale(c_lo: float, c_hi: float, nb: int):
     # bvhlab.binned.bin_level: (up, scale); scale 0 on a flat axis (everything in bin 0)
     extent = c_hi - c_lo
-    up = wp.max(pow2_scale(extent), 1.0)
+    up = fmax(pow2_scale(extent), 1.0)
     scale = float(0.0)
     if extent > 0.0:
         denom = extent * up
@@ -177,29 +222,29 @@ def evaluate(
             continue
         base = k * MAXB
         n = int(0)
-        rlo = wp.vec3(INF)
-        rhi = wp.vec3(-INF)
+        rlo = wp.vec4(INF)
+        rhi = wp.vec4(-INF)
         for j in range(nb - 1):
             n += cnt[base + j]
-            rlo = wp.min(rlo, blo[base + j])
-            rhi = wp.max(rhi, bhi[base + j])
+            rlo = vmin(rlo, blo[base + j])
+            rhi = vmax(rhi, bhi[base + j])
             left_n[j] = n
             if n > 0:  # an empty side's plane costs inf: its area is never read
-                left_a[j] = scaled_area(rlo, rhi, node_scale)
+                left_a[j] = scaled_area(xyz(rlo), xyz(rhi), node_scale)
         n = int(0)
-        rlo = wp.vec3(INF)
-        rhi = wp.vec3(-INF)
+        rlo = wp.vec4(INF)
+        rhi = wp.vec4(-INF)
         axis_cost = float(INF)
         axis_plane = int(0)
         for jj in range(nb - 1):
             j = nb - 1 - jj  # bins j .. nb-1 are right of plane j - 1
             n += cnt[base + j]
-            rlo = wp.min(rlo, blo[base + j])
-            rhi = wp.max(rhi, bhi[base + j])
+            rlo = vmin(rlo, blo[base + j])
+            rhi = vmax(rhi, bhi[base + j])
             p = j - 1
             c = float(INF)
             if left_n[p] > 0 and n > 0:
-                right_a = scaled_area(rlo, rhi, node_scale)
+                right_a = scaled_area(xyz(rlo), xyz(rhi), node_scale)
                 # numpy: int64 counts times float32 areas are float64, stored as float32
                 c = wp.float32(
                     wp.float64(left_n[p]) * wp.float64(left_a[p])
@@ -216,23 +261,23 @@ def evaluate(
     # both sides' boxes (min and max are exact, so the order of the bins does not matter)
     base = best.axis * MAXB
     n = int(0)
-    llo = wp.vec3(INF)
-    lhi = wp.vec3(-INF)
-    rlo = wp.vec3(INF)
-    rhi = wp.vec3(-INF)
+    llo = wp.vec4(INF)
+    lhi = wp.vec4(-INF)
+    rlo = wp.vec4(INF)
+    rhi = wp.vec4(-INF)
     for j in range(nb):
         if j <= best.plane:
             n += cnt[base + j]
-            llo = wp.min(llo, blo[base + j])
-            lhi = wp.max(lhi, bhi[base + j])
+            llo = vmin(llo, blo[base + j])
+            lhi = vmax(lhi, bhi[base + j])
         else:
-            rlo = wp.min(rlo, blo[base + j])
-            rhi = wp.max(rhi, bhi[base + j])
+            rlo = vmin(rlo, blo[base + j])
+            rhi = vmax(rhi, bhi[base + j])
     best.n_left = n
-    best.left_lo = llo
-    best.left_hi = lhi
-    best.right_lo = rlo
-    best.right_hi = rhi
+    best.left_lo = xyz(llo)
+    best.left_hi = xyz(lhi)
+    best.right_lo = xyz(rlo)
+    best.right_hi = xyz(rhi)
     return best
 
 
@@ -249,7 +294,7 @@ def flat_axes(c_lo: wp.vec3, c_hi: wp.vec3):
 def node_scale_of(lo: wp.vec3, hi: wp.vec3):
     # bvhlab.build.extent_scale of the node box
     e = hi - lo
-    return pow2_scale(wp.max(wp.max(e[0], e[1]), e[2]))
+    return pow2_scale(fmax(fmax(e[0], e[1]), e[2]))
 
 
 @wp.func
@@ -286,10 +331,10 @@ def item_bounds(
         lo = slot_lo[s]
         hi = slot_hi[s]
         c = centre(lo, hi)
-        blo = wp.min(blo, lo)
-        bhi = wp.max(bhi, hi)
-        clo = wp.min(clo, c)
-        chi = wp.max(chi, c)
+        blo = vmin(blo, lo)
+        bhi = vmax(bhi, hi)
+        clo = vmin(clo, c)
+        chi = vmax(chi, c)
     part_bounds[4 * i + 0] = blo
     part_bounds[4 * i + 1] = bhi
     part_bounds[4 * i + 2] = clo
@@ -310,10 +355,10 @@ def merge_root_bounds(
     clo = wp.vec3(INF)
     chi = wp.vec3(-INF)
     for i in range(items):
-        blo = wp.min(blo, part_bounds[4 * i + 0])
-        bhi = wp.max(bhi, part_bounds[4 * i + 1])
-        clo = wp.min(clo, part_bounds[4 * i + 2])
-        chi = wp.max(chi, part_bounds[4 * i + 3])
+        blo = vmin(blo, part_bounds[4 * i + 0])
+        bhi = vmax(bhi, part_bounds[4 * i + 1])
+        clo = vmin(clo, part_bounds[4 * i + 2])
+        chi = vmax(chi, part_bounds[4 * i + 3])
     node_lo[0] = blo
     node_hi[0] = bhi
     cen_lo[0] = clo
@@ -333,8 +378,8 @@ def prim_boxes(
     a = corners[3 * i]
     b = corners[3 * i + 1]
     c = corners[3 * i + 2]
-    slot_lo[i] = wp.min(wp.min(a, b), c)
-    slot_hi[i] = wp.max(wp.max(a, b), c)
+    slot_lo[i] = vmin(vmin(a, b), c)
+    slot_hi[i] = vmax(vmax(a, b), c)
     slot_prim[i] = i
 
 
@@ -389,12 +434,14 @@ def bin_items(
         cnt[b0] += 1
         cnt[b1] += 1
         cnt[b2] += 1
-        blo[b0] = wp.min(blo[b0], lo)
-        bhi[b0] = wp.max(bhi[b0], hi)
-        blo[b1] = wp.min(blo[b1], lo)
-        bhi[b1] = wp.max(bhi[b1], hi)
-        blo[b2] = wp.min(blo[b2], lo)
-        bhi[b2] = wp.max(bhi[b2], hi)
+        lo4 = row(lo)
+        hi4 = row(hi)
+        blo[b0] = vmin(blo[b0], lo4)
+        bhi[b0] = vmax(bhi[b0], hi4)
+        blo[b1] = vmin(blo[b1], lo4)
+        bhi[b1] = vmax(bhi[b1], hi4)
+        blo[b2] = vmin(blo[b2], lo4)
+        bhi[b2] = vmax(bhi[b2], hi4)
     multi = item_multi[i]
     if multi < 0:
         lo = node_lo[s]
@@ -409,8 +456,8 @@ def bin_items(
                 src = k * MAXB + j
                 dst = multi * 3 * MAXB + src
                 part_cnt[dst] = cnt[src]
-                part_lo[dst] = blo[src]
-                part_hi[dst] = bhi[src]
+                part_lo[dst] = xyz(blo[src])
+                part_hi[dst] = xyz(bhi[src])
 
 
 @wp.kernel
@@ -450,8 +497,8 @@ def choose_multi(
             for j in range(nb):
                 src = k * MAXB + j
                 cnt[src] += part_cnt[base + src]
-                blo[src] = wp.min(blo[src], part_lo[base + src])
-                bhi[src] = wp.max(bhi[src], part_hi[base + src])
+                blo[src] = vmin(blo[src], row(part_lo[base + src]))
+                bhi[src] = vmax(bhi[src], row(part_hi[base + src]))
     lo = node_lo[s]
     hi = node_hi[s]
     scale = node_scale_of(lo, hi)
@@ -689,10 +736,10 @@ def partition_items(
             left = bin_of(c[axis], c_lo[axis], us, nb) <= d.plane
         if left:
             if split == 2:  # a plane's children take their boxes from its bins (decision)
-                box_lo0 = wp.min(box_lo0, lo)
-                box_hi0 = wp.max(box_hi0, hi)
-            cen_lo0 = wp.min(cen_lo0, c)
-            cen_hi0 = wp.max(cen_hi0, c)
+                box_lo0 = vmin(box_lo0, lo)
+                box_hi0 = vmax(box_hi0, hi)
+            cen_lo0 = vmin(cen_lo0, c)
+            cen_hi0 = vmax(cen_hi0, c)
             if cn[0] >= 0:
                 out_lo[left_cursor] = lo
                 out_hi[left_cursor] = hi
@@ -708,10 +755,10 @@ def partition_items(
                 nodes[first_id] = rec
         else:
             if split == 2:
-                box_lo1 = wp.min(box_lo1, lo)
-                box_hi1 = wp.max(box_hi1, hi)
-            cen_lo1 = wp.min(cen_lo1, c)
-            cen_hi1 = wp.max(cen_hi1, c)
+                box_lo1 = vmin(box_lo1, lo)
+                box_hi1 = vmax(box_hi1, hi)
+            cen_lo1 = vmin(cen_lo1, c)
+            cen_hi1 = vmax(cen_hi1, c)
             if cn[1] >= 0:
                 out_lo[right_cursor] = lo
                 out_hi[right_cursor] = hi
@@ -781,10 +828,10 @@ def merge_child_bounds(
             chi = wp.vec3(-INF)
             for it in range(first_item, first_item + n_items):
                 base = 8 * item_multi[it] + 4 * side
-                blo = wp.min(blo, part_bounds[base + 0])
-                bhi = wp.max(bhi, part_bounds[base + 1])
-                clo = wp.min(clo, part_bounds[base + 2])
-                chi = wp.max(chi, part_bounds[base + 3])
+                blo = vmin(blo, part_bounds[base + 0])
+                bhi = vmax(bhi, part_bounds[base + 1])
+                clo = vmin(clo, part_bounds[base + 2])
+                chi = vmax(chi, part_bounds[base + 3])
             next_lo[cn[side]] = blo
             next_hi[cn[side]] = bhi
             next_cen_lo[cn[side]] = clo
