@@ -79,6 +79,23 @@ def engines(mesh, tree):
         except peers.Unavailable as err:
             print(f"  (skipped {label}: {err})")
     try:
+        # the same scalar traversal on bvhlab's own tree (node for node the tree bvhlab's rows
+        # traverse): the ratio of a visit's cost alone, the trees' differences taken out
+        same_tree = tb.TinyBVH.from_bvh(tree)
+
+        def prepare_same_tree(rays):
+            batch = same_tree.prepare(rays)
+            last = {}
+
+            def run():
+                last["traced"] = same_tree.trace(batch)
+
+            return run, lambda: last["traced"].t
+
+        rows.append(("tinybvh BVH (scalar), bvhlab's tree", prepare_same_tree))
+    except tb.Unavailable as err:
+        print(f"  (skipped tinybvh on bvhlab's tree: {err})")
+    try:
         rows.append(("embreex", peer(peers.embree(mesh))))
     except peers.Unavailable as err:
         print(f"  (skipped embreex: {err})")
