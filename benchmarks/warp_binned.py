@@ -1,7 +1,7 @@
 """The warp binned SAH builder against the numpy binned build and tinybvh's, in one run.
 
     .venv/bin/python benchmarks/warp_binned.py [MESH ...] [--repeat 3] [--numpy-repeat 1]
-        [--threads 1 2] [--json out/warp_binned.json]
+        [--threads 1 2] [--backend warp-cpu] [--levels] [--json out/warp_binned.json]
 
 Per mesh (default armadillo and sphere:1300000): the numpy binned build (``bvhlab.binned``,
 8 bins, cost rule "sah"), the warp build on ``"warp-cpu"`` with each thread count of
@@ -51,6 +51,9 @@ def main(argv=None):
     parser.add_argument(
         "--backend", default="warp-cpu", choices=warp_binned.BACKENDS, help="where warp builds"
     )
+    parser.add_argument(
+        "--levels", action="store_true", help="print each tree level's nodes and time"
+    )
     parser.add_argument("--json", help="write the rows here")
     args = parser.parse_args(argv)
     rows = []
@@ -89,7 +92,10 @@ def main(argv=None):
             key = f"warp_{threads}t"
             row.update({f"{key}_s": t_w, f"{key}_cpu_s": cpu_w, f"{key}_sah": sah})
             row[f"{key}_same_tree"] = bool(same)
-            phases = {k: v for k, v in tree.device_phases.items() if k not in ("total",)}
+            phases = {
+                k: v for k, v in tree.device_phases.items() if k not in ("total", "per_level")
+            }
+            row[f"{key}_per_level"] = tree.device_phases["per_level"]
             row[f"{key}_phases"] = phases
             vs_tb = f", {t_w / t_tb:.2f}x tinybvh" if t_tb else ""
             print(
@@ -104,6 +110,13 @@ def main(argv=None):
                     for k, v in phases.items()
                 )
             )
+            if args.levels:
+                print("      per level (nodes, ms, ns a node):")
+                for depth, lv in enumerate(tree.device_phases["per_level"]):  # a loop over depth
+                    print(
+                        f"        {depth:2d}  {lv['nodes']:8,d}  {lv['seconds'] * 1e3:8.1f}  "
+                        f"{lv['seconds'] / lv['nodes'] * 1e9:9.0f}"
+                    )
         rows.append(row)
     print(f"\nload average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     if args.json:

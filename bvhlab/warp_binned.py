@@ -82,8 +82,8 @@ def build(
         ``method="binned-warp"``; ``params`` hold ``bins``, ``rule`` and ``backend``; the 32-byte
         nodes (:data:`bvhlab.core.bvh.NODE_DTYPE`, root 0, padding slot 1) and ``tri_index``
         ((n,) uint32) equal those of ``bvhlab.binned.build(mesh, bins=bins, rule=rule)``.
-        ``device_phases`` holds the seconds per kernel (summed over the levels) and the number of
-        ``levels``.
+        ``device_phases`` holds the seconds per kernel (summed over the levels), the number of
+        ``levels`` and ``per_level`` (nodes, items and seconds of each level).
 
     Raises
     ------

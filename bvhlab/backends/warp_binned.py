@@ -105,7 +105,9 @@ def build_corners(
         Triangle ids in leaf order.
     phases : dict
         Seconds per kernel (host clock around the launches; on CPU the launch is the work),
-        ``levels`` and ``total``.
+        ``levels``, ``total`` and ``per_level``: per tree level, a dict of ``nodes``, ``items``
+        and ``seconds`` (where the build's time goes: many small nodes deep in the tree cost
+        more per triangle than a few big ones).
     """
     wp, k = _warp(), _kernels()
     device = device_name(backend)
@@ -194,6 +196,8 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
     S, I, multi_items = 1, items, (items if items > 1 else 0)
     next_free = ROOT + 2
     levels = 0
+    per_level = []
+    level_start = time.perf_counter()
     for depth in range(MAX_TREE_DEPTH):  # a loop over tree depth
         levels += 1
         nd, nx = level_nodes[depth % 2], level_nodes[(depth + 1) % 2]
@@ -236,6 +240,10 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
             launch(k.merge_child_bounds, S, [nd["item0"], nd["items"], it["multi"], final_split,
                                              child_next, part_bounds, nx["lo"], nx["hi"],
                                              nx["cen_lo"], nx["cen_hi"]])  # fmt: skip
+        # the readback above waited for the level's work, so the host clock times the level
+        now = time.perf_counter()
+        per_level.append({"nodes": S, "items": I, "seconds": now - level_start})
+        level_start = now
         n_split, S, _, I, multi_items = (int(v) for v in totals)
         next_free += 2 * n_split
         if S == 0:
@@ -247,5 +255,6 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
     out_index = tri_index.numpy().view(np.uint32)
     phases = dict(launch.seconds)
     phases["levels"] = levels
+    phases["per_level"] = per_level
     phases["total"] = time.perf_counter() - start
     return out_nodes, out_index, phases
