@@ -51,7 +51,9 @@ class _Launcher:
         start = time.perf_counter()
         wp = self.wp
         if dim > 0:
-            pieces = self.threads if (self.pool is not None and split and dim >= 64) else 1
+            # every launch with two or more threads of work is cut: the top levels have only a
+            # few items, but each of them is up to CPU_CHUNK slots of binning
+            pieces = min(self.threads, dim) if (self.pool is not None and split) else 1
             if pieces == 1:
                 wp.launch(kernel, dim=dim, inputs=[0, *inputs], device=self.device)
             else:
