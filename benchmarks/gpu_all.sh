@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# One GPU session's measurements, in one call: the CUDA test cases, the default intersection
-# against the series' test, the GPU builders against wp.Mesh's constructors, the robustness
+# One GPU session's measurements, in one call: the CUDA test cases, the warp binned builder on
+# CUDA, the default intersection against the series' test, the GPU builders against wp.Mesh's
+# constructors, the robustness
 # suite on warp-cuda, and the wide layouts against wp.Mesh.
 # Usage (from the checkout, warp importable, bvhlab not installed):
 #   BVHLAB_DATA=folder-with-armadillo.tri benchmarks/gpu_all.sh OUTDIR
@@ -18,7 +19,10 @@ work=$(mktemp -d) && cp -r "$src/tests" "$work/tests" && cp "$src/pyproject.toml
 step() { local name=$1; shift; echo "== $name"; timeout "${STEP_S:-150}" "$@" 2>&1 | tee "$out/$name.txt"; }
 { nvidia-smi --query-gpu=name,driver_version --format=csv,noheader; python3 -c "import warp; print('warp', warp.__version__)"; } | tee "$out/card.txt"
 step pytest_cuda python3 -m pytest -q -p no:cacheprovider -rs -k "cuda" tests/test_kernels.py \
-    tests/test_gpu_build.py tests/test_wide.py tests/test_whitted.py tests/test_tlas.py
+    tests/test_gpu_build.py tests/test_wide.py tests/test_whitted.py tests/test_tlas.py \
+    tests/test_warp_binned.py tests/test_twobox.py
+step warp_binned python3 "$src/benchmarks/warp_binned.py" "$armadillo" sphere:1300000 \
+    --backend warp-cuda --threads 1 --repeat 5 --levels --json "$out/warp_binned.json"
 step intersection_default python3 "$src/benchmarks/intersection_default.py" "$armadillo" \
     --backend warp-cuda --size 1920 --incoherent 4000000 --repeat 5
 step gpu_build python3 -c "import sys; from bvhlab.lab import gpu_build_bench as g; \

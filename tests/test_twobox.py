@@ -170,3 +170,18 @@ def test_threads_are_bit_identical_to_one_launch(monkeypatch):
     one = warp_twobox.intersect(two, rays, threads=1)
     many = warp_twobox.intersect(two, rays, threads=4)
     assert np.array_equal(one.record, many.record)
+
+
+@pytest.mark.skipif(not warp_trace.cuda_available(), reason="no CUDA device")
+@pytest.mark.parametrize("name", ["spiky:2000", "armadillo.tri"])
+def test_cuda_agrees_with_the_oracle_and_counts_the_cpu_kernels_visits(name):
+    # the GPU compiler may fuse multiply-adds, so hits need not be the CPU's bit for bit; the
+    # contract on CUDA is agreement with the float64 oracle, and the same tree walked
+    bvh = tree(name)
+    two = twobox.from_bvh(bvh)
+    for key, (rays, t_ref) in oracle_answers(name).items():
+        got = warp_twobox.intersect(two, rays, backend="warp-cuda", counters=True)
+        assert oracle.agreement(got, t_ref).all(), f"{name}/{key}"
+        ref = warp_twobox.intersect(two, rays, backend="warp-cpu", counters=True)
+        # a rounding difference may send a grazing ray one node further; nearly all agree
+        assert (got.nodes_visited == ref.nodes_visited).mean() >= 0.99, f"{name}/{key}"
