@@ -141,110 +141,112 @@ def watertight_frame(direction: wp.vec3):
     return kx, ky, kz, dz, pick(direction, kx) / dz, pick(direction, ky) / dz
 
 
+@wp.func
+def leaf_watertight(
+    tris: wp.array(dtype=TriCorners),
+    first: int,
+    count: int,
+    origin: wp.vec3,
+    direction: wp.vec3,
+    t_min: float,
+    t_best: float,
+    found: int,
+):
+    """``traverse.test_leaf`` with ``intersect_triangle_watertight``: (t, u, v, slot). The
+    ray's frame is worked out here, once a leaf, as the binary kernel does: kept through the
+    whole traversal it would hold six registers that the box tests need."""
+    kx, ky, kz, dz, sx, sy = watertight_frame(direction)
+    best_u = float(0.0)
+    best_v = float(0.0)
+    best_slot = int(-1)
+    zero = wp.float64(0.0)
+    for slot in range(first, first + count):
+        tri = tris[slot]
+        ra = tri.vertex0 - origin
+        rb = tri.vertex1 - origin
+        rc = tri.vertex2 - origin
+        ra_z = pick(ra, kz)
+        rb_z = pick(rb, kz)
+        rc_z = pick(rc, kz)
+        ax = wp.float64(pick(ra, kx) - sx * ra_z)
+        ay = wp.float64(pick(ra, ky) - sy * ra_z)
+        bx = wp.float64(pick(rb, kx) - sx * rb_z)
+        by = wp.float64(pick(rb, ky) - sy * rb_z)
+        cx = wp.float64(pick(rc, kx) - sx * rc_z)
+        cy = wp.float64(pick(rc, ky) - sy * rc_z)
+        U = cx * by - cy * bx
+        V = ax * cy - ay * cx
+        W = bx * ay - by * ax
+        if (U < zero or V < zero or W < zero) and (U > zero or V > zero or W > zero):
+            continue
+        det = U + V + W
+        if det == zero:
+            continue
+        za = wp.float64(ra_z / dz)
+        zb = wp.float64(rb_z / dz)
+        zc = wp.float64(rc_z / dz)
+        t = wp.float32((U * za + V * zb + W * zc) / det)
+        if not (t >= t_min):
+            continue
+        if t < t_best or (found == 0 and t <= t_best):  # improves (t is finite here)
+            t_best = t
+            best_u = wp.float32(V / det)
+            best_v = wp.float32(W / det)
+            best_slot = slot
+            found = 1
+    return t_best, best_u, best_v, best_slot
+
+
+@wp.func
+def leaf_moller(
+    tris: wp.array(dtype=TriEdges),
+    first: int,
+    count: int,
+    origin: wp.vec3,
+    direction: wp.vec3,
+    t_min: float,
+    det_epsilon: float,
+    two_sided: int,
+    t_best: float,
+    found: int,
+):
+    """``traverse.test_leaf`` with ``intersect_triangle`` on precomputed edges: the same
+    products in the same order; a test stops at the first bound it fails."""
+    best_u = float(0.0)
+    best_v = float(0.0)
+    best_slot = int(-1)
+    for slot in range(first, first + count):
+        tri = tris[slot]
+        edge1 = tri.edge1
+        edge2 = tri.edge2
+        h = wp.cross(direction, edge2)
+        det = wp.dot(edge1, h)
+        if two_sided != 0:
+            if (det > -det_epsilon and det < det_epsilon) or det == 0.0:
+                continue
+        elif wp.abs(det) < det_epsilon or det == 0.0:
+            continue
+        f = 1.0 / det
+        s = origin - tri.vertex0
+        u = f * wp.dot(s, h)
+        q = wp.cross(s, edge1)
+        v = f * wp.dot(direction, q)
+        t = f * wp.dot(edge2, q)
+        miss = int(u < 0.0) | int(u > 1.0) | int(v < 0.0) | int(u + v > 1.0)
+        if miss != 0 or not (t >= t_min):
+            continue
+        if t < NO_HIT and (t < t_best or (found == 0 and t <= t_best)):  # improves
+            t_best = t
+            best_u = u
+            best_v = v
+            best_slot = slot
+            found = 1
+    return t_best, best_u, best_v, best_slot
+
+
 def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
     """The kernel for one triangle test (a Python constant: the other test is not compiled in)."""
     Tri = TriCorners if WATERTIGHT else TriEdges
-
-    @wp.func
-    def leaf_watertight(
-        tris: wp.array(dtype=Tri),
-        first: int,
-        count: int,
-        origin: wp.vec3,
-        direction: wp.vec3,
-        t_min: float,
-        t_best: float,
-        found: int,
-    ):
-        """``traverse.test_leaf`` with ``intersect_triangle_watertight``: (t, u, v, slot). The
-        ray's frame is worked out here, once a leaf, as the binary kernel does: kept through the
-        whole traversal it would hold six registers that the box tests need."""
-        kx, ky, kz, dz, sx, sy = watertight_frame(direction)
-        best_u = float(0.0)
-        best_v = float(0.0)
-        best_slot = int(-1)
-        zero = wp.float64(0.0)
-        for slot in range(first, first + count):
-            tri = tris[slot]
-            ra = tri.vertex0 - origin
-            rb = tri.vertex1 - origin
-            rc = tri.vertex2 - origin
-            ra_z = pick(ra, kz)
-            rb_z = pick(rb, kz)
-            rc_z = pick(rc, kz)
-            ax = wp.float64(pick(ra, kx) - sx * ra_z)
-            ay = wp.float64(pick(ra, ky) - sy * ra_z)
-            bx = wp.float64(pick(rb, kx) - sx * rb_z)
-            by = wp.float64(pick(rb, ky) - sy * rb_z)
-            cx = wp.float64(pick(rc, kx) - sx * rc_z)
-            cy = wp.float64(pick(rc, ky) - sy * rc_z)
-            U = cx * by - cy * bx
-            V = ax * cy - ay * cx
-            W = bx * ay - by * ax
-            if (U < zero or V < zero or W < zero) and (U > zero or V > zero or W > zero):
-                continue
-            det = U + V + W
-            if det == zero:
-                continue
-            za = wp.float64(ra_z / dz)
-            zb = wp.float64(rb_z / dz)
-            zc = wp.float64(rc_z / dz)
-            t = wp.float32((U * za + V * zb + W * zc) / det)
-            if not (t >= t_min):
-                continue
-            if t < t_best or (found == 0 and t <= t_best):  # improves (t is finite here)
-                t_best = t
-                best_u = wp.float32(V / det)
-                best_v = wp.float32(W / det)
-                best_slot = slot
-                found = 1
-        return t_best, best_u, best_v, best_slot
-
-    @wp.func
-    def leaf_moller(
-        tris: wp.array(dtype=Tri),
-        first: int,
-        count: int,
-        origin: wp.vec3,
-        direction: wp.vec3,
-        t_min: float,
-        det_epsilon: float,
-        two_sided: int,
-        t_best: float,
-        found: int,
-    ):
-        """``traverse.test_leaf`` with ``intersect_triangle`` on precomputed edges: the same
-        products in the same order; a test stops at the first bound it fails."""
-        best_u = float(0.0)
-        best_v = float(0.0)
-        best_slot = int(-1)
-        for slot in range(first, first + count):
-            tri = tris[slot]
-            edge1 = tri.edge1
-            edge2 = tri.edge2
-            h = wp.cross(direction, edge2)
-            det = wp.dot(edge1, h)
-            if two_sided != 0:
-                if (det > -det_epsilon and det < det_epsilon) or det == 0.0:
-                    continue
-            elif wp.abs(det) < det_epsilon or det == 0.0:
-                continue
-            f = 1.0 / det
-            s = origin - tri.vertex0
-            u = f * wp.dot(s, h)
-            q = wp.cross(s, edge1)
-            v = f * wp.dot(direction, q)
-            t = f * wp.dot(edge2, q)
-            miss = int(u < 0.0) | int(u > 1.0) | int(v < 0.0) | int(u + v > 1.0)
-            if miss != 0 or not (t >= t_min):
-                continue
-            if t < NO_HIT and (t < t_best or (found == 0 and t <= t_best)):  # improves
-                t_best = t
-                best_u = u
-                best_v = v
-                best_slot = slot
-                found = 1
-        return t_best, best_u, best_v, best_slot
 
     def make_walk(OCTANT: int):
         """The traversal of one ray, for one octant (or any, ``OCTANT = -1``): returns

@@ -4,6 +4,11 @@ The kernels live in :mod:`bvhlab.kernels.wide`; this module moves a :class:`Wide
 (:meth:`WideBVH.arrays`, nothing else) to the device once per tree and device, launches, and
 hands back :class:`Hits`, as :mod:`bvhlab.backends.warp_trace` does for the binary tree (the
 same CPU chunking over a thread pool).
+
+Two kernels serve the 4-wide layout (``kernel=`` of :func:`intersect`, one of :data:`KERNELS`):
+``"vector"`` (the default, :mod:`bvhlab.kernels.wide4`) tests a node's four child boxes at once
+as 4-lane arithmetic, ``"generic"`` is the one traversal of every wide layout; both give the
+same hits and counters, bit for bit. The 8-wide layouts have the generic kernel only.
 """
 
 from __future__ import annotations
@@ -52,6 +57,58 @@ def wide_arrays(wide: WideBVH, device: str) -> dict:
     return per_device[key]
 
 
+#: The kernels a 4-wide tree can be traced with (the first is the default).
+KERNELS = ("vector", "generic")
+
+
+def check_kernel(wide: WideBVH, kernel: str | None) -> str:
+    """The kernel to use for ``wide`` (``None``: ``"vector"`` for 4-wide trees, else
+    ``"generic"``); a clear ValueError for an unknown one or ``"vector"`` on an 8-wide tree."""
+    if kernel is None:
+        return "vector" if wide.width == 4 else "generic"
+    if kernel not in KERNELS or (kernel == "vector" and wide.width != 4):
+        raise ValueError(
+            f"kernel must be one of {KERNELS} (vector: 4-wide trees only), got {kernel!r} "
+            f"for a {wide.layout} tree"
+        )
+    return kernel
+
+
+def node_words(wide: WideBVH, device: str):
+    """The 4-wide nodes as the vector kernel reads them: each node's 128 bytes as (8, 4) words,
+    seen twice, as float32 (the child boxes' planes, rows 0-5) and as int32 (references and
+    counts, rows 6-7); the two views share the device memory of :func:`wide_arrays`."""
+    arrays = wide_arrays(wide, device)
+    if "boxes" not in arrays:
+        wp = _warp()
+        nodes = arrays["nodes"]
+        shape = (len(wide.nodes), 8, 4)
+        arrays["boxes"] = wp.array(ptr=nodes.ptr, shape=shape, dtype=float, device=device)
+        arrays["refs"] = wp.array(ptr=nodes.ptr, shape=shape, dtype=wp.int32, device=device)
+    return arrays["boxes"], arrays["refs"]
+
+
+def leaf_records(wide: WideBVH, device: str, watertight: bool):
+    """The triangles in wide leaf order in the record the vector kernel's test reads: the three
+    corners (watertight) or vertex 0 and the float32 edges (Möller–Trumbore), as the two-box
+    layout stores them; cached beside :func:`wide_arrays`."""
+    arrays = wide_arrays(wide, device)
+    key = ("corners", "edges")[not watertight]
+    if key not in arrays:
+        from bvhlab.kernels import twobox as k
+
+        tri = wide.arrays()["tris"]
+        a, b, c = (np.asarray(tri[f"vertex{i}"], np.float32) for i in range(3))
+        if not watertight:
+            b, c = b - a, c - a  # the float32 edges the generic test computes
+        records = np.ascontiguousarray(np.stack([a, b, c], axis=1)).reshape(-1, 9)
+        tri_type = k.TriCorners if watertight else k.TriEdges
+        arrays[key] = _warp().array(
+            records.view(tri_type.numpy_dtype())[:, 0], dtype=tri_type, device=device
+        )
+    return arrays[key]
+
+
 def _tri():
     from bvhlab.kernels.traverse import Tri
 
@@ -61,8 +118,8 @@ def _tri():
 class WideLaunch(RayLaunch):
     """Device arrays for one batch of rays against a wide tree, ready to launch again and again
     (benchmarks): ``WideLaunch(wide, rays, backend=..., options=..., child_order=...,
-    **kwargs)()`` traverses, :meth:`result` returns the hits (options as in
-    :func:`bvhlab.wide.intersect`)."""
+    kernel=..., **kwargs)()`` traverses, :meth:`result` returns the hits (options as in
+    :func:`intersect`)."""
 
     def __init__(
         self,
@@ -72,18 +129,54 @@ class WideLaunch(RayLaunch):
         backend: str = "warp-cpu",
         options: TraceOptions | None = None,
         child_order: str | None = None,
+        kernel: str | None = None,
         **kwargs,
     ):
         if not isinstance(wide, WideBVH):
             raise ValueError(f"wide must be a WideBVH, got {type(wide).__name__}")
         k = _kernels()
+        self.kernel_name = check_kernel(wide, kernel)
         self._prepare(rays, backend, options, kwargs, k)
         self.octant_order = int(check_order(wide, child_order) == "octant")
         self.arrays = wide_arrays(wide, self.device)
         self.kernel = k.closest_hit_8 if wide.width == 8 else k.closest_hit_4
+        if self.kernel_name == "vector":
+            from bvhlab.kernels import wide4
+
+            watertight = bool(self.options.variant.watertight)
+            self.records = leaf_records(wide, self.device, watertight)
+            self.boxes, self.refs = node_words(wide, self.device)
+            self.kernel = wide4.closest_hit4_watertight if watertight else wide4.closest_hit4_moller
 
     def _launch(self, lo: int, hi: int) -> None:
         a, b, o = self.arrays, self.buffers, self.options
+        if self.kernel_name == "vector":
+            v = self.options.variant
+            self._wp.launch(
+                self.kernel,
+                dim=hi - lo,
+                device=self.device,
+                inputs=[
+                    self.boxes,
+                    self.refs,
+                    self.records,
+                    a["tri_index"],
+                    a["root_lo"],
+                    a["root_hi"],
+                    b.origins[lo:hi],
+                    b.directions[lo:hi],
+                    b.t_min[lo:hi],
+                    b.t_max[lo:hi],
+                    float(v.det_epsilon),
+                    float(v.far_scale),
+                    int(v.two_sided),
+                    float(v.min_start),
+                    int(o.any_hit),
+                    int(o.counters),
+                    *b.slices(lo, hi),
+                ],
+            )
+            return
         self._wp.launch(
             self.kernel,
             dim=hi - lo,
@@ -115,9 +208,14 @@ def intersect(
     backend: str = "warp-cpu",
     options: TraceOptions | None = None,
     child_order: str | None = None,
+    kernel: str | None = None,
     **kwargs,
 ) -> Hits:
     """Closest (or any) hits on a warp device; the same results as :func:`bvhlab.wide.intersect`.
+
+    ``child_order`` is that of :func:`bvhlab.wide.intersect`; ``kernel`` one of
+    :data:`KERNELS` for a 4-wide tree (default ``"vector"``), ``None`` or ``"generic"`` for an
+    8-wide one.
 
     Raises
     ------
@@ -127,6 +225,12 @@ def intersect(
         If the stack overflowed (cannot happen: :func:`bvhlab.wide.collapse` checks the bound).
     """
     launch = WideLaunch(
-        wide, rays, backend=backend, options=options, child_order=child_order, **kwargs
+        wide,
+        rays,
+        backend=backend,
+        options=options,
+        child_order=child_order,
+        kernel=kernel,
+        **kwargs,
     )
     return launch().result()

@@ -1,0 +1,298 @@
+"""A warp kernel for the 4-wide layout (``bvh4`` of :mod:`bvhlab.wide`) that tests a node's four
+child boxes at once, as 4-lane vector arithmetic.
+
+The generic wide kernel (:mod:`bvhlab.kernels.wide`) reads a child's box, slab-tests it and
+inserts it into the visit order, one child after the other: each visit is four scalar box tests
+in a row. The :class:`~bvhlab.kernels.wide.Node4` record is already structure of arrays
+(``lo_x`` holds the four children's low x planes ...), so here each slab is one ``vec4``
+expression for all four children, ``(lo_x - origin_x) * inv_x``, which the host compiler turns
+into packed instructions (four lanes in one register).
+
+The steps, their order and their arithmetic are those of the generic kernel and of the numpy
+reference (``bvhlab.wide._traverse``), so the hits, the nodes visited and the triangles tested
+are the same bit for bit:
+
+* the slab planes are chosen by the ray's signs (``inv < 0``: the high plane is the near one),
+  once per slab for all four lanes; the entry distance is the running maximum
+  ``near > t_near ? near : t_near`` from ``-inf`` and the exit the running minimum, lane by lane:
+  a NaN distance (a ray in a face plane) is skipped, as in :func:`~bvhlab.kernels.traverse.
+  intersect_box`, and the select is exactly the host's packed max/min instruction (warp's
+  ``wp.max`` follows C's ``fmax``, whose NaN rule costs extra compares);
+* Ize's ``far_scale``, the interval's two ends and the empty slots (reference -1) are one mask
+  per lane; a lane that misses gets distance ``NO_HIT``;
+* the hit children are ordered by (distance, slot), the stable order of ``np.argsort``, by a
+  five-step sorting network (no branches);
+* leaf children's triangles are tested in that order while each is still nearer than the
+  closest hit; interior children are pushed in reverse order, so the nearest pops first.
+
+What differs from the generic kernel is the cost of a step: the triangles are stored in wide
+leaf order in the record the test reads (:class:`~bvhlab.kernels.twobox.TriCorners` for the
+watertight test, :class:`~bvhlab.kernels.twobox.TriEdges` for Möller–Trumbore, 36 bytes, no
+centroid: the two-box layout's records and leaf tests), and the kernel is compiled once per
+triangle test (``wp.static``), so neither the test nor its variant is a branch in the loop.
+One source serves CPU and CUDA.
+"""
+
+import warp as wp
+
+from bvhlab.kernels.traverse import MISS, NO_HIT, Hit, hit_record, intersect_box
+from bvhlab.kernels.twobox import TriCorners, TriEdges, leaf_moller, leaf_watertight
+from bvhlab.kernels.wide import STACK_SIZE
+
+wp.set_module_options({"enable_backward": False, "optimization_level": 3})
+
+
+#: Rows of a node seen as (4, 4) words: the child boxes' planes, then references and counts.
+LO_X, LO_Y, LO_Z, HI_X, HI_Y, HI_Z, CHILD, COUNT = range(8)
+
+
+@wp.func
+def enter_children(
+    boxes: wp.array3d(dtype=float),
+    refs: wp.array3d(dtype=wp.int32),
+    node: int,
+    origin: wp.vec3,
+    inv_direction: wp.vec3,
+    negative: wp.vec3i,
+    far_scale: float,
+    t_min: float,
+    t_best: float,
+):
+    """The entry distances of the four children (NO_HIT where the ray misses or the slot is
+    empty): the slab test of ``intersect_box``, lane ``k`` for child ``k``. The four lanes are
+    the same scalar steps on neighbouring words (the loop is unrolled while warp generates the
+    code), which the host compiler runs as one packed instruction each."""
+    t_best_far = t_best * far_scale
+    dist = wp.vec4()
+    for k in range(4):
+        lo_x = (boxes[node, LO_X, k] - origin[0]) * inv_direction[0]
+        hi_x = (boxes[node, HI_X, k] - origin[0]) * inv_direction[0]
+        lo_y = (boxes[node, LO_Y, k] - origin[1]) * inv_direction[1]
+        hi_y = (boxes[node, HI_Y, k] - origin[1]) * inv_direction[1]
+        lo_z = (boxes[node, LO_Z, k] - origin[2]) * inv_direction[2]
+        hi_z = (boxes[node, HI_Z, k] - origin[2]) * inv_direction[2]
+        # a negative direction component enters a slab at its high plane
+        near_x = wp.where(negative[0] != 0, hi_x, lo_x)
+        far_x = wp.where(negative[0] != 0, lo_x, hi_x)
+        near_y = wp.where(negative[1] != 0, hi_y, lo_y)
+        far_y = wp.where(negative[1] != 0, lo_y, hi_y)
+        near_z = wp.where(negative[2] != 0, hi_z, lo_z)
+        far_z = wp.where(negative[2] != 0, lo_z, hi_z)
+        # the slabs in the order x, y, z, as intersect_box runs them: ``near > t_near`` skips
+        # a NaN, and is exactly the host's max instruction (wp.max follows C's fmax, whose NaN
+        # rule costs extra compares)
+        t_near = wp.where(near_x > -NO_HIT, near_x, -NO_HIT)
+        t_near = wp.where(near_y > t_near, near_y, t_near)
+        t_near = wp.where(near_z > t_near, near_z, t_near)
+        t_far = wp.where(far_x < NO_HIT, far_x, NO_HIT)
+        t_far = wp.where(far_y < t_far, far_y, t_far)
+        t_far = wp.where(far_z < t_far, far_z, t_far)
+        t_far = t_far * far_scale
+        # intersect_box's rule (exit >= entry, entry <= t_best * far_scale, exit >= t_min) and
+        # the empty slot (reference -1), as selects rather than branches
+        d = wp.where(t_far >= t_near, t_near, NO_HIT)
+        d = wp.where(t_near <= t_best_far, d, NO_HIT)
+        d = wp.where(t_far >= t_min, d, NO_HIT)
+        dist[k] = wp.where(refs[node, CHILD, k] >= 0, d, NO_HIT)
+    return dist
+
+
+@wp.func
+def order_pair(d_a: float, s_a: int, d_b: float, s_b: int):
+    """One step of the sorting network: the pair in (distance, slot) order."""
+    swap = int(d_b < d_a) | (int(d_b == d_a) & int(s_b < s_a))
+    return (
+        wp.where(swap != 0, d_b, d_a),
+        wp.where(swap != 0, s_b, s_a),
+        wp.where(swap != 0, d_a, d_b),
+        wp.where(swap != 0, s_a, s_b),
+    )
+
+
+def make_closest_hit(WATERTIGHT: bool):
+    """The kernel for one triangle test (a Python constant: the other test is not compiled in)."""
+    Tri = TriCorners if WATERTIGHT else TriEdges
+
+    @wp.func
+    def walk(
+        boxes: wp.array3d(dtype=float),
+        refs: wp.array3d(dtype=wp.int32),
+        tris: wp.array(dtype=Tri),
+        root_lo: wp.vec3,
+        root_hi: wp.vec3,
+        origin: wp.vec3,
+        direction: wp.vec3,
+        t_min: float,
+        t_max: float,
+        det_epsilon: float,
+        far_scale: float,
+        two_sided: int,
+        any_hit: int,
+        overflow: wp.array(dtype=wp.int32),
+    ):
+        """One ray over ``t_min <= t <= t_max``: (t, u, v, slot, nodes visited, triangles
+        tested)."""
+        inv_direction = wp.vec3(1.0 / direction[0], 1.0 / direction[1], 1.0 / direction[2])
+        negative = wp.vec3i(
+            int(inv_direction[0] < 0.0), int(inv_direction[1] < 0.0), int(inv_direction[2] < 0.0)
+        )
+        t_best = t_max
+        hit_u = float(0.0)
+        hit_v = float(0.0)
+        hit_slot = int(-1)
+        n_visited = int(0)
+        n_tested = int(0)
+        stack_node = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+        stack_t = wp.zeros(shape=STACK_SIZE, dtype=wp.float32)
+        depth = int(0)
+
+        node = int(-1)
+        if (
+            intersect_box(origin, inv_direction, t_best, root_lo, root_hi, far_scale, t_min)
+            < NO_HIT
+        ):
+            node = 0
+        while node >= 0:  # a loop over traversal steps
+            n_visited += 1
+            dist = enter_children(
+                boxes,
+                refs,
+                node,
+                origin,
+                inv_direction,
+                negative,
+                far_scale,
+                t_min,
+                t_best,
+            )
+            # the visit order: (distance, slot), the misses (NO_HIT) last
+            d0, s0, d1, s1 = order_pair(dist[0], 0, dist[1], 1)
+            d2, s2, d3, s3 = order_pair(dist[2], 2, dist[3], 3)
+            d0, s0, d2, s2 = order_pair(d0, s0, d2, s2)
+            d1, s1, d3, s3 = order_pair(d1, s1, d3, s3)
+            d1, s1, d2, s2 = order_pair(d1, s1, d2, s2)
+            visit_d = wp.vec4(d0, d1, d2, d3)
+            visit_s = wp.vec4i(s0, s1, s2, s3)
+            # leaf children: their triangles, in visit order, each while it is still nearer
+            done = bool(False)
+            for i in range(4):
+                d = visit_d[i]
+                s = visit_s[i]
+                n_tri = refs[node, COUNT, s]
+                if d < NO_HIT and n_tri > 0 and d <= t_best and not done:
+                    n_tested += n_tri
+                    slot = int(-1)
+                    t = float(0.0)
+                    u = float(0.0)
+                    v = float(0.0)
+                    if wp.static(WATERTIGHT):
+                        t, u, v, slot = leaf_watertight(
+                            tris,
+                            refs[node, CHILD, s],
+                            n_tri,
+                            origin,
+                            direction,
+                            t_min,
+                            t_best,
+                            int(hit_slot >= 0),
+                        )
+                    else:
+                        t, u, v, slot = leaf_moller(
+                            tris,
+                            refs[node, CHILD, s],
+                            n_tri,
+                            origin,
+                            direction,
+                            t_min,
+                            det_epsilon,
+                            two_sided,
+                            t_best,
+                            int(hit_slot >= 0),
+                        )
+                    if slot >= 0:
+                        t_best = t
+                        hit_u = u
+                        hit_v = v
+                        hit_slot = slot
+                        if any_hit != 0:
+                            done = True
+            # interior children: push in reverse visit order, so the first pops first
+            if done:
+                depth = 0
+            else:
+                for j in range(4):
+                    i = 3 - j
+                    s = visit_s[i]
+                    if visit_d[i] < NO_HIT and refs[node, COUNT, s] == 0:
+                        if depth < STACK_SIZE:
+                            stack_node[depth] = refs[node, CHILD, s]
+                            stack_t[depth] = visit_d[i]
+                            depth += 1
+                        else:
+                            wp.atomic_add(overflow, 0, 1)
+            # pop the next entry the interval still reaches; empty stack: the ray is done
+            node = int(-1)
+            while depth > 0:
+                depth -= 1
+                if stack_t[depth] <= t_best:
+                    node = stack_node[depth]
+                    break
+        return t_best, hit_u, hit_v, hit_slot, n_visited, n_tested
+
+    @wp.kernel
+    def closest_hit4(
+        boxes: wp.array3d(dtype=float),
+        refs: wp.array3d(dtype=wp.int32),
+        tris: wp.array(dtype=Tri),
+        tri_index: wp.array(dtype=wp.uint32),
+        root_lo: wp.vec3,
+        root_hi: wp.vec3,
+        origins: wp.array(dtype=wp.vec3),
+        directions: wp.array(dtype=wp.vec3),
+        t_mins: wp.array(dtype=float),
+        t_maxs: wp.array(dtype=float),
+        det_epsilon: float,
+        far_scale: float,
+        two_sided: int,
+        min_start: float,
+        any_hit: int,
+        counters: int,
+        hits: wp.array(dtype=Hit),
+        visited: wp.array(dtype=wp.int32),
+        tested: wp.array(dtype=wp.int32),
+        overflow: wp.array(dtype=wp.int32),
+    ):
+        """One thread per ray over ``max(t_min, min_start) <= t <= t_max``; writes the 16-byte
+        hit record (inst_prim = ``tri_index[slot]``, or MISS) and, with ``counters``, the nodes
+        visited and triangles tested; ``any_hit = 1`` stops at the first hit (shadow rays)."""
+        i = wp.tid()
+        t, u, v, slot, n_visited, n_tested = walk(
+            boxes,
+            refs,
+            tris,
+            root_lo,
+            root_hi,
+            origins[i],
+            directions[i],
+            wp.max(t_mins[i], min_start),
+            t_maxs[i],
+            det_epsilon,
+            far_scale,
+            two_sided,
+            any_hit,
+            overflow,
+        )
+        prim = MISS
+        if slot >= 0:
+            prim = tri_index[slot]
+        hits[i] = hit_record(slot >= 0, t, u, v, prim)
+        if counters != 0:
+            visited[i] = n_visited
+            tested[i] = n_tested
+
+    return closest_hit4
+
+
+#: The kernel with the watertight test, and the one with Möller–Trumbore.
+closest_hit4_watertight = make_closest_hit(True)
+closest_hit4_moller = make_closest_hit(False)
