@@ -42,14 +42,110 @@ from bvhlab.kernels.wide import STACK_SIZE
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
 
-#: Rows of a node seen as (4, 4) words: the child boxes' planes, then references and counts.
+#: Rows of a node seen as (8, 4) words: the child boxes' planes, then references and counts.
 LO_X, LO_Y, LO_Z, HI_X, HI_Y, HI_Z, CHILD, COUNT = range(8)
+
+# The four lanes of intersect_box in C++ on the node's words. On the host (clang) the lanes are
+# the compiler's 4-wide vectors: each line below is one packed instruction for all four
+# children (``a > b ? a : b`` is exactly x86's max, NaN rule included). A CUDA thread runs the
+# same steps lane by lane. Written natively because warp's array reads compute each word's
+# address on its own (runtime strides, negative-index wrap), so the host compiler does not see
+# four neighbours and keeps the lanes scalar.
+_ENTER_CHILDREN = """
+const float* w = boxes.data + 32 * (long long)node;
+const int* ref = refs.data + 32 * (long long)node + 24;
+const float t_best_far = t_best * far_scale;
+#if defined(__clang__) && !defined(__CUDA_ARCH__)
+typedef float lanes __attribute__((vector_size(16)));
+typedef int int_lanes __attribute__((vector_size(16)));
+lanes lo_x, lo_y, lo_z, hi_x, hi_y, hi_z;
+int_lanes child;
+__builtin_memcpy(&lo_x, w + 0, 16);
+__builtin_memcpy(&lo_y, w + 4, 16);
+__builtin_memcpy(&lo_z, w + 8, 16);
+__builtin_memcpy(&hi_x, w + 12, 16);
+__builtin_memcpy(&hi_y, w + 16, 16);
+__builtin_memcpy(&hi_z, w + 20, 16);
+__builtin_memcpy(&child, ref, 16);
+const lanes o_x = {origin[0], origin[0], origin[0], origin[0]};
+const lanes o_y = {origin[1], origin[1], origin[1], origin[1]};
+const lanes o_z = {origin[2], origin[2], origin[2], origin[2]};
+const lanes t_lo_x = (lo_x - o_x) * inv_direction[0];
+const lanes t_lo_y = (lo_y - o_y) * inv_direction[1];
+const lanes t_lo_z = (lo_z - o_z) * inv_direction[2];
+const lanes t_hi_x = (hi_x - o_x) * inv_direction[0];
+const lanes t_hi_y = (hi_y - o_y) * inv_direction[1];
+const lanes t_hi_z = (hi_z - o_z) * inv_direction[2];
+const lanes near_x = negative[0] ? t_hi_x : t_lo_x;
+const lanes far_x = negative[0] ? t_lo_x : t_hi_x;
+const lanes near_y = negative[1] ? t_hi_y : t_lo_y;
+const lanes far_y = negative[1] ? t_lo_y : t_hi_y;
+const lanes near_z = negative[2] ? t_hi_z : t_lo_z;
+const lanes far_z = negative[2] ? t_lo_z : t_hi_z;
+const lanes none = {no_hit, no_hit, no_hit, no_hit};
+lanes t_near = near_x > -none ? near_x : -none;
+t_near = near_y > t_near ? near_y : t_near;
+t_near = near_z > t_near ? near_z : t_near;
+lanes t_far = far_x < none ? far_x : none;
+t_far = far_y < t_far ? far_y : t_far;
+t_far = far_z < t_far ? far_z : t_far;
+t_far = t_far * far_scale;
+lanes d = t_far >= t_near ? t_near : none;
+d = t_near <= t_best_far ? d : none;
+d = t_far >= t_min ? d : none;
+d = child >= 0 ? d : none;
+return wp::vec_t<4, wp::float32>(d[0], d[1], d[2], d[3]);
+#else
+float dist[4];
+for (int k = 0; k < 4; ++k) {
+    const float t_lo_x = (w[0 + k] - origin[0]) * inv_direction[0];
+    const float t_lo_y = (w[4 + k] - origin[1]) * inv_direction[1];
+    const float t_lo_z = (w[8 + k] - origin[2]) * inv_direction[2];
+    const float t_hi_x = (w[12 + k] - origin[0]) * inv_direction[0];
+    const float t_hi_y = (w[16 + k] - origin[1]) * inv_direction[1];
+    const float t_hi_z = (w[20 + k] - origin[2]) * inv_direction[2];
+    const float near_x = negative[0] ? t_hi_x : t_lo_x;
+    const float far_x = negative[0] ? t_lo_x : t_hi_x;
+    const float near_y = negative[1] ? t_hi_y : t_lo_y;
+    const float far_y = negative[1] ? t_lo_y : t_hi_y;
+    const float near_z = negative[2] ? t_hi_z : t_lo_z;
+    const float far_z = negative[2] ? t_lo_z : t_hi_z;
+    float t_near = near_x > -no_hit ? near_x : -no_hit;
+    t_near = near_y > t_near ? near_y : t_near;
+    t_near = near_z > t_near ? near_z : t_near;
+    float t_far = far_x < no_hit ? far_x : no_hit;
+    t_far = far_y < t_far ? far_y : t_far;
+    t_far = far_z < t_far ? far_z : t_far;
+    t_far = t_far * far_scale;
+    float d = t_far >= t_near ? t_near : no_hit;
+    d = t_near <= t_best_far ? d : no_hit;
+    d = t_far >= t_min ? d : no_hit;
+    dist[k] = ref[k] >= 0 ? d : no_hit;
+}
+return wp::vec_t<4, wp::float32>(dist[0], dist[1], dist[2], dist[3]);
+#endif
+"""
+
+
+@wp.func_native(_ENTER_CHILDREN)
+def enter_children_native(
+    boxes: wp.array(dtype=float),
+    refs: wp.array(dtype=wp.int32),
+    node: int,
+    origin: wp.vec3,
+    inv_direction: wp.vec3,
+    negative: wp.vec3i,
+    far_scale: float,
+    t_min: float,
+    t_best: float,
+    no_hit: float,
+) -> wp.vec4: ...
 
 
 @wp.func
 def enter_children(
-    boxes: wp.array3d(dtype=float),
-    refs: wp.array3d(dtype=wp.int32),
+    boxes: wp.array(dtype=float),
+    refs: wp.array(dtype=wp.int32),
     node: int,
     origin: wp.vec3,
     inv_direction: wp.vec3,
@@ -58,43 +154,15 @@ def enter_children(
     t_min: float,
     t_best: float,
 ):
-    """The entry distances of the four children (NO_HIT where the ray misses or the slot is
-    empty): the slab test of ``intersect_box``, lane ``k`` for child ``k``. The four lanes are
-    the same scalar steps on neighbouring words (the loop is unrolled while warp generates the
-    code), which the host compiler runs as one packed instruction each."""
-    t_best_far = t_best * far_scale
-    dist = wp.vec4()
-    for k in range(4):
-        lo_x = (boxes[node, LO_X, k] - origin[0]) * inv_direction[0]
-        hi_x = (boxes[node, HI_X, k] - origin[0]) * inv_direction[0]
-        lo_y = (boxes[node, LO_Y, k] - origin[1]) * inv_direction[1]
-        hi_y = (boxes[node, HI_Y, k] - origin[1]) * inv_direction[1]
-        lo_z = (boxes[node, LO_Z, k] - origin[2]) * inv_direction[2]
-        hi_z = (boxes[node, HI_Z, k] - origin[2]) * inv_direction[2]
-        # a negative direction component enters a slab at its high plane
-        near_x = wp.where(negative[0] != 0, hi_x, lo_x)
-        far_x = wp.where(negative[0] != 0, lo_x, hi_x)
-        near_y = wp.where(negative[1] != 0, hi_y, lo_y)
-        far_y = wp.where(negative[1] != 0, lo_y, hi_y)
-        near_z = wp.where(negative[2] != 0, hi_z, lo_z)
-        far_z = wp.where(negative[2] != 0, lo_z, hi_z)
-        # the slabs in the order x, y, z, as intersect_box runs them: ``near > t_near`` skips
-        # a NaN, and is exactly the host's max instruction (wp.max follows C's fmax, whose NaN
-        # rule costs extra compares)
-        t_near = wp.where(near_x > -NO_HIT, near_x, -NO_HIT)
-        t_near = wp.where(near_y > t_near, near_y, t_near)
-        t_near = wp.where(near_z > t_near, near_z, t_near)
-        t_far = wp.where(far_x < NO_HIT, far_x, NO_HIT)
-        t_far = wp.where(far_y < t_far, far_y, t_far)
-        t_far = wp.where(far_z < t_far, far_z, t_far)
-        t_far = t_far * far_scale
-        # intersect_box's rule (exit >= entry, entry <= t_best * far_scale, exit >= t_min) and
-        # the empty slot (reference -1), as selects rather than branches
-        d = wp.where(t_far >= t_near, t_near, NO_HIT)
-        d = wp.where(t_near <= t_best_far, d, NO_HIT)
-        d = wp.where(t_far >= t_min, d, NO_HIT)
-        dist[k] = wp.where(refs[node, CHILD, k] >= 0, d, NO_HIT)
-    return dist
+    """The entry distances of the four children of ``node`` (NO_HIT where the ray misses or the
+    slot is empty): lane ``k`` is ``intersect_box`` on child ``k``, the same arithmetic in the
+    same order. The planes are chosen by the ray's signs; the running entry maximum
+    ``near > t_near ? near : t_near`` from ``-inf`` skips a NaN as ``intersect_box`` does and is
+    exactly the host's max instruction (``wp.max`` follows C's ``fmax``, whose NaN rule costs
+    extra compares); the interval rule and the empty slot (reference -1) are selects."""
+    return enter_children_native(
+        boxes, refs, node, origin, inv_direction, negative, far_scale, t_min, t_best, NO_HIT
+    )
 
 
 @wp.func
@@ -115,8 +183,8 @@ def make_closest_hit(WATERTIGHT: bool):
 
     @wp.func
     def walk(
-        boxes: wp.array3d(dtype=float),
-        refs: wp.array3d(dtype=wp.int32),
+        boxes: wp.array(dtype=float),
+        refs: wp.array(dtype=wp.int32),
         tris: wp.array(dtype=Tri),
         root_lo: wp.vec3,
         root_hi: wp.vec3,
@@ -178,7 +246,7 @@ def make_closest_hit(WATERTIGHT: bool):
             for i in range(4):
                 d = visit_d[i]
                 s = visit_s[i]
-                n_tri = refs[node, COUNT, s]
+                n_tri = refs[32 * node + 28 + s]
                 if d < NO_HIT and n_tri > 0 and d <= t_best and not done:
                     n_tested += n_tri
                     slot = int(-1)
@@ -188,7 +256,7 @@ def make_closest_hit(WATERTIGHT: bool):
                     if wp.static(WATERTIGHT):
                         t, u, v, slot = leaf_watertight(
                             tris,
-                            refs[node, CHILD, s],
+                            refs[32 * node + 24 + s],
                             n_tri,
                             origin,
                             direction,
@@ -199,7 +267,7 @@ def make_closest_hit(WATERTIGHT: bool):
                     else:
                         t, u, v, slot = leaf_moller(
                             tris,
-                            refs[node, CHILD, s],
+                            refs[32 * node + 24 + s],
                             n_tri,
                             origin,
                             direction,
@@ -223,9 +291,9 @@ def make_closest_hit(WATERTIGHT: bool):
                 for j in range(4):
                     i = 3 - j
                     s = visit_s[i]
-                    if visit_d[i] < NO_HIT and refs[node, COUNT, s] == 0:
+                    if visit_d[i] < NO_HIT and refs[32 * node + 28 + s] == 0:
                         if depth < STACK_SIZE:
-                            stack_node[depth] = refs[node, CHILD, s]
+                            stack_node[depth] = refs[32 * node + 24 + s]
                             stack_t[depth] = visit_d[i]
                             depth += 1
                         else:
@@ -241,8 +309,8 @@ def make_closest_hit(WATERTIGHT: bool):
 
     @wp.kernel
     def closest_hit4(
-        boxes: wp.array3d(dtype=float),
-        refs: wp.array3d(dtype=wp.int32),
+        boxes: wp.array(dtype=float),
+        refs: wp.array(dtype=wp.int32),
         tris: wp.array(dtype=Tri),
         tri_index: wp.array(dtype=wp.uint32),
         root_lo: wp.vec3,

@@ -75,14 +75,14 @@ def check_kernel(wide: WideBVH, kernel: str | None) -> str:
 
 
 def node_words(wide: WideBVH, device: str):
-    """The 4-wide nodes as the vector kernel reads them: each node's 128 bytes as (8, 4) words,
+    """The 4-wide nodes as the vector kernel reads them: each node's 128 bytes as 32 words,
     seen twice, as float32 (the child boxes' planes, rows 0-5) and as int32 (references and
     counts, rows 6-7); the two views share the device memory of :func:`wide_arrays`."""
     arrays = wide_arrays(wide, device)
     if "boxes" not in arrays:
         wp = _warp()
         nodes = arrays["nodes"]
-        shape = (len(wide.nodes), 8, 4)
+        shape = len(wide.nodes) * 32
         arrays["boxes"] = wp.array(ptr=nodes.ptr, shape=shape, dtype=float, device=device)
         arrays["refs"] = wp.array(ptr=nodes.ptr, shape=shape, dtype=wp.int32, device=device)
     return arrays["boxes"], arrays["refs"]
