@@ -55,33 +55,33 @@ _ENTER_CHILDREN = """
 const float* w = boxes.data + 32 * (long long)node;
 const int* ref = refs.data + 32 * (long long)node + 24;
 const float t_best_far = t_best * far_scale;
+// a negative direction component enters a slab at its high plane (rows 12-23 hold the high
+// planes), so the near and far rows are picked once by the ray's signs: the same values as
+// computing both planes' distances and choosing
+const int near_x_row = negative[0] ? 12 : 0;
+const int near_y_row = negative[1] ? 16 : 4;
+const int near_z_row = negative[2] ? 20 : 8;
 #if defined(__clang__) && !defined(__CUDA_ARCH__)
 typedef float lanes __attribute__((vector_size(16)));
 typedef int int_lanes __attribute__((vector_size(16)));
-lanes lo_x, lo_y, lo_z, hi_x, hi_y, hi_z;
+lanes plane_near_x, plane_near_y, plane_near_z, plane_far_x, plane_far_y, plane_far_z;
 int_lanes child;
-__builtin_memcpy(&lo_x, w + 0, 16);
-__builtin_memcpy(&lo_y, w + 4, 16);
-__builtin_memcpy(&lo_z, w + 8, 16);
-__builtin_memcpy(&hi_x, w + 12, 16);
-__builtin_memcpy(&hi_y, w + 16, 16);
-__builtin_memcpy(&hi_z, w + 20, 16);
+__builtin_memcpy(&plane_near_x, w + near_x_row, 16);
+__builtin_memcpy(&plane_near_y, w + near_y_row, 16);
+__builtin_memcpy(&plane_near_z, w + near_z_row, 16);
+__builtin_memcpy(&plane_far_x, w + (12 - near_x_row), 16);
+__builtin_memcpy(&plane_far_y, w + (20 - near_y_row), 16);
+__builtin_memcpy(&plane_far_z, w + (28 - near_z_row), 16);
 __builtin_memcpy(&child, ref, 16);
 const lanes o_x = {origin[0], origin[0], origin[0], origin[0]};
 const lanes o_y = {origin[1], origin[1], origin[1], origin[1]};
 const lanes o_z = {origin[2], origin[2], origin[2], origin[2]};
-const lanes t_lo_x = (lo_x - o_x) * inv_direction[0];
-const lanes t_lo_y = (lo_y - o_y) * inv_direction[1];
-const lanes t_lo_z = (lo_z - o_z) * inv_direction[2];
-const lanes t_hi_x = (hi_x - o_x) * inv_direction[0];
-const lanes t_hi_y = (hi_y - o_y) * inv_direction[1];
-const lanes t_hi_z = (hi_z - o_z) * inv_direction[2];
-const lanes near_x = negative[0] ? t_hi_x : t_lo_x;
-const lanes far_x = negative[0] ? t_lo_x : t_hi_x;
-const lanes near_y = negative[1] ? t_hi_y : t_lo_y;
-const lanes far_y = negative[1] ? t_lo_y : t_hi_y;
-const lanes near_z = negative[2] ? t_hi_z : t_lo_z;
-const lanes far_z = negative[2] ? t_lo_z : t_hi_z;
+const lanes near_x = (plane_near_x - o_x) * inv_direction[0];
+const lanes near_y = (plane_near_y - o_y) * inv_direction[1];
+const lanes near_z = (plane_near_z - o_z) * inv_direction[2];
+const lanes far_x = (plane_far_x - o_x) * inv_direction[0];
+const lanes far_y = (plane_far_y - o_y) * inv_direction[1];
+const lanes far_z = (plane_far_z - o_z) * inv_direction[2];
 const lanes none = {no_hit, no_hit, no_hit, no_hit};
 lanes t_near = near_x > -none ? near_x : -none;
 t_near = near_y > t_near ? near_y : t_near;
@@ -98,18 +98,12 @@ return wp::vec_t<4, wp::float32>(d[0], d[1], d[2], d[3]);
 #else
 float dist[4];
 for (int k = 0; k < 4; ++k) {
-    const float t_lo_x = (w[0 + k] - origin[0]) * inv_direction[0];
-    const float t_lo_y = (w[4 + k] - origin[1]) * inv_direction[1];
-    const float t_lo_z = (w[8 + k] - origin[2]) * inv_direction[2];
-    const float t_hi_x = (w[12 + k] - origin[0]) * inv_direction[0];
-    const float t_hi_y = (w[16 + k] - origin[1]) * inv_direction[1];
-    const float t_hi_z = (w[20 + k] - origin[2]) * inv_direction[2];
-    const float near_x = negative[0] ? t_hi_x : t_lo_x;
-    const float far_x = negative[0] ? t_lo_x : t_hi_x;
-    const float near_y = negative[1] ? t_hi_y : t_lo_y;
-    const float far_y = negative[1] ? t_lo_y : t_hi_y;
-    const float near_z = negative[2] ? t_hi_z : t_lo_z;
-    const float far_z = negative[2] ? t_lo_z : t_hi_z;
+    const float near_x = (w[near_x_row + k] - origin[0]) * inv_direction[0];
+    const float near_y = (w[near_y_row + k] - origin[1]) * inv_direction[1];
+    const float near_z = (w[near_z_row + k] - origin[2]) * inv_direction[2];
+    const float far_x = (w[12 - near_x_row + k] - origin[0]) * inv_direction[0];
+    const float far_y = (w[20 - near_y_row + k] - origin[1]) * inv_direction[1];
+    const float far_z = (w[28 - near_z_row + k] - origin[2]) * inv_direction[2];
     float t_near = near_x > -no_hit ? near_x : -no_hit;
     t_near = near_y > t_near ? near_y : t_near;
     t_near = near_z > t_near ? near_z : t_near;
@@ -284,7 +278,10 @@ def make_closest_hit(WATERTIGHT: bool):
                         hit_slot = slot
                         if any_hit != 0:
                             done = True
-            # interior children: push in reverse visit order, so the first pops first
+            # interior children: push in reverse visit order, so the first pops first; the
+            # first (nearest) one is not pushed but taken next, as the pop would take it
+            next_node = int(-1)
+            next_t = float(0.0)
             if done:
                 depth = 0
             else:
@@ -292,15 +289,20 @@ def make_closest_hit(WATERTIGHT: bool):
                     i = 3 - j
                     s = visit_s[i]
                     if visit_d[i] < NO_HIT and refs[32 * node + 28 + s] == 0:
-                        if depth < STACK_SIZE:
-                            stack_node[depth] = refs[32 * node + 24 + s]
-                            stack_t[depth] = visit_d[i]
-                            depth += 1
-                        else:
-                            wp.atomic_add(overflow, 0, 1)
+                        if next_node >= 0:
+                            if depth < STACK_SIZE:
+                                stack_node[depth] = next_node
+                                stack_t[depth] = next_t
+                                depth += 1
+                            else:
+                                wp.atomic_add(overflow, 0, 1)
+                        next_node = refs[32 * node + 24 + s]
+                        next_t = visit_d[i]
             # pop the next entry the interval still reaches; empty stack: the ray is done
             node = int(-1)
-            while depth > 0:
+            if next_node >= 0 and next_t <= t_best:
+                node = next_node
+            while node < 0 and depth > 0:
                 depth -= 1
                 if stack_t[depth] <= t_best:
                     node = stack_node[depth]
