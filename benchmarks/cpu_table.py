@@ -39,7 +39,7 @@ DEFAULT_MESHES = ("armadillo", "bigben", "unity")
 def engines(mesh, tree):
     """(label, prepare) pairs; prepare(rays) -> (run, fetch)."""
 
-    def ours(layout, intersection, counters=False):
+    def ours(layout, intersection, counters=False, kernel=None):
         def prepare(rays):
             if layout == "bvh2":
                 launch = Launch(
@@ -60,6 +60,7 @@ def engines(mesh, tree):
                     backend="warp-cpu",
                     intersection=intersection,
                     counters=counters,
+                    kernel=kernel,
                 )
             return (lambda: launch(1)), (lambda: launch.result())
 
@@ -85,7 +86,16 @@ def engines(mesh, tree):
     for layout in ("bvh2", "twobox"):
         for intersection in ("watertight-conservative", "mt"):
             rows.append((f"bvhlab {layout} {intersection}", ours(layout, intersection)))
-    for layout in ("bvh4", "bvh8", "cwbvh"):
+    # bvh4: the vector kernel (four child boxes as packed lanes; the default) and the generic one
+    for intersection in ("watertight-conservative", "mt"):
+        rows.append((f"bvhlab bvh4 {intersection}", ours("bvh4", intersection)))
+    rows.append(
+        (
+            "bvhlab bvh4 generic watertight-conservative",
+            ours("bvh4", "watertight-conservative", kernel="generic"),
+        )
+    )
+    for layout in ("bvh8", "cwbvh"):
         rows.append(
             (f"bvhlab {layout} watertight-conservative", ours(layout, "watertight-conservative"))
         )
