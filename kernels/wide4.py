@@ -2,35 +2,37 @@
 child boxes at once, as 4-lane vector arithmetic.
 
 The generic wide kernel (:mod:`bvhlab.kernels.wide`) reads a child's box, slab-tests it and
-inserts it into the visit order, one child after the other: each visit is four scalar box tests
-in a row. The :class:`~bvhlab.kernels.wide.Node4` record is already structure of arrays
-(``lo_x`` holds the four children's low x planes ...), so here each slab is one ``vec4``
-expression for all four children, ``(lo_x - origin_x) * inv_x``, which the host compiler turns
-into packed instructions (four lanes in one register).
+inserts it into the visit order, one child after the other: a visit is four scalar box tests in
+a row. The :class:`~bvhlab.kernels.wide.Node4` record is already structure of arrays (its first
+16 bytes are the four children's low x planes, then low y ...), so here each step of the slab
+test is one 4-lane operation for all four children: ``(plane - origin_x) * inv_x`` is one
+packed subtract and one packed multiply on the host.
 
 The steps, their order and their arithmetic are those of the generic kernel and of the numpy
 reference (``bvhlab.wide._traverse``), so the hits, the nodes visited and the triangles tested
-are the same bit for bit:
+are the same bit for bit (``tests/test_wide4.py``):
 
-* the slab planes are chosen by the ray's signs (``inv < 0``: the high plane is the near one),
-  once per slab for all four lanes; the entry distance is the running maximum
-  ``near > t_near ? near : t_near`` from ``-inf`` and the exit the running minimum, lane by lane:
-  a NaN distance (a ray in a face plane) is skipped, as in :func:`~bvhlab.kernels.traverse.
-  intersect_box`, and the select is exactly the host's packed max/min instruction (warp's
-  ``wp.max`` follows C's ``fmax``, whose NaN rule costs extra compares);
-* Ize's ``far_scale``, the interval's two ends and the empty slots (reference -1) are one mask
-  per lane; a lane that misses gets distance ``NO_HIT``;
-* the hit children are ordered by (distance, slot), the stable order of ``np.argsort``, by a
-  five-step sorting network (no branches);
+* :func:`enter_children` is ``intersect_box`` in four lanes: the near and far planes picked by
+  the ray's signs (``inv < 0``: the high plane is the near one), the entry the running maximum
+  ``near > t_near ? near : t_near`` from ``-inf`` and the exit the running minimum, slab x,
+  then y, then z: a NaN distance (a ray in a face plane) is skipped as there, and the select is
+  exactly the host's packed max/min (``wp.max`` follows C's ``fmax``, whose NaN rule costs
+  extra compares); Ize's ``far_scale``, the interval's two ends and the empty slots (reference
+  -1) are one mask per lane, a lane that misses gets ``NO_HIT``. It is a short native C++
+  function (clang's vector types on the host, the same steps lane by lane on CUDA): warp's own
+  array reads compute each word's address on its own (runtime strides, negative-index wrap),
+  which keeps the host compiler from seeing four neighbouring words;
+* the children are ordered by (distance, slot), the stable order of ``np.argsort`` (misses
+  last), by a five-step sorting network without branches;
 * leaf children's triangles are tested in that order while each is still nearer than the
-  closest hit; interior children are pushed in reverse order, so the nearest pops first.
+  closest hit; interior children are pushed in reverse order, except the nearest, which is
+  taken next if the interval still reaches it (what pushing it and popping it would do).
 
-What differs from the generic kernel is the cost of a step: the triangles are stored in wide
-leaf order in the record the test reads (:class:`~bvhlab.kernels.twobox.TriCorners` for the
-watertight test, :class:`~bvhlab.kernels.twobox.TriEdges` for Möller–Trumbore, 36 bytes, no
-centroid: the two-box layout's records and leaf tests), and the kernel is compiled once per
-triangle test (``wp.static``), so neither the test nor its variant is a branch in the loop.
-One source serves CPU and CUDA.
+The triangles are stored in wide leaf order in the record the test reads
+(:class:`~bvhlab.kernels.twobox.TriCorners` for the watertight test,
+:class:`~bvhlab.kernels.twobox.TriEdges` for Möller–Trumbore: 36 bytes, no centroid; the two-box
+layout's records and leaf tests), and the kernel is compiled once per triangle test
+(``wp.static``), so neither test is a branch in the loop.
 """
 
 import warp as wp
@@ -42,15 +44,16 @@ from bvhlab.kernels.wide import STACK_SIZE
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
 
-#: Rows of a node seen as (8, 4) words: the child boxes' planes, then references and counts.
-LO_X, LO_Y, LO_Z, HI_X, HI_Y, HI_Z, CHILD, COUNT = range(8)
+#: A node as 32 words (``bvhlab.wide.wide_node_dtype(4)``): the child boxes' planes (low x, y,
+#: z, high x, y, z; four words each), then the four references and the four leaf counts.
+NODE_WORDS = wp.constant(32)
+CHILD_WORD = wp.constant(24)
+COUNT_WORD = wp.constant(28)
 
 # The four lanes of intersect_box in C++ on the node's words. On the host (clang) the lanes are
-# the compiler's 4-wide vectors: each line below is one packed instruction for all four
-# children (``a > b ? a : b`` is exactly x86's max, NaN rule included). A CUDA thread runs the
-# same steps lane by lane. Written natively because warp's array reads compute each word's
-# address on its own (runtime strides, negative-index wrap), so the host compiler does not see
-# four neighbours and keeps the lanes scalar.
+# the compiler's 4-wide vectors: each line is one packed instruction for all four children
+# (``a > b ? a : b`` is exactly x86's max, NaN rule included). A CUDA thread runs the same
+# steps lane by lane.
 _ENTER_CHILDREN = """
 const float* w = boxes.data + 32 * (long long)node;
 const int* ref = refs.data + 32 * (long long)node + 24;
@@ -150,10 +153,8 @@ def enter_children(
 ):
     """The entry distances of the four children of ``node`` (NO_HIT where the ray misses or the
     slot is empty): lane ``k`` is ``intersect_box`` on child ``k``, the same arithmetic in the
-    same order. The planes are chosen by the ray's signs; the running entry maximum
-    ``near > t_near ? near : t_near`` from ``-inf`` skips a NaN as ``intersect_box`` does and is
-    exactly the host's max instruction (``wp.max`` follows C's ``fmax``, whose NaN rule costs
-    extra compares); the interval rule and the empty slot (reference -1) are selects."""
+    same order (see the module docstring). ``boxes`` and ``refs`` are the node array seen as
+    float32 and as int32 words; ``negative`` the signs of ``inv_direction``."""
     return enter_children_native(
         boxes, refs, node, origin, inv_direction, negative, far_scale, t_min, t_best, NO_HIT
     )
@@ -174,6 +175,35 @@ def order_pair(d_a: float, s_a: int, d_b: float, s_b: int):
 def make_closest_hit(WATERTIGHT: bool):
     """The kernel for one triangle test (a Python constant: the other test is not compiled in)."""
     Tri = TriCorners if WATERTIGHT else TriEdges
+
+    @wp.func
+    def test_leaf_child(
+        tris: wp.array(dtype=Tri),
+        first: int,
+        count: int,
+        origin: wp.vec3,
+        direction: wp.vec3,
+        t_min: float,
+        det_epsilon: float,
+        two_sided: int,
+        t_best: float,
+        found: int,
+    ):
+        """A leaf child's triangles with this kernel's test: (t, u, v, slot), slot -1 if none
+        improves on ``t_best``."""
+        t = float(0.0)
+        u = float(0.0)
+        v = float(0.0)
+        slot = int(-1)
+        if wp.static(WATERTIGHT):
+            t, u, v, slot = leaf_watertight(
+                tris, first, count, origin, direction, t_min, t_best, found
+            )
+        else:
+            t, u, v, slot = leaf_moller(
+                tris, first, count, origin, direction, t_min, det_epsilon, two_sided, t_best, found
+            )
+        return t, u, v, slot
 
     @wp.func
     def walk(
@@ -227,41 +257,74 @@ def make_closest_hit(WATERTIGHT: bool):
                 t_min,
                 t_best,
             )
-            # the visit order: (distance, slot), the misses (NO_HIT) last
-            d0, s0, d1, s1 = order_pair(dist[0], 0, dist[1], 1)
-            d2, s2, d3, s3 = order_pair(dist[2], 2, dist[3], 3)
-            d0, s0, d2, s2 = order_pair(d0, s0, d2, s2)
-            d1, s1, d3, s3 = order_pair(d1, s1, d3, s3)
-            d1, s1, d2, s2 = order_pair(d1, s1, d2, s2)
-            visit_d = wp.vec4(d0, d1, d2, d3)
-            visit_s = wp.vec4i(s0, s1, s2, s3)
-            # leaf children: their triangles, in visit order, each while it is still nearer
+            n_hit = (
+                int(dist[0] < NO_HIT)
+                + int(dist[1] < NO_HIT)
+                + int(dist[2] < NO_HIT)
+                + int(dist[3] < NO_HIT)
+            )
             done = bool(False)
-            for i in range(4):
-                d = visit_d[i]
-                s = visit_s[i]
-                n_tri = refs[32 * node + 28 + s]
-                if d < NO_HIT and n_tri > 0 and d <= t_best and not done:
+            # the interior child to take next (the nearest hit one), as popping it would
+            next_node = int(-1)
+            next_t = float(0.0)
+            if n_hit == 1:
+                # one child hit (half the visits on the series' meshes): nothing to order or push
+                s = wp.where(
+                    dist[0] < NO_HIT,
+                    0,
+                    wp.where(dist[1] < NO_HIT, 1, wp.where(dist[2] < NO_HIT, 2, 3)),
+                )
+                d = wp.where(
+                    dist[0] < NO_HIT,
+                    dist[0],
+                    wp.where(
+                        dist[1] < NO_HIT, dist[1], wp.where(dist[2] < NO_HIT, dist[2], dist[3])
+                    ),
+                )
+                n_tri = refs[NODE_WORDS * node + COUNT_WORD + s]
+                if n_tri == 0:
+                    next_node = refs[NODE_WORDS * node + CHILD_WORD + s]
+                    next_t = d
+                elif d <= t_best:
                     n_tested += n_tri
-                    slot = int(-1)
-                    t = float(0.0)
-                    u = float(0.0)
-                    v = float(0.0)
-                    if wp.static(WATERTIGHT):
-                        t, u, v, slot = leaf_watertight(
+                    t, u, v, slot = test_leaf_child(
+                        tris,
+                        refs[NODE_WORDS * node + CHILD_WORD + s],
+                        n_tri,
+                        origin,
+                        direction,
+                        t_min,
+                        det_epsilon,
+                        two_sided,
+                        t_best,
+                        int(hit_slot >= 0),
+                    )
+                    if slot >= 0:
+                        t_best = t
+                        hit_u = u
+                        hit_v = v
+                        hit_slot = slot
+                        if any_hit != 0:
+                            done = True
+            elif n_hit > 1:
+                # the visit order: (distance, slot), the misses (NO_HIT) last
+                d0, s0, d1, s1 = order_pair(dist[0], 0, dist[1], 1)
+                d2, s2, d3, s3 = order_pair(dist[2], 2, dist[3], 3)
+                d0, s0, d2, s2 = order_pair(d0, s0, d2, s2)
+                d1, s1, d3, s3 = order_pair(d1, s1, d3, s3)
+                d1, s1, d2, s2 = order_pair(d1, s1, d2, s2)
+                visit_d = wp.vec4(d0, d1, d2, d3)
+                visit_s = wp.vec4i(s0, s1, s2, s3)
+                # leaf children: their triangles, in visit order, each while it is still nearer
+                for i in range(4):
+                    d = visit_d[i]
+                    s = visit_s[i]
+                    n_tri = refs[NODE_WORDS * node + COUNT_WORD + s]
+                    if d < NO_HIT and n_tri > 0 and d <= t_best and not done:
+                        n_tested += n_tri
+                        t, u, v, slot = test_leaf_child(
                             tris,
-                            refs[32 * node + 24 + s],
-                            n_tri,
-                            origin,
-                            direction,
-                            t_min,
-                            t_best,
-                            int(hit_slot >= 0),
-                        )
-                    else:
-                        t, u, v, slot = leaf_moller(
-                            tris,
-                            refs[32 * node + 24 + s],
+                            refs[NODE_WORDS * node + CHILD_WORD + s],
                             n_tri,
                             origin,
                             direction,
@@ -271,33 +334,31 @@ def make_closest_hit(WATERTIGHT: bool):
                             t_best,
                             int(hit_slot >= 0),
                         )
-                    if slot >= 0:
-                        t_best = t
-                        hit_u = u
-                        hit_v = v
-                        hit_slot = slot
-                        if any_hit != 0:
-                            done = True
-            # interior children: push in reverse visit order, so the first pops first; the
-            # first (nearest) one is not pushed but taken next, as the pop would take it
-            next_node = int(-1)
-            next_t = float(0.0)
+                        if slot >= 0:
+                            t_best = t
+                            hit_u = u
+                            hit_v = v
+                            hit_slot = slot
+                            if any_hit != 0:
+                                done = True
+                # interior children: push in reverse visit order, so the first pops first;
+                # the first (nearest) one is not pushed but taken next
+                if not done:
+                    for j in range(4):
+                        i = 3 - j
+                        s = visit_s[i]
+                        if visit_d[i] < NO_HIT and refs[NODE_WORDS * node + COUNT_WORD + s] == 0:
+                            if next_node >= 0:
+                                if depth < STACK_SIZE:
+                                    stack_node[depth] = next_node
+                                    stack_t[depth] = next_t
+                                    depth += 1
+                                else:
+                                    wp.atomic_add(overflow, 0, 1)
+                            next_node = refs[NODE_WORDS * node + CHILD_WORD + s]
+                            next_t = visit_d[i]
             if done:
                 depth = 0
-            else:
-                for j in range(4):
-                    i = 3 - j
-                    s = visit_s[i]
-                    if visit_d[i] < NO_HIT and refs[32 * node + 28 + s] == 0:
-                        if next_node >= 0:
-                            if depth < STACK_SIZE:
-                                stack_node[depth] = next_node
-                                stack_t[depth] = next_t
-                                depth += 1
-                            else:
-                                wp.atomic_add(overflow, 0, 1)
-                        next_node = refs[32 * node + 24 + s]
-                        next_t = visit_d[i]
             # pop the next entry the interval still reaches; empty stack: the ray is done
             node = int(-1)
             if next_node >= 0 and next_t <= t_best:
