@@ -39,9 +39,13 @@ import warp as wp
 
 from bvhlab.kernels.traverse import MISS, NO_HIT, Hit, hit_record, intersect_box
 from bvhlab.kernels.twobox import TriCorners, TriEdges, leaf_moller, leaf_watertight
-from bvhlab.kernels.wide import STACK_SIZE
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
+
+#: Entries of the per-thread stack: half the generic kernel's, since the series' 4-wide trees
+#: need about 26 (``WideBVH.stack_bound``) and a ray clears its stack before it starts; the
+#: backend sends a deeper tree to the generic kernel.
+STACK_SIZE = 64
 
 
 #: A node as 32 words (``bvhlab.wide.wide_node_dtype(4)``): the child boxes' planes (low x, y,

@@ -114,6 +114,16 @@ def test_trace_uses_it_and_bad_kernels_are_refused():
         warp_wide.intersect(w, rays, kernel="simd")
 
 
+def test_a_tree_deeper_than_its_stack_goes_to_the_generic_kernel(monkeypatch):
+    from bvhlab.kernels import wide4
+
+    w = tree("spiky:2000")
+    monkeypatch.setattr(wide4, "STACK_SIZE", w.stack_bound - 1)
+    assert warp_wide.check_kernel(w, None) == "generic"
+    with pytest.raises(ValueError, match="stack bound"):
+        warp_wide.check_kernel(w, "vector")
+
+
 def test_threads_are_bit_identical_to_one_launch(monkeypatch):
     w = tree("armadillo.tri")
     rays = Rays.looking_at(w.mesh.bounds, 64, 64)

@@ -62,14 +62,19 @@ KERNELS = ("vector", "generic")
 
 
 def check_kernel(wide: WideBVH, kernel: str | None) -> str:
-    """The kernel to use for ``wide`` (``None``: ``"vector"`` for 4-wide trees, else
-    ``"generic"``); a clear ValueError for an unknown one or ``"vector"`` on an 8-wide tree."""
+    """The kernel to use for ``wide`` (``None``: ``"vector"`` for 4-wide trees whose stack
+    bound fits its stack, else ``"generic"``); a clear ValueError for an unknown one, or
+    ``"vector"`` on an 8-wide tree or a tree too deep for it."""
+    from bvhlab.kernels.wide4 import STACK_SIZE as VECTOR_STACK
+
+    fits = wide.width == 4 and wide.stack_bound <= VECTOR_STACK
     if kernel is None:
-        return "vector" if wide.width == 4 else "generic"
-    if kernel not in KERNELS or (kernel == "vector" and wide.width != 4):
+        return "vector" if fits else "generic"
+    if kernel not in KERNELS or (kernel == "vector" and not fits):
         raise ValueError(
-            f"kernel must be one of {KERNELS} (vector: 4-wide trees only), got {kernel!r} "
-            f"for a {wide.layout} tree"
+            f"kernel must be one of {KERNELS} (vector: 4-wide trees of stack bound <= "
+            f"{VECTOR_STACK}), got {kernel!r} for a {wide.layout} tree of stack bound "
+            f"{wide.stack_bound}"
         )
     return kernel
 
