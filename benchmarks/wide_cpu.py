@@ -2,6 +2,7 @@
 thread and embreex (one thread), on armadillo primary and incoherent rays, with counters.
 
     .venv/bin/python benchmarks/wide_cpu.py [MESH] [--size 512] [--incoherent 262144]
+        [--kernel vector|generic]
 
 Prints Mrays/s (best of --repeat), ratios to wp.Mesh (1 thread) and Embree (1 thread), oracle
 agreement on a sample, and per ray: wide nodes visited, triangles tested, node bytes fetched.
@@ -31,6 +32,12 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--sample", type=int, default=2000)
+    ap.add_argument(
+        "--kernel",
+        choices=("vector", "generic"),
+        default=None,
+        help="bvh4's kernel (default: vector, the four child boxes as packed lanes)",
+    )
     args = ap.parse_args()
     mesh = load(args.mesh)
     bvh = build_bvh(mesh, "binned")
@@ -74,8 +81,9 @@ def main():
                     counted = Launch(bvh, rays, backend="warp-cpu", counters=True)
                     node_bytes = 64  # a sibling pair
                 else:
-                    launch = WideLaunch(w, rays, backend="warp-cpu")
-                    counted = WideLaunch(w, rays, backend="warp-cpu", counters=True)
+                    kernel = args.kernel if w.width == 4 else None
+                    launch = WideLaunch(w, rays, backend="warp-cpu", kernel=kernel)
+                    counted = WideLaunch(w, rays, backend="warp-cpu", counters=True, kernel=kernel)
                     node_bytes = w.nodes.dtype.itemsize
                 sec = best_of(lambda: launch(threads), args.repeat, warm_up=True)[0]
                 hits = launch.result()

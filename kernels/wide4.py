@@ -23,7 +23,8 @@ are the same bit for bit (``tests/test_wide4.py``):
   array reads compute each word's address on its own (runtime strides, negative-index wrap),
   which keeps the host compiler from seeing four neighbouring words;
 * the children are ordered by (distance, slot), the stable order of ``np.argsort`` (misses
-  last), by a five-step sorting network without branches;
+  last), by a five-step sorting network without branches; a visit that hits one child (about
+  half of them on the series' meshes) needs no order;
 * leaf children's triangles are tested in that order while each is still nearer than the
   closest hit; interior children are pushed in reverse order, except the nearest, which is
   taken next if the interval still reaches it (what pushing it and popping it would do).

@@ -145,13 +145,19 @@ class WideLaunch(RayLaunch):
         self.octant_order = int(check_order(wide, child_order) == "octant")
         self.arrays = wide_arrays(wide, self.device)
         self.kernel = k.closest_hit_8 if wide.width == 8 else k.closest_hit_4
+        self.stack_size = k.STACK_SIZE
         if self.kernel_name == "vector":
             from bvhlab.kernels import wide4
 
+            self.stack_size = wide4.STACK_SIZE
             watertight = bool(self.options.variant.watertight)
             self.records = leaf_records(wide, self.device, watertight)
             self.boxes, self.refs = node_words(wide, self.device)
             self.kernel = wide4.closest_hit4_watertight if watertight else wide4.closest_hit4_moller
+
+    def result(self) -> Hits:
+        """Hits (with the counters, if asked for) of the last launch."""
+        return self.buffers.result(self.prim_bits, self.stack_size)
 
     def _launch(self, lo: int, hi: int) -> None:
         a, b, o = self.arrays, self.buffers, self.options
