@@ -23,8 +23,8 @@ are the same bit for bit (``tests/test_wide4.py``):
   array reads compute each word's address on its own (runtime strides, negative-index wrap),
   which keeps the host compiler from seeing four neighbouring words;
 * the children are ordered by (distance, slot), the stable order of ``np.argsort`` (misses
-  last), by a five-step sorting network without branches; a visit that hits one child (about
-  half of them on the series' meshes) needs no order;
+  last), by a five-step sorting network without branches; a visit that hits one child needs no
+  order;
 * leaf children's triangles are tested in that order while each is still nearer than the
   closest hit; interior children are pushed in reverse order, except the nearest, which is
   taken next if the interval still reaches it (what pushing it and popping it would do).
@@ -273,7 +273,7 @@ def make_closest_hit(WATERTIGHT: bool):
             next_node = int(-1)
             next_t = float(0.0)
             if n_hit == 1:
-                # one child hit (half the visits on the series' meshes): nothing to order or push
+                # one child hit (the commonest visit): nothing to order or push
                 s = wp.where(
                     dist[0] < NO_HIT,
                     0,
