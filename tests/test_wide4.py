@@ -58,8 +58,9 @@ def test_a_scanned_mesh_equals_the_generic_kernel():
         assert oracle.agreement(got, t_ref).all(), key
 
 
-@pytest.mark.parametrize("name", ["spiky:2000", "terrain:2000"])
-def test_equals_numpy(name):
+def test_equals_numpy():
+    # (test_wide compares the default kernel, this one, with numpy on four meshes too)
+    name = "spiky:2000"
     w = tree(name)
     for key, (rays, _) in oracle_answers(name).items():
         for any_hit in (False, True):
