@@ -104,6 +104,8 @@ def test_trace_uses_it_and_bad_kernels_are_refused():
     rays, t_ref = oracle_answers("spiky:2000")["camera"]
     w = wide.layout_of(bvh, "bvh4")
     assert warp_wide.check_kernel(w, None) == "vector"
+    assert warp_wide.check_kernel(w, None, "cuda:0") == "generic"  # asked for by name there
+    assert warp_wide.check_kernel(w, "vector", "cuda:0") == "vector"
     got = trace(bvh, rays, backend="warp-cpu", layout="bvh4")
     assert np.array_equal(got.record, warp_wide.intersect(w, rays, kernel="vector").record)
     assert oracle.agreement(got, t_ref).all()

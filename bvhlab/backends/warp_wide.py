@@ -61,15 +61,17 @@ def wide_arrays(wide: WideBVH, device: str) -> dict:
 KERNELS = ("vector", "generic")
 
 
-def check_kernel(wide: WideBVH, kernel: str | None) -> str:
-    """The kernel to use for ``wide`` (``None``: ``"vector"`` for 4-wide trees whose stack
-    bound fits its stack, else ``"generic"``); a clear ValueError for an unknown one, or
-    ``"vector"`` on an 8-wide tree or a tree too deep for it."""
+def check_kernel(wide: WideBVH, kernel: str | None, device: str = "cpu") -> str:
+    """The kernel to use for ``wide`` on ``device`` (``None``: ``"vector"`` for 4-wide trees
+    whose stack bound fits its stack on the CPU, else ``"generic"``: on CUDA the vector
+    kernel is there to be asked for by name, the generic one being the kernel measured on a
+    GPU); a clear ValueError for an unknown one, or ``"vector"`` on an 8-wide tree or a tree
+    too deep for it."""
     from bvhlab.kernels.wide4 import STACK_SIZE as VECTOR_STACK
 
     fits = wide.width == 4 and wide.stack_bound <= VECTOR_STACK
     if kernel is None:
-        return "vector" if fits else "generic"
+        return "vector" if fits and not str(device).startswith("cuda") else "generic"
     if kernel not in KERNELS or (kernel == "vector" and not fits):
         raise ValueError(
             f"kernel must be one of {KERNELS} (vector: 4-wide trees of stack bound <= "
@@ -140,8 +142,8 @@ class WideLaunch(RayLaunch):
         if not isinstance(wide, WideBVH):
             raise ValueError(f"wide must be a WideBVH, got {type(wide).__name__}")
         k = _kernels()
-        self.kernel_name = check_kernel(wide, kernel)
         self._prepare(rays, backend, options, kwargs, k)
+        self.kernel_name = check_kernel(wide, kernel, self.device)
         self.octant_order = int(check_order(wide, child_order) == "octant")
         self.arrays = wide_arrays(wide, self.device)
         self.kernel = k.closest_hit_8 if wide.width == 8 else k.closest_hit_4
