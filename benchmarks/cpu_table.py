@@ -202,6 +202,12 @@ def main():
                 )
             if base:
                 print(f"    tinybvh BVH (scalar): {1e3 / base:.0f} ns a ray")
+            same = rates.get("tinybvh BVH (scalar), bvhlab's tree")
+            if same:  # the same nodes as bvhlab's binary layouts visit: a visit's cost
+                print(
+                    f"    tinybvh BVH (scalar) on bvhlab's tree: "
+                    f"{1e3 / same / counted['bvh2'][0]:.1f} ns a visit (bvhlab's bvh2 visits)"
+                )
     if args.build_mesh:
         print("\nbuilds (one thread for tinybvh's Build and Embree; bvhlab numpy binned 8)")
         for name in [*args.meshes[:1], args.build_mesh]:
