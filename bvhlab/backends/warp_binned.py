@@ -242,7 +242,8 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
             launch(k.merge_child_bounds, S, [nd["item0"], nd["items"], it["multi"], final_split,
                                              child_next, part_bounds, nx["lo"], nx["hi"],
                                              nx["cen_lo"], nx["cen_hi"]])  # fmt: skip
-        # the readback above waited for the level's work, so the host clock times the level
+        # on the CPU every launch has finished here, so the host clock times the level; on
+        # CUDA the level's partition may still run and counts in the next level's time
         now = time.perf_counter()
         per_level.append({"nodes": S, "items": I, "seconds": now - level_start})
         level_start = now
