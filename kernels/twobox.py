@@ -452,53 +452,34 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
         slot = int(-1)
         n_visited = int(0)
         n_tested = int(0)
-        if wp.static(not SPECIALISE):
-            t, u, v, slot, n_visited, n_tested = wp.static(walks[0])(
-                nodes,
-                tris,
-                root_min,
-                root_max,
-                root_ref,
-                root_count,
-                origin,
-                direction,
-                inv_direction,
-                negative,
-                t_min,
-                t_best,
-                det_epsilon,
-                far_scale,
-                two_sided,
-                near_first,
-                any_hit,
-                overflow,
-            )
-        else:
-            octant = negative[0] + 2 * negative[1] + 4 * negative[2]
-            # one walk per octant, each compiled with its near planes fixed; the loop is unrolled
-            # at compile time, so each branch names its walk (wp.static) as warp needs
-            for k in range(wp.static(len(walks))):
-                if octant == k:
-                    t, u, v, slot, n_visited, n_tested = wp.static(walks[k])(
-                        nodes,
-                        tris,
-                        root_min,
-                        root_max,
-                        root_ref,
-                        root_count,
-                        origin,
-                        direction,
-                        inv_direction,
-                        negative,
-                        t_min,
-                        t_best,
-                        det_epsilon,
-                        far_scale,
-                        two_sided,
-                        near_first,
-                        any_hit,
-                        overflow,
-                    )
+        # one walk per octant, each compiled with its near planes fixed (or the one walk for
+        # any ray); the loop is unrolled at compile time, so each branch names its walk
+        # (wp.static) as warp needs
+        choice = int(0)
+        if wp.static(SPECIALISE):
+            choice = negative[0] + 2 * negative[1] + 4 * negative[2]
+        for k in range(wp.static(len(walks))):
+            if choice == k:
+                t, u, v, slot, n_visited, n_tested = wp.static(walks[k])(
+                    nodes,
+                    tris,
+                    root_min,
+                    root_max,
+                    root_ref,
+                    root_count,
+                    origin,
+                    direction,
+                    inv_direction,
+                    negative,
+                    t_min,
+                    t_best,
+                    det_epsilon,
+                    far_scale,
+                    two_sided,
+                    near_first,
+                    any_hit,
+                    overflow,
+                )
         prim = MISS
         if slot >= 0:
             prim = tri_index[slot]
