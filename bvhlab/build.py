@@ -234,7 +234,11 @@ def _prim_rows(mesh: Mesh, centers: str = "box"):
     if centers not in CENTERS:
         raise ValueError(f"centers must be one of {', '.join(CENTERS)}, got {centers!r}")
     corners = mesh.corners
-    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    # + 0 turns -0.0 into +0.0: which of two equal zeros a min or max keeps depends on the order
+    # it meets them, so every builder's boxes (numpy or warp, any reduction order) hold the
+    # same bytes where a corner coordinate is a signed zero
+    zero = np.float32(0)
+    lo, hi = corners.min(axis=1) + zero, corners.max(axis=1) + zero
     if centers == "triangle":
         return lo, hi, mesh.tri["centroid"]
     return lo, hi, np.float32(0.5) * lo + np.float32(0.5) * hi

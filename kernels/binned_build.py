@@ -282,6 +282,72 @@ def evaluate(
 
 
 @wp.func
+def pair_decision(
+    lo_a: wp.vec3,
+    hi_a: wp.vec3,
+    lo_b: wp.vec3,
+    hi_b: wp.vec3,
+    c_lo: wp.vec3,
+    c_hi: wp.vec3,
+    us0: wp.vec2,
+    us1: wp.vec2,
+    us2: wp.vec2,
+    node_scale: float,
+):
+    # evaluate() for a node of two triangles (two bins a axis, one plane): the plane of an axis
+    # splits the pair when they fall in different bins (always on an axis that is not flat),
+    # costing the two boxes' areas; every such axis gives the same pair of sides, so the same
+    # cost, and the first wins. Same values as binning the pair, without the bin rows.
+    ca = centre(lo_a, hi_a)
+    cb = centre(lo_b, hi_b)
+    best = Decision()
+    best.axis = 0
+    best.plane = 0
+    best.cost = INF
+    a_left = int(1)  # bins of axis 0 (where nothing splits: plane 0 of axis 0, as argmin)
+    b_left = int(1)
+    for kk in range(3):
+        k = 2 - kk  # the lowest splitting axis is kept: descending, each one overwrites
+        us = us0
+        if k == 1:
+            us = us1
+        elif k == 2:
+            us = us2
+        if c_hi[k] - c_lo[k] > 0.0:
+            ba = bin_of(ca[k], c_lo[k], us, 2)
+            bb = bin_of(cb[k], c_lo[k], us, 2)
+            if ba != bb:
+                best.axis = k
+                a_left = int(ba == 0)
+                b_left = int(bb == 0)
+    if a_left != b_left:
+        l_lo = lo_a
+        l_hi = hi_a
+        r_lo = lo_b
+        r_hi = hi_b
+        if b_left == 1:
+            l_lo = lo_b
+            l_hi = hi_b
+            r_lo = lo_a
+            r_hi = hi_a
+        left_a = scaled_area(l_lo, l_hi, node_scale)
+        right_a = scaled_area(r_lo, r_hi, node_scale)
+        best.cost = wp.float32(wp.float64(left_a) + wp.float64(right_a))  # 1 A_L + 1 A_R
+        best.n_left = 1
+        best.left_lo = l_lo
+        best.left_hi = l_hi
+        best.right_lo = r_lo
+        best.right_hi = r_hi
+    else:  # every axis flat: both in bin 0, the leaf test then sees an infinite cost
+        best.n_left = 2
+        best.left_lo = vmin(lo_a, lo_b)
+        best.left_hi = vmax(hi_a, hi_b)
+        best.right_lo = wp.vec3(INF)
+        best.right_hi = wp.vec3(-INF)
+    return best
+
+
+@wp.func
 def flat_axes(c_lo: wp.vec3, c_hi: wp.vec3):
     f = wp.vec3i(0)
     for k in range(3):
@@ -378,14 +444,18 @@ def prim_boxes(
     a = corners[3 * i]
     b = corners[3 * i + 1]
     c = corners[3 * i + 2]
-    slot_lo[i] = vmin(vmin(a, b), c)
-    slot_hi[i] = vmax(vmax(a, b), c)
+    # + 0 turns -0.0 into +0.0, as bvhlab.build._prim_rows does (equal zeros in any order)
+    zero = wp.vec3(0.0)
+    slot_lo[i] = vmin(vmin(a, b), c) + zero
+    slot_hi[i] = vmax(vmax(a, b), c) + zero
     slot_prim[i] = i
 
 
 @wp.kernel
 def bin_items(
     offset: int,
+    n_items: int,
+    per_thread: int,
     bins: int,
     c_trav: float,
     c_int: float,
@@ -409,55 +479,74 @@ def bin_items(
     node_up: wp.array(dtype=wp.vec3),
     node_bin_scale: wp.array(dtype=wp.vec3),
 ):
-    i = wp.tid() + offset
-    s = item_node[i]
-    count = node_count[s]
-    nb = node_bins(count, bins)
-    c_lo = cen_lo[s]
-    c_hi = cen_hi[s]
-    us0 = bin_scale(c_lo[0], c_hi[0], nb)
-    us1 = bin_scale(c_lo[1], c_hi[1], nb)
-    us2 = bin_scale(c_lo[2], c_hi[2], nb)
-    if item_begin[i] == node_first[s]:  # one item per node keeps the scales for the partition
-        node_up[s] = wp.vec3(us0[0], us1[0], us2[0])
-        node_bin_scale[s] = wp.vec3(us0[1], us1[1], us2[1])
+    # a thread takes per_thread consecutive items (one on CUDA): its bin rows are allocated and
+    # cleared once, then only each node's own rows are reset (a node of nb bins reads 3 nb rows
+    # of the 3 MAX_BINS), which deep in the tree costs more than the binning itself
     cnt = BIN_COUNTS()  # zeros
     blo = BIN_BOXES(INF)  # every bin an empty box
     bhi = BIN_BOXES(-INF)
-    for slot in range(item_begin[i], item_end[i]):
-        lo = slot_lo[slot]
-        hi = slot_hi[slot]
-        c = centre(lo, hi)
-        b0 = bin_of(c[0], c_lo[0], us0, nb)
-        b1 = MAXB + bin_of(c[1], c_lo[1], us1, nb)
-        b2 = 2 * MAXB + bin_of(c[2], c_lo[2], us2, nb)
-        cnt[b0] += 1
-        cnt[b1] += 1
-        cnt[b2] += 1
-        lo4 = row(lo)
-        hi4 = row(hi)
-        blo[b0] = vmin(blo[b0], lo4)
-        bhi[b0] = vmax(bhi[b0], hi4)
-        blo[b1] = vmin(blo[b1], lo4)
-        bhi[b1] = vmax(bhi[b1], hi4)
-        blo[b2] = vmin(blo[b2], lo4)
-        bhi[b2] = vmax(bhi[b2], hi4)
-    multi = item_multi[i]
-    if multi < 0:
-        lo = node_lo[s]
-        hi = node_hi[s]
-        scale = node_scale_of(lo, hi)
-        d = evaluate(cnt, blo, bhi, nb, flat_axes(c_lo, c_hi), scale)
-        decision[s] = d
-        wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
-    else:
-        for k in range(3):
+    first_item = (wp.tid() + offset) * per_thread
+    for i in range(first_item, wp.min(first_item + per_thread, n_items)):
+        s = item_node[i]
+        count = node_count[s]
+        nb = node_bins(count, bins)
+        c_lo = cen_lo[s]
+        c_hi = cen_hi[s]
+        us0 = bin_scale(c_lo[0], c_hi[0], nb)
+        us1 = bin_scale(c_lo[1], c_hi[1], nb)
+        us2 = bin_scale(c_lo[2], c_hi[2], nb)
+        if item_begin[i] == node_first[s]:  # one item per node keeps the scales for the partition
+            node_up[s] = wp.vec3(us0[0], us1[0], us2[0])
+            node_bin_scale[s] = wp.vec3(us0[1], us1[1], us2[1])
+        if count == 2:  # two fifths of a tree's nodes: no bin rows to clear and sweep
+            f = item_begin[i]
+            lo = node_lo[s]
+            hi = node_hi[s]
+            scale = node_scale_of(lo, hi)
+            d = pair_decision(slot_lo[f], slot_hi[f], slot_lo[f + 1], slot_hi[f + 1], c_lo, c_hi,
+                              us0, us1, us2, scale)  # fmt: skip
+            decision[s] = d
+            wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
+            continue
+        for k in range(3):  # only the node's bins are read: clear those
             for j in range(nb):
-                src = k * MAXB + j
-                dst = multi * 3 * MAXB + src
-                part_cnt[dst] = cnt[src]
-                part_lo[dst] = xyz(blo[src])
-                part_hi[dst] = xyz(bhi[src])
+                cnt[k * MAXB + j] = 0
+                blo[k * MAXB + j] = wp.vec4(INF)
+                bhi[k * MAXB + j] = wp.vec4(-INF)
+        for slot in range(item_begin[i], item_end[i]):
+            lo = slot_lo[slot]
+            hi = slot_hi[slot]
+            c = centre(lo, hi)
+            b0 = bin_of(c[0], c_lo[0], us0, nb)
+            b1 = MAXB + bin_of(c[1], c_lo[1], us1, nb)
+            b2 = 2 * MAXB + bin_of(c[2], c_lo[2], us2, nb)
+            cnt[b0] += 1
+            cnt[b1] += 1
+            cnt[b2] += 1
+            lo4 = row(lo)
+            hi4 = row(hi)
+            blo[b0] = vmin(blo[b0], lo4)
+            bhi[b0] = vmax(bhi[b0], hi4)
+            blo[b1] = vmin(blo[b1], lo4)
+            bhi[b1] = vmax(bhi[b1], hi4)
+            blo[b2] = vmin(blo[b2], lo4)
+            bhi[b2] = vmax(bhi[b2], hi4)
+        multi = item_multi[i]
+        if multi < 0:
+            lo = node_lo[s]
+            hi = node_hi[s]
+            scale = node_scale_of(lo, hi)
+            d = evaluate(cnt, blo, bhi, nb, flat_axes(c_lo, c_hi), scale)
+            decision[s] = d
+            wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
+        else:
+            for k in range(3):
+                for j in range(nb):
+                    src = k * MAXB + j
+                    dst = multi * 3 * MAXB + src
+                    part_cnt[dst] = cnt[src]
+                    part_lo[dst] = xyz(blo[src])
+                    part_hi[dst] = xyz(bhi[src])
 
 
 @wp.kernel

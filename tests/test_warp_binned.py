@@ -107,6 +107,37 @@ def test_flat_meshes_give_the_numpy_tree():
     assert_same_tree(tree, binned.build(mesh))
 
 
+def _pairs_mesh():
+    # 96 pairs of triangles, each pair far from the others, so that deep nodes hold exactly two
+    # triangles: pairs offset along one axis (the others flat), exact duplicates (every axis
+    # flat), and pairs whose boxes meet at signed zeros (-0.0 against +0.0)
+    rng = np.random.default_rng(11)
+    base = rng.uniform(0.0, 1.0, (96, 3, 3)).astype(np.float32)
+    shift = np.zeros((96, 3, 3), np.float32)
+    kind = np.arange(96) % 4
+    for axis in range(3):
+        shift[kind == axis, :, axis] = 0.5
+    second = base + shift  # kind 3: an exact duplicate
+    zeros = (np.arange(96) % 8) == 7
+    base[zeros, 0, 0] = -0.0
+    second[zeros, 0, 0] = 0.0
+    centres = 100.0 * np.stack(np.meshgrid(*[np.arange(5)] * 3), -1).reshape(-1, 3)[:96]
+    corners = np.concatenate([base, second]) + np.concatenate([centres, centres])[:, None, :]
+    corners[np.concatenate([zeros, zeros]), 0, 0] = np.concatenate([base, second])[
+        np.concatenate([zeros, zeros]), 0, 0
+    ]
+    return Mesh.from_triangles(corners.astype(np.float32))
+
+
+def test_nodes_of_two_triangles_split_as_the_bins_do():
+    # two-triangle nodes take a shortcut past the bin rows: the same split, costs and boxes
+    mesh = _pairs_mesh()
+    for bins in (2, 8):
+        tree = warp_binned.build(mesh, bins=bins)
+        check(tree)
+        assert_same_tree(tree, binned.build(mesh, bins=bins))
+
+
 def test_the_registry_names_it():
     assert options("binned-warp") == ("bins", "rule", "backend", "threads")
     mesh = mesh_named("icosphere:2000")

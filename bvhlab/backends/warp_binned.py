@@ -30,6 +30,15 @@ MAX_BINS = 32
 CPU_CHUNK = 1 << 15
 #: Slots per item on CUDA: one thread per item, so many small items keep the GPU busy.
 CUDA_CHUNK = 256
+#: The most items one CPU thread of the bin pass takes in a row: its bin rows are set up once
+#: for all of them (deep levels have hundreds of thousands of nodes of a few triangles).
+CPU_ITEMS_PER_THREAD = 32
+
+
+def _items_per_thread(items: int, threads: int) -> int:
+    """Items per kernel thread of the CPU bin pass: at most :data:`CPU_ITEMS_PER_THREAD`, and
+    few enough that the launch still splits into several pieces for each pool thread."""
+    return max(1, min(CPU_ITEMS_PER_THREAD, items // (8 * threads)))
 
 
 def _kernels():
@@ -207,7 +216,8 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
         cur, nxt = slots[depth % 2], slots[(depth + 1) % 2]
         splits_left = MAX_TREE_DEPTH - 1 - depth
         if splits_left > 0:
-            launch(k.bin_items, I, [bins, c_trav, c_int, it["node"], it["begin"], it["end"],
+            per_thread = _items_per_thread(I, launch.threads) if device == "cpu" else 1
+            launch(k.bin_items, -(-I // per_thread), [I, per_thread, bins, c_trav, c_int, it["node"], it["begin"], it["end"],
                                     it["multi"], nd["count"], nd["lo"], nd["hi"], nd["cen_lo"],
                                     nd["cen_hi"], cur["lo"], cur["hi"], part_cnt, part_lo,
                                     part_hi, decision, wins, nd["first"], nd["up"],
