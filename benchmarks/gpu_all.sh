@@ -5,7 +5,8 @@
 # suite on warp-cuda, and the wide layouts against wp.Mesh.
 # Usage (from the checkout, warp importable, bvhlab not installed):
 #   BVHLAB_DATA=folder-with-armadillo.tri benchmarks/gpu_all.sh OUTDIR
-# Each step has its own time limit (STEP_S), so one slow step cannot eat the others.
+# Each step has its own time limit (STEP_S; PYTEST_S for the tests, WIDE_S for gpu_wide), so one
+# slow step cannot eat the others.
 set -uo pipefail
 src=$(pwd)
 out=$(mkdir -p "${1:?output folder}" && cd "$1" && pwd)
@@ -18,7 +19,7 @@ export PYTHONPATH="$pkg${PYTHONPATH:+:$PYTHONPATH}"
 work=$(mktemp -d) && cp -r "$src/tests" "$work/tests" && cp "$src/pyproject.toml" "$work/" && cd "$work"
 step() { local name=$1; shift; echo "== $name"; timeout "${STEP_S:-150}" "$@" 2>&1 | tee "$out/$name.txt"; }
 { nvidia-smi --query-gpu=name,driver_version --format=csv,noheader; python3 -c "import warp; print('warp', warp.__version__)"; } | tee "$out/card.txt"
-step pytest_cuda python3 -m pytest -q -p no:cacheprovider -rs -k "cuda" tests/test_kernels.py \
+STEP_S=${PYTEST_S:-${STEP_S:-150}} step pytest_cuda python3 -m pytest -q -p no:cacheprovider -rs -k "cuda" tests/test_kernels.py \
     tests/test_gpu_build.py tests/test_wide.py tests/test_whitted.py tests/test_tlas.py \
     tests/test_warp_binned.py tests/test_twobox.py
 step warp_binned python3 "$src/benchmarks/warp_binned.py" "$armadillo" sphere:1300000 \
