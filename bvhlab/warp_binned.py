@@ -43,6 +43,19 @@ BACKENDS = ("warp-cpu", "warp-cuda")
 MAX_WARP_BINS = MAX_BINS
 
 
+def _corner_rows(mesh: Mesh) -> np.ndarray:
+    """The triangles' corners as an (n, r, 3) float32 view of ``mesh.tri`` when its records
+    start with the three corners (no (n, 3, 3) copy of a big mesh), else ``mesh.corners``."""
+    tri = mesh.tri
+    fields = tri.dtype.fields or {}
+    starts = [fields[f"vertex{k}"][1] if f"vertex{k}" in fields else None for k in range(3)]
+    all_float = all(fields[name][0].base == np.float32 for name in fields)
+    if starts == [0, 12, 24] and all_float and tri.dtype.itemsize % 12 == 0 and len(tri):
+        if tri.flags.c_contiguous:
+            return tri.view(np.float32).reshape(len(tri), -1, 3)
+    return mesh.corners
+
+
 def check_bins(bins) -> int:
     """``bins`` as an int, or a ValueError: an integer in ``2 .. MAX_WARP_BINS``."""
     if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)):
@@ -98,7 +111,7 @@ def build(
     mesh = load(mesh)
     start = time.perf_counter()
     nodes, index, phases = build_corners(
-        mesh.corners, bins=bins, c_trav=c_trav, c_int=c_int, backend=backend, threads=threads
+        _corner_rows(mesh), bins=bins, c_trav=c_trav, c_int=c_int, backend=backend, threads=threads
     )
     seconds = time.perf_counter() - start
     bvh = BVH.built(

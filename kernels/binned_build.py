@@ -434,16 +434,18 @@ def merge_root_bounds(
 @wp.kernel
 def prim_boxes(
     offset: int,
+    rows: int,
     corners: wp.array(dtype=wp.vec3),
     slot_lo: wp.array(dtype=wp.vec3),
     slot_hi: wp.array(dtype=wp.vec3),
     slot_prim: wp.array(dtype=int),
 ):
-    # bvhlab.build._prim_rows: each triangle's box from its three corners
+    # bvhlab.build._prim_rows: each triangle's box from its three corners (the first three of
+    # its ``rows`` rows: a triangle record may hold more after them)
     i = wp.tid() + offset
-    a = corners[3 * i]
-    b = corners[3 * i + 1]
-    c = corners[3 * i + 2]
+    a = corners[rows * i]
+    b = corners[rows * i + 1]
+    c = corners[rows * i + 2]
     # + 0 turns -0.0 into +0.0, as bvhlab.build._prim_rows does (equal zeros in any order)
     zero = wp.vec3(0.0)
     slot_lo[i] = vmin(vmin(a, b), c) + zero

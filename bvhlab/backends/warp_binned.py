@@ -96,8 +96,9 @@ def build_corners(
 
     Parameters
     ----------
-    corners : (n, 3, 3) float32
-        Each triangle's three corners.
+    corners : (n, 3, 3) float32, or (n, r, 3) with r > 3
+        Each triangle's three corners, in the first three of its ``r`` rows (a C-contiguous
+        view of triangle records that start with their corners is read in place).
     bins : int
         Bins per axis, ``2 .. kernels.MAX_BINS``.
     c_trav, c_int : float
@@ -128,8 +129,9 @@ def build_corners(
     n = len(corners)
     if n == 1:
         nodes = np.zeros(1, NODE_DTYPE)
-        nodes["aabb_min"][0] = corners[0].min(axis=0)
-        nodes["aabb_max"][0] = corners[0].max(axis=0)
+        zero = np.float32(0)  # -0.0 to +0.0, as every builder's primitive boxes
+        nodes["aabb_min"][0] = corners[0, :3].min(axis=0) + zero
+        nodes["aabb_max"][0] = corners[0, :3].max(axis=0) + zero
         nodes["tri_count"][0] = 1
         return nodes, np.zeros(1, np.uint32), {}
     start = time.perf_counter()
@@ -146,6 +148,7 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
     def empty(size, dtype=i32):
         return wp.empty(max(int(size), 1), dtype=dtype, device=device)
 
+    rows = corners.shape[1]
     flat_corners = np.ascontiguousarray(corners, np.float32).reshape(-1, 3)
     corner_arr = wp.array(flat_corners, dtype=vec3, device=device, copy=device != "cpu")
     slots = [{"lo": empty(n, vec3), "hi": empty(n, vec3), "prim": empty(n)} for _ in range(2)]
@@ -180,7 +183,7 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
 
     # the root: one node of every triangle, cut into items
     cur = slots[0]
-    launch(k.prim_boxes, n, [corner_arr, cur["lo"], cur["hi"], cur["prim"]])
+    launch(k.prim_boxes, n, [rows, corner_arr, cur["lo"], cur["hi"], cur["prim"]])
     items = -(-n // chunk)
     begin = np.arange(items, dtype=np.int32) * chunk
     root_items = {
