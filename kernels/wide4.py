@@ -182,7 +182,7 @@ def make_closest_hit(WATERTIGHT: bool):
     Tri = TriCorners if WATERTIGHT else TriEdges
 
     @wp.func
-    def test_leaf_child(
+    def visit_leaf(
         tris: wp.array(dtype=Tri),
         first: int,
         count: int,
@@ -191,15 +191,20 @@ def make_closest_hit(WATERTIGHT: bool):
         t_min: float,
         det_epsilon: float,
         two_sided: int,
+        any_hit: int,
         t_best: float,
-        found: int,
+        hit_u: float,
+        hit_v: float,
+        hit_slot: int,
     ):
-        """A leaf child's triangles with this kernel's test: (t, u, v, slot), slot -1 if none
-        improves on ``t_best``."""
+        """A leaf child's ``count`` triangles from ``first`` with this kernel's test: the hit
+        state kept or improved, ``(t_best, u, v, slot, done)``; ``done`` when an any-hit query
+        found its hit."""
         t = float(0.0)
         u = float(0.0)
         v = float(0.0)
         slot = int(-1)
+        found = int(hit_slot >= 0)
         if wp.static(WATERTIGHT):
             t, u, v, slot = leaf_watertight(
                 tris, first, count, origin, direction, t_min, t_best, found
@@ -208,7 +213,9 @@ def make_closest_hit(WATERTIGHT: bool):
             t, u, v, slot = leaf_moller(
                 tris, first, count, origin, direction, t_min, det_epsilon, two_sided, t_best, found
             )
-        return t, u, v, slot
+        if slot >= 0:
+            return t, u, v, slot, any_hit != 0
+        return t_best, hit_u, hit_v, hit_slot, False
 
     @wp.func
     def walk(
@@ -292,25 +299,10 @@ def make_closest_hit(WATERTIGHT: bool):
                     next_t = d
                 elif d <= t_best:
                     n_tested += n_tri
-                    t, u, v, slot = test_leaf_child(
-                        tris,
-                        refs[NODE_WORDS * node + CHILD_WORD + s],
-                        n_tri,
-                        origin,
-                        direction,
-                        t_min,
-                        det_epsilon,
-                        two_sided,
-                        t_best,
-                        int(hit_slot >= 0),
-                    )
-                    if slot >= 0:
-                        t_best = t
-                        hit_u = u
-                        hit_v = v
-                        hit_slot = slot
-                        if any_hit != 0:
-                            done = True
+                    t_best, hit_u, hit_v, hit_slot, done = visit_leaf(
+                        tris, refs[NODE_WORDS * node + CHILD_WORD + s], n_tri, origin, direction,
+                        t_min, det_epsilon, two_sided, any_hit, t_best, hit_u, hit_v, hit_slot,
+                    )  # fmt: skip
             elif n_hit > 1:
                 # the visit order: (distance, slot), the misses (NO_HIT) last
                 d0, s0, d1, s1 = order_pair(dist[0], 0, dist[1], 1)
@@ -327,25 +319,11 @@ def make_closest_hit(WATERTIGHT: bool):
                     n_tri = refs[NODE_WORDS * node + COUNT_WORD + s]
                     if d < NO_HIT and n_tri > 0 and d <= t_best and not done:
                         n_tested += n_tri
-                        t, u, v, slot = test_leaf_child(
-                            tris,
-                            refs[NODE_WORDS * node + CHILD_WORD + s],
-                            n_tri,
-                            origin,
-                            direction,
-                            t_min,
-                            det_epsilon,
-                            two_sided,
-                            t_best,
-                            int(hit_slot >= 0),
-                        )
-                        if slot >= 0:
-                            t_best = t
-                            hit_u = u
-                            hit_v = v
-                            hit_slot = slot
-                            if any_hit != 0:
-                                done = True
+                        t_best, hit_u, hit_v, hit_slot, done = visit_leaf(
+                            tris, refs[NODE_WORDS * node + CHILD_WORD + s], n_tri, origin,
+                            direction, t_min, det_epsilon, two_sided, any_hit, t_best, hit_u,
+                            hit_v, hit_slot,
+                        )  # fmt: skip
                 # interior children: push in reverse visit order, so the first pops first;
                 # the first (nearest) one is not pushed but taken next
                 if not done:
