@@ -182,7 +182,9 @@ def bin_of(c: float, c_lo: float, us: wp.vec2, nb: int):
     d = c - c_lo
     d = d * us[0]
     d = d * us[1]
-    return wp.min(int(d), nb - 1)
+    # d >= 0 (c >= c_lo); the max(0) lets the compiler drop the negative-index wrap of every
+    # bin access
+    return wp.max(wp.min(int(d), nb - 1), 0)
 
 
 @wp.struct
@@ -515,7 +517,7 @@ def bin_items(
                 cnt[k * MAXB + j] = 0
                 blo[k * MAXB + j] = wp.vec4(INF)
                 bhi[k * MAXB + j] = wp.vec4(-INF)
-        for slot in range(item_begin[i], item_end[i]):
+        for slot in range(wp.max(item_begin[i], 0), item_end[i]):
             lo = slot_lo[slot]
             hi = slot_hi[slot]
             c = centre(lo, hi)
