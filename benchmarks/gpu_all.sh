@@ -6,7 +6,7 @@
 # Usage (from the checkout, warp importable, bvhlab not installed):
 #   BVHLAB_DATA=folder-with-armadillo.tri benchmarks/gpu_all.sh OUTDIR
 # Each step has its own time limit (STEP_S; PYTEST_S for the tests, WIDE_S for gpu_wide), so one
-# slow step cannot eat the others.
+# slow step cannot eat the others; SKIP="name ..." leaves steps out.
 set -uo pipefail
 src=$(pwd)
 out=$(mkdir -p "${1:?output folder}" && cd "$1" && pwd)
@@ -17,7 +17,11 @@ pkg=$(mktemp -d) && cp -r "$src/bvhlab" "$pkg/" && cp -r "$src/kernels" "$pkg/bv
 [ -d "$src/data" ] && cp -r "$src/data" "$pkg/bvhlab/data"
 export PYTHONPATH="$pkg${PYTHONPATH:+:$PYTHONPATH}"
 work=$(mktemp -d) && cp -r "$src/tests" "$work/tests" && cp "$src/pyproject.toml" "$work/" && cd "$work"
-step() { local name=$1; shift; echo "== $name"; timeout "${STEP_S:-150}" "$@" 2>&1 | tee "$out/$name.txt"; }
+step() {
+  local name=$1; shift
+  case " ${SKIP:-} " in *" $name "*) echo "== $name (skipped: SKIP)"; return ;; esac
+  echo "== $name"; timeout "${STEP_S:-150}" "$@" 2>&1 | tee "$out/$name.txt"
+}
 { nvidia-smi --query-gpu=name,driver_version --format=csv,noheader; python3 -c "import warp; print('warp', warp.__version__)"; } | tee "$out/card.txt"
 STEP_S=${PYTEST_S:-${STEP_S:-150}} step pytest_cuda python3 -m pytest -q -p no:cacheprovider -rs -k "cuda" tests/test_kernels.py \
     tests/test_gpu_build.py tests/test_wide.py tests/test_whitted.py tests/test_tlas.py \
