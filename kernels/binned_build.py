@@ -350,6 +350,105 @@ def pair_decision(
 
 
 @wp.func
+def few_decision(
+    lo0: wp.vec3, hi0: wp.vec3, lo1: wp.vec3, hi1: wp.vec3,
+    lo2: wp.vec3, hi2: wp.vec3, lo3: wp.vec3, hi3: wp.vec3,
+    count: int,
+    c_lo: wp.vec3,
+    c_hi: wp.vec3,
+    us0: wp.vec2,
+    us1: wp.vec2,
+    us2: wp.vec2,
+    node_scale: float,
+):  # fmt: skip
+    # evaluate() for a node of three or four triangles in four bins a axis: each plane's sides
+    # taken from the triangles' bins directly (the union of a side's triangles is the union of
+    # its bins, exactly: min and max of boxes free of -0.0 do not depend on the order); planes
+    # in (axis, plane) order, the first minimum kept, as the sweeps and argmin keep it
+    four = count == 4
+    c0 = centre(lo0, hi0)
+    c1 = centre(lo1, hi1)
+    c2 = centre(lo2, hi2)
+    c3 = centre(lo3, hi3)
+    best = Decision()
+    best.axis = 0
+    best.plane = 0
+    best.cost = INF
+    # nothing splits (every axis flat): all in bin 0 of axis 0, the leaf test sees inf
+    best.n_left = count
+    u_lo = vmin(vmin(lo0, lo1), lo2)
+    u_hi = vmax(vmax(hi0, hi1), hi2)
+    if four:
+        u_lo = vmin(u_lo, lo3)
+        u_hi = vmax(u_hi, hi3)
+    best.left_lo = u_lo
+    best.left_hi = u_hi
+    best.right_lo = wp.vec3(INF)
+    best.right_hi = wp.vec3(-INF)
+    for k in range(3):
+        if c_hi[k] - c_lo[k] > 0.0:
+            us = us0
+            if k == 1:
+                us = us1
+            elif k == 2:
+                us = us2
+            b0 = bin_of(c0[k], c_lo[k], us, 4)
+            b1 = bin_of(c1[k], c_lo[k], us, 4)
+            b2 = bin_of(c2[k], c_lo[k], us, 4)
+            b3 = bin_of(c3[k], c_lo[k], us, 4)
+            for p in range(3):
+                n = int(b0 <= p) + int(b1 <= p) + int(b2 <= p)
+                if four:
+                    n += int(b3 <= p)
+                if n > 0 and n < count:
+                    l_lo = wp.vec3(INF)
+                    l_hi = wp.vec3(-INF)
+                    r_lo = wp.vec3(INF)
+                    r_hi = wp.vec3(-INF)
+                    if b0 <= p:
+                        l_lo = lo0
+                        l_hi = hi0
+                    else:
+                        r_lo = lo0
+                        r_hi = hi0
+                    if b1 <= p:
+                        l_lo = vmin(l_lo, lo1)
+                        l_hi = vmax(l_hi, hi1)
+                    else:
+                        r_lo = vmin(r_lo, lo1)
+                        r_hi = vmax(r_hi, hi1)
+                    if b2 <= p:
+                        l_lo = vmin(l_lo, lo2)
+                        l_hi = vmax(l_hi, hi2)
+                    else:
+                        r_lo = vmin(r_lo, lo2)
+                        r_hi = vmax(r_hi, hi2)
+                    if four:
+                        if b3 <= p:
+                            l_lo = vmin(l_lo, lo3)
+                            l_hi = vmax(l_hi, hi3)
+                        else:
+                            r_lo = vmin(r_lo, lo3)
+                            r_hi = vmax(r_hi, hi3)
+                    left_a = scaled_area(l_lo, l_hi, node_scale)
+                    right_a = scaled_area(r_lo, r_hi, node_scale)
+                    c = wp.float32(
+                        wp.float64(n) * wp.float64(left_a)
+                        + wp.float64(count - n) * wp.float64(right_a)
+                    )
+                    if c < best.cost:
+                        best.cost = c
+                        best.axis = k
+                        best.plane = p
+                        best.n_left = n
+                        best.left_lo = l_lo
+                        best.left_hi = l_hi
+                        best.right_lo = r_lo
+                        best.right_hi = r_hi
+    return best
+
+
+@wp.func
 def flat_axes(c_lo: wp.vec3, c_hi: wp.vec3):
     f = wp.vec3i(0)
     for k in range(3):
@@ -509,6 +608,18 @@ def bin_items(
             scale = node_scale_of(lo, hi)
             d = pair_decision(slot_lo[f], slot_hi[f], slot_lo[f + 1], slot_hi[f + 1], c_lo, c_hi,
                               us0, us1, us2, scale)  # fmt: skip
+            decision[s] = d
+            wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
+            continue
+        if count <= 4 and nb == 4:  # three or four triangles: their bins without bin rows
+            f = item_begin[i]
+            lo = node_lo[s]
+            hi = node_hi[s]
+            scale = node_scale_of(lo, hi)
+            last = f + count - 1  # the fourth box is read only for four triangles
+            d = few_decision(slot_lo[f], slot_hi[f], slot_lo[f + 1], slot_hi[f + 1],
+                             slot_lo[f + 2], slot_hi[f + 2], slot_lo[last], slot_hi[last],
+                             count, c_lo, c_hi, us0, us1, us2, scale)  # fmt: skip
             decision[s] = d
             wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
             continue

@@ -107,32 +107,37 @@ def test_flat_meshes_give_the_numpy_tree():
     assert_same_tree(tree, binned.build(mesh))
 
 
-def _pairs_mesh():
-    # 96 pairs of triangles, each pair far from the others, so that deep nodes hold exactly two
-    # triangles: pairs offset along one axis (the others flat), exact duplicates (every axis
-    # flat), and pairs whose boxes meet at signed zeros (-0.0 against +0.0)
-    rng = np.random.default_rng(11)
+def _groups_mesh(size: int):
+    # 96 groups of ``size`` triangles, each group far from the others, so that deep nodes hold
+    # exactly the group: copies offset along one axis (the others flat), exact duplicates
+    # (every axis flat), random triangles (every axis split), and boxes that meet at signed
+    # zeros (-0.0 against +0.0)
+    rng = np.random.default_rng(11 + size)
     base = rng.uniform(0.0, 1.0, (96, 3, 3)).astype(np.float32)
-    shift = np.zeros((96, 3, 3), np.float32)
-    kind = np.arange(96) % 4
-    for axis in range(3):
-        shift[kind == axis, :, axis] = 0.5
-    second = base + shift  # kind 3: an exact duplicate
-    zeros = (np.arange(96) % 8) == 7
-    base[zeros, 0, 0] = -0.0
-    second[zeros, 0, 0] = 0.0
+    kind = np.arange(96) % 5
+    members = []
+    for m in range(size):
+        tri = base.copy()
+        for axis in range(3):
+            tri[kind == axis, :, axis] += 0.5 * m
+        # kind 3: exact duplicates; kind 4: fresh random triangles
+        tri[kind == 4] = rng.uniform(0.0, 1.0, (int((kind == 4).sum()), 3, 3))
+        zeros = (np.arange(96) % 8) == 7
+        tri[zeros, 0, 0] = -0.0 if m % 2 == 0 else 0.0
+        members.append(tri)
     centres = 100.0 * np.stack(np.meshgrid(*[np.arange(5)] * 3), -1).reshape(-1, 3)[:96]
-    corners = np.concatenate([base, second]) + np.concatenate([centres, centres])[:, None, :]
-    corners[np.concatenate([zeros, zeros]), 0, 0] = np.concatenate([base, second])[
-        np.concatenate([zeros, zeros]), 0, 0
-    ]
+    corners = np.concatenate([tri + centres[:, None, :] for tri in members])
+    zeros = np.tile((np.arange(96) % 8) == 7, size)
+    corners[zeros, 0, 0] = np.concatenate(members)[zeros, 0, 0]  # keep the signed zeros
     return Mesh.from_triangles(corners.astype(np.float32))
 
 
-def test_nodes_of_two_triangles_split_as_the_bins_do():
-    # two-triangle nodes take a shortcut past the bin rows: the same split, costs and boxes
-    mesh = _pairs_mesh()
-    for bins in (2, 8):
+@pytest.mark.parametrize("size", [2, 3, 4])
+def test_nodes_of_a_few_triangles_split_as_the_bins_do(size):
+    # nodes of two to four triangles take shortcuts past the bin rows: the same split, costs
+    # and boxes as binning them
+    mesh = _groups_mesh(size)
+    for bins in (2, 4, 8):
         tree = warp_binned.build(mesh, bins=bins)
         check(tree)
         assert_same_tree(tree, binned.build(mesh, bins=bins))
