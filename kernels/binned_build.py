@@ -601,7 +601,10 @@ def bin_items(
         if item_begin[i] == node_first[s]:  # one item per node keeps the scales for the partition
             node_up[s] = wp.vec3(us0[0], us1[0], us2[0])
             node_bin_scale[s] = wp.vec3(us0[1], us1[1], us2[1])
-        if count == 2:  # two fifths of a tree's nodes: no bin rows to clear and sweep
+        # the shortcuts below take a node of one item (one of several items, possible with a
+        # tiny chunk, bins its share and the merged bins decide)
+        single = item_multi[i] < 0
+        if count == 2 and single:  # the commonest node: no bin rows to clear and sweep
             f = item_begin[i]
             lo = node_lo[s]
             hi = node_hi[s]
@@ -611,7 +614,7 @@ def bin_items(
             decision[s] = d
             wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
             continue
-        if count <= 4 and nb == 4:  # three or four triangles: their bins without bin rows
+        if count <= 4 and nb == 4 and single:  # three or four triangles: their own bins
             f = item_begin[i]
             lo = node_lo[s]
             hi = node_hi[s]

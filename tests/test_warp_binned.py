@@ -47,8 +47,10 @@ def test_every_bin_count_and_rule_gives_the_numpy_tree(bins, rule):
     assert_same_tree(tree, binned.build(mesh, bins=bins, rule=rule))
 
 
-@pytest.mark.parametrize(("chunk", "threads"), [(7, 1), (64, 2), (1000, 3)])
+@pytest.mark.parametrize(("chunk", "threads"), [(1, 1), (2, 1), (7, 1), (64, 2), (1000, 3)])
 def test_items_and_threads_do_not_change_the_tree(chunk, threads):
+    # chunks 1 and 2: nodes of two, three and four triangles are cut into items too (the merged
+    # bins decide, not the few-triangle shortcuts)
     mesh = mesh_named("icosphere:2000")
     nodes, index, phases = backend.build_corners(
         mesh.corners, bins=8, c_trav=1.0, c_int=1.0, threads=threads, chunk=chunk
@@ -137,7 +139,7 @@ def test_nodes_of_a_few_triangles_split_as_the_bins_do(size):
     # nodes of two to four triangles take shortcuts past the bin rows: the same split, costs
     # and boxes as binning them
     mesh = _groups_mesh(size)
-    for bins in (2, 4, 8):
+    for bins in (2, 3, 4, 8):  # 3: a node of three or four triangles has three bins
         tree = warp_binned.build(mesh, bins=bins)
         check(tree)
         assert_same_tree(tree, binned.build(mesh, bins=bins))
