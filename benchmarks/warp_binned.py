@@ -113,9 +113,14 @@ def main(argv=None):
             if args.levels:
                 print("      per level (nodes, ms, ns a node):")
                 for depth, lv in enumerate(tree.device_phases["per_level"]):  # a loop over depth
+                    what = (
+                        f"  (from here each of the {lv['nodes']:,d} subtrees built by one thread)"
+                        if lv.get("finish")
+                        else ""
+                    )
                     print(
                         f"        {depth:2d}  {lv['nodes']:8,d}  {lv['seconds'] * 1e3:8.1f}  "
-                        f"{lv['seconds'] / lv['nodes'] * 1e9:9.0f}"
+                        f"{lv['seconds'] / lv['nodes'] * 1e9:9.0f}{what}"
                     )
         rows.append(row)
     print(f"\nload average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")

@@ -23,6 +23,14 @@ that the arrays are equal).
 No step needs an atomic operation: the work is cut into *items* of at most ``chunk`` slots of one
 node, each item binned by one thread into registers, so on the CPU every launch is cut into
 pieces that run side by side on ``threads`` threads (warp runs one CPU launch on one thread).
+
+On the CPU the deep levels are not built level by level: once no node of a level holds more than
+:data:`bvhlab.backends.warp_binned.CPU_FINISH_SLOTS` slots, one thread builds each node's
+subtree, depth first, in that node's own slots (which stay in the core's caches). The decisions
+and the partition are the same; the node ids come out the same too, because among the nodes of
+one depth a depth-first walk (left first) meets them in the order the level rounds number them:
+each thread ranks its split nodes per depth, and a prefix sum over (depth, subtree) turns a rank
+into the level rounds' id.
 """
 
 from __future__ import annotations

@@ -25,6 +25,12 @@ Per level ``S`` nodes, ``I`` items, ``m`` slots; the launches are, in order:
    triangles, one-triangle children, and the children's centroid bounds (their boxes come from
    the chosen plane's bins, or are gathered here for a split by slot order);
 7. :func:`merge_child_bounds` (S, only with multi-item nodes).
+
+On the CPU, from the first level at which no node holds more than a few thousand slots, the rest
+of the tree takes two launches: :func:`finish_subtrees` (one thread builds each node's whole
+subtree, depth first, with the same decisions and partition) and, after a scan of its split
+counts per depth, :func:`place_subtrees` (each node record to the id the level rounds would give
+it).
 """
 
 import warp as wp
@@ -96,41 +102,45 @@ def xyz(r: wp.vec4):
     return wp.vec3(r[0], r[1], r[2])
 
 
-@wp.func
-def exact_power_of_two(p: int):
-    # 2^p in float64 by squaring (|p| <= 127: at most 7 exact products), not libm's pow, whose
-    # result need not be exact on every device
-    base = wp.float64(2.0)
-    if p < 0:
-        base = wp.float64(0.5)
-    k = wp.abs(p)
-    s = wp.float64(1.0)
-    while k > 0:
-        if k % 2 == 1:
-            s = s * base
-        base = base * base
-        k = k / 2
-    return s
+# bvhlab.build.power_of_two_scale read off the float's bits: e = f 2^x with f in [0.5, 1) has x
+# = the biased exponent - 126 (a normal e) or the place of its highest mantissa bit - 148 (a
+# subnormal one); s = 2^p, p = clip(-x, -126, 127), is a normal float32, so its bits are p + 127
+# shifted into the exponent field. 0.5 where e <= 0 or NaN (numpy takes frexp of 1 there), 1 for
+# inf (frexp's exponent 0). Exact, with no libm call (a log2 and a float64 check cost a third
+# of a small node's work).
+_POW2_SCALE = """
+if (!(e > 0.0f)) return 0.5f;
+#if defined(__CUDA_ARCH__)
+const unsigned int bits = __float_as_uint(e);
+#else
+unsigned int bits;
+__builtin_memcpy(&bits, &e, 4);
+#endif
+const int biased = (int)(bits >> 23);
+if (biased == 255) return 1.0f;
+int x = biased - 126;
+if (biased == 0) {
+#if defined(__CUDA_ARCH__)
+    x = (31 - __clz((int)(bits & 0x7fffffu))) - 148;
+#else
+    x = (31 - __builtin_clz(bits & 0x7fffffu)) - 148;
+#endif
+}
+int p = -x;
+p = p < -126 ? -126 : (p > 127 ? 127 : p);
+const unsigned int s_bits = (unsigned int)(p + 127) << 23;
+#if defined(__CUDA_ARCH__)
+return __uint_as_float(s_bits);
+#else
+float s;
+__builtin_memcpy(&s, &s_bits, 4);
+return s;
+#endif
+"""
 
 
-@wp.func
-def pow2_scale(e: float):
-    # bvhlab.build.power_of_two_scale: the power of two s = 2^p, p = clip(-x, -126, 127), where
-    # e = f 2^x with f in [0.5, 1), taken of 1 where e <= 0 (so 0.5), and 1 for e = inf (frexp's
-    # exponent 0). log2 gives the exponent to within one; the check in float64 (e s exact) then
-    # fixes it, so a rounded log2 cannot change the answer.
-    if not (e > 0.0):
-        return float(0.5)
-    if e == INF:
-        return float(1.0)
-    p = wp.clamp(-int(wp.floor(wp.log2(e))) - 1, -126, 127)
-    s = exact_power_of_two(p)
-    v = wp.float64(e) * s
-    if v >= wp.float64(1.0) and p > -126:
-        s = s * wp.float64(0.5)
-    elif v < wp.float64(0.5) and p < 127:
-        s = s * wp.float64(2.0)
-    return wp.float32(s)
+@wp.func_native(_POW2_SCALE)
+def pow2_scale(e: float) -> float: ...
 
 
 @wp.func
@@ -1043,3 +1053,300 @@ def merge_child_bounds(
             next_hi[cn[side]] = bhi
             next_cen_lo[cn[side]] = clo
             next_cen_hi[cn[side]] = chi
+
+
+# ---------------------------------------------------------------------------------------------
+# Finishing subtrees: once every node of a level is small, one thread builds each node's whole
+# subtree, depth first, in its own slots (which stay in its core's caches), instead of one round
+# of launches per level over every node. The decisions, the partition and the records are the
+# level kernels' (the same funcs, in the same order); only the node ids differ in how they are
+# found. A level-by-level build numbers the children of a level's split nodes in pairs, in the
+# order of the level, and that order is subtree by subtree, then within a subtree breadth first,
+# which is the order of a depth-first walk (left first) among the nodes of one depth. So each
+# thread counts its split nodes per depth and ranks them in its walk; a scan over
+# (depth, subtree) then turns (depth, rank) into the id the level-by-level build gives.
+# ---------------------------------------------------------------------------------------------
+
+#: The deepest a subtree may reach below its root (a tree is at most MAX_TREE_DEPTH levels).
+FINISH_STACK = 64
+
+
+@wp.kernel
+def finish_subtrees(
+    offset: int,
+    bins: int,
+    c_trav: float,
+    c_int: float,
+    root_depth: int,
+    max_depth: int,
+    n: int,
+    subtrees: int,
+    node_first: wp.array(dtype=int),
+    node_count: wp.array(dtype=int),
+    node_out: wp.array(dtype=int),
+    node_lo: wp.array(dtype=wp.vec3),
+    node_hi: wp.array(dtype=wp.vec3),
+    cen_lo: wp.array(dtype=wp.vec3),
+    cen_hi: wp.array(dtype=wp.vec3),
+    slot_lo: wp.array(dtype=wp.vec3),  # both slot buffers, buffer b at b * n
+    slot_hi: wp.array(dtype=wp.vec3),
+    slot_prim: wp.array(dtype=int),
+    tri_index: wp.array(dtype=int),
+    rec_nodes: wp.array(dtype=Node),  # a subtree's records from 2 * node_first
+    rec_key: wp.array(dtype=wp.vec2i),  # (2 parent rank + side, parent depth); -1: the root
+    rec_total: wp.array(dtype=int),
+    rec_levels: wp.array(dtype=int),  # the subtree's depth in levels of nodes of 2+ slots
+    split_count: wp.array(dtype=int),  # [depth * subtrees + subtree], zeroed before
+):
+    sub = wp.tid() + offset
+    # the walk's stack of right children still to build
+    st_first = wp.zeros(shape=FINISH_STACK, dtype=int)
+    st_count = wp.zeros(shape=FINISH_STACK, dtype=int)
+    st_out = wp.zeros(shape=FINISH_STACK, dtype=int)
+    st_depth = wp.zeros(shape=FINISH_STACK, dtype=int)
+    st_key = wp.zeros(shape=FINISH_STACK, dtype=int)
+    st_lo = wp.zeros(shape=FINISH_STACK, dtype=wp.vec3)
+    st_hi = wp.zeros(shape=FINISH_STACK, dtype=wp.vec3)
+    st_clo = wp.zeros(shape=FINISH_STACK, dtype=wp.vec3)
+    st_chi = wp.zeros(shape=FINISH_STACK, dtype=wp.vec3)
+    ranks = wp.zeros(shape=FINISH_STACK, dtype=int)  # split nodes so far, per depth
+    cnt = BIN_COUNTS()
+    blo = BIN_BOXES(INF)
+    bhi = BIN_BOXES(-INF)
+    base = 2 * node_first[sub]
+    n_rec = int(0)
+    levels = int(0)
+    top = int(0)
+    # the node being built
+    first = node_first[sub]
+    count = node_count[sub]
+    out = node_out[sub]
+    depth = int(0)
+    key = int(-1)
+    lo = node_lo[sub]
+    hi = node_hi[sub]
+    c_lo = cen_lo[sub]
+    c_hi = cen_hi[sub]
+    while first >= 0:  # a loop over the subtree's nodes of two or more slots
+        levels = wp.max(levels, depth + 1)
+        src = ((root_depth + depth) % 2) * n
+        dst = n - src
+        splits_left = max_depth - 1 - (root_depth + depth)
+        d = Decision()
+        split = int(0)
+        n_left = int(0)
+        nb = node_bins(count, bins)
+        us0 = wp.vec2(0.0)
+        us1 = wp.vec2(0.0)
+        us2 = wp.vec2(0.0)
+        if splits_left > 0:
+            # bin_items for a node of one item
+            us0 = bin_scale(c_lo[0], c_hi[0], nb)
+            us1 = bin_scale(c_lo[1], c_hi[1], nb)
+            us2 = bin_scale(c_lo[2], c_hi[2], nb)
+            scale = node_scale_of(lo, hi)
+            f = src + first
+            if count == 2:
+                d = pair_decision(slot_lo[f], slot_hi[f], slot_lo[f + 1], slot_hi[f + 1], c_lo,
+                                  c_hi, us0, us1, us2, scale)  # fmt: skip
+            elif count <= 4 and nb == 4:
+                last = f + count - 1
+                d = few_decision(slot_lo[f], slot_hi[f], slot_lo[f + 1], slot_hi[f + 1],
+                                 slot_lo[f + 2], slot_hi[f + 2], slot_lo[last], slot_hi[last],
+                                 count, c_lo, c_hi, us0, us1, us2, scale)  # fmt: skip
+            else:
+                for k in range(3):
+                    for j in range(nb):
+                        cnt[k * MAXB + j] = 0
+                        blo[k * MAXB + j] = wp.vec4(INF)
+                        bhi[k * MAXB + j] = wp.vec4(-INF)
+                for slot in range(wp.max(f, 0), f + count):
+                    s_lo = slot_lo[slot]
+                    s_hi = slot_hi[slot]
+                    c = centre(s_lo, s_hi)
+                    b0 = bin_of(c[0], c_lo[0], us0, nb)
+                    b1 = MAXB + bin_of(c[1], c_lo[1], us1, nb)
+                    b2 = 2 * MAXB + bin_of(c[2], c_lo[2], us2, nb)
+                    cnt[b0] += 1
+                    cnt[b1] += 1
+                    cnt[b2] += 1
+                    lo4 = row(s_lo)
+                    hi4 = row(s_hi)
+                    blo[b0] = vmin(blo[b0], lo4)
+                    bhi[b0] = vmax(bhi[b0], hi4)
+                    blo[b1] = vmin(blo[b1], lo4)
+                    bhi[b1] = vmax(bhi[b1], hi4)
+                    blo[b2] = vmin(blo[b2], lo4)
+                    bhi[b2] = vmax(bhi[b2], hi4)
+                d = evaluate(cnt, blo, bhi, nb, flat_axes(c_lo, c_hi), scale)
+            # plan_nodes: the engine's limits
+            n_left = d.n_left
+            split = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
+            if n_left < 1 or n_left >= count:
+                split = 0
+            child_limit = LEAF_CAP << wp.min(splits_left - 1, 26)
+            biggest = wp.max(n_left, count - n_left)
+            if (split == 0 and count > LEAF_CAP) or (split != 0 and biggest > child_limit):
+                split = 2
+                n_left = count / 2
+        rec = Node()
+        rec.aabb_min = lo
+        rec.aabb_max = hi
+        next_first = int(-1)
+        next_key = int(0)
+        if split == 0:  # a leaf: its triangles go to tri_index in slot order
+            rec.left_first = wp.uint32(out)
+            rec.tri_count = wp.uint32(count)
+            for k in range(count):
+                tri_index[out + k] = slot_prim[src + first + k]
+        else:
+            rank = ranks[depth]
+            ranks[depth] = rank + 1
+            rec.left_first = wp.uint32(rank)  # the children's id: place_subtrees
+            rec.tri_count = wp.uint32(0)
+            # partition_items for a node of one item: lefts in slot order, then rights
+            axis = d.axis
+            us = us0
+            if axis == 1:
+                us = us1
+            elif axis == 2:
+                us = us2
+            n_right = count - n_left
+            box_lo0 = wp.vec3(INF)
+            box_hi0 = wp.vec3(-INF)
+            cen_lo0 = wp.vec3(INF)
+            cen_hi0 = wp.vec3(-INF)
+            box_lo1 = wp.vec3(INF)
+            box_hi1 = wp.vec3(-INF)
+            cen_lo1 = wp.vec3(INF)
+            cen_hi1 = wp.vec3(-INF)
+            left_cursor = dst + first
+            right_cursor = dst + first + n_left
+            for slot in range(src + first, src + first + count):
+                s_lo = slot_lo[slot]
+                s_hi = slot_hi[slot]
+                prim = slot_prim[slot]
+                c = centre(s_lo, s_hi)
+                left = bool(False)
+                if split == 2:
+                    left = slot - src - first < n_left
+                else:
+                    left = bin_of(c[axis], c_lo[axis], us, nb) <= d.plane
+                if left:
+                    if split == 2:
+                        box_lo0 = vmin(box_lo0, s_lo)
+                        box_hi0 = vmax(box_hi0, s_hi)
+                    cen_lo0 = vmin(cen_lo0, c)
+                    cen_hi0 = vmax(cen_hi0, c)
+                    slot_lo[left_cursor] = s_lo
+                    slot_hi[left_cursor] = s_hi
+                    slot_prim[left_cursor] = prim
+                    left_cursor += 1
+                else:
+                    if split == 2:
+                        box_lo1 = vmin(box_lo1, s_lo)
+                        box_hi1 = vmax(box_hi1, s_hi)
+                    cen_lo1 = vmin(cen_lo1, c)
+                    cen_hi1 = vmax(cen_hi1, c)
+                    slot_lo[right_cursor] = s_lo
+                    slot_hi[right_cursor] = s_hi
+                    slot_prim[right_cursor] = prim
+                    right_cursor += 1
+            if split == 1:
+                box_lo0 = d.left_lo
+                box_hi0 = d.left_hi
+                box_lo1 = d.right_lo
+                box_hi1 = d.right_hi
+            # a one-triangle child is a leaf now; the right child of two or more slots waits on
+            # the stack, the left one is next
+            for side in range(2):
+                c_first = first
+                c_count = n_left
+                c_out = out
+                if side == 1:
+                    c_first = first + n_left
+                    c_count = n_right
+                    c_out = out + n_left
+                if c_count == 1:
+                    leaf = Node()
+                    leaf.aabb_min = slot_lo[dst + c_first]
+                    leaf.aabb_max = slot_hi[dst + c_first]
+                    leaf.left_first = wp.uint32(c_out)
+                    leaf.tri_count = wp.uint32(1)
+                    tri_index[c_out] = slot_prim[dst + c_first]
+                    rec_nodes[base + n_rec] = leaf
+                    rec_key[base + n_rec] = wp.vec2i(2 * rank + side, depth)
+                    n_rec += 1
+            if n_right > 1:
+                st_first[top] = first + n_left
+                st_count[top] = n_right
+                st_out[top] = out + n_left
+                st_depth[top] = depth + 1
+                st_key[top] = 2 * rank + 1
+                st_lo[top] = box_lo1
+                st_hi[top] = box_hi1
+                st_clo[top] = cen_lo1
+                st_chi[top] = cen_hi1
+                top += 1
+            if n_left > 1:
+                next_first = first
+                next_key = 2 * rank
+                lo = box_lo0
+                hi = box_hi0
+                c_lo = cen_lo0
+                c_hi = cen_hi0
+        rec_nodes[base + n_rec] = rec
+        rec_key[base + n_rec] = wp.vec2i(key, depth - 1)
+        n_rec += 1
+        if next_first >= 0:
+            key = next_key
+            count = n_left
+            depth += 1
+        elif top > 0:
+            top -= 1
+            next_first = st_first[top]
+            count = st_count[top]
+            out = st_out[top]
+            depth = st_depth[top]
+            key = st_key[top]
+            lo = st_lo[top]
+            hi = st_hi[top]
+            c_lo = st_clo[top]
+            c_hi = st_chi[top]
+        first = next_first
+    for dd in range(levels):
+        if ranks[dd] > 0:
+            split_count[dd * subtrees + sub] = ranks[dd]
+    rec_total[sub] = n_rec
+    rec_levels[sub] = levels
+
+
+@wp.kernel
+def place_subtrees(
+    offset: int,
+    subtrees: int,
+    next_free: int,
+    node_first: wp.array(dtype=int),
+    node_id: wp.array(dtype=int),
+    rec_nodes: wp.array(dtype=Node),
+    rec_key: wp.array(dtype=wp.vec2i),
+    rec_total: wp.array(dtype=int),
+    splits_before: wp.array(dtype=int),  # the exclusive scan of split_count
+    nodes: wp.array(dtype=Node),
+):
+    # each record to the id a level-by-level build gives it: the children of the split node of
+    # rank r at depth d are next_free + 2 (splits before (d, subtree) + r) + side
+    sub = wp.tid() + offset
+    base = 2 * node_first[sub]
+    for j in range(base, base + rec_total[sub]):
+        rec = rec_nodes[j]
+        key = rec_key[j]
+        node = node_id[sub]
+        if key[0] >= 0:
+            node = (
+                next_free + 2 * (splits_before[key[1] * subtrees + sub] + key[0] / 2) + key[0] % 2
+            )
+        if rec.tri_count == wp.uint32(0):
+            own = (key[1] + 1) * subtrees + sub
+            rec.left_first = wp.uint32(next_free + 2 * (splits_before[own] + int(rec.left_first)))
+        nodes[node] = rec

@@ -53,13 +53,62 @@ def test_items_and_threads_do_not_change_the_tree(chunk, threads):
     # bins decide, not the few-triangle shortcuts)
     mesh = mesh_named("icosphere:2000")
     nodes, index, phases = backend.build_corners(
-        mesh.corners, bins=8, c_trav=1.0, c_int=1.0, threads=threads, chunk=chunk
+        mesh.corners, bins=8, c_trav=1.0, c_int=1.0, threads=threads, chunk=chunk, finish_slots=0
     )
     reference = binned.build(mesh)
     assert nodes.tobytes() == reference.nodes.tobytes()
     assert np.array_equal(index, reference.tri_index)
     if chunk < len(mesh):  # the root was cut into several items: the merge kernels ran
         assert phases["choose_multi"] >= 0 and phases["merge_child_bounds"] >= 0
+
+
+def _levels_and_finish(phases):
+    finished = [level for level in phases["per_level"] if level.get("finish")]
+    return phases["levels"], len(phases["per_level"]) - len(finished), len(finished)
+
+
+@pytest.mark.parametrize("name", ["icosphere:2000", "soup:3000", *sorted(DEGENERATE)])
+def test_subtrees_finished_from_any_level_give_the_same_tree(name):
+    # one thread builds each subtree depth first once no node of a level holds more than
+    # finish_slots slots: from the root (a big finish_slots), from a middle level, from the
+    # deepest levels (2 and 3 slots), or never (0); the ids it hands out are the level builder's
+    mesh = DEGENERATE[name] if name in DEGENERATE else mesh_named(name)
+    reference = binned.build(mesh)
+    levels = None
+    for finish_slots, threads in [(0, 1), (10**9, 1), (40, 2), (5, 3), (3, 1), (2, 2)]:
+        nodes, index, phases = backend.build_corners(
+            mesh.corners, bins=8, c_trav=1.0, c_int=1.0, threads=threads,
+            finish_slots=finish_slots,
+        )  # fmt: skip
+        assert nodes.tobytes() == reference.nodes.tobytes(), finish_slots
+        assert np.array_equal(index, reference.tri_index), finish_slots
+        if len(mesh) == 1:  # no level to build
+            continue
+        total, level_by_level, finished = _levels_and_finish(phases)
+        levels = total if levels is None else levels
+        assert total == levels  # the same depth, however it was reached
+        if finish_slots == 0:
+            assert finished == 0 and level_by_level == total
+        elif finish_slots >= len(mesh):
+            assert finished == 1 and level_by_level == 0  # all of it in one thread
+        else:
+            assert finished <= 1
+
+
+def test_subtrees_finish_where_the_level_s_nodes_fit():
+    mesh = mesh_named("icosphere:2000")
+    counts = []
+    _, _, phases = backend.build_corners(
+        mesh.corners, bins=8, c_trav=1.0, c_int=1.0, finish_slots=0
+    )
+    _, _, finished = backend.build_corners(
+        mesh.corners, bins=8, c_trav=1.0, c_int=1.0, finish_slots=100
+    )
+    counts = [level["nodes"] for level in phases["per_level"]]
+    at = len(finished["per_level"]) - 1
+    assert finished["per_level"][at]["finish"] and finished["per_level"][at]["nodes"] == counts[at]
+    assert not any(level.get("finish") for level in finished["per_level"][:at])
+    assert 0 < at < len(counts) - 1
 
 
 def test_the_root_split_is_node_bins_choice():

@@ -33,6 +33,14 @@ CUDA_CHUNK = 256
 #: The most items one CPU thread of the bin pass takes in a row: its bin rows are set up once
 #: for all of them (deep levels have hundreds of thousands of nodes of a few triangles).
 CPU_ITEMS_PER_THREAD = 32
+#: On the CPU, once no node of a level holds more slots than this, each node's whole subtree is
+#: built by one thread, depth first (:func:`bvhlab.kernels.binned_build.finish_subtrees`): a
+#: subtree's slots then stay in that core's caches, and the deep levels' many small nodes cost
+#: no round of launches each. Off on CUDA, whose threads want many small pieces of work.
+CPU_FINISH_SLOTS = 4096
+#: Pieces per pool thread for the subtree launch: subtrees differ in size, and more pieces than
+#: threads let a thread that finishes early take the next piece.
+FINISH_PIECES_PER_THREAD = 16
 
 
 def _items_per_thread(items: int, threads: int) -> int:
@@ -56,13 +64,15 @@ class _Launcher:
         self.pool = ThreadPoolExecutor(threads) if threads > 1 else None
         self.seconds: dict[str, float] = {}
 
-    def __call__(self, kernel, dim: int, inputs: list, *, split: bool = True):
+    def __call__(self, kernel, dim: int, inputs: list, *, split: bool = True, per_thread: int = 1):
         start = time.perf_counter()
         wp = self.wp
         if dim > 0:
             # every launch with two or more threads of work is cut: the top levels have only a
             # few items, but each of them is up to CPU_CHUNK slots of binning
-            pieces = min(self.threads, dim) if (self.pool is not None and split) else 1
+            pieces = 1
+            if self.pool is not None and split:
+                pieces = min(self.threads * per_thread, dim)
             if pieces == 1:
                 wp.launch(kernel, dim=dim, inputs=[0, *inputs], device=self.device)
             else:
@@ -91,6 +101,7 @@ def build_corners(
     backend: str = "warp-cpu",
     threads: int | None = None,
     chunk: int | None = None,
+    finish_slots: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Build a binned SAH tree over triangles given by their corners, on ``backend``.
 
@@ -108,6 +119,10 @@ def build_corners(
         CPU threads (``None``: one per core); ignored on CUDA.
     chunk : int or None
         Slots per item (``None``: :data:`CPU_CHUNK` or :data:`CUDA_CHUNK`).
+    finish_slots : int or None
+        From the first level at which no node holds more slots, each node's subtree is built
+        whole by one thread (``None``: :data:`CPU_FINISH_SLOTS` on the CPU, 0 on CUDA; 0 builds
+        level by level to the bottom). The tree does not depend on it.
 
     Returns
     -------
@@ -119,13 +134,17 @@ def build_corners(
         Seconds per kernel (host clock around the launches; on CPU the launch is the work),
         ``levels``, ``total`` and ``per_level``: per tree level, a dict of ``nodes``, ``items``
         and ``seconds`` (where the build's time goes: many small nodes deep in the tree cost
-        more per triangle than a few big ones).
+        more per triangle than a few big ones); the subtrees' finish is one more entry with
+        ``"finish": True`` (its ``nodes`` the subtrees' roots).
     """
     wp, k = _warp(), _kernels()
     device = device_name(backend)
     on_cpu = backend == "warp-cpu"
     threads = resolve_threads(threads) if on_cpu else 1
     chunk = int(chunk or (CPU_CHUNK if on_cpu else CUDA_CHUNK))
+    if finish_slots is None:
+        finish_slots = CPU_FINISH_SLOTS if on_cpu else 0
+    finish_slots = int(finish_slots)
     n = len(corners)
     if n == 1:
         nodes = np.zeros(1, NODE_DTYPE)
@@ -133,16 +152,18 @@ def build_corners(
         nodes["aabb_min"][0] = corners[0, :3].min(axis=0) + zero
         nodes["aabb_max"][0] = corners[0, :3].max(axis=0) + zero
         nodes["tri_count"][0] = 1
-        return nodes, np.zeros(1, np.uint32), {}
+        return nodes, np.zeros(1, np.uint32), {"levels": 1, "per_level": [], "total": 0.0}
     start = time.perf_counter()
     launch = _Launcher(wp, device, threads)
     try:
-        return _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start)
+        return _run(
+            wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, finish_slots, start
+        )
     finally:
         launch.close()
 
 
-def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
+def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, finish_slots, start):
     vec3, i32 = wp.vec3, wp.int32
 
     def empty(size, dtype=i32):
@@ -151,7 +172,10 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
     rows = corners.shape[1]
     flat_corners = np.ascontiguousarray(corners, np.float32).reshape(-1, 3)
     corner_arr = wp.array(flat_corners, dtype=vec3, device=device, copy=device != "cpu")
-    slots = [{"lo": empty(n, vec3), "hi": empty(n, vec3), "prim": empty(n)} for _ in range(2)]
+    # the two slot buffers, one level's slots in each in turn: halves of one array each, so a
+    # finishing subtree can switch between them by offset
+    both = {"lo": empty(2 * n, vec3), "hi": empty(2 * n, vec3), "prim": empty(2 * n)}
+    slots = [{name: a[b * n : (b + 1) * n] for name, a in both.items()} for b in range(2)]
     s_max = n // 2 + 1  # every node of a level holds at least two slots
     i_max = s_max + n // chunk + 2
     p_max = 2 * (n // chunk) + 2
@@ -218,6 +242,13 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
         it, ix = level_items[depth % 2], level_items[(depth + 1) % 2]
         cur, nxt = slots[depth % 2], slots[(depth + 1) % 2]
         splits_left = MAX_TREE_DEPTH - 1 - depth
+        if finish_slots > 0 and int(nd["count"][:S].numpy().max()) <= finish_slots:
+            next_free, deepest = _finish(wp, k, launch, depth, n, S, nd, both, bins, c_trav,
+                                         c_int, next_free, nodes, tri_index, empty)  # fmt: skip
+            levels = depth + deepest
+            now = time.perf_counter()
+            per_level.append({"nodes": S, "items": I, "seconds": now - level_start, "finish": True})
+            break
         if splits_left > 0:
             per_thread = _items_per_thread(I, launch.threads) if device == "cpu" else 1
             launch(k.bin_items, -(-I // per_thread), [I, per_thread, bins, c_trav, c_int, it["node"], it["begin"], it["end"],
@@ -274,3 +305,28 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, start):
     phases["per_level"] = per_level
     phases["total"] = time.perf_counter() - start
     return out_nodes, out_index, phases
+
+
+def _finish(wp, k, launch, depth, n, S, nd, both, bins, c_trav, c_int, next_free, nodes,
+            tri_index, empty):  # fmt: skip
+    """Build the subtrees of the level's ``S`` nodes, one thread each; returns the next free
+    node id and the subtrees' depth in levels."""
+    levels_left = MAX_TREE_DEPTH - depth
+    split_count = empty(levels_left * S)
+    split_count.zero_()
+    splits_before = empty(levels_left * S)
+    rec_nodes = wp.empty(2 * n, dtype=k.Node, device=nodes.device)
+    rec_key = empty(2 * n, wp.vec2i)
+    rec_total, rec_levels = empty(S), empty(S)
+    launch(k.finish_subtrees, S, [bins, c_trav, c_int, depth, MAX_TREE_DEPTH, n, S, nd["first"],
+                                  nd["count"], nd["out"], nd["lo"], nd["hi"], nd["cen_lo"],
+                                  nd["cen_hi"], both["lo"], both["hi"], both["prim"], tri_index,
+                                  rec_nodes, rec_key, rec_total, rec_levels, split_count],
+           per_thread=FINISH_PIECES_PER_THREAD)  # fmt: skip
+    wp.utils.array_scan(split_count, splits_before, inclusive=False)
+    last = levels_left * S - 1
+    total = int(splits_before[last : last + 1].numpy()[0] + split_count[last : last + 1].numpy()[0])
+    launch(k.place_subtrees, S, [S, next_free, nd["first"], nd["id"], rec_nodes, rec_key,
+                                 rec_total, splits_before, nodes],
+           per_thread=FINISH_PIECES_PER_THREAD)  # fmt: skip
+    return next_free + 2 * total, int(rec_levels[:S].numpy().max())
