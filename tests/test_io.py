@@ -200,6 +200,9 @@ def test_a_signal_mid_write_ends_with_one_line_and_no_temporaries(tmp_path, sign
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
+        # the default SIGINT action, whatever this process inherited (a shell starts background
+        # jobs with SIGINT ignored, and Python then leaves it ignored)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         assert proc.stdout.readline().strip() == "writing"

@@ -296,9 +296,10 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, finish_s
         if S == 0:
             break
     wp.synchronize_device(device)
-    # the node buffer holds up to 2n nodes: copy out the used ones; tri_index is all used, so a
-    # view (on the CPU the numpy array keeps warp's buffer alive as its base)
-    out_nodes = nodes[:next_free].numpy().view(NODE_DTYPE).reshape(-1).copy()
+    # views, not copies (on the CPU the numpy array keeps warp's buffer alive as its base): the
+    # node buffer's room for 2n nodes past the used ones was never written, so it holds address
+    # space, not memory, and copying out a big tree's nodes took tens of milliseconds
+    out_nodes = nodes[:next_free].numpy().view(NODE_DTYPE).reshape(-1)
     out_index = tri_index.numpy().view(np.uint32)
     phases = dict(launch.seconds)
     phases["levels"] = levels
