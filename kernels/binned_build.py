@@ -211,6 +211,177 @@ class Decision:
     right_hi: wp.vec3
 
 
+# The plane sweeps of evaluate(): per axis, the left sweep's running counts and box areas, then
+# the right sweep's, each plane's cost n_L A_L + n_R A_R (float64, stored as float32), and per
+# axis the lowest plane of the least cost. On the host the three axes run side by side, one in
+# each lane of clang's vector extensions (the bins are gathered per step: bin j of axes 0, 1 and
+# 2 into lanes 0, 1 and 2); each lane does the scalar code's operations in its order, with no
+# contraction into fused multiply-adds, so the values are the same bits. A CUDA thread runs the
+# axes one after another. Returns (cost, axis, plane) of the first minimum over (axis, plane), as
+# np.argmin takes it (cost inf, axis 0, plane 0 when no plane has two non-empty sides).
+_SWEEPS = (
+    "#if defined(__clang__)\n#pragma clang fp contract(off)\n#endif\n"
+    f"const int M = {MAX_BINS};\n"
+    + r"""const float inf = INFINITY;
+#if defined(__clang__) && !defined(__CUDA_ARCH__)
+typedef float lanes __attribute__((vector_size(16)));
+typedef int int_lanes __attribute__((vector_size(16)));
+typedef double wide_lanes __attribute__((vector_size(32)));
+lanes left_area[M];
+int_lanes left_n[M];
+const lanes zero = {0.0f, 0.0f, 0.0f, 0.0f};
+lanes lo_x = zero + inf, lo_y = zero + inf, lo_z = zero + inf;
+lanes hi_x = zero - inf, hi_y = zero - inf, hi_z = zero - inf;
+int_lanes n = {0, 0, 0, 0};
+#define GATHER(rows, j, col) (lanes){rows.data[j][col], rows.data[M + (j)][col], rows.data[2 * M + (j)][col], 0.0f}
+#define GROW(j)                                                                     \
+    {                                                                              \
+        const int_lanes c = {cnt.c[j], cnt.c[M + (j)], cnt.c[2 * M + (j)], 0};    \
+        n = n + c;                                                                  \
+        const lanes bx = GATHER(blo, j, 0), by = GATHER(blo, j, 1), bz = GATHER(blo, j, 2); \
+        const lanes tx = GATHER(bhi, j, 0), ty = GATHER(bhi, j, 1), tz = GATHER(bhi, j, 2); \
+        lo_x = bx < lo_x ? bx : lo_x;                                               \
+        lo_y = by < lo_y ? by : lo_y;                                               \
+        lo_z = bz < lo_z ? bz : lo_z;                                               \
+        hi_x = tx > hi_x ? tx : hi_x;                                               \
+        hi_y = ty > hi_y ? ty : hi_y;                                               \
+        hi_z = tz > hi_z ? tz : hi_z;                                               \
+    }
+#define AREA(out)                                                                   \
+    {                                                                              \
+        lanes x = hi_x - lo_x;                                                      \
+        lanes y = hi_y - lo_y;                                                      \
+        lanes z = hi_z - lo_z;                                                      \
+        x = zero > x ? zero : x;                                                    \
+        y = zero > y ? zero : y;                                                    \
+        z = zero > z ? zero : z;                                                    \
+        x = x * node_scale;                                                         \
+        y = y * node_scale;                                                         \
+        z = z * node_scale;                                                         \
+        const lanes xy = x * y;                                                     \
+        const lanes yz = y * z;                                                     \
+        const lanes zx = z * x;                                                     \
+        lanes sum = xy + yz;                                                        \
+        sum = sum + zx;                                                             \
+        out = 2.0f * sum;                                                           \
+    }
+for (int j = 0; j < nb - 1; ++j) {
+    GROW(j)
+    left_n[j] = n;
+    AREA(left_area[j])
+}
+lo_x = zero + inf; lo_y = zero + inf; lo_z = zero + inf;
+hi_x = zero - inf; hi_y = zero - inf; hi_z = zero - inf;
+n = (int_lanes){0, 0, 0, 0};
+lanes axis_cost = zero + inf;
+int_lanes axis_plane = {0, 0, 0, 0};
+for (int j = nb - 1; j >= 1; --j) {
+    GROW(j)
+    const int p = j - 1;
+    lanes right_area;
+    AREA(right_area)
+    const wide_lanes a = __builtin_convertvector(left_n[p], wide_lanes);
+    const wide_lanes b = __builtin_convertvector(left_area[p], wide_lanes);
+    const wide_lanes cn = __builtin_convertvector(n, wide_lanes);
+    const wide_lanes d = __builtin_convertvector(right_area, wide_lanes);
+    const wide_lanes left_cost = a * b;
+    const wide_lanes right_cost = cn * d;
+    const wide_lanes total = left_cost + right_cost;
+    lanes c = __builtin_convertvector(total, lanes);
+    const int_lanes both = (left_n[p] > 0) & (n > 0);
+    c = both ? c : zero + inf;
+    const int_lanes keep = c <= axis_cost;  // descending planes: <= keeps the lowest of a tie
+    axis_cost = keep ? c : axis_cost;
+    axis_plane = keep ? (int_lanes){p, p, p, p} : axis_plane;
+}
+#undef GATHER
+#undef GROW
+#undef AREA
+float cost[3] = {axis_cost[0], axis_cost[1], axis_cost[2]};
+int plane[3] = {axis_plane[0], axis_plane[1], axis_plane[2]};
+#else
+float cost[3];
+int plane[3];
+float left_area[M];
+int left_n[M];
+for (int k = 0; k < 3; ++k) {
+    const int base = k * M;
+    float lo[3] = {inf, inf, inf}, hi[3] = {-inf, -inf, -inf};
+    int count = 0;
+    for (int pass = 0; pass < 2; ++pass) {
+        float axis_cost = inf;
+        int axis_plane = 0;
+        for (int step = 0; step < nb - 1; ++step) {
+            const int j = pass == 0 ? step : nb - 1 - step;
+            count += cnt.c[base + j];
+            for (int q = 0; q < 3; ++q) {
+                lo[q] = blo.data[base + j][q] < lo[q] ? blo.data[base + j][q] : lo[q];
+                hi[q] = bhi.data[base + j][q] > hi[q] ? bhi.data[base + j][q] : hi[q];
+            }
+            float e[3];
+            for (int q = 0; q < 3; ++q) {
+                const float w = hi[q] - lo[q];
+                e[q] = (0.0f > w ? 0.0f : w) * node_scale;
+            }
+            const float xy = e[0] * e[1];
+            const float yz = e[1] * e[2];
+            const float zx = e[2] * e[0];
+            float sum = xy + yz;
+            sum = sum + zx;
+            const float area = 2.0f * sum;
+            if (pass == 0) {
+                left_n[j] = count;
+                left_area[j] = area;
+                continue;
+            }
+            const int p = j - 1;
+            float c = inf;
+            if (left_n[p] > 0 && count > 0) {
+                const double left_cost = (double)left_n[p] * (double)left_area[p];
+                const double right_cost = (double)count * (double)area;
+                c = (float)(left_cost + right_cost);
+            }
+            if (c <= axis_cost) {
+                axis_cost = c;
+                axis_plane = p;
+            }
+        }
+        if (pass == 1) {
+            cost[k] = axis_cost;
+            plane[k] = axis_plane;
+        }
+        lo[0] = lo[1] = lo[2] = inf;
+        hi[0] = hi[1] = hi[2] = -inf;
+        count = 0;
+    }
+}
+#endif
+// the first minimum over (axis, plane); a flat axis has every plane at inf
+float best_cost = inf;
+int best_axis = 0, best_plane = 0;
+for (int k = 0; k < 3; ++k) {
+    if (flat[k] == 0 && cost[k] < best_cost) {
+        best_cost = cost[k];
+        best_axis = k;
+        best_plane = plane[k];
+    }
+}
+return wp::vec_t<3, wp::float32>(best_cost, (float)best_axis, (float)best_plane);
+"""
+)
+
+
+@wp.func_native(_SWEEPS)
+def plane_sweeps(
+    cnt: BIN_COUNTS,
+    blo: BIN_BOXES,
+    bhi: BIN_BOXES,
+    nb: int,
+    flat: wp.vec3i,
+    node_scale: float,
+) -> wp.vec3: ...
+
+
 @wp.func
 def evaluate(
     cnt: BIN_COUNTS,
@@ -221,54 +392,12 @@ def evaluate(
     node_scale: float,
 ):
     # bvhlab.binned._choose_uniform over one node: the left and right sweeps per axis, then the
-    # first minimum over (axis, plane) in axis-major order, as np.argmin
-    left_n = PLANE_COUNTS()
-    left_a = PLANE_AREAS()
+    # first minimum over (axis, plane) in axis-major order, as np.argmin (plane_sweeps)
+    swept = plane_sweeps(cnt, blo, bhi, nb, flat, node_scale)
     best = Decision()
-    best.axis = 0
-    best.plane = 0
-    best.n_left = 0
-    best.cost = INF
-    for k in range(3):
-        if flat[k] != 0:  # every plane of a flat axis costs inf: nothing to sweep
-            continue
-        base = k * MAXB
-        n = int(0)
-        rlo = wp.vec4(INF)
-        rhi = wp.vec4(-INF)
-        for j in range(nb - 1):
-            n += cnt[base + j]
-            rlo = vmin(rlo, blo[base + j])
-            rhi = vmax(rhi, bhi[base + j])
-            left_n[j] = n
-            if n > 0:  # an empty side's plane costs inf: its area is never read
-                left_a[j] = scaled_area(xyz(rlo), xyz(rhi), node_scale)
-        n = int(0)
-        rlo = wp.vec4(INF)
-        rhi = wp.vec4(-INF)
-        axis_cost = float(INF)
-        axis_plane = int(0)
-        for jj in range(nb - 1):
-            j = nb - 1 - jj  # bins j .. nb-1 are right of plane j - 1
-            n += cnt[base + j]
-            rlo = vmin(rlo, blo[base + j])
-            rhi = vmax(rhi, bhi[base + j])
-            p = j - 1
-            c = float(INF)
-            if left_n[p] > 0 and n > 0:
-                right_a = scaled_area(xyz(rlo), xyz(rhi), node_scale)
-                # numpy: int64 counts times float32 areas are float64, stored as float32
-                c = wp.float32(
-                    wp.float64(left_n[p]) * wp.float64(left_a[p])
-                    + wp.float64(n) * wp.float64(right_a)
-                )
-            if c <= axis_cost:  # descending planes: <= keeps the lowest plane of a tie
-                axis_cost = c
-                axis_plane = p
-        if axis_cost < best.cost:
-            best.cost = axis_cost
-            best.axis = k
-            best.plane = axis_plane
+    best.cost = swept[0]
+    best.axis = int(swept[1])
+    best.plane = int(swept[2])
     # n_left of the chosen plane (also when nothing beats inf: plane 0 of axis 0, as argmin) and
     # both sides' boxes (min and max are exact, so the order of the bins does not matter)
     base = best.axis * MAXB
