@@ -251,3 +251,64 @@ def test_cuda_builds_a_valid_tree_within_one_percent_of_the_numpy_cost(name):
     assert abs(sah_cost(tree) / sah_cost(binned.build(mesh)) - 1.0) < 0.01
     for key, (rays, t_ref) in oracle_answers(name).items():
         assert oracle.agreement(traverse.intersect(tree, rays), t_ref).all(), key
+
+
+def test_the_sweeps_one_axis_at_a_time_give_the_lanes_answers():
+    # plane_sweeps runs the three axes in vector lanes on the host and one after another on
+    # CUDA: the CUDA branch, compiled here for the host, must give the same costs, axes and
+    # planes bit for bit (ties between planes and axes, empty bins, flat axes, 2 to 32 bins)
+    import warp as wp
+
+    from bvhlab.kernels import binned_build as kernels
+
+    lanes_branch = "#if defined(__clang__) && !defined(__CUDA_ARCH__)"
+    assert kernels._SWEEPS.count(lanes_branch) == 1
+
+    @wp.func_native(kernels._SWEEPS.replace(lanes_branch, "#if 0"))
+    def sweeps_one_axis_at_a_time(
+        cnt: kernels.BIN_COUNTS,
+        blo: kernels.BIN_BOXES,
+        bhi: kernels.BIN_BOXES,
+        nb: int,
+        flat: wp.vec3i,
+        node_scale: float,
+    ) -> wp.vec3: ...
+
+    @wp.kernel
+    def both_branches(
+        cnt: wp.array(dtype=kernels.BIN_COUNTS),
+        blo: wp.array(dtype=kernels.BIN_BOXES),
+        bhi: wp.array(dtype=kernels.BIN_BOXES),
+        nb: wp.array(dtype=int),
+        flat: wp.array(dtype=wp.vec3i),
+        lanes: wp.array(dtype=wp.vec3),
+        one_axis: wp.array(dtype=wp.vec3),
+    ):
+        i = wp.tid()
+        lanes[i] = kernels.plane_sweeps(cnt[i], blo[i], bhi[i], nb[i], flat[i], 0.5)
+        one_axis[i] = sweeps_one_axis_at_a_time(cnt[i], blo[i], bhi[i], nb[i], flat[i], 0.5)
+
+    rng = np.random.default_rng(3)
+    size, rows = 3000, 3 * kernels.MAX_BINS
+    counts = rng.integers(0, 3, (size, rows)).astype(np.int32)
+    counts[rng.random((size, rows)) < 0.3] = 0
+    # coarse coordinates, so equal areas and equal costs (ties) are common
+    lo = rng.integers(0, 4, (size, rows, 4)).astype(np.float32)
+    hi = lo + rng.integers(0, 3, (size, rows, 4)).astype(np.float32)
+    lo[counts == 0], hi[counts == 0] = np.inf, -np.inf
+    nb = rng.choice([2, 3, 4, 8, 16, 32], size).astype(np.int32)
+    flat = (rng.random((size, 3)) < 0.2).astype(np.int32)
+    arrays = [
+        wp.array(counts, dtype=kernels.BIN_COUNTS, device="cpu"),
+        wp.array(lo, dtype=kernels.BIN_BOXES, device="cpu"),
+        wp.array(hi, dtype=kernels.BIN_BOXES, device="cpu"),
+        wp.array(nb, dtype=int, device="cpu"),
+        wp.array(flat, dtype=wp.vec3i, device="cpu"),
+    ]
+    lanes = wp.zeros(size, dtype=wp.vec3, device="cpu")
+    one_axis = wp.zeros(size, dtype=wp.vec3, device="cpu")
+    wp.launch(both_branches, dim=size, inputs=[*arrays, lanes, one_axis], device="cpu")
+    lanes, one_axis = lanes.numpy(), one_axis.numpy()
+    assert np.array_equal(lanes.view(np.uint32), one_axis.view(np.uint32))
+    assert np.isfinite(lanes[:, 0]).mean() > 0.5  # most sets have a plane to choose
+    assert len(np.unique(lanes[:, 1])) == 3 and (lanes[:, 2] > 0).any()
