@@ -618,6 +618,49 @@ def split_wins(
     return wp.float64(left) < right
 
 
+@wp.func
+def few_slots_decision(
+    slot_lo: wp.array(dtype=wp.vec3),
+    slot_hi: wp.array(dtype=wp.vec3),
+    f: int,
+    count: int,
+    c_lo: wp.vec3,
+    c_hi: wp.vec3,
+    us0: wp.vec2,
+    us1: wp.vec2,
+    us2: wp.vec2,
+    scale: float,
+):
+    # the decision of a node of two triangles (pair_decision) or of three or four in four bins
+    # (few_decision) whose slots start at f, without bin rows
+    if count == 2:
+        return pair_decision(slot_lo[f], slot_hi[f], slot_lo[f + 1], slot_hi[f + 1], c_lo, c_hi,
+                             us0, us1, us2, scale)  # fmt: skip
+    last = f + count - 1  # the fourth box is read only for four triangles
+    return few_decision(slot_lo[f], slot_hi[f], slot_lo[f + 1], slot_hi[f + 1], slot_lo[f + 2],
+                        slot_hi[f + 2], slot_lo[last], slot_hi[last], count, c_lo, c_hi, us0, us1,
+                        us2, scale)  # fmt: skip
+
+
+@wp.func
+def limited_split(split_won: int, n_left: int, count: int, splits_left: int):
+    # bvhlab.build._enforce_limits on a node whose plane would put n_left of its count slots on
+    # the left: (0 leaf, 1 split by the plane, 2 halved by slot order; the left count)
+    split = int(0)
+    left = int(0)
+    if splits_left > 0:
+        left = n_left
+        split = split_won
+        if left < 1 or left >= count:
+            split = 0
+        child_limit = LEAF_CAP << wp.min(splits_left - 1, 26)
+        biggest = wp.max(left, count - left)
+        if (split == 0 and count > LEAF_CAP) or (split != 0 and biggest > child_limit):
+            split = 2
+            left = count / 2
+    return wp.vec2i(split, left)
+
+
 @wp.kernel
 def item_bounds(
     offset: int,
@@ -743,25 +786,13 @@ def bin_items(
         # the shortcuts below take a node of one item (one of several items, possible with a
         # tiny chunk, bins its share and the merged bins decide)
         single = item_multi[i] < 0
-        if count == 2 and single:  # the commonest node: no bin rows to clear and sweep
-            f = item_begin[i]
+        # nodes of two, three or four triangles (four bins) decide without bin rows
+        if single and (count == 2 or (count <= 4 and nb == 4)):
             lo = node_lo[s]
             hi = node_hi[s]
             scale = node_scale_of(lo, hi)
-            d = pair_decision(slot_lo[f], slot_hi[f], slot_lo[f + 1], slot_hi[f + 1], c_lo, c_hi,
-                              us0, us1, us2, scale)  # fmt: skip
-            decision[s] = d
-            wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
-            continue
-        if count <= 4 and nb == 4 and single:  # three or four triangles: their own bins
-            f = item_begin[i]
-            lo = node_lo[s]
-            hi = node_hi[s]
-            scale = node_scale_of(lo, hi)
-            last = f + count - 1  # the fourth box is read only for four triangles
-            d = few_decision(slot_lo[f], slot_hi[f], slot_lo[f + 1], slot_hi[f + 1],
-                             slot_lo[f + 2], slot_hi[f + 2], slot_lo[last], slot_hi[last],
-                             count, c_lo, c_hi, us0, us1, us2, scale)  # fmt: skip
+            d = few_slots_decision(slot_lo, slot_hi, item_begin[i], count, c_lo, c_hi, us0, us1,
+                                   us2, scale)  # fmt: skip
             decision[s] = d
             wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
             continue
@@ -883,15 +914,9 @@ def plan_nodes(
     split = int(0)
     n_left = int(0)
     if splits_left > 0:
-        n_left = decision[s].n_left
-        split = wins[s]
-        if n_left < 1 or n_left >= count:
-            split = 0
-        child_limit = LEAF_CAP << wp.min(splits_left - 1, 26)
-        biggest = wp.max(n_left, count - n_left)
-        if (split == 0 and count > LEAF_CAP) or (split != 0 and biggest > child_limit):
-            split = 2
-            n_left = count / 2
+        limited = limited_split(wins[s], decision[s].n_left, count, splits_left)
+        split = limited[0]
+        n_left = limited[1]
     final_split[s] = split
     final_left[s] = n_left
     rec = Node()
@@ -1275,14 +1300,9 @@ def finish_subtrees(
             us2 = bin_scale(c_lo[2], c_hi[2], nb)
             scale = node_scale_of(lo, hi)
             f = src + first
-            if count == 2:
-                d = pair_decision(slot_lo[f], slot_hi[f], slot_lo[f + 1], slot_hi[f + 1], c_lo,
-                                  c_hi, us0, us1, us2, scale)  # fmt: skip
-            elif count <= 4 and nb == 4:
-                last = f + count - 1
-                d = few_decision(slot_lo[f], slot_hi[f], slot_lo[f + 1], slot_hi[f + 1],
-                                 slot_lo[f + 2], slot_hi[f + 2], slot_lo[last], slot_hi[last],
-                                 count, c_lo, c_hi, us0, us1, us2, scale)  # fmt: skip
+            if count == 2 or (count <= 4 and nb == 4):
+                d = few_slots_decision(slot_lo, slot_hi, f, count, c_lo, c_hi, us0, us1, us2,
+                                       scale)  # fmt: skip
             else:
                 for k in range(3):
                     for j in range(nb):
@@ -1309,15 +1329,10 @@ def finish_subtrees(
                     bhi[b2] = vmax(bhi[b2], hi4)
                 d = evaluate(cnt, blo, bhi, nb, flat_axes(c_lo, c_hi), scale)
             # plan_nodes: the engine's limits
-            n_left = d.n_left
-            split = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
-            if n_left < 1 or n_left >= count:
-                split = 0
-            child_limit = LEAF_CAP << wp.min(splits_left - 1, 26)
-            biggest = wp.max(n_left, count - n_left)
-            if (split == 0 and count > LEAF_CAP) or (split != 0 and biggest > child_limit):
-                split = 2
-                n_left = count / 2
+            won = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
+            limited = limited_split(won, d.n_left, count, splits_left)
+            split = limited[0]
+            n_left = limited[1]
         rec = Node()
         rec.aabb_min = lo
         rec.aabb_max = hi
