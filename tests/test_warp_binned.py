@@ -95,6 +95,29 @@ def test_subtrees_finished_from_any_level_give_the_same_tree(name):
             assert finished <= 1
 
 
+def test_a_level_of_too_many_subtrees_is_built_level_by_level(monkeypatch):
+    mesh = mesh_named("icosphere:2000")
+    monkeypatch.setattr(backend, "CPU_FINISH_SUBTREES", 3)
+    nodes, index, phases = backend.build_corners(
+        mesh.corners, bins=8, c_trav=1.0, c_int=1.0, finish_slots=100
+    )
+    finished = [level for level in phases["per_level"] if level.get("finish")]
+    assert finished == [] and len(phases["per_level"]) == phases["levels"]
+    assert nodes.tobytes() == binned.build(mesh).nodes.tobytes()
+    # room for exactly the subtrees of the level where the nodes fit: the finish starts there
+    monkeypatch.setattr(backend, "CPU_FINISH_SUBTREES", 1 << 16)
+    _, _, free = backend.build_corners(
+        mesh.corners, bins=8, c_trav=1.0, c_int=1.0, finish_slots=100
+    )
+    at = free["per_level"][-1]
+    assert at["finish"] and at["nodes"] > 3
+    monkeypatch.setattr(backend, "CPU_FINISH_SUBTREES", at["nodes"])
+    _, _, capped = backend.build_corners(
+        mesh.corners, bins=8, c_trav=1.0, c_int=1.0, finish_slots=100
+    )
+    assert capped["per_level"][-1] == {**at, "seconds": capped["per_level"][-1]["seconds"]}
+
+
 def test_subtrees_finish_where_the_level_s_nodes_fit():
     mesh = mesh_named("icosphere:2000")
     counts = []

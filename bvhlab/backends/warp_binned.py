@@ -38,6 +38,10 @@ CPU_ITEMS_PER_THREAD = 32
 #: subtree's slots then stay in that core's caches, and the deep levels' many small nodes cost
 #: no round of launches each. Off on CUDA, whose threads want many small pieces of work.
 CPU_FINISH_SLOTS = 4096
+#: The most subtrees one finishing launch takes: each keeps a split count per depth (64 levels),
+#: so a level of more nodes is built level by level instead (a mesh whose nodes all fit only deep
+#: in the tree would otherwise need hundreds of megabytes of counts).
+CPU_FINISH_SUBTREES = 1 << 16
 #: Pieces per pool thread for the subtree launch: subtrees differ in size, and more pieces than
 #: threads let a thread that finishes early take the next piece.
 FINISH_PIECES_PER_THREAD = 16
@@ -242,7 +246,11 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, finish_s
         it, ix = level_items[depth % 2], level_items[(depth + 1) % 2]
         cur, nxt = slots[depth % 2], slots[(depth + 1) % 2]
         splits_left = MAX_TREE_DEPTH - 1 - depth
-        if finish_slots > 0 and int(nd["count"][:S].numpy().max()) <= finish_slots:
+        if (
+            finish_slots > 0
+            and S <= CPU_FINISH_SUBTREES
+            and int(nd["count"][:S].numpy().max()) <= finish_slots
+        ):
             next_free, deepest = _finish(wp, k, launch, depth, n, S, nd, both, bins, c_trav,
                                          c_int, next_free, nodes, tri_index, empty)  # fmt: skip
             levels = depth + deepest
