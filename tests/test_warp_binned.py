@@ -165,6 +165,36 @@ def test_traversal_of_the_warp_tree_agrees_with_the_oracle(name):
         assert oracle.agreement(warp_trace.intersect(tree, rays), t_ref).all(), key
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_tree_owns_its_arrays_and_two_builds_share_nothing(threads):
+    # the kernels write into numpy arrays that the tree takes over: each must own its memory,
+    # sized to the tree (the node array is shrunk to the nodes in use), read-only, and a second
+    # build must not write into the first tree's memory
+    mesh = mesh_named("bunny.obj")
+    first = warp_binned.build(mesh, threads=threads)
+    saved = first.nodes.copy(), first.tri_index.copy()
+    second = warp_binned.build(mesh, threads=threads)
+    for tree in (first, second):
+        for array in (tree.nodes, tree.tri_index):
+            owner = array.base
+            assert owner.flags.owndata and not owner.flags.writeable
+            assert owner.nbytes == array.nbytes
+            with pytest.raises(ValueError):
+                array.flags.writeable = True
+    assert not np.shares_memory(first.nodes, second.nodes)
+    assert not np.shares_memory(first.tri_index, second.tri_index)
+    assert first.nodes.tobytes() == saved[0].tobytes()
+    assert np.array_equal(first.tri_index, saved[1])
+    check(first)
+    # handed over without a copy: the backend's arrays own their memory already
+    corners = warp_binned._corner_rows(mesh)
+    nodes, tri_index, _ = backend.build_corners(corners, bins=8, c_trav=1.0, c_int=1.0,
+                                                threads=threads)  # fmt: skip
+    for array in (nodes, tri_index):
+        assert array.flags.owndata and array.flags.c_contiguous
+    assert nodes.tobytes() == first.nodes.tobytes()
+
+
 @pytest.mark.parametrize("name", sorted(DEGENERATE))
 def test_degenerate_inputs_give_valid_numpy_trees(name):
     tree = check_degenerate(warp_binned.build, name)

@@ -53,6 +53,12 @@ def _items_per_thread(items: int, threads: int) -> int:
     return max(1, min(CPU_ITEMS_PER_THREAD, items // (8 * threads)))
 
 
+def _alias(wp, array: np.ndarray, dtype):
+    """A warp CPU array over ``array``'s memory (no copy; the caller keeps ``array`` alive for
+    as long as the alias is used)."""
+    return wp.array(ptr=array.ctypes.data, dtype=dtype, shape=(len(array),), device="cpu")
+
+
 def _kernels():
     from bvhlab.kernels import binned_build as kernels
 
@@ -133,7 +139,8 @@ def build_corners(
     nodes : (N,) NODE_DTYPE
         The tree, root at 0, padding slot 1.
     tri_index : (n,) uint32
-        Triangle ids in leaf order.
+        Triangle ids in leaf order. On the CPU both arrays own their memory (the kernels wrote
+        into them), so a tree can take them over without a copy.
     phases : dict
         Seconds per kernel (host clock around the launches; on CPU the launch is the work),
         ``levels``, ``total`` and ``per_level``: per tree level, a dict of ``nodes``, ``items``
@@ -205,9 +212,16 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, finish_s
     part_lo = empty(p_max * 3 * k.MAX_BINS, vec3)
     part_hi = empty(p_max * 3 * k.MAX_BINS, vec3)
     part_bounds = empty(8 * p_max, vec3)
-    nodes = wp.empty(2 * n, dtype=k.Node, device=device)
+    # the outputs: on the CPU the kernels write straight into numpy arrays that the tree then
+    # owns (a copy into the tree's own arrays would cost as much as the subtrees' placement)
+    host_nodes = host_index = None
+    if device == "cpu":
+        host_nodes, host_index = np.empty(2 * n, NODE_DTYPE), np.empty(n, np.uint32)
+        nodes = _alias(wp, host_nodes, k.Node)
+        tri_index = _alias(wp, host_index, i32)
+    else:
+        nodes, tri_index = wp.empty(2 * n, dtype=k.Node, device=device), empty(n)
     nodes[ROOT + 1 : ROOT + 2].zero_()  # the padding slot: every other slot is written
-    tri_index = empty(n)
 
     # the root: one node of every triangle, cut into items
     cur = slots[0]
@@ -304,11 +318,15 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, finish_s
         if S == 0:
             break
     wp.synchronize_device(device)
-    # views, not copies (on the CPU the numpy array keeps warp's buffer alive as its base): the
-    # node buffer's room for 2n nodes past the used ones was never written, so it holds address
-    # space, not memory, and copying out a big tree's nodes took tens of milliseconds
-    out_nodes = nodes[:next_free].numpy().view(NODE_DTYPE).reshape(-1)
-    out_index = tri_index.numpy().view(np.uint32)
+    if host_nodes is None:
+        out_nodes = nodes[:next_free].numpy().view(NODE_DTYPE).reshape(-1)
+        out_index = tri_index.numpy().view(np.uint32)
+    else:
+        # the kernels are done with the buffers: drop the aliases, then shrink the node array in
+        # place to the nodes in use (the room past them was never written)
+        del nodes, tri_index
+        host_nodes.resize(next_free, refcheck=False)
+        out_nodes, out_index = host_nodes, host_index
     phases = dict(launch.seconds)
     phases["levels"] = levels
     phases["per_level"] = per_level
