@@ -217,13 +217,11 @@ class Decision:
 # each lane of clang's vector extensions (the bins are gathered per step: bin j of axes 0, 1 and
 # 2 into lanes 0, 1 and 2); each lane does the scalar code's operations in its order, with no
 # contraction into fused multiply-adds, so the values are the same bits. A CUDA thread runs the
-# axes one after another. Returns (cost, axis, plane) of the first minimum over (axis, plane), as
-# np.argmin takes it (cost inf, axis 0, plane 0 when no plane has two non-empty sides).
-_SWEEPS = (
-    "#if defined(__clang__)\n#pragma clang fp contract(off)\n#endif\n"
-    f"const int M = {MAX_BINS};\n"
-    + r"""const float inf = INFINITY;
-#if defined(__clang__) && !defined(__CUDA_ARCH__)
+# axes one after another. Ends with (best_cost, best_axis, best_plane), the first minimum over
+# (axis, plane), as np.argmin takes it (cost inf, axis 0, plane 0 when no plane has two non-empty
+# sides). The bins are read through BIN_N(k, j) (the count of bin j of axis k), BIN_LO(k, j, q)
+# and BIN_HI(k, j, q) (its box), so the same sweeps serve bins kept in two layouts.
+_SWEEP_BODY = r"""#if defined(__clang__) && !defined(__CUDA_ARCH__)
 typedef float lanes __attribute__((vector_size(16)));
 typedef int int_lanes __attribute__((vector_size(16)));
 typedef double wide_lanes __attribute__((vector_size(32)));
@@ -233,13 +231,13 @@ const lanes zero = {0.0f, 0.0f, 0.0f, 0.0f};
 lanes lo_x = zero + inf, lo_y = zero + inf, lo_z = zero + inf;
 lanes hi_x = zero - inf, hi_y = zero - inf, hi_z = zero - inf;
 int_lanes n = {0, 0, 0, 0};
-#define GATHER(rows, j, col) (lanes){rows.data[j][col], rows.data[M + (j)][col], rows.data[2 * M + (j)][col], 0.0f}
+#define GATHER(BIN, j, col) (lanes){BIN(0, j, col), BIN(1, j, col), BIN(2, j, col), 0.0f}
 #define GROW(j)                                                                     \
     {                                                                              \
-        const int_lanes c = {cnt.c[j], cnt.c[M + (j)], cnt.c[2 * M + (j)], 0};    \
+        const int_lanes c = {BIN_N(0, j), BIN_N(1, j), BIN_N(2, j), 0};           \
         n = n + c;                                                                  \
-        const lanes bx = GATHER(blo, j, 0), by = GATHER(blo, j, 1), bz = GATHER(blo, j, 2); \
-        const lanes tx = GATHER(bhi, j, 0), ty = GATHER(bhi, j, 1), tz = GATHER(bhi, j, 2); \
+        const lanes bx = GATHER(BIN_LO, j, 0), by = GATHER(BIN_LO, j, 1), bz = GATHER(BIN_LO, j, 2); \
+        const lanes tx = GATHER(BIN_HI, j, 0), ty = GATHER(BIN_HI, j, 1), tz = GATHER(BIN_HI, j, 2); \
         lo_x = bx < lo_x ? bx : lo_x;                                               \
         lo_y = by < lo_y ? by : lo_y;                                               \
         lo_z = bz < lo_z ? bz : lo_z;                                               \
@@ -305,7 +303,6 @@ int plane[3];
 float left_area[M];
 int left_n[M];
 for (int k = 0; k < 3; ++k) {
-    const int base = k * M;
     float lo[3] = {inf, inf, inf}, hi[3] = {-inf, -inf, -inf};
     int count = 0;
     for (int pass = 0; pass < 2; ++pass) {
@@ -313,10 +310,10 @@ for (int k = 0; k < 3; ++k) {
         int axis_plane = 0;
         for (int step = 0; step < nb - 1; ++step) {
             const int j = pass == 0 ? step : nb - 1 - step;
-            count += cnt.c[base + j];
+            count += BIN_N(k, j);
             for (int q = 0; q < 3; ++q) {
-                lo[q] = blo.data[base + j][q] < lo[q] ? blo.data[base + j][q] : lo[q];
-                hi[q] = bhi.data[base + j][q] > hi[q] ? bhi.data[base + j][q] : hi[q];
+                lo[q] = BIN_LO(k, j, q) < lo[q] ? BIN_LO(k, j, q) : lo[q];
+                hi[q] = BIN_HI(k, j, q) > hi[q] ? BIN_HI(k, j, q) : hi[q];
             }
             float e[3];
             for (int q = 0; q < 3; ++q) {
@@ -366,9 +363,237 @@ for (int k = 0; k < 3; ++k) {
         best_plane = plane[k];
     }
 }
-return wp::vec_t<3, wp::float32>(best_cost, (float)best_axis, (float)best_plane);
+"""
+
+_SWEEP_HEADER = (
+    "#if defined(__clang__)\n#pragma clang fp contract(off)\n#endif\n"
+    f"const int M = {MAX_BINS};\n"
+    "const float inf = INFINITY;\n"
+)
+
+# bins in warp's bin rows (BIN_COUNTS, BIN_BOXES: row k MAX_BINS + j is bin j of axis k)
+_WARP_ROWS = (
+    "#define BIN_N(k, j) cnt.c[(k) * M + (j)]\n"
+    "#define BIN_LO(k, j, q) blo.data[(k) * M + (j)][q]\n"
+    "#define BIN_HI(k, j, q) bhi.data[(k) * M + (j)][q]\n"
+)
+
+_SWEEPS = (
+    _SWEEP_HEADER + _WARP_ROWS + _SWEEP_BODY + "#undef BIN_N\n#undef BIN_LO\n#undef BIN_HI\n"
+    "return wp::vec_t<3, wp::float32>(best_cost, (float)best_axis, (float)best_plane);\n"
+)
+
+# bin_items and evaluate over one node of slots first_slot .. first_slot + slots in one native
+# function, its bins on its own stack (a warp function takes bin rows by value, a copy of
+# 3 MAX_BINS rows into every call). On the host a bin's box is one row of eight floats, the low
+# corner and the negated high corner, so a triangle updates a bin with one packed minimum (the
+# two are the same values: -max(a, b) = min(-a, -b), exactly, with the same operand kept on a
+# tie), and the three bin indices are computed in the lanes of one vector (centre's and
+# bin_of's operations, in their order). A CUDA thread bins one axis after another into plain arrays. Then
+# the sweeps (_SWEEP_BODY) and evaluate's left count and side boxes of the chosen plane.
+# Returns (cost, axis, plane, n_left // 4096, left lo, left hi, right lo, right hi,
+# n_left % 4096): every count as floats that hold it exactly.
+BIN_NODE_OUT = wp.types.vector(length=17, dtype=wp.float32)
+
+_BIN_SLOTS = r"""#if defined(__clang__) && !defined(__CUDA_ARCH__)
+typedef float bin_row __attribute__((vector_size(32)));
+typedef float tri_lanes __attribute__((vector_size(16)));
+typedef int tri_int_lanes __attribute__((vector_size(16)));
+bin_row rows[3][M];
+int counts[3][M];
+const bin_row empty_row = {inf, inf, inf, inf, inf, inf, inf, inf};
+for (int k = 0; k < 3; ++k) {
+    for (int j = 0; j < nb; ++j) {
+        rows[k][j] = empty_row;
+        counts[k][j] = 0;
+    }
+}
+const tri_lanes half = {0.5f, 0.5f, 0.5f, 0.5f};
+const tri_lanes c_low = {c_lo[0], c_lo[1], c_lo[2], 0.0f};
+const tri_lanes ups = {up[0], up[1], up[2], 0.0f};
+const tri_lanes scales = {scale[0], scale[1], scale[2], 0.0f};
+const tri_int_lanes top = {nb - 1, nb - 1, nb - 1, nb - 1};
+const tri_int_lanes none = {0, 0, 0, 0};
+for (int i = first_slot; i < first_slot + slots; ++i) {
+    const wp::vec_t<3, wp::float32> lo = *wp::address(slot_lo, i);
+    const wp::vec_t<3, wp::float32> hi = *wp::address(slot_hi, i);
+    const tri_lanes l = {lo[0], lo[1], lo[2], 0.0f};
+    const tri_lanes h = {hi[0], hi[1], hi[2], 0.0f};
+    const tri_lanes a = l * half;
+    const tri_lanes b = h * half;
+    const tri_lanes c = a + b;
+    tri_lanes d = c - c_low;
+    d = d * ups;
+    d = d * scales;
+    tri_int_lanes q = __builtin_convertvector(d, tri_int_lanes);
+    q = q < top ? q : top;
+    q = q > none ? q : none;
+    const bin_row r = {lo[0], lo[1], lo[2], inf, -hi[0], -hi[1], -hi[2], inf};
+    for (int k = 0; k < 3; ++k) {
+        bin_row& row = rows[k][q[k]];
+        row = r < row ? r : row;
+        counts[k][q[k]] += 1;
+    }
+}
+#define BIN_N(k, j) counts[k][j]
+#define BIN_LO(k, j, q) rows[k][j][q]
+#define BIN_HI(k, j, q) (-rows[k][j][4 + (q)])
+#else
+float bin_lo[3][M][3], bin_hi[3][M][3];
+int counts[3][M];
+for (int k = 0; k < 3; ++k) {
+    for (int j = 0; j < nb; ++j) {
+        counts[k][j] = 0;
+        for (int q = 0; q < 3; ++q) {
+            bin_lo[k][j][q] = inf;
+            bin_hi[k][j][q] = -inf;
+        }
+    }
+}
+for (int i = first_slot; i < first_slot + slots; ++i) {
+    const wp::vec_t<3, wp::float32> lo = *wp::address(slot_lo, i);
+    const wp::vec_t<3, wp::float32> hi = *wp::address(slot_hi, i);
+    for (int k = 0; k < 3; ++k) {
+        const float a = lo[k] * 0.5f;
+        const float b = hi[k] * 0.5f;
+        const float c = a + b;
+        float d = c - c_lo[k];
+        d = d * up[k];
+        d = d * scale[k];
+        int v = (int)d;
+        v = v < nb - 1 ? v : nb - 1;
+        v = v > 0 ? v : 0;
+        counts[k][v] += 1;
+        for (int q = 0; q < 3; ++q) {
+            bin_lo[k][v][q] = lo[q] < bin_lo[k][v][q] ? lo[q] : bin_lo[k][v][q];
+            bin_hi[k][v][q] = hi[q] > bin_hi[k][v][q] ? hi[q] : bin_hi[k][v][q];
+        }
+    }
+}
+#define BIN_N(k, j) counts[k][j]
+#define BIN_LO(k, j, q) bin_lo[k][j][q]
+#define BIN_HI(k, j, q) bin_hi[k][j][q]
+#endif
+"""
+
+_BIN_NODE = (
+    _SWEEP_HEADER
+    + _BIN_SLOTS
+    + _SWEEP_BODY
+    + r"""int n_left = 0;
+float side[4][3] = {{inf, inf, inf}, {-inf, -inf, -inf}, {inf, inf, inf}, {-inf, -inf, -inf}};
+for (int j = 0; j < nb; ++j) {
+    const int s = j <= best_plane ? 0 : 2;
+    if (j <= best_plane) n_left += BIN_N(best_axis, j);
+    for (int q = 0; q < 3; ++q) {
+        const float l = BIN_LO(best_axis, j, q);
+        const float h = BIN_HI(best_axis, j, q);
+        side[s][q] = l < side[s][q] ? l : side[s][q];
+        side[s + 1][q] = h > side[s + 1][q] ? h : side[s + 1][q];
+    }
+}
+#undef BIN_N
+#undef BIN_LO
+#undef BIN_HI
+wp::vec_t<17, wp::float32> out;
+out[0] = best_cost;
+out[1] = (float)best_axis;
+out[2] = (float)best_plane;
+out[3] = (float)(n_left / 4096);
+out[16] = (float)(n_left % 4096);
+for (int q = 0; q < 3; ++q) {
+    out[4 + q] = side[0][q];
+    out[7 + q] = side[1][q];
+    out[10 + q] = side[2][q];
+    out[13 + q] = side[3][q];
+}
+return out;
 """
 )
+
+
+# bin_items for one item of a big node (one of several): its share of the bins, written to
+# rows part of the part arrays for choose_multi to merge. Returns 0.
+_BIN_PART = (
+    _SWEEP_HEADER
+    + _BIN_SLOTS
+    + r"""for (int k = 0; k < 3; ++k) {
+    for (int j = 0; j < nb; ++j) {
+        const int dst = part + k * M + j;
+        *wp::address(part_cnt, dst) = BIN_N(k, j);
+        *wp::address(part_lo, dst) = wp::vec_t<3, wp::float32>(BIN_LO(k, j, 0), BIN_LO(k, j, 1), BIN_LO(k, j, 2));
+        *wp::address(part_hi, dst) = wp::vec_t<3, wp::float32>(BIN_HI(k, j, 0), BIN_HI(k, j, 1), BIN_HI(k, j, 2));
+    }
+}
+#undef BIN_N
+#undef BIN_LO
+#undef BIN_HI
+return 0;
+"""
+)
+
+
+@wp.func_native(_BIN_PART)
+def bin_part_native(
+    slot_lo: wp.array(dtype=wp.vec3),
+    slot_hi: wp.array(dtype=wp.vec3),
+    first_slot: int,
+    slots: int,
+    c_lo: wp.vec3,
+    up: wp.vec3,
+    scale: wp.vec3,
+    nb: int,
+    part: int,
+    part_cnt: wp.array(dtype=int),
+    part_lo: wp.array(dtype=wp.vec3),
+    part_hi: wp.array(dtype=wp.vec3),
+) -> int: ...
+
+
+@wp.func_native(_BIN_NODE)
+def bin_node_native(
+    slot_lo: wp.array(dtype=wp.vec3),
+    slot_hi: wp.array(dtype=wp.vec3),
+    first_slot: int,
+    slots: int,
+    c_lo: wp.vec3,
+    up: wp.vec3,
+    scale: wp.vec3,
+    nb: int,
+    flat: wp.vec3i,
+    node_scale: float,
+) -> BIN_NODE_OUT: ...
+
+
+@wp.func
+def bin_node(
+    slot_lo: wp.array(dtype=wp.vec3),
+    slot_hi: wp.array(dtype=wp.vec3),
+    first_slot: int,
+    slots: int,
+    c_lo: wp.vec3,
+    c_hi: wp.vec3,
+    us0: wp.vec2,
+    us1: wp.vec2,
+    us2: wp.vec2,
+    nb: int,
+    node_scale: float,
+):
+    # the Decision of binning the node's slots (bin_items, then evaluate)
+    up = wp.vec3(us0[0], us1[0], us2[0])
+    scale = wp.vec3(us0[1], us1[1], us2[1])
+    v = bin_node_native(slot_lo, slot_hi, first_slot, slots, c_lo, up, scale, nb,
+                        flat_axes(c_lo, c_hi), node_scale)  # fmt: skip
+    d = Decision()
+    d.cost = v[0]
+    d.axis = int(v[1])
+    d.plane = int(v[2])
+    d.n_left = int(v[3]) * 4096 + int(v[16])
+    d.left_lo = wp.vec3(v[4], v[5], v[6])
+    d.left_hi = wp.vec3(v[7], v[8], v[9])
+    d.right_lo = wp.vec3(v[10], v[11], v[12])
+    d.right_hi = wp.vec3(v[13], v[14], v[15])
+    return d
 
 
 @wp.func_native(_SWEEPS)
@@ -764,12 +989,7 @@ def bin_items(
     node_up: wp.array(dtype=wp.vec3),
     node_bin_scale: wp.array(dtype=wp.vec3),
 ):
-    # a thread takes per_thread consecutive items (one on CUDA): its bin rows are allocated and
-    # cleared once, then only each node's own rows are reset (a node of nb bins reads 3 nb rows
-    # of the 3 MAX_BINS), which deep in the tree costs more than the binning itself
-    cnt = BIN_COUNTS()  # zeros
-    blo = BIN_BOXES(INF)  # every bin an empty box
-    bhi = BIN_BOXES(-INF)
+    # a thread takes per_thread consecutive items (one on CUDA)
     first_item = (wp.tid() + offset) * per_thread
     for i in range(first_item, wp.min(first_item + per_thread, n_items)):
         s = item_node[i]
@@ -785,56 +1005,27 @@ def bin_items(
             node_bin_scale[s] = wp.vec3(us0[1], us1[1], us2[1])
         # the shortcuts below take a node of one item (one of several items, possible with a
         # tiny chunk, bins its share and the merged bins decide)
-        single = item_multi[i] < 0
-        # nodes of two, three or four triangles (four bins) decide without bin rows
-        if single and (count == 2 or (count <= 4 and nb == 4)):
+        multi = item_multi[i]
+        if multi < 0:
+            # nodes of two, three or four triangles (four bins) decide without bin rows, bigger
+            # ones bin on bin_node's own stack
             lo = node_lo[s]
             hi = node_hi[s]
             scale = node_scale_of(lo, hi)
-            d = few_slots_decision(slot_lo, slot_hi, item_begin[i], count, c_lo, c_hi, us0, us1,
-                                   us2, scale)  # fmt: skip
+            d = Decision()
+            if count == 2 or (count <= 4 and nb == 4):
+                d = few_slots_decision(slot_lo, slot_hi, item_begin[i], count, c_lo, c_hi, us0,
+                                       us1, us2, scale)  # fmt: skip
+            else:
+                d = bin_node(slot_lo, slot_hi, item_begin[i], count, c_lo, c_hi, us0, us1, us2,
+                             nb, scale)  # fmt: skip
             decision[s] = d
             wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
             continue
-        for k in range(3):  # only the node's bins are read: clear those
-            for j in range(nb):
-                cnt[k * MAXB + j] = 0
-                blo[k * MAXB + j] = wp.vec4(INF)
-                bhi[k * MAXB + j] = wp.vec4(-INF)
-        for slot in range(wp.max(item_begin[i], 0), item_end[i]):
-            lo = slot_lo[slot]
-            hi = slot_hi[slot]
-            c = centre(lo, hi)
-            b0 = bin_of(c[0], c_lo[0], us0, nb)
-            b1 = MAXB + bin_of(c[1], c_lo[1], us1, nb)
-            b2 = 2 * MAXB + bin_of(c[2], c_lo[2], us2, nb)
-            cnt[b0] += 1
-            cnt[b1] += 1
-            cnt[b2] += 1
-            lo4 = row(lo)
-            hi4 = row(hi)
-            blo[b0] = vmin(blo[b0], lo4)
-            bhi[b0] = vmax(bhi[b0], hi4)
-            blo[b1] = vmin(blo[b1], lo4)
-            bhi[b1] = vmax(bhi[b1], hi4)
-            blo[b2] = vmin(blo[b2], lo4)
-            bhi[b2] = vmax(bhi[b2], hi4)
-        multi = item_multi[i]
-        if multi < 0:
-            lo = node_lo[s]
-            hi = node_hi[s]
-            scale = node_scale_of(lo, hi)
-            d = evaluate(cnt, blo, bhi, nb, flat_axes(c_lo, c_hi), scale)
-            decision[s] = d
-            wins[s] = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
-        else:
-            for k in range(3):
-                for j in range(nb):
-                    src = k * MAXB + j
-                    dst = multi * 3 * MAXB + src
-                    part_cnt[dst] = cnt[src]
-                    part_lo[dst] = xyz(blo[src])
-                    part_hi[dst] = xyz(bhi[src])
+        # one of several items of a big node: its share of the bins, merged by choose_multi
+        bin_part_native(slot_lo, slot_hi, item_begin[i], item_end[i] - item_begin[i], c_lo,
+                        wp.vec3(us0[0], us1[0], us2[0]), wp.vec3(us0[1], us1[1], us2[1]), nb,
+                        multi * 3 * MAXB, part_cnt, part_lo, part_hi)  # fmt: skip
 
 
 @wp.kernel
@@ -1264,9 +1455,6 @@ def finish_subtrees(
     st_clo = wp.zeros(shape=FINISH_STACK, dtype=wp.vec3)
     st_chi = wp.zeros(shape=FINISH_STACK, dtype=wp.vec3)
     ranks = wp.zeros(shape=FINISH_STACK, dtype=int)  # split nodes so far, per depth
-    cnt = BIN_COUNTS()
-    blo = BIN_BOXES(INF)
-    bhi = BIN_BOXES(-INF)
     base = 2 * node_first[sub]
     n_rec = int(0)
     levels = int(0)
@@ -1304,30 +1492,7 @@ def finish_subtrees(
                 d = few_slots_decision(slot_lo, slot_hi, f, count, c_lo, c_hi, us0, us1, us2,
                                        scale)  # fmt: skip
             else:
-                for k in range(3):
-                    for j in range(nb):
-                        cnt[k * MAXB + j] = 0
-                        blo[k * MAXB + j] = wp.vec4(INF)
-                        bhi[k * MAXB + j] = wp.vec4(-INF)
-                for slot in range(wp.max(f, 0), f + count):
-                    s_lo = slot_lo[slot]
-                    s_hi = slot_hi[slot]
-                    c = centre(s_lo, s_hi)
-                    b0 = bin_of(c[0], c_lo[0], us0, nb)
-                    b1 = MAXB + bin_of(c[1], c_lo[1], us1, nb)
-                    b2 = 2 * MAXB + bin_of(c[2], c_lo[2], us2, nb)
-                    cnt[b0] += 1
-                    cnt[b1] += 1
-                    cnt[b2] += 1
-                    lo4 = row(s_lo)
-                    hi4 = row(s_hi)
-                    blo[b0] = vmin(blo[b0], lo4)
-                    bhi[b0] = vmax(bhi[b0], hi4)
-                    blo[b1] = vmin(blo[b1], lo4)
-                    bhi[b1] = vmax(bhi[b1], hi4)
-                    blo[b2] = vmin(blo[b2], lo4)
-                    bhi[b2] = vmax(bhi[b2], hi4)
-                d = evaluate(cnt, blo, bhi, nb, flat_axes(c_lo, c_hi), scale)
+                d = bin_node(slot_lo, slot_hi, f, count, c_lo, c_hi, us0, us1, us2, nb, scale)
             # plan_nodes: the engine's limits
             won = int(split_wins(d, lo, hi, scale, count, c_trav, c_int))
             limited = limited_split(won, d.n_left, count, splits_left)

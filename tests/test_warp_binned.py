@@ -365,3 +365,122 @@ def test_the_sweeps_one_axis_at_a_time_give_the_lanes_answers():
     assert np.array_equal(lanes.view(np.uint32), one_axis.view(np.uint32))
     assert np.isfinite(lanes[:, 0]).mean() > 0.5  # most sets have a plane to choose
     assert len(np.unique(lanes[:, 1])) == 3 and (lanes[:, 2] > 0).any()
+
+
+def test_the_native_binning_one_axis_at_a_time_gives_the_lanes_answers():
+    # bin_node and bin_part bin a node's slots in vector lanes on the host and axis by axis on
+    # CUDA: the CUDA branches, compiled here for the host, must give the same decision (cost,
+    # axis, plane, left count, side boxes) and the same partial bins, bit for bit: coarse
+    # coordinates (ties in bins and costs), flat axes, 2 to 32 bins, degenerate boxes
+    import warp as wp
+
+    from bvhlab.kernels import binned_build as kernels
+
+    lanes_branch = "#if defined(__clang__) && !defined(__CUDA_ARCH__)"
+    assert kernels._BIN_NODE.count(lanes_branch) == 2
+    assert kernels._BIN_PART.count(lanes_branch) == 1
+
+    @wp.func_native(kernels._BIN_NODE.replace(lanes_branch, "#if 0"))
+    def bin_node_one_axis_at_a_time(
+        slot_lo: wp.array(dtype=wp.vec3),
+        slot_hi: wp.array(dtype=wp.vec3),
+        first_slot: int,
+        slots: int,
+        c_lo: wp.vec3,
+        up: wp.vec3,
+        scale: wp.vec3,
+        nb: int,
+        flat: wp.vec3i,
+        node_scale: float,
+    ) -> kernels.BIN_NODE_OUT: ...
+
+    @wp.func_native(kernels._BIN_PART.replace(lanes_branch, "#if 0"))
+    def bin_part_one_axis_at_a_time(
+        slot_lo: wp.array(dtype=wp.vec3),
+        slot_hi: wp.array(dtype=wp.vec3),
+        first_slot: int,
+        slots: int,
+        c_lo: wp.vec3,
+        up: wp.vec3,
+        scale: wp.vec3,
+        nb: int,
+        part: int,
+        part_cnt: wp.array(dtype=int),
+        part_lo: wp.array(dtype=wp.vec3),
+        part_hi: wp.array(dtype=wp.vec3),
+    ) -> int: ...
+
+    @wp.kernel
+    def both_branches(
+        slot_lo: wp.array(dtype=wp.vec3),
+        slot_hi: wp.array(dtype=wp.vec3),
+        first: wp.array(dtype=int),
+        count: wp.array(dtype=int),
+        nb: wp.array(dtype=int),
+        cen_lo: wp.array(dtype=wp.vec3),
+        cen_hi: wp.array(dtype=wp.vec3),
+        lanes: wp.array(dtype=kernels.BIN_NODE_OUT),
+        one_axis: wp.array(dtype=kernels.BIN_NODE_OUT),
+        part_cnt: wp.array(dtype=int),
+        part_lo: wp.array(dtype=wp.vec3),
+        part_hi: wp.array(dtype=wp.vec3),
+    ):
+        i = wp.tid()
+        c_lo = cen_lo[i]
+        c_hi = cen_hi[i]
+        u0 = kernels.bin_scale(c_lo[0], c_hi[0], nb[i])
+        u1 = kernels.bin_scale(c_lo[1], c_hi[1], nb[i])
+        u2 = kernels.bin_scale(c_lo[2], c_hi[2], nb[i])
+        up = wp.vec3(u0[0], u1[0], u2[0])
+        scale = wp.vec3(u0[1], u1[1], u2[1])
+        flat = kernels.flat_axes(c_lo, c_hi)
+        args_f, args_n = first[i], count[i]
+        lanes[i] = kernels.bin_node_native(slot_lo, slot_hi, args_f, args_n, c_lo, up, scale,
+                                           nb[i], flat, 0.25)  # fmt: skip
+        one_axis[i] = bin_node_one_axis_at_a_time(slot_lo, slot_hi, args_f, args_n, c_lo, up,
+                                                  scale, nb[i], flat, 0.25)  # fmt: skip
+        rows = 3 * kernels.MAXB
+        kernels.bin_part_native(slot_lo, slot_hi, args_f, args_n, c_lo, up, scale, nb[i],
+                                2 * i * rows, part_cnt, part_lo, part_hi)  # fmt: skip
+        bin_part_one_axis_at_a_time(slot_lo, slot_hi, args_f, args_n, c_lo, up, scale, nb[i],
+                                    (2 * i + 1) * rows, part_cnt, part_lo, part_hi)  # fmt: skip
+
+    rng = np.random.default_rng(11)
+    nodes = 1500
+    count = rng.integers(5, 300, nodes).astype(np.int32)
+    first = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int32)
+    total = int(count.sum())
+    lo = rng.integers(0, 6, (total, 3)).astype(np.float32)
+    hi = lo + rng.integers(0, 3, (total, 3)).astype(np.float32)
+    flat_node = rng.random((nodes, 3)) < 0.15  # every centre of the node on one plane
+    node_of = np.repeat(np.arange(nodes), count)
+    for axis in range(3):
+        on_plane = flat_node[node_of, axis]
+        lo[on_plane, axis], hi[on_plane, axis] = 2.0, 3.0
+    centres = lo * np.float32(0.5) + hi * np.float32(0.5)
+    cen_lo = np.minimum.reduceat(centres, first)
+    cen_hi = np.maximum.reduceat(centres, first)
+    nb = rng.choice([2, 3, 4, 5, 8, 16, 32], nodes).astype(np.int32)
+    rows = 3 * kernels.MAX_BINS
+    lanes = wp.zeros(nodes, dtype=kernels.BIN_NODE_OUT, device="cpu")
+    one_axis = wp.zeros(nodes, dtype=kernels.BIN_NODE_OUT, device="cpu")
+    part_cnt = wp.zeros(2 * nodes * rows, dtype=int, device="cpu")
+    part_lo = wp.zeros(2 * nodes * rows, dtype=wp.vec3, device="cpu")
+    part_hi = wp.zeros(2 * nodes * rows, dtype=wp.vec3, device="cpu")
+    arrays = [wp.array(a, dtype=t, device="cpu") for a, t in (
+        (lo, wp.vec3), (hi, wp.vec3), (first, int), (count, int), (nb, int), (cen_lo, wp.vec3),
+        (cen_hi, wp.vec3))]  # fmt: skip
+    wp.launch(both_branches, dim=nodes, inputs=[*arrays, lanes, one_axis, part_cnt, part_lo,
+                                                part_hi], device="cpu")  # fmt: skip
+    lanes, one_axis = lanes.numpy(), one_axis.numpy()
+    assert np.array_equal(lanes.view(np.uint32), one_axis.view(np.uint32))
+    n_left = lanes[:, 3].astype(np.int64) * 4096 + lanes[:, 16].astype(np.int64)
+    assert ((n_left > 0) & (n_left < count)).mean() > 0.5  # most nodes have a plane
+    assert len(np.unique(lanes[:, 1])) == 3
+    for part in (part_cnt, part_lo, part_hi):
+        both = part.numpy().reshape(nodes, 2, rows, -1)
+        assert np.array_equal(both[:, 0].view(np.uint32), both[:, 1].view(np.uint32))
+    # the partial bins hold every slot once per axis
+    counts = part_cnt.numpy().reshape(nodes, 2, 3, kernels.MAX_BINS)[:, 0]
+    used = np.arange(kernels.MAX_BINS)[None, None, :] < nb[:, None, None]
+    assert np.array_equal((counts * used).sum(axis=2), np.repeat(count[:, None], 3, axis=1))
