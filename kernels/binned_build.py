@@ -399,6 +399,14 @@ _BIN_SLOTS = r"""#if defined(__clang__) && !defined(__CUDA_ARCH__)
 typedef float bin_row __attribute__((vector_size(32)));
 typedef float tri_lanes __attribute__((vector_size(16)));
 typedef int tri_int_lanes __attribute__((vector_size(16)));
+// r < row ? r : row, written to the whole row: clang would store only the lanes that change
+// (a masked store), and a load of the same bin by the next triangle cannot take its value from
+// a masked store, so it would wait for the store to reach the cache
+#if defined(__AVX__)
+#define BIN_ROW_MIN(r, row) __builtin_ia32_minps256(r, row)
+#else
+#define BIN_ROW_MIN(r, row) (r < row ? r : row)
+#endif
 bin_row rows[3][M];
 int counts[3][M];
 const bin_row empty_row = {inf, inf, inf, inf, inf, inf, inf, inf};
@@ -431,7 +439,7 @@ for (int i = first_slot; i < first_slot + slots; ++i) {
     const bin_row r = {lo[0], lo[1], lo[2], inf, -hi[0], -hi[1], -hi[2], inf};
     for (int k = 0; k < 3; ++k) {
         bin_row& row = rows[k][q[k]];
-        row = r < row ? r : row;
+        row = BIN_ROW_MIN(r, row);
         counts[k][q[k]] += 1;
     }
 }
