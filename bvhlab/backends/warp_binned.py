@@ -53,10 +53,13 @@ def _items_per_thread(items: int, threads: int) -> int:
     return max(1, min(CPU_ITEMS_PER_THREAD, items // (8 * threads)))
 
 
-def _alias(wp, array: np.ndarray, dtype):
-    """A warp CPU array over ``array``'s memory (no copy; the caller keeps ``array`` alive for
-    as long as the alias is used)."""
-    return wp.array(ptr=array.ctypes.data, dtype=dtype, shape=(len(array),), device="cpu")
+def _alias(wp, array: np.ndarray, dtype, size: int | None = None):
+    """A warp CPU array of ``size`` (default ``len(array)``) elements of ``dtype`` over
+    ``array``'s memory (no copy; the caller keeps ``array`` alive for as long as the alias is
+    used)."""
+    size = len(array) if size is None else size
+    assert size * wp.types.type_size_in_bytes(dtype) <= array.nbytes and array.flags.c_contiguous
+    return wp.array(ptr=array.ctypes.data, dtype=dtype, shape=(size,), device="cpu")
 
 
 def _kernels():
@@ -177,8 +180,18 @@ def build_corners(
 def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, finish_slots, start):
     vec3, i32 = wp.vec3, wp.int32
 
+    owners = []  # the numpy memory behind the CPU arrays, alive for the whole build
+
     def empty(size, dtype=i32):
-        return wp.empty(max(int(size), 1), dtype=dtype, device=device)
+        size = max(int(size), 1)
+        if device != "cpu":
+            return wp.empty(size, dtype=dtype, device=device)
+        # numpy asks the kernel for huge pages for big arrays: a build's fresh buffers (hundreds
+        # of megabytes at a million triangles) then fault in 2 MiB at a time, where 4 KiB
+        # faults cost more than the kernels' writes to them
+        owner = np.empty(size * wp.types.type_size_in_bytes(dtype), np.uint8)
+        owners.append(owner)
+        return _alias(wp, owner, dtype, size)
 
     rows = corners.shape[1]
     flat_corners = np.ascontiguousarray(corners, np.float32).reshape(-1, 3)
@@ -342,7 +355,7 @@ def _finish(wp, k, launch, depth, n, S, nd, both, bins, c_trav, c_int, next_free
     split_count = empty(levels_left * S)
     split_count.zero_()
     splits_before = empty(levels_left * S)
-    rec_nodes = wp.empty(2 * n, dtype=k.Node, device=nodes.device)
+    rec_nodes = empty(2 * n, k.Node)
     rec_key = empty(2 * n, wp.vec2i)
     rec_total, rec_levels = empty(S), empty(S)
     launch(k.finish_subtrees, S, [bins, c_trav, c_int, depth, MAX_TREE_DEPTH, n, S, nd["first"],
