@@ -9,8 +9,9 @@ Per mesh (default armadillo and sphere:1300000): the numpy binned build (``bvhla
 ``--repeat``), and tinybvh's binned ``Build`` on one thread (skipped with a message where it
 cannot be compiled). Prints wall seconds, the process's CPU seconds of the best warp run, the
 ratios to numpy and to tinybvh, the SAH costs (``bvhlab.core.bvh.sah_cost``; tinybvh's own
-``SAHCost``), whether the warp tree equals the numpy tree, the seconds per kernel of the best warp
-run (summed over the levels), and the load average before and after. Machines are shared and
+``SAHCost``), whether the warp tree equals the numpy tree, the best warp run's page faults (fresh
+memory it touched, a fault a page), the seconds per kernel of the best warp run (summed over the
+levels), and the load average before and after. Machines are shared and
 noisy: read the ratios of one run.
 """
 
@@ -30,15 +31,27 @@ from bvhlab.lab import tinybvh as tb
 DEFAULT_MESHES = ("armadillo.tri", "sphere:1300000")
 
 
+def _minor_faults() -> int:
+    """The process's page faults served without I/O so far (0 where the OS does not say)."""
+    try:
+        import resource
+    except ImportError:  # not a Unix
+        return 0
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
 def timed(fn, repeat: int):
-    """``(wall seconds, cpu seconds, result)`` of the fastest of ``repeat`` calls."""
-    best = (float("inf"), float("inf"), None)
+    """``(wall seconds, cpu seconds, result, page faults)`` of the fastest of ``repeat`` calls
+    (the faults: fresh memory touched, one per page, 4 KiB or a huge 2 MiB one)."""
+    best = (float("inf"), float("inf"), None, 0)
     for _ in range(max(1, repeat)):  # a loop over repeats
+        faults = _minor_faults()
         wall, cpu = time.perf_counter(), time.process_time()
         result = fn()
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        faults = _minor_faults() - faults
         if wall < best[0]:
-            best = (wall, cpu, result)
+            best = (wall, cpu, result, faults)
     return best
 
 
@@ -61,7 +74,7 @@ def main(argv=None):
     for name in args.meshes:  # a loop over meshes
         mesh = load(name)
         row = {"mesh": mesh.name, "triangles": len(mesh)}
-        t_np, cpu_np, reference = timed(lambda: binned.build(mesh), args.numpy_repeat)
+        t_np, cpu_np, reference, _ = timed(lambda: binned.build(mesh), args.numpy_repeat)
         row.update(numpy_s=t_np, numpy_cpu_s=cpu_np, numpy_sah=sah_cost(reference))
         print(f"\n{mesh.name}: {len(mesh):,} triangles")
         print(
@@ -83,7 +96,7 @@ def main(argv=None):
                 return warp_binned.build(mesh, threads=threads, backend=args.backend)
 
             build()  # compiles the kernels (or loads them from warp's cache): not timed
-            t_w, cpu_w, tree = timed(build, args.repeat)
+            t_w, cpu_w, tree, faults = timed(build, args.repeat)
             same = (
                 tree.nodes.tobytes() == reference.nodes.tobytes()
                 and (tree.tri_index == reference.tri_index).all()
@@ -92,6 +105,7 @@ def main(argv=None):
             key = f"warp_{threads}t"
             row.update({f"{key}_s": t_w, f"{key}_cpu_s": cpu_w, f"{key}_sah": sah})
             row[f"{key}_same_tree"] = bool(same)
+            row[f"{key}_page_faults"] = faults
             phases = {
                 k: v for k, v in tree.device_phases.items() if k not in ("total", "per_level")
             }
@@ -101,7 +115,8 @@ def main(argv=None):
             print(
                 f"  {args.backend} {threads} thread{'s' if threads > 1 else ' '}    {t_w:8.3f} s  "
                 f"(cpu {cpu_w:.3f} s)  {t_np / t_w:.2f}x faster than numpy{vs_tb}  "
-                f"SAH {sah:.4f} ({sah / row['numpy_sah']:.4f}x numpy, same tree: {same})"
+                f"SAH {sah:.4f} ({sah / row['numpy_sah']:.4f}x numpy, same tree: {same}), "
+                f"{faults:,d} page faults"
             )
             print(
                 "      per kernel: "
