@@ -226,7 +226,7 @@ def _run(wp, k, device, launch, corners, n, bins, c_trav, c_int, chunk, finish_s
     part_hi = empty(p_max * 3 * k.MAX_BINS, vec3)
     part_bounds = empty(8 * p_max, vec3)
     # the outputs: on the CPU the kernels write straight into numpy arrays that the tree then
-    # owns (a copy into the tree's own arrays would cost as much as the subtrees' placement)
+    # owns, so the finished tree is not copied out of warp's memory
     host_nodes = host_index = None
     if device == "cpu":
         host_nodes, host_index = np.empty(2 * n, NODE_DTYPE), np.empty(n, np.uint32)
