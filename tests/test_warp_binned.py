@@ -62,6 +62,28 @@ def test_items_and_threads_do_not_change_the_tree(chunk, threads):
         assert phases["choose_multi"] >= 0 and phases["merge_child_bounds"] >= 0
 
 
+@pytest.mark.parametrize("finish_slots", [0, 10**9])
+def test_a_node_of_more_than_4096_slots_in_one_item_gives_the_numpy_tree(finish_slots):
+    # bin_node hands its left count back as two floats (n // 4096, n % 4096): a root of 12,000
+    # triangles in one item (level by level, and finished whole by one thread) splits into two
+    # sides of more than 4,096
+    mesh = mesh_named("sphere:12000")
+    nodes, index, _ = backend.build_corners(mesh.corners, bins=8, c_trav=1.0, c_int=1.0,
+                                            chunk=1 << 15, finish_slots=finish_slots)  # fmt: skip
+    reference = binned.build(mesh)
+    n_left = _first_slot(reference, reference.nodes[0]["left_first"] + 1)
+    assert n_left > 4096 and len(mesh) - n_left > 4096
+    assert nodes.tobytes() == reference.nodes.tobytes()
+    assert np.array_equal(index, reference.tri_index)
+
+
+def _first_slot(tree, node):
+    """The first ``tri_index`` slot under ``node`` (leaves hold their triangles in leaf order)."""
+    while not tree.nodes[node]["tri_count"]:  # a loop over tree depth
+        node = tree.nodes[node]["left_first"]
+    return int(tree.nodes[node]["left_first"])
+
+
 def _levels_and_finish(phases):
     finished = [level for level in phases["per_level"] if level.get("finish")]
     return phases["levels"], len(phases["per_level"]) - len(finished), len(finished)
