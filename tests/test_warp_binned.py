@@ -416,6 +416,23 @@ def test_the_native_binning_one_axis_at_a_time_gives_the_lanes_answers():
         node_scale: float,
     ) -> kernels.BIN_NODE_OUT: ...
 
+    # the packed minimum's fallback where the host compiler has no AVX (a compare and select)
+    assert kernels._BIN_NODE.count("#if defined(__AVX__)") == 1
+
+    @wp.func_native(kernels._BIN_NODE.replace("#if defined(__AVX__)", "#if 0"))
+    def bin_node_without_avx(
+        slot_lo: wp.array(dtype=wp.vec3),
+        slot_hi: wp.array(dtype=wp.vec3),
+        first_slot: int,
+        slots: int,
+        c_lo: wp.vec3,
+        up: wp.vec3,
+        scale: wp.vec3,
+        nb: int,
+        flat: wp.vec3i,
+        node_scale: float,
+    ) -> kernels.BIN_NODE_OUT: ...
+
     @wp.func_native(kernels._BIN_PART.replace(lanes_branch, "#if 0"))
     def bin_part_one_axis_at_a_time(
         slot_lo: wp.array(dtype=wp.vec3),
@@ -443,6 +460,7 @@ def test_the_native_binning_one_axis_at_a_time_gives_the_lanes_answers():
         cen_hi: wp.array(dtype=wp.vec3),
         lanes: wp.array(dtype=kernels.BIN_NODE_OUT),
         one_axis: wp.array(dtype=kernels.BIN_NODE_OUT),
+        no_avx: wp.array(dtype=kernels.BIN_NODE_OUT),
         part_cnt: wp.array(dtype=int),
         part_lo: wp.array(dtype=wp.vec3),
         part_hi: wp.array(dtype=wp.vec3),
@@ -461,6 +479,8 @@ def test_the_native_binning_one_axis_at_a_time_gives_the_lanes_answers():
                                            nb[i], flat, 0.25)  # fmt: skip
         one_axis[i] = bin_node_one_axis_at_a_time(slot_lo, slot_hi, args_f, args_n, c_lo, up,
                                                   scale, nb[i], flat, 0.25)  # fmt: skip
+        no_avx[i] = bin_node_without_avx(slot_lo, slot_hi, args_f, args_n, c_lo, up, scale, nb[i],
+                                         flat, 0.25)  # fmt: skip
         rows = 3 * kernels.MAXB
         kernels.bin_part_native(slot_lo, slot_hi, args_f, args_n, c_lo, up, scale, nb[i],
                                 2 * i * rows, part_cnt, part_lo, part_hi)  # fmt: skip
@@ -486,16 +506,18 @@ def test_the_native_binning_one_axis_at_a_time_gives_the_lanes_answers():
     rows = 3 * kernels.MAX_BINS
     lanes = wp.zeros(nodes, dtype=kernels.BIN_NODE_OUT, device="cpu")
     one_axis = wp.zeros(nodes, dtype=kernels.BIN_NODE_OUT, device="cpu")
+    no_avx = wp.zeros(nodes, dtype=kernels.BIN_NODE_OUT, device="cpu")
     part_cnt = wp.zeros(2 * nodes * rows, dtype=int, device="cpu")
     part_lo = wp.zeros(2 * nodes * rows, dtype=wp.vec3, device="cpu")
     part_hi = wp.zeros(2 * nodes * rows, dtype=wp.vec3, device="cpu")
     arrays = [wp.array(a, dtype=t, device="cpu") for a, t in (
         (lo, wp.vec3), (hi, wp.vec3), (first, int), (count, int), (nb, int), (cen_lo, wp.vec3),
         (cen_hi, wp.vec3))]  # fmt: skip
-    wp.launch(both_branches, dim=nodes, inputs=[*arrays, lanes, one_axis, part_cnt, part_lo,
-                                                part_hi], device="cpu")  # fmt: skip
-    lanes, one_axis = lanes.numpy(), one_axis.numpy()
+    wp.launch(both_branches, dim=nodes, inputs=[*arrays, lanes, one_axis, no_avx, part_cnt,
+                                                part_lo, part_hi], device="cpu")  # fmt: skip
+    lanes, one_axis, no_avx = lanes.numpy(), one_axis.numpy(), no_avx.numpy()
     assert np.array_equal(lanes.view(np.uint32), one_axis.view(np.uint32))
+    assert np.array_equal(lanes.view(np.uint32), no_avx.view(np.uint32))
     n_left = lanes[:, 3].astype(np.int64) * 4096 + lanes[:, 16].astype(np.int64)
     assert ((n_left > 0) & (n_left < count)).mean() > 0.5  # most nodes have a plane
     assert len(np.unique(lanes[:, 1])) == 3
