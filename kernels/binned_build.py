@@ -7,7 +7,8 @@ same node numbering, so the tree comes out the same.
 
 Work is cut into *items*: an item is a run of at most ``chunk`` consecutive slots of one node
 (a node of ``count`` slots has ``ceil(count / chunk)`` items). One thread takes one item and
-loops over its slots, accumulating in registers (no atomics at all): a node of one item decides
+loops over its slots, accumulating bins on its own stack (no atomics at all; :func:`bin_node`
+and :func:`bin_part`, native functions whose bins never leave them): a node of one item decides
 its split in that same thread; the items of a bigger node write their bins to a partial record
 (``multi`` index) that a per-node kernel merges. Every kernel writes only what its own node or
 item owns, so a launch may be cut into pieces that run side by side (the CPU path runs them on
@@ -46,13 +47,11 @@ MAXB = wp.constant(MAX_BINS)
 LEAF_CAP = wp.constant(16)
 #: Components of a node's plan vector (scanned into offsets).
 PLAN = wp.types.vector(length=5, dtype=wp.int32)
-# One thread's bins as local vectors and matrices (bin k * MAX_BINS + j is bin j of axis k; a
-# box is a row): unlike in-kernel arrays, whose every access reloads a runtime stride and shape,
-# these index with compile-time sizes, so the binning loop stays in registers and L1
+# A node's merged bins (choose_multi) as local vectors and matrices (bin k * MAX_BINS + j is bin
+# j of axis k; a box is a row): unlike in-kernel arrays, whose every access reloads a runtime
+# stride and shape, these index with compile-time sizes
 BIN_COUNTS = wp.types.vector(length=3 * MAX_BINS, dtype=wp.int32)
 BIN_BOXES = wp.types.matrix(shape=(3 * MAX_BINS, 4), dtype=wp.float32)
-PLANE_COUNTS = wp.types.vector(length=MAX_BINS, dtype=wp.int32)
-PLANE_AREAS = wp.types.vector(length=MAX_BINS, dtype=wp.float32)
 PLAN_SPLIT, PLAN_NODES, PLAN_SLOTS, PLAN_ITEMS, PLAN_MULTI = 0, 1, 2, 3, 4
 INF = wp.constant(float("inf"))
 
