@@ -82,6 +82,69 @@ def pick(v: wp.vec3, k: int):
     return wp.where(k == 0, v[0], wp.where(k == 1, v[1], v[2]))
 
 
+# fmaf: one rounding for a * b + c (tinybvh's slab test); only the fused experiment uses it
+_FMA = """#if defined(__CUDA_ARCH__)
+return __fmaf_rn(a, b, c);
+#else
+return __builtin_fmaf(a, b, c);
+#endif
+"""
+
+
+@wp.func_native(_FMA)
+def fused_multiply_add(a: float, b: float, c: float) -> float: ...
+
+
+def make_fused_enter_box(OCTANT: int):
+    """tinybvh's slab test, for measuring what bvhlab's exact one costs (not used by any
+    backend): each plane's distance is ``plane * inv - origin * inv`` in one fused multiply-add
+    (``origin`` holds ``origin * inv``, rounded once a ray: far from the world's origin that
+    rounding is larger than the distance's own), the ray's interval folded into the min and max
+    trees, no ``far_scale``. For one octant (``OCTANT`` >= 0) only."""
+    flip = (OCTANT & 1, (OCTANT >> 1) & 1, OCTANT >> 2)
+
+    @wp.func
+    def fused_enter_box(
+        origin_inv: wp.vec3,
+        inv_direction: wp.vec3,
+        negative: wp.vec3i,
+        box_min: wp.vec3,
+        box_max: wp.vec3,
+        far_scale: float,
+        t_min: float,
+        t_best_far: float,
+    ):
+        lo = wp.vec3(
+            fused_multiply_add(box_min[0], inv_direction[0], -origin_inv[0]),
+            fused_multiply_add(box_min[1], inv_direction[1], -origin_inv[1]),
+            fused_multiply_add(box_min[2], inv_direction[2], -origin_inv[2]),
+        )
+        hi = wp.vec3(
+            fused_multiply_add(box_max[0], inv_direction[0], -origin_inv[0]),
+            fused_multiply_add(box_max[1], inv_direction[1], -origin_inv[1]),
+            fused_multiply_add(box_max[2], inv_direction[2], -origin_inv[2]),
+        )
+        near = wp.vec3(
+            wp.where(wp.static(flip[0]) != 0, hi[0], lo[0]),
+            wp.where(wp.static(flip[1]) != 0, hi[1], lo[1]),
+            wp.where(wp.static(flip[2]) != 0, hi[2], lo[2]),
+        )
+        far = wp.vec3(
+            wp.where(wp.static(flip[0]) != 0, lo[0], hi[0]),
+            wp.where(wp.static(flip[1]) != 0, lo[1], hi[1]),
+            wp.where(wp.static(flip[2]) != 0, lo[2], hi[2]),
+        )
+        a = wp.where(near[0] > near[1], near[0], near[1])
+        b = wp.where(near[2] > t_min, near[2], t_min)
+        t_near = wp.where(a > b, a, b)
+        c = wp.where(far[0] < far[1], far[0], far[1])
+        d = wp.where(far[2] < t_best_far, far[2], t_best_far)
+        t_far = wp.where(c < d, c, d)
+        return wp.where(t_far >= t_near, t_near, NO_HIT)
+
+    return fused_enter_box
+
+
 def make_enter_box(OCTANT: int):
     """The slab test of ``traverse.intersect_box`` for rays of one octant (``OCTANT`` bit k set:
     direction k negative, a Python constant, so the near planes are chosen while warp generates
@@ -244,14 +307,17 @@ def leaf_moller(
     return t_best, best_u, best_v, best_slot
 
 
-def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
-    """The kernel for one triangle test (a Python constant: the other test is not compiled in)."""
+def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, FUSED: bool = False):
+    """The kernel for one triangle test (a Python constant: the other test is not compiled in);
+    ``FUSED``: with :func:`make_fused_enter_box` (octant walks only), for the experiment."""
+    if FUSED and not SPECIALISE:
+        raise ValueError("the fused slab test is compiled per octant only")
     Tri = TriCorners if WATERTIGHT else TriEdges
 
     def make_walk(OCTANT: int):
         """The traversal of one ray, for one octant (or any, ``OCTANT = -1``): returns
         (t, u, v, slot, nodes visited, triangles tested)."""
-        enter = make_enter_box(OCTANT)
+        enter = make_fused_enter_box(OCTANT) if FUSED else make_enter_box(OCTANT)
 
         def walk(
             nodes: wp.array(dtype=TwoBoxNode),
@@ -281,13 +347,16 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
             stack_ref = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
             stack_count = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
             depth = int(0)
+            box_origin = origin  # the fused test takes origin * inv instead
+            if wp.static(FUSED):
+                box_origin = wp.cw_mul(origin, inv_direction)
 
             ref = int(-1)  # the next node (count 0) or leaf (count > 0); -1: done
             count = int(0)
             t_best = t_max
             if (
                 enter(
-                    origin,
+                    box_origin,
                     inv_direction,
                     negative,
                     root_min,
@@ -350,7 +419,7 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                 node = nodes[ref]
                 t_best_far = t_best * far_scale
                 d0 = enter(
-                    origin,
+                    box_origin,
                     inv_direction,
                     negative,
                     node.left_min,
@@ -360,7 +429,7 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
                     t_best_far,
                 )
                 d1 = enter(
-                    origin,
+                    box_origin,
                     inv_direction,
                     negative,
                     node.right_min,
@@ -402,7 +471,7 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True):
             return t_best, hit_u, hit_v, hit_slot, n_visited, n_tested
 
         walk.__name__ = walk.__qualname__ = (
-            f"walk_{'watertight' if WATERTIGHT else 'moller'}_{OCTANT + 1}"
+            f"walk_{'watertight' if WATERTIGHT else 'moller'}{'_fused' if FUSED else ''}_{OCTANT + 1}"
         )
         return wp.func(walk)
 
