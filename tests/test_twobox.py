@@ -185,3 +185,26 @@ def test_cuda_agrees_with_the_oracle_and_counts_the_cpu_kernels_visits(name):
         ref = warp_twobox.intersect(two, rays, backend="warp-cpu", counters=True)
         # a rounding difference may send a grazing ray one node further; nearly all agree
         assert (got.nodes_visited == ref.nodes_visited).mean() >= 0.99, f"{name}/{key}"
+
+
+def test_the_fused_slab_test_of_the_benchmark_traverses_the_tree():
+    # benchmarks/twobox_fused.py prices the exact slab test against tinybvh's: its fused kernel
+    # must be a working traversal (bunny's rays, near the world's origin: the closest hits of
+    # the exact kernel), and it is an experiment that only octant walks compile
+    from bvhlab.kernels import twobox as kernels
+
+    with pytest.raises(ValueError, match="per octant"):
+        kernels.make_closest_hit(False, SPECIALISE=False, FUSED=True)
+    two = twobox.from_bvh(tree("bunny.obj"))
+    fused_kernel = kernels.make_closest_hit(False, FUSED=True)
+    hits = 0
+    for key, (rays, _) in oracle_answers("bunny.obj").items():
+        exact = warp_twobox.TwoBoxLaunch(two, rays, backend="warp-cpu", intersection="mt")
+        fused = warp_twobox.TwoBoxLaunch(two, rays, backend="warp-cpu", intersection="mt")
+        fused.kernel = fused_kernel
+        exact(1)
+        fused(1)
+        a, b = exact.result(), fused.result()
+        hits += int(np.isfinite(a.t).sum())
+        assert np.array_equal(a.prim, b.prim) and np.allclose(a.t, b.t, rtol=1e-5), key
+    assert hits > 1000  # the sets hit the bunny
