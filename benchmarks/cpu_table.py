@@ -30,7 +30,7 @@ from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 from bvhlab.lab import peers
 from bvhlab.lab import tinybvh as tb
-from bvhlab.lab.bench import best_of
+from bvhlab.lab.bench import best_of, best_of_rounds
 from bvhlab.lab.raysets import incoherent_rays
 
 DEFAULT_MESHES = ("armadillo", "bigben", "unity")
@@ -156,7 +156,7 @@ def main():
             sample = rng.choice(len(rays), min(args.sample, len(rays)), replace=False)
             ref = oracle.intersect_brute(mesh, rays[sample])[1]
             prepared = [(label, *prepare(rays)) for label, prepare in rows]
-            seconds = _best_of_rounds([run for _, run, _ in prepared], args.repeat, clock)
+            seconds = best_of_rounds([run for _, run, _ in prepared], args.repeat, clock)
             rates = {}
             for (label, _, fetch), best in zip(prepared, seconds):
                 ok = float(oracle.agreement(_t(fetch())[sample], ref).mean())
@@ -241,20 +241,6 @@ def main():
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=1))
-
-
-def _best_of_rounds(runs, repeat: int, clock) -> list[float]:
-    """The shortest time of each of ``runs`` over ``repeat`` rounds, each round running every
-    one once (after one untimed round): a change of load hits all engines alike."""
-    for run in runs:
-        run()
-    best = [np.inf] * len(runs)
-    for _ in range(max(1, repeat)):  # a loop over rounds
-        for k, run in enumerate(runs):
-            start = clock()
-            run()
-            best[k] = min(best[k], clock() - start)
-    return best
 
 
 def _t(got):

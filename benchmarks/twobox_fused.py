@@ -29,23 +29,10 @@ from bvhlab.builders import build_bvh
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 from bvhlab.lab import peers
+from bvhlab.lab.bench import best_of_rounds
 from bvhlab.lab.raysets import incoherent_rays
 
 DEFAULT_MESHES = ("armadillo", "bigben", "unity")
-
-
-def best_of_rounds(runs, repeat: int) -> list[float]:
-    """The least thread CPU time of each of ``runs`` over ``repeat`` rounds that run each once
-    (after one untimed round), so a change of load hits every engine alike."""
-    for run in runs:
-        run()
-    best = [np.inf] * len(runs)
-    for _ in range(max(1, repeat)):  # a loop over rounds
-        for k, run in enumerate(runs):
-            start = time.thread_time()
-            run()
-            best[k] = min(best[k], time.thread_time() - start)
-    return best
 
 
 def main(argv=None):
@@ -78,7 +65,7 @@ def main(argv=None):
                 runs.append(tiny_run)
             except peers.Unavailable as err:
                 print(f"  (skipped tinybvh: {err})")
-            seconds = best_of_rounds(runs, args.repeat)
+            seconds = best_of_rounds(runs, args.repeat, time.thread_time)
             rates = [len(rays) / s / 1e6 for s in seconds]
             a, b = exact.result(), fused.result()
             differs = np.flatnonzero(

@@ -88,6 +88,21 @@ def best_of(fn, repeat: int, *, warm_up: bool = False):
     return best, result
 
 
+def best_of_rounds(runs: Sequence[Callable], repeat: int, clock=time.perf_counter) -> list[float]:
+    """The shortest time of each of ``runs`` over ``repeat`` rounds, each round running every
+    one once (after one untimed round), so a change of load hits all of them alike; ``clock``
+    (``time.thread_time`` for the calling thread's CPU time) reads the time."""
+    for run in runs:
+        run()
+    best = [np.inf] * len(runs)
+    for _ in range(max(1, repeat)):  # a loop over rounds
+        for k, run in enumerate(runs):
+            start = clock()
+            run()
+            best[k] = min(best[k], clock() - start)
+    return best
+
+
 def mesh_list(meshes: Sequence[str] | None = None, *, data: str | None = None) -> list[str]:
     """``meshes`` when given, else the shared meshes found in :func:`data_dir` and
     :data:`BIG_SCENE`."""

@@ -1,0 +1,20 @@
+"""The benchmark helpers of :mod:`bvhlab.lab.bench` (the measurements themselves are not tests)."""
+
+from bvhlab.lab.bench import best_of_rounds
+
+
+def test_best_of_rounds_times_every_run_once_a_round_after_a_warm_up():
+    calls = []
+    durations = {"a": [9, 2, 5, 3], "b": [1, 7, 4, 6]}  # per call: the warm-up, then 3 rounds
+    clock_now = [0.0]
+
+    def make(name):
+        def run():
+            calls.append(name)
+            clock_now[0] += durations[name][sum(c == name for c in calls) - 1]
+
+        return run
+
+    best = best_of_rounds([make("a"), make("b")], 3, clock=lambda: clock_now[0])
+    assert calls == ["a", "b"] * 4  # one untimed round, then each round runs both in turn
+    assert best == [2, 4]  # the warm-up's 9 and 1 are not counted
