@@ -40,6 +40,16 @@ from bvhlab.kernels.traverse import MISS, NO_HIT, STACK_SIZE, Hit, hit_record
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
+#: The slab tests a kernel can be compiled with: the numpy reference's arithmetic, tinybvh's
+#: fused one (the benchmark's experiment), and the fused one bounded (:func:`bounded_offsets`).
+SLAB_TESTS = ("exact", "fused", "bounded")
+#: The bounded test's pad on ``p = origin * inv`` (:func:`bounded_offsets`), in units of
+#: float32's rounding (2**-24): 5 on ``|p|``, 3 on ``extent * |inv|``, and an absolute one below
+#: the normal range (where a flushed result can be 2**-126 off).
+BOUNDED_PAD_ORIGIN = wp.constant(5.0 * 2.0**-24)
+BOUNDED_PAD_EXTENT = wp.constant(3.0 * 2.0**-24)
+BOUNDED_PAD_ABSOLUTE = wp.constant(2.0**-124)
+
 
 @wp.struct
 class TwoBoxNode:
@@ -95,17 +105,17 @@ return __builtin_fmaf(a, b, c);
 def fused_multiply_add(a: float, b: float, c: float) -> float: ...
 
 
-def make_fused_enter_box(OCTANT: int):
+def make_fused_enter_box(OCTANT: int, module: str | None = None):
     """tinybvh's slab test, for measuring what bvhlab's exact one costs (not used by any
     backend): each plane's distance is ``plane * inv - origin * inv`` in one fused multiply-add
-    (``origin`` holds ``origin * inv``, rounded once a ray: far from the world's origin that
+    (``near_offset`` holds ``origin * inv``, rounded once a ray: far from the world's origin that
     rounding is larger than the distance's own), the ray's interval folded into the min and max
     trees, no ``far_scale``. For one octant (``OCTANT`` >= 0) only."""
     flip = (OCTANT & 1, (OCTANT >> 1) & 1, OCTANT >> 2)
 
-    @wp.func
     def fused_enter_box(
-        origin_inv: wp.vec3,
+        near_offset: wp.vec3,
+        far_offset: wp.vec3,
         inv_direction: wp.vec3,
         negative: wp.vec3i,
         box_min: wp.vec3,
@@ -115,14 +125,14 @@ def make_fused_enter_box(OCTANT: int):
         t_best_far: float,
     ):
         lo = wp.vec3(
-            fused_multiply_add(box_min[0], inv_direction[0], -origin_inv[0]),
-            fused_multiply_add(box_min[1], inv_direction[1], -origin_inv[1]),
-            fused_multiply_add(box_min[2], inv_direction[2], -origin_inv[2]),
+            fused_multiply_add(box_min[0], inv_direction[0], -near_offset[0]),
+            fused_multiply_add(box_min[1], inv_direction[1], -near_offset[1]),
+            fused_multiply_add(box_min[2], inv_direction[2], -near_offset[2]),
         )
         hi = wp.vec3(
-            fused_multiply_add(box_max[0], inv_direction[0], -origin_inv[0]),
-            fused_multiply_add(box_max[1], inv_direction[1], -origin_inv[1]),
-            fused_multiply_add(box_max[2], inv_direction[2], -origin_inv[2]),
+            fused_multiply_add(box_max[0], inv_direction[0], -near_offset[0]),
+            fused_multiply_add(box_max[1], inv_direction[1], -near_offset[1]),
+            fused_multiply_add(box_max[2], inv_direction[2], -near_offset[2]),
         )
         near = wp.vec3(
             wp.where(wp.static(flip[0]) != 0, hi[0], lo[0]),
@@ -142,10 +152,94 @@ def make_fused_enter_box(OCTANT: int):
         t_far = wp.where(c < d, c, d)
         return wp.where(t_far >= t_near, t_near, NO_HIT)
 
-    return fused_enter_box
+    return wp.func(fused_enter_box, module=module)
 
 
-def make_enter_box(OCTANT: int):
+def make_bounded_enter_box(OCTANT: int, module: str | None = None):
+    """The fused slab test made conservative: each plane's distance is one fused multiply-add,
+    ``plane * inv - offset``, as in tinybvh's test, but the near planes' offset is moved up from
+    ``origin * inv`` and the far planes' down, each by more than every rounding of a distance
+    (:func:`bounded_offsets`). So a box that the ray enters within ``[t_min, t_best]`` is never
+    culled, wherever the ray starts, and a box costs what tinybvh's test costs: six
+    multiply-adds, the ray's interval folded into the min and max trees, one comparison. For
+    one octant (``OCTANT`` >= 0) only."""
+    flip = (OCTANT & 1, (OCTANT >> 1) & 1, OCTANT >> 2)
+
+    def bounded_enter_box(
+        near_offset: wp.vec3,
+        far_offset: wp.vec3,
+        inv_direction: wp.vec3,
+        negative: wp.vec3i,
+        box_min: wp.vec3,
+        box_max: wp.vec3,
+        far_scale: float,
+        t_min: float,
+        t_best: float,
+    ):
+        near_plane = wp.vec3(
+            wp.where(wp.static(flip[0]) != 0, box_max[0], box_min[0]),
+            wp.where(wp.static(flip[1]) != 0, box_max[1], box_min[1]),
+            wp.where(wp.static(flip[2]) != 0, box_max[2], box_min[2]),
+        )
+        far_plane = wp.vec3(
+            wp.where(wp.static(flip[0]) != 0, box_min[0], box_max[0]),
+            wp.where(wp.static(flip[1]) != 0, box_min[1], box_max[1]),
+            wp.where(wp.static(flip[2]) != 0, box_min[2], box_max[2]),
+        )
+        n0 = fused_multiply_add(near_plane[0], inv_direction[0], -near_offset[0])
+        n1 = fused_multiply_add(near_plane[1], inv_direction[1], -near_offset[1])
+        n2 = fused_multiply_add(near_plane[2], inv_direction[2], -near_offset[2])
+        f0 = fused_multiply_add(far_plane[0], inv_direction[0], -far_offset[0])
+        f1 = fused_multiply_add(far_plane[1], inv_direction[1], -far_offset[1])
+        f2 = fused_multiply_add(far_plane[2], inv_direction[2], -far_offset[2])
+        a = wp.where(n0 > n1, n0, n1)
+        b = wp.where(n2 > t_min, n2, t_min)
+        t_near = wp.where(a > b, a, b)
+        c = wp.where(f0 < f1, f0, f1)
+        d = wp.where(f2 < t_best, f2, t_best)
+        t_far = wp.where(c < d, c, d)
+        return wp.where(t_far >= t_near, t_near, NO_HIT)
+
+    return wp.func(bounded_enter_box, module=module)
+
+
+@wp.func
+def bounded_offsets(origin: wp.vec3, inv_direction: wp.vec3, root_min: wp.vec3, root_max: wp.vec3):
+    """The bounded slab test's ray constants: (near offset, far offset, usable).
+
+    Per axis, with ``p = origin * inv`` (rounded), ``extent`` the root box's largest absolute
+    coordinate (every plane of the tree lies within it) and ``u = 2**-24``, float32's rounding:
+    ``|p| + extent * |inv|`` bounds every distance ``(plane - origin) * inv`` and the
+    multiply-add's result, so the near distance's roundings (``p``'s, ``u |p|``; the
+    multiply-add's and the reciprocal's, ``u`` of that bound each; the offset's own sum, ``u
+    |p|``) add up to less than ``4 u |p| + 2 u extent |inv|``. The offsets are ``p`` moved by
+    ``pad = 5 u |p| + 3 u extent |inv| + 2**-124`` (the last term for results below the normal
+    range): up for the near planes, down for the far ones. So the near distance is never above
+    the exact ``(plane - origin) / direction`` and the far one never below it, and a box grows
+    by about five units in the last place of the ray's origin and three of the scene's extent.
+    ``usable`` is 0 where a reciprocal or an offset is not finite (a direction component 0, or
+    too small to invert): such a ray takes the exact walk."""
+    product = wp.cw_mul(origin, inv_direction)
+    near_offset = wp.vec3(0.0)
+    far_offset = wp.vec3(0.0)
+    usable = int(1)
+    for k in range(3):
+        extent = wp.max(wp.abs(root_min[k]), wp.abs(root_max[k]))
+        pad = (
+            wp.abs(product[k]) * BOUNDED_PAD_ORIGIN
+            + extent * wp.abs(inv_direction[k]) * BOUNDED_PAD_EXTENT
+            + BOUNDED_PAD_ABSOLUTE
+        )
+        near_offset[k] = product[k] + pad
+        far_offset[k] = product[k] - pad
+        if not (wp.abs(near_offset[k]) < NO_HIT and wp.abs(far_offset[k]) < NO_HIT):
+            usable = 0
+        if not (wp.abs(inv_direction[k]) < NO_HIT):
+            usable = 0
+    return near_offset, far_offset, usable
+
+
+def make_enter_box(OCTANT: int, module: str | None = None):
     """The slab test of ``traverse.intersect_box`` for rays of one octant (``OCTANT`` bit k set:
     direction k negative, a Python constant, so the near planes are chosen while warp generates
     the code), or for any ray (``OCTANT = -1``: the planes chosen by ``negative``, per ray).
@@ -153,9 +247,9 @@ def make_enter_box(OCTANT: int):
     near one taken (the same values as choosing the plane first), without branches;
     ``t_best_far`` is ``t_best * far_scale``, computed once per visit."""
 
-    @wp.func
     def enter_box(
         origin: wp.vec3,
+        unused: wp.vec3,
         inv_direction: wp.vec3,
         negative: wp.vec3i,
         box_min: wp.vec3,
@@ -182,7 +276,7 @@ def make_enter_box(OCTANT: int):
         ok = int(t_far >= t_near) & int(t_near <= t_best_far) & int(t_far >= t_min)
         return wp.where(ok != 0, t_near, NO_HIT)
 
-    return enter_box
+    return wp.func(enter_box, module=module)
 
 
 @wp.func
@@ -307,17 +401,37 @@ def leaf_moller(
     return t_best, best_u, best_v, best_slot
 
 
-def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, FUSED: bool = False):
-    """The kernel for one triangle test (a Python constant: the other test is not compiled in);
-    ``FUSED``: with :func:`make_fused_enter_box` (octant walks only), for the experiment."""
-    if FUSED and not SPECIALISE:
-        raise ValueError("the fused slab test is compiled per octant only")
+def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exact"):
+    """The kernel for one triangle test (a Python constant: the other test is not compiled in)
+    and one slab test (:data:`SLAB_TESTS`): ``"exact"`` (the numpy reference's arithmetic);
+    ``"bounded"`` (:func:`make_bounded_enter_box`, conservative whatever the variant; a ray it
+    cannot take, with a direction component 0, takes the exact walk); ``"fused"``
+    (:func:`make_fused_enter_box`, for the benchmark's experiment). The fused tests are
+    compiled per octant only."""
+    if SLAB not in SLAB_TESTS:
+        raise ValueError(f"unknown slab test {SLAB!r}; choose from {', '.join(SLAB_TESTS)}")
+    if SLAB != "exact" and not SPECIALISE:
+        raise ValueError(f"the {SLAB} slab test is compiled per octant only")
     Tri = TriCorners if WATERTIGHT else TriEdges
+    # the exact kernels are made at import, in this module; the others on demand, after this
+    # module may have been loaded: in a module of their own (with its functions), so this one
+    # is not built again
+    module = None
+    if SLAB != "exact" or not SPECIALISE:
+        module = (
+            f"{__name__}.{'watertight' if WATERTIGHT else 'moller'}_{SLAB}"
+            f"{'' if SPECIALISE else '_any_octant'}"
+        )
+        wp.get_module(module).options.update({"enable_backward": False, "optimization_level": 3})
 
-    def make_walk(OCTANT: int):
+    def make_walk(OCTANT: int, WALK_SLAB: str):
         """The traversal of one ray, for one octant (or any, ``OCTANT = -1``): returns
         (t, u, v, slot, nodes visited, triangles tested)."""
-        enter = make_fused_enter_box(OCTANT) if FUSED else make_enter_box(OCTANT)
+        enter = {
+            "exact": make_enter_box,
+            "fused": make_fused_enter_box,
+            "bounded": make_bounded_enter_box,
+        }[WALK_SLAB](OCTANT, module)
 
         def walk(
             nodes: wp.array(dtype=TwoBoxNode),
@@ -328,6 +442,8 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, FUSED: bool = Fa
             root_count: int,
             origin: wp.vec3,
             direction: wp.vec3,
+            box_a: wp.vec3,
+            box_b: wp.vec3,
             inv_direction: wp.vec3,
             negative: wp.vec3i,
             t_min: float,
@@ -347,23 +463,26 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, FUSED: bool = Fa
             stack_ref = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
             stack_count = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
             depth = int(0)
-            box_origin = origin  # the fused test takes origin * inv instead
-            if wp.static(FUSED):
-                box_origin = wp.cw_mul(origin, inv_direction)
+            # box_a, box_b: the slab test's ray constants (exact: the origin; fused: origin *
+            # inv; bounded: its two offsets)
+            scale = far_scale
+            if wp.static(WALK_SLAB != "exact"):
+                scale = 1.0  # the fused tests take the interval's end as it is
 
             ref = int(-1)  # the next node (count 0) or leaf (count > 0); -1: done
             count = int(0)
             t_best = t_max
             if (
                 enter(
-                    box_origin,
+                    box_a,
+                    box_b,
                     inv_direction,
                     negative,
                     root_min,
                     root_max,
-                    far_scale,
+                    scale,
                     t_min,
-                    t_best * far_scale,
+                    t_best * scale,
                 )
                 < NO_HIT
             ):
@@ -417,24 +536,26 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, FUSED: bool = Fa
                     continue
                 # an interior node: one fetch, both child boxes
                 node = nodes[ref]
-                t_best_far = t_best * far_scale
+                t_best_far = t_best * scale
                 d0 = enter(
-                    box_origin,
+                    box_a,
+                    box_b,
                     inv_direction,
                     negative,
                     node.left_min,
                     node.left_max,
-                    far_scale,
+                    scale,
                     t_min,
                     t_best_far,
                 )
                 d1 = enter(
-                    box_origin,
+                    box_a,
+                    box_b,
                     inv_direction,
                     negative,
                     node.right_min,
                     node.right_max,
-                    far_scale,
+                    scale,
                     t_min,
                     t_best_far,
                 )
@@ -471,13 +592,17 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, FUSED: bool = Fa
             return t_best, hit_u, hit_v, hit_slot, n_visited, n_tested
 
         walk.__name__ = walk.__qualname__ = (
-            f"walk_{'watertight' if WATERTIGHT else 'moller'}{'_fused' if FUSED else ''}_{OCTANT + 1}"
+            f"walk_{'watertight' if WATERTIGHT else 'moller'}_{WALK_SLAB}_{OCTANT + 1}"
         )
-        return wp.func(walk)
+        return wp.func(walk, module=module)
 
-    walks = [make_walk(octant) for octant in range(8)] if SPECIALISE else [make_walk(-1)]
+    if not SPECIALISE:
+        walks = [make_walk(-1, "exact")]
+    else:
+        walks = [make_walk(octant, SLAB) for octant in range(8)]
+        if SLAB == "bounded":  # the rays the bounded test cannot take
+            walks.append(make_walk(-1, "exact"))
 
-    @wp.kernel
     def closest_hit(
         nodes: wp.array(dtype=TwoBoxNode),
         tris: wp.array(dtype=Tri),
@@ -527,6 +652,16 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, FUSED: bool = Fa
         choice = int(0)
         if wp.static(SPECIALISE):
             choice = negative[0] + 2 * negative[1] + 4 * negative[2]
+        box_a = origin
+        box_b = origin
+        if wp.static(SLAB == "fused"):
+            box_a = wp.cw_mul(origin, inv_direction)
+        if wp.static(SLAB == "bounded"):
+            usable = int(0)
+            box_a, box_b, usable = bounded_offsets(origin, inv_direction, root_min, root_max)
+            if usable == 0:
+                box_a = origin
+                choice = 8
         for k in range(wp.static(len(walks))):
             if choice == k:
                 t, u, v, slot, n_visited, n_tested = wp.static(walks[k])(
@@ -538,6 +673,8 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, FUSED: bool = Fa
                     root_count,
                     origin,
                     direction,
+                    box_a,
+                    box_b,
                     inv_direction,
                     negative,
                     t_min,
@@ -557,9 +694,19 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, FUSED: bool = Fa
             visited[i] = n_visited
             tested[i] = n_tested
 
-    return closest_hit
+    return wp.kernel(closest_hit, module=module)
 
 
-#: The kernel with the watertight test, and the one with Möller–Trumbore.
+#: The kernel with the watertight test, and the one with Möller–Trumbore (the exact slab test).
 closest_hit_watertight = make_closest_hit(True)
 closest_hit_moller = make_closest_hit(False)
+_made = {("exact", True): closest_hit_watertight, ("exact", False): closest_hit_moller}
+
+
+def closest_hit_kernel(watertight: bool, slab: str = "exact"):
+    """The closest-hit kernel for one triangle test and one slab test of
+    :data:`SLAB_TESTS`, made once (the exact ones at import)."""
+    key = (slab, bool(watertight))
+    if key not in _made:
+        _made[key] = make_closest_hit(bool(watertight), SLAB=slab)
+    return _made[key]

@@ -1,6 +1,8 @@
 """The two-box layout (bvhlab.twobox) and its warp kernels (bvhlab.kernels.twobox): the same tree
 as the binary one, the same hits bit for bit as the numpy reference, agreeing with the oracle."""
 
+import contextlib
+
 import numpy as np
 import pytest
 from conftest import SCENES, mesh_named, oracle_answers
@@ -194,9 +196,9 @@ def test_the_fused_slab_test_of_the_benchmark_traverses_the_tree():
     from bvhlab.kernels import twobox as kernels
 
     with pytest.raises(ValueError, match="per octant"):
-        kernels.make_closest_hit(False, SPECIALISE=False, FUSED=True)
+        kernels.make_closest_hit(False, SPECIALISE=False, SLAB="fused")
     two = twobox.from_bvh(tree("bunny.obj"))
-    fused_kernel = kernels.make_closest_hit(False, FUSED=True)
+    fused_kernel = kernels.closest_hit_kernel(False, "fused")
     hits = 0
     for key, (rays, _) in oracle_answers("bunny.obj").items():
         exact = warp_twobox.TwoBoxLaunch(two, rays, backend="warp-cpu", intersection="mt")
@@ -208,3 +210,213 @@ def test_the_fused_slab_test_of_the_benchmark_traverses_the_tree():
         hits += int(np.isfinite(a.t).sum())
         assert np.array_equal(a.prim, b.prim) and np.allclose(a.t, b.t, rtol=1e-5), key
     assert hits > 1000  # the sets hit the bunny
+
+
+# --- the bounded slab test (slab="bounded") ---------------------------------------------------
+
+_box_tests = {}
+
+
+def box_test_kernel(slab):
+    """A kernel that runs one slab test of the two-box kernels (``"bounded"`` or ``"fused"``,
+    each compiled per octant, the ray's constants as the closest-hit kernel computes them) on
+    ray i and box i: the entry distance or inf."""
+    import warp as wp
+
+    from bvhlab.kernels import twobox as k
+
+    if slab in _box_tests:
+        return _box_tests[slab]
+    module = f"test_twobox_box_test_{slab}"
+    make = k.make_bounded_enter_box if slab == "bounded" else k.make_fused_enter_box
+    enters = [make(octant, module) for octant in range(8)]
+
+    def run(
+        origins: wp.array(dtype=wp.vec3),
+        directions: wp.array(dtype=wp.vec3),
+        box_min: wp.array(dtype=wp.vec3),
+        box_max: wp.array(dtype=wp.vec3),
+        root_min: wp.vec3,
+        root_max: wp.vec3,
+        t_min: float,
+        t_best: float,
+        out: wp.array(dtype=float),
+    ):
+        i = wp.tid()
+        origin = origins[i]
+        d = directions[i]
+        inv = wp.vec3(1.0 / d[0], 1.0 / d[1], 1.0 / d[2])
+        negative = wp.vec3i(int(inv[0] < 0.0), int(inv[1] < 0.0), int(inv[2] < 0.0))
+        choice = negative[0] + 2 * negative[1] + 4 * negative[2]
+        near = wp.cw_mul(origin, inv)
+        far = near
+        if wp.static(slab == "bounded"):
+            usable = int(0)  # noqa: UP018 (warp declares the variable)
+            near, far, usable = k.bounded_offsets(origin, inv, root_min, root_max)
+        result = float(k.NO_HIT)
+        for octant in range(8):
+            if choice == octant:
+                result = wp.static(enters[octant])(
+                    near, far, inv, negative, box_min[i], box_max[i], 1.0, t_min, t_best
+                )
+        out[i] = result
+
+    _box_tests[slab] = wp.kernel(run, module=module)
+    return _box_tests[slab]
+
+
+def grazing_rays_and_boxes(n, where, seed=0):
+    """n rays from far away (up to ``where`` * 30 from the world's origin) aimed at points
+    near an edge of box i (boxes around ``where``, 1e-5 to 1e-2 of ``where`` wide): float32
+    origins, directions and corners, all of size >= 1, so float64 differences are exact."""
+    rng = np.random.default_rng(seed)
+    centre = where * (1 + rng.random((n, 3)))
+    size = where * 10.0 ** rng.uniform(-5, -2, (n, 3))
+    lo = (centre - size / 2).astype(np.float32)
+    hi = (centre + size / 2).astype(np.float32)
+    lo64, hi64 = lo.astype(np.float64), hi.astype(np.float64)
+    target = lo64 + rng.random((n, 3)) * (hi64 - lo64)
+    # on an edge: two coordinates at a face each, nudged in or out by 1e-9 to 1e-1 of the box
+    rows = np.arange(n)
+    a = rng.integers(0, 3, n)
+    b = (a + 1 + rng.integers(0, 2, n)) % 3
+    for axis in (a, b):  # two axes
+        side = rng.integers(0, 2, n).astype(bool)
+        face = np.where(side, hi64[rows, axis], lo64[rows, axis])
+        nudge = rng.choice([-1, 1], n) * 10.0 ** rng.uniform(-9, -1, n)
+        nudge *= hi64[rows, axis] - lo64[rows, axis]
+        target[rows, axis] = face + nudge
+    direction = rng.normal(size=(n, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    distance = where * 10.0 ** rng.uniform(-1, 1.5, n)
+    origins = (target - direction * distance[:, None]).astype(np.float32)
+    directions = (direction * 10.0 ** rng.uniform(-1, 1, n)[:, None]).astype(np.float32)
+    return origins, directions, lo, hi
+
+
+def exact_entry(origins, directions, lo, hi, t_min, t_best):
+    """(entered, gap): whether the real ray enters box i within [t_min, t_best] (float64:
+    the differences are exact, one rounding a quotient) and the signed gap, the interval's
+    end minus its start (negative: a miss), for the margin checks."""
+    o, d = origins.astype(np.float64), directions.astype(np.float64)
+    t0 = (lo.astype(np.float64) - o) / d
+    t1 = (hi.astype(np.float64) - o) / d
+    start = np.maximum(np.minimum(t0, t1).max(axis=1), t_min)
+    end = np.minimum(np.maximum(t0, t1).min(axis=1), t_best)
+    return start <= end, end - start, start
+
+
+@pytest.mark.parametrize("where", [1e3, 1e5])
+def test_the_bounded_slab_test_never_culls_a_box_the_ray_enters(where):
+    # rays from far from the world's origin that graze an edge of a box: the real ray (float64,
+    # exact enough here) enters about half of the boxes by less than float32's rounding of
+    # origin * inv; the bounded test keeps every one it enters and culls those it misses by
+    # more than its pad; tinybvh's fused test, without the pad, culls some it enters
+    import warp as wp
+
+    n = 20_000
+    origins, directions, lo, hi = grazing_rays_and_boxes(n, where)
+    root_min = np.minimum(lo.min(axis=0), 0).astype(np.float32)
+    root_max = hi.max(axis=0).astype(np.float32)
+    out = {}
+    for slab in ("bounded", "fused"):
+        result = wp.zeros(n, dtype=float, device="cpu")
+        wp.launch(
+            box_test_kernel(slab),
+            dim=n,
+            inputs=[
+                wp.array(origins, dtype=wp.vec3, device="cpu"),
+                wp.array(directions, dtype=wp.vec3, device="cpu"),
+                wp.array(lo, dtype=wp.vec3, device="cpu"),
+                wp.array(hi, dtype=wp.vec3, device="cpu"),
+                wp.vec3(*root_min.tolist()),
+                wp.vec3(*root_max.tolist()),
+                0.0,
+                float("inf"),
+                result,
+            ],
+            device="cpu",
+        )
+        out[slab] = result.numpy() < np.inf
+    entered, gap, start = exact_entry(origins, directions, lo, hi, 0.0, np.inf)
+    scale = np.abs(start) + 1.0
+    sure_in = entered & (gap > 1e-12 * scale)
+    assert 0.2 < sure_in.mean() < 0.8  # the rays graze: many enter, many miss
+    assert out["bounded"][sure_in].all()
+    assert not out["fused"][sure_in].all()  # the set is hard: without the pad, boxes are lost
+    # the pad is small: a miss by more than 16 units in the last place of the larger of the
+    # origin and the scene's extent, in t, is culled
+    o64, inv64 = origins.astype(np.float64), 1 / directions.astype(np.float64)
+    extent = np.maximum(np.abs(root_min), np.abs(root_max)).astype(np.float64)
+    pad = 2.0**-20 * (np.abs(o64 * inv64) + extent * np.abs(inv64)).max(axis=1)
+    sure_out = ~entered & (-gap > pad)
+    assert sure_out.mean() > 0.05
+    assert not out["bounded"][sure_out].any()
+
+
+@pytest.mark.parametrize("name", MESHES)
+def test_the_bounded_slab_test_agrees_with_the_oracle_and_the_exact_test(name):
+    # near the world's origin the widening is a few units in the last place: the conservative
+    # variant's hits are the exact test's, bit for bit, and the walks visit nearly the same
+    # nodes; Möller–Trumbore, whose exact walk is not conservative, agrees with the oracle at
+    # least where the exact walk does
+    two = twobox.from_bvh(tree(name))
+    for key, (rays, t_ref) in oracle_answers(name).items():
+        for order in traverse.ORDERS:
+            opts = dict(order=order, counters=True)
+            exact = warp_twobox.intersect(two, rays, **opts)
+            got = warp_twobox.intersect(two, rays, slab="bounded", **opts)
+            where = f"{name}/{key}/{order}"
+            assert np.array_equal(got.record, exact.record), where
+            assert oracle.agreement(got, t_ref).all(), where
+            assert got.nodes_visited.sum() <= 1.02 * exact.nodes_visited.sum(), where
+        exact = warp_twobox.intersect(two, rays, intersection="mt")
+        got = warp_twobox.intersect(two, rays, slab="bounded", intersection="mt")
+        agree = oracle.agreement(got, t_ref)
+        assert agree[oracle.agreement(exact, t_ref)].all(), f"{name}/{key}/mt"
+
+
+def test_the_bounded_slab_test_loses_no_hit_far_from_the_origin():
+    # closed spheres from 1e3 to 1e7 away from the world's origin, rays aimed at their edges:
+    # every ray must hit; tinybvh's fused test (without the pad) loses some of them
+    from bvhlab.kernels import twobox as kernels
+    from bvhlab.scenes import hardcases
+
+    lost = {"bounded": 0, "fused": 0}
+    for offset in (1e3, 1e5, 1e7):
+        with pytest.warns(Warning) if offset > 1e3 else contextlib.nullcontext():
+            case = hardcases.closed_mesh_case("edges", offset=offset, n=4000)
+        two = twobox.from_bvh(binned.build(case.mesh))
+        t_ref = oracle.intersect_brute(case.mesh, case.rays)[1]
+        must = np.isfinite(t_ref) if case.must_hit is None else case.must_hit
+        got = warp_twobox.intersect(two, case.rays, slab="bounded")
+        assert oracle.agreement(got, t_ref).all(), offset
+        lost["bounded"] += int((must & ~got.hit).sum())
+        fused = warp_twobox.TwoBoxLaunch(two, case.rays)
+        fused.kernel = kernels.closest_hit_kernel(True, "fused")
+        lost["fused"] += int((must & ~fused(1).result().hit).sum())
+    assert lost["bounded"] == 0
+    assert lost["fused"] > 0, lost  # the case is hard
+
+
+def test_rays_the_bounded_test_cannot_take_walk_the_exact_test():
+    # a direction component 0 makes origin * inv infinite or NaN: such rays take the exact
+    # walk, with its hits and its visits (the fused test would let every box in)
+    from bvhlab.scenes import hardcases
+
+    case = hardcases.axis_parallel_case(n=2000)
+    assert (case.rays.directions == 0).any(axis=1).mean() > 0.9
+    two = twobox.from_bvh(binned.build(case.mesh))
+    exact = warp_twobox.intersect(two, case.rays, counters=True)
+    got = warp_twobox.intersect(two, case.rays, slab="bounded", counters=True)
+    assert np.array_equal(got.record, exact.record)
+    assert np.array_equal(got.nodes_visited, exact.nodes_visited)
+
+
+def test_an_unknown_slab_test_is_refused():
+    two = twobox.from_bvh(tree("spiky:2000"))
+    rays = Rays([[0, 0, 5]], [[0, 0, -1]])
+    with pytest.raises(ValueError, match="unknown slab test 'fast'; choose from exact, bounded"):
+        warp_twobox.intersect(two, rays, slab="fast")
+    with pytest.raises(ValueError, match="fused"):
+        warp_twobox.intersect(two, rays, slab="fused")  # the benchmark's experiment only

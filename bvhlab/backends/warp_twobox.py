@@ -18,6 +18,9 @@ from bvhlab.backends.warp_trace import RayLaunch, _warp
 from bvhlab.core.intersection import TraceOptions
 from bvhlab.core.rays import Hits, Rays
 
+#: The box tests the two-box kernels offer (``intersect``'s ``slab``).
+SLAB_TESTS = ("exact", "bounded")
+
 _device_arrays: weakref.WeakKeyDictionary[twobox.TwoBoxBVH, dict] = weakref.WeakKeyDictionary()
 
 
@@ -60,10 +63,18 @@ def twobox_arrays(two: twobox.TwoBoxBVH, device: str, watertight: bool) -> dict:
     return per_device[key][watertight]
 
 
+def check_slab(slab: str) -> str:
+    """``slab`` if it names a slab test of :data:`SLAB_TESTS`, else a clear error."""
+    if slab not in SLAB_TESTS:
+        raise ValueError(f"unknown slab test {slab!r}; choose from {', '.join(SLAB_TESTS)}")
+    return slab
+
+
 class TwoBoxLaunch(RayLaunch):
     """Device arrays for one batch of rays against a two-box tree, ready to launch again and
-    again (benchmarks): ``TwoBoxLaunch(two, rays, backend=..., options=..., **kwargs)()``
-    traverses, :meth:`result` returns the hits (options as in :func:`bvhlab.trace.trace`)."""
+    again (benchmarks): ``TwoBoxLaunch(two, rays, backend=..., slab=..., options=...,
+    **kwargs)()`` traverses, :meth:`result` returns the hits (options as in
+    :func:`bvhlab.trace.trace`, ``slab`` as in :func:`intersect`)."""
 
     def __init__(
         self,
@@ -71,16 +82,18 @@ class TwoBoxLaunch(RayLaunch):
         rays: Rays,
         *,
         backend: str = "warp-cpu",
+        slab: str = "exact",
         options: TraceOptions | None = None,
         **kwargs,
     ):
         if not isinstance(two, twobox.TwoBoxBVH):
             raise ValueError(f"expected a TwoBoxBVH (twobox.from_bvh), got {type(two).__name__}")
+        self.slab = check_slab(slab)
         k = _kernels()
         self._prepare(rays, backend, options, kwargs, k)
         watertight = bool(self.options.variant.watertight)
         self.arrays = twobox_arrays(two, self.device, watertight)
-        self.kernel = k.closest_hit_watertight if watertight else k.closest_hit_moller
+        self.kernel = k.closest_hit_kernel(watertight, slab)
 
     def _launch(self, lo: int, hi: int) -> None:
         a, b, o, v = self.arrays, self.buffers, self.options, self.options.variant
@@ -117,11 +130,35 @@ def intersect(
     rays: Rays,
     *,
     backend: str = "warp-cpu",
+    slab: str = "exact",
     options: TraceOptions | None = None,
     **kwargs,
 ) -> Hits:
-    """Closest (or any) hits on a warp device: the same records as
-    :func:`bvhlab.twobox.intersect` (and the binary tree's traversal), bit for bit on the CPU.
+    """Closest (or any) hits on a warp device.
+
+    Parameters
+    ----------
+    two : TwoBoxBVH
+    rays : Rays
+        N rays.
+    backend : {"warp-cpu", "warp-cuda"}
+    slab : {"exact", "bounded"}
+        The box test. ``"exact"``: the numpy reference's arithmetic, ``(plane - origin) *
+        inv_direction``, so the records and counters are those of
+        :func:`bvhlab.twobox.intersect` (and of the binary tree's traversal), bit for bit on
+        the CPU. ``"bounded"``: one fused multiply-add a plane, as tinybvh computes it, with
+        the ray's offsets moved by a bound of the rounding (``kernels.twobox.bounded_offsets``):
+        it never culls a box the ray enters, whatever the variant (the box grows by about 8
+        units in the last place of the larger of the ray's origin and the scene's extent), so
+        the hits agree with the oracle at least where the exact test's do; the counters may
+        count the few nodes the widening lets in. Faster on the CPU.
+    options, **kwargs
+        As in :func:`bvhlab.trace.trace`.
+
+    Returns
+    -------
+    Hits
+        (N,) 16-byte records; with ``counters=True`` also ``nodes_visited`` and ``tris_tested``.
 
     Raises
     ------
@@ -130,4 +167,4 @@ def intersect(
     RuntimeError
         If the stack overflowed (cannot happen for a checked tree: the stack holds its depth).
     """
-    return TwoBoxLaunch(two, rays, backend=backend, options=options, **kwargs)().result()
+    return TwoBoxLaunch(two, rays, backend=backend, slab=slab, options=options, **kwargs)().result()
