@@ -45,11 +45,12 @@ def engines(mesh, tree):
                 launch = Launch(
                     tree, rays, backend="warp-cpu", intersection=intersection, counters=counters
                 )
-            elif layout == "twobox":
+            elif layout in ("twobox", "twobox-bounded"):  # the exact or the bounded slab test
                 launch = TwoBoxLaunch(
                     twobox.from_bvh(tree),
                     rays,
                     backend="warp-cpu",
+                    slab="bounded" if layout == "twobox-bounded" else "exact",
                     intersection=intersection,
                     counters=counters,
                 )
@@ -100,7 +101,7 @@ def engines(mesh, tree):
         rows.append(("embreex", peer(peers.embree(mesh))))
     except peers.Unavailable as err:
         print(f"  (skipped embreex: {err})")
-    for layout in ("bvh2", "twobox"):
+    for layout in ("bvh2", "twobox", "twobox-bounded"):
         for intersection in ("watertight-conservative", "mt"):
             rows.append((f"bvhlab {layout} {intersection}", ours(layout, intersection)))
     # bvh4: the vector kernel (four child boxes as packed lanes; the default) and the generic one
@@ -172,7 +173,7 @@ def main():
                 )
             del prepared
             counted = {}
-            for layout in ("bvh2", "twobox", "bvh4", "bvh8"):
+            for layout in ("bvh2", "twobox", "twobox-bounded", "bvh4", "bvh8"):
                 run, fetch = ours(layout, "watertight-conservative", counters=True)(rays)
                 run()
                 hits = fetch()

@@ -65,12 +65,24 @@ def in_layout(bvh: BVH, layout: str) -> BVH | wide.WideBVH | twobox.TwoBoxBVH:
     return wide.layout_of(bvh, layout)
 
 
+def check_slab(slab: str, layout: str, backend: str) -> None:
+    """A clear error unless ``slab`` is a box test that ``layout`` offers on ``backend``: the
+    exact one everywhere, the bounded one on the two-box layout's warp kernels."""
+    warp_twobox.check_slab(slab)
+    if slab != "exact" and (layout != "twobox" or backend == "numpy"):
+        raise ValueError(
+            f"slab {slab!r} is a box test of the two-box layout's warp kernels: use layout "
+            "'twobox' with backend 'warp-cpu' or 'warp-cuda', or slab 'exact'"
+        )
+
+
 def trace(
     target: BVH | _tlas.TLAS | wide.WideBVH,
     rays: Rays,
     *,
     backend: str = "numpy",
     layout: str = "bvh2",
+    slab: str = "exact",
     options: TraceOptions | None = None,
     **kwargs,
 ) -> Hits:
@@ -88,6 +100,10 @@ def trace(
         wide layout (:func:`bvhlab.wide.layout_of`, cached per tree) or its two-box layout
         (:func:`bvhlab.twobox.from_bvh`, cached per tree: the same nodes, both child boxes in
         the parent).
+    slab : {"exact", "bounded"}
+        The box test. ``"exact"`` everywhere; ``"bounded"`` (the two-box layout on a warp
+        backend only): one fused multiply-add a plane, widened by a bound of its rounding so
+        that no box the ray enters is culled (:func:`bvhlab.backends.warp_twobox.intersect`).
     options : TraceOptions, optional
         ``any_hit``, ``order``, ``intersection`` (a name of :data:`INTERSECTIONS`; default
         ``"watertight-conservative"``, the series' test is ``"mt-series"``), ``counters``,
@@ -111,10 +127,13 @@ def trace(
     check_backend(backend)
     if isinstance(target, BVH):
         target = in_layout(target, layout)
+    check_slab(slab, "twobox" if isinstance(target, twobox.TwoBoxBVH) else layout, backend)
+    if slab != "exact" and not isinstance(target, (BVH, twobox.TwoBoxBVH)):
+        check_slab(slab, "bvh2", backend)  # a TLAS or a wide tree
     if isinstance(target, twobox.TwoBoxBVH):
         if backend == "numpy":
             return twobox.intersect(target, rays, options=options)
-        return warp_twobox.intersect(target, rays, backend=backend, options=options)
+        return warp_twobox.intersect(target, rays, backend=backend, slab=slab, options=options)
     if isinstance(target, wide.WideBVH):
         if backend == "numpy":
             return wide.intersect(target, rays, options=options)

@@ -37,3 +37,16 @@ def test_the_kernel_module_compiles_for_cuda(name, tmp_path):
     module = importlib.import_module(f"bvhlab.kernels.{name}")
     binaries = wp.compile_aot_module(module, arch=ARCH, module_dir=tmp_path)
     assert binaries and all(path.stat().st_size > 0 for path in binaries)
+
+
+@pytest.mark.parametrize("watertight", [True, False], ids=["watertight", "moller"])
+def test_the_bounded_two_box_kernels_compile_for_cuda(watertight, tmp_path):
+    # made on demand in modules of their own, so the loop over bvhlab.kernels does not see them
+    if ARCH not in _nvrtc_targets():
+        pytest.skip(f"this warp cannot compile for sm_{ARCH} (no CUDA support or no NVRTC)")
+    from bvhlab.kernels import twobox
+
+    kernel = twobox.closest_hit_kernel(watertight, "bounded")
+    assert kernel.module.name != "bvhlab.kernels.twobox"
+    binaries = wp.compile_aot_module(kernel.module, arch=ARCH, module_dir=tmp_path)
+    assert binaries and all(path.stat().st_size > 0 for path in binaries)

@@ -119,9 +119,20 @@ def test_every_layout_traces_through_the_one_call(backend):
     assert in_layout(tree, "bvh2") is tree
     with pytest.raises(ValueError, match="unknown layout 'bvh3'.*twobox"):
         trace(tree, rays, backend=backend, layout="bvh3")
+    # the bounded box test: the two-box layout's warp kernels only, refused elsewhere
+    if backend == "warp-cpu":
+        hits = trace(tree, rays, backend=backend, layout="twobox", slab="bounded")
+        np.testing.assert_array_equal(hits.record, binary.record)
+    for layout in ("bvh2", "bvh4") if backend == "warp-cpu" else TRACE_LAYOUTS:
+        with pytest.raises(ValueError, match="slab 'bounded' is a box test of the two-box"):
+            trace(tree, rays, backend=backend, layout=layout, slab="bounded")
+    with pytest.raises(ValueError, match="slab 'bounded' is a box test of the two-box"):
+        trace(in_layout(tree, "bvh4"), rays, backend=backend, slab="bounded")
+    with pytest.raises(ValueError, match="unknown slab test 'fma'"):
+        trace(tree, rays, backend=backend, slab="fma")
 
 
-def test_the_trace_command_takes_the_twobox_layout(tmp_path):
+def test_the_trace_command_takes_the_twobox_layout(tmp_path, capsys):
     from bvhlab.cli import main
     from bvhlab.core.loaders import load
 
@@ -129,12 +140,21 @@ def test_the_trace_command_takes_the_twobox_layout(tmp_path):
     rays = Rays.random(load("icosphere:2000").bounds, 200, seed=3)
     np.savez(tmp_path / "rays.npz", origins=rays.origins, directions=rays.directions)
     outs = {}
-    for layout in ("bvh2", "twobox"):
-        outs[layout] = tmp_path / f"{layout}.npz"
+    for layout, slab in (("bvh2", "exact"), ("twobox", "exact"), ("twobox", "bounded")):
+        outs[layout, slab] = tmp_path / f"{layout}-{slab}.npz"
         argv = ["trace", "icosphere:2000", "--rays", str(tmp_path / "rays.npz")]
-        argv += ["--out", str(outs[layout]), "--backend", "warp-cpu", "--layout", layout]
-        assert main(argv) == 0
-    a, b = np.load(outs["bvh2"]), np.load(outs["twobox"])
+        argv += ["--out", str(outs[layout, slab]), "--backend", "warp-cpu", "--layout", layout]
+        assert main([*argv, "--slab", slab]) == 0
+    a = np.load(outs["bvh2", "exact"])
     assert np.isfinite(a["t"]).any()
-    np.testing.assert_array_equal(a["t"], b["t"])
-    np.testing.assert_array_equal(a["prim"], b["prim"])
+    for key in (("twobox", "exact"), ("twobox", "bounded")):
+        b = np.load(outs[key])
+        np.testing.assert_array_equal(a["t"], b["t"])
+        np.testing.assert_array_equal(a["prim"], b["prim"])
+    # refused before the build, with the fix named
+    argv = ["trace", "icosphere:2000", "--rays", str(tmp_path / "rays.npz")]
+    argv += ["--out", str(tmp_path / "x.npz"), "--slab", "bounded"]
+    capsys.readouterr()
+    assert main(argv) != 0
+    assert "use layout 'twobox' with backend 'warp-cpu'" in capsys.readouterr().err
+    assert not (tmp_path / "x.npz").exists()

@@ -9,6 +9,7 @@ import zipfile
 
 import numpy as np
 
+from bvhlab.backends.warp_twobox import SLAB_TESTS
 from bvhlab.cli.common import (
     add_build_args,
     add_intersect_arg,
@@ -19,7 +20,7 @@ from bvhlab.cli.common import (
 from bvhlab.core.bvh import BVH
 from bvhlab.core.io import atomic_write, prepare_output, writes_in_place
 from bvhlab.core.rays import Rays
-from bvhlab.trace import BACKENDS, TRACE_LAYOUTS, in_layout, trace
+from bvhlab.trace import BACKENDS, TRACE_LAYOUTS, check_slab, in_layout, trace
 
 #: The arrays a rays file must have, and the one it may have.
 REQUIRED_KEYS = ("origins", "directions")
@@ -41,6 +42,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=TRACE_LAYOUTS,
         default="bvh2",
         help="node layout (bvhlab.wide, bvhlab.twobox)",
+    )
+    p.add_argument(
+        "--slab",
+        choices=SLAB_TESTS,
+        default="exact",
+        help="box test: exact, or bounded (one fused multiply-add a plane, widened by a bound "
+        "of its rounding; --layout twobox on a warp backend)",
     )
     add_intersect_arg(p)
     p.set_defaults(func=run)
@@ -90,6 +98,7 @@ def hits_path(out: str) -> str:
 def run(args: argparse.Namespace) -> int:
     check_build_args(args)
     check_backend(args.backend)
+    check_slab(args.slab, args.layout, args.backend)  # before the build
     out = hits_path(args.out)
     prepare_output(out)
     rays = read_rays(args.rays)
@@ -98,13 +107,15 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"trace needs a BVH, got {type(bvh).__name__}")
     target = in_layout(bvh, args.layout)
     start = time.perf_counter()
-    hits = trace(target, rays, backend=args.backend, intersection=args.intersect)
+    hits = trace(target, rays, backend=args.backend, slab=args.slab, intersection=args.intersect)
     seconds = time.perf_counter() - start
     with atomic_write(out, "wb") as f:
         np.savez(f, t=hits.t, prim=hits.prim, u=hits.u, v=hits.v)
     print(
         f"{len(rays)} rays, {int(hits.hit.sum())} hits, {seconds * 1e3:.1f} ms "
         f"({len(rays) / max(seconds, 1e-9) / 1e6:.3f} Mrays/s, {args.backend}, "
-        f"{args.intersect}, {args.layout}) -> {out}"
+        f"{args.intersect}, {args.layout}"
+        + (f", {args.slab} slab test" if args.slab != "exact" else "")
+        + f") -> {out}"
     )
     return 0
