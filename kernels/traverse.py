@@ -35,6 +35,14 @@ wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
 #: Entries of the per-thread traversal stack.
 STACK_SIZE = MAX_TREE_DEPTH
+#: Whether this warp has ``wp.empty`` for arrays inside kernels (a stack left uninitialised:
+#: every entry is written before it is read, and a per-ray ``wp.zeros`` stack costs a store a
+#: word); older warps zero the stack instead.
+try:
+    from warp._src.context import builtin_functions as _builtins
+except ImportError:  # a warp without that layout: the portable choice
+    _builtins = {}
+LOCAL_EMPTY = "empty" in _builtins
 #: The "no hit" distance.
 NO_HIT = wp.constant(float(_NO_HIT))
 #: ``inst_prim`` of a miss.
@@ -386,7 +394,10 @@ def traverse_one(
     hit_slot = int(-1)
     visited = int(0)
     tested = int(0)
-    stack = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+    if wp.static(LOCAL_EMPTY):  # written before read: no zeroing
+        stack = wp.empty(shape=STACK_SIZE, dtype=wp.int32)
+    else:
+        stack = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
     depth = int(0)
 
     # start at the root, if the ray hits its box
@@ -534,7 +545,10 @@ def trace_instanced_counted(
     found = int(0)
     visited = int(0)
     tested = int(0)
-    stack = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+    if wp.static(LOCAL_EMPTY):  # written before read: no zeroing
+        stack = wp.empty(shape=STACK_SIZE, dtype=wp.int32)
+    else:
+        stack = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
     depth = int(0)
     node = int(-1)
     root = tlas[0]

@@ -36,7 +36,7 @@ serves CPU and CUDA.
 
 import warp as wp
 
-from bvhlab.kernels.traverse import MISS, NO_HIT, STACK_SIZE, Hit, hit_record
+from bvhlab.kernels.traverse import LOCAL_EMPTY, MISS, NO_HIT, STACK_SIZE, Hit, hit_record
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
@@ -460,8 +460,17 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exa
             hit_slot = int(-1)
             n_visited = int(0)
             n_tested = int(0)
-            stack_ref = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
-            stack_count = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+            # the bounded walk keeps each pushed child's entry distance: popped after a nearer
+            # hit, a child entered beyond it is dropped unread (the box test's own predicate,
+            # entry <= t_best, with the t_best of the pop)
+            if wp.static(LOCAL_EMPTY):
+                stack_ref = wp.empty(shape=STACK_SIZE, dtype=wp.int32)
+                stack_count = wp.empty(shape=STACK_SIZE, dtype=wp.int32)
+                stack_entry = wp.empty(shape=STACK_SIZE, dtype=float)
+            else:
+                stack_ref = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+                stack_count = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+                stack_entry = wp.zeros(shape=STACK_SIZE, dtype=float)
             depth = int(0)
             # box_a, box_b: the slab test's ray constants (exact: the origin; fused: origin *
             # inv; bounded: its two offsets)
@@ -528,6 +537,15 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exa
                         hit_slot = slot
                         if any_hit != 0:  # a ray with a hit is done
                             break
+                    if wp.static(WALK_SLAB == "bounded"):
+                        ref = int(-1)
+                        while depth > 0:
+                            depth -= 1
+                            if stack_entry[depth] <= t_best:
+                                ref = stack_ref[depth]
+                                count = stack_count[depth]
+                                break
+                        continue
                     if depth == 0:
                         break
                     depth -= 1
@@ -564,16 +582,20 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exa
                         # both: the near (or left) one next, the other pushed
                         far_ref = node.right_ref
                         far_count = node.right_count
+                        far_entry = d1
                         ref = node.left_ref
                         count = node.left_count
                         if near_first != 0 and d1 < d0:
                             far_ref = node.left_ref
                             far_count = node.left_count
+                            far_entry = d0
                             ref = node.right_ref
                             count = node.right_count
                         if depth < STACK_SIZE:
                             stack_ref[depth] = far_ref
                             stack_count[depth] = far_count
+                            if wp.static(WALK_SLAB == "bounded"):
+                                stack_entry[depth] = far_entry
                             depth += 1
                         else:
                             wp.atomic_add(overflow, 0, 1)
@@ -583,6 +605,14 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exa
                 elif d1 < NO_HIT:
                     ref = node.right_ref
                     count = node.right_count
+                elif wp.static(WALK_SLAB == "bounded"):
+                    ref = int(-1)
+                    while depth > 0:
+                        depth -= 1
+                        if stack_entry[depth] <= t_best:
+                            ref = stack_ref[depth]
+                            count = stack_count[depth]
+                            break
                 elif depth == 0:
                     ref = -1
                 else:

@@ -21,6 +21,7 @@ from typing import Any
 import warp as wp
 
 from bvhlab.kernels.traverse import (
+    LOCAL_EMPTY,
     MISS,
     NO_HIT,
     Hit,
@@ -194,8 +195,12 @@ def make_kernel(WIDTH: int):
         hit_slot = int(-1)
         visited = int(0)
         tested = int(0)
-        stack_node = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
-        stack_t = wp.zeros(shape=STACK_SIZE, dtype=wp.float32)
+        if wp.static(LOCAL_EMPTY):  # written before read: no zeroing
+            stack_node = wp.empty(shape=STACK_SIZE, dtype=wp.int32)
+            stack_t = wp.empty(shape=STACK_SIZE, dtype=wp.float32)
+        else:
+            stack_node = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+            stack_t = wp.zeros(shape=STACK_SIZE, dtype=wp.float32)
         depth = int(0)
         dist = wp.zeros(shape=MAX_WIDTH, dtype=wp.float32)
         child_ref = wp.zeros(shape=MAX_WIDTH, dtype=wp.int32)

@@ -38,7 +38,7 @@ layout's records and leaf tests), and the kernel is compiled once per triangle t
 
 import warp as wp
 
-from bvhlab.kernels.traverse import MISS, NO_HIT, Hit, hit_record, intersect_box
+from bvhlab.kernels.traverse import LOCAL_EMPTY, MISS, NO_HIT, Hit, hit_record, intersect_box
 from bvhlab.kernels.twobox import TriCorners, TriEdges, leaf_moller, leaf_watertight
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
@@ -246,8 +246,12 @@ def make_closest_hit(WATERTIGHT: bool):
         hit_slot = int(-1)
         n_visited = int(0)
         n_tested = int(0)
-        stack_node = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
-        stack_t = wp.zeros(shape=STACK_SIZE, dtype=wp.float32)
+        if wp.static(LOCAL_EMPTY):  # written before read: no zeroing
+            stack_node = wp.empty(shape=STACK_SIZE, dtype=wp.int32)
+            stack_t = wp.empty(shape=STACK_SIZE, dtype=wp.float32)
+        else:
+            stack_node = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
+            stack_t = wp.zeros(shape=STACK_SIZE, dtype=wp.float32)
         depth = int(0)
 
         node = int(-1)

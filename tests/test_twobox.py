@@ -357,10 +357,12 @@ def test_the_bounded_slab_test_never_culls_a_box_the_ray_enters(where):
 @pytest.mark.parametrize("name", MESHES)
 def test_the_bounded_slab_test_agrees_with_the_oracle_and_the_exact_test(name):
     # near the world's origin the widening is a few units in the last place: the conservative
-    # variant's hits are the exact test's, bit for bit, and the walks visit nearly the same
-    # nodes; Möller–Trumbore, whose exact walk is not conservative, agrees with the oracle at
-    # least where the exact walk does
+    # variant's hits are the exact test's, bit for bit; the bounded walk drops a popped child
+    # entered beyond the hit found since its push, so it visits fewer nodes in all (the pad
+    # may let a few more in); Möller–Trumbore, whose exact walk is not conservative, agrees
+    # with the oracle at least where the exact walk does
     two = twobox.from_bvh(tree(name))
+    visits = {"exact": 0, "bounded": 0}
     for key, (rays, t_ref) in oracle_answers(name).items():
         for order in traverse.ORDERS:
             opts = dict(order=order, counters=True)
@@ -370,10 +372,13 @@ def test_the_bounded_slab_test_agrees_with_the_oracle_and_the_exact_test(name):
             assert np.array_equal(got.record, exact.record), where
             assert oracle.agreement(got, t_ref).all(), where
             assert got.nodes_visited.sum() <= 1.02 * exact.nodes_visited.sum(), where
+            visits["exact"] += int(exact.nodes_visited.sum())
+            visits["bounded"] += int(got.nodes_visited.sum())
         exact = warp_twobox.intersect(two, rays, intersection="mt")
         got = warp_twobox.intersect(two, rays, slab="bounded", intersection="mt")
         agree = oracle.agreement(got, t_ref)
         assert agree[oracle.agreement(exact, t_ref)].all(), f"{name}/{key}/mt"
+    assert visits["bounded"] < visits["exact"], visits
 
 
 def test_the_bounded_slab_test_loses_no_hit_far_from_the_origin():
