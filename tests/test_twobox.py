@@ -359,8 +359,9 @@ def test_the_bounded_slab_test_agrees_with_the_oracle_and_the_exact_test(name):
     # near the world's origin the widening is a few units in the last place: the conservative
     # variant's hits are the exact test's, bit for bit; the bounded walk drops a popped child
     # entered beyond the hit found since its push, so it visits fewer nodes in all (the pad
-    # may let a few more in); Möller–Trumbore, whose exact walk is not conservative, agrees
-    # with the oracle at least where the exact walk does
+    # may let a few more in); with Möller–Trumbore (whose exact walk is not conservative) the
+    # bounded walk agrees with the oracle on these sets wherever the exact walk does (not a
+    # guarantee: float32 Möller–Trumbore can report a false hit in a box the exact walk culls)
     two = twobox.from_bvh(tree(name))
     visits = {"exact": 0, "bounded": 0}
     for key, (rays, t_ref) in oracle_answers(name).items():
