@@ -426,3 +426,16 @@ def test_an_unknown_slab_test_is_refused():
         warp_twobox.intersect(two, rays, slab="fast")
     with pytest.raises(ValueError, match="fused"):
         warp_twobox.intersect(two, rays, slab="fused")  # the benchmark's experiment only
+
+
+@pytest.mark.skipif(not warp_trace.cuda_available(), reason="no CUDA device")
+@pytest.mark.parametrize("name", ["spiky:2000", "armadillo.tri"])
+def test_cuda_with_the_bounded_slab_test_agrees_with_the_oracle(name):
+    # the bounded test's fused multiply-adds are __fmaf_rn on a GPU, the host's fmaf on the CPU:
+    # the same roundings, so the same boxes pass; the triangle tests may be fused differently
+    two = twobox.from_bvh(tree(name))
+    for key, (rays, t_ref) in oracle_answers(name).items():
+        got = warp_twobox.intersect(two, rays, backend="warp-cuda", slab="bounded", counters=True)
+        assert oracle.agreement(got, t_ref).all(), f"{name}/{key}"
+        ref = warp_twobox.intersect(two, rays, backend="warp-cpu", slab="bounded", counters=True)
+        assert (got.nodes_visited == ref.nodes_visited).mean() >= 0.99, f"{name}/{key}"
