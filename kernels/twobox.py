@@ -30,6 +30,15 @@ What differs is the cost of a step:
   same values as choosing the plane first);
 * the stack holds (reference, count) pairs, so a popped leaf is tested without a fetch.
 
+A kernel can also be compiled with another slab test (:func:`closest_hit_kernel`): the
+*bounded* one (:func:`make_bounded_enter_box`, ``slab="bounded"`` in the backend) computes each
+plane's distance in one fused multiply-add, as tinybvh does, from per-ray offsets moved by a
+bound of every rounding (:func:`bounded_offsets`), so it never culls a box the ray enters; its
+walk also keeps each pushed child's entry distance and drops a popped child that the closest
+hit found since is nearer than. Its hits agree with the oracle but are not the reference's bit
+for bit (ties, counters). The *fused* one is tinybvh's test unchanged, for the benchmark that
+measures what the exactness costs.
+
 The constants and the box test's semantics come from :mod:`bvhlab.kernels.traverse`. One source
 serves CPU and CUDA.
 """
