@@ -225,7 +225,7 @@ def bounded_offsets(origin: wp.vec3, inv_direction: wp.vec3, root_min: wp.vec3, 
     ``pad = 5 u |p| + 3 u extent |inv| + 2**-124`` (the last term for results below the normal
     range): up for the near planes, down for the far ones. So the near distance is never above
     the exact ``(plane - origin) / direction`` and the far one never below it, and a box grows
-    by about five units in the last place of the ray's origin and three of the scene's extent.
+    by up to five units in the last place of the ray's origin and three of the scene's extent.
     ``usable`` is 0 where a reciprocal or an offset is not finite (a direction component 0, or
     too small to invert): such a ray takes the exact walk."""
     product = wp.cw_mul(origin, inv_direction)

@@ -148,10 +148,12 @@ def intersect(
         :func:`bvhlab.twobox.intersect` (and of the binary tree's traversal), bit for bit on
         the CPU. ``"bounded"``: one fused multiply-add a plane, as tinybvh computes it, with
         the ray's offsets moved by a bound of the rounding (``kernels.twobox.bounded_offsets``):
-        it never culls a box the ray enters, whatever the variant (the box grows by about 8
-        units in the last place of the larger of the ray's origin and the scene's extent), so
-        the hits agree with the oracle at least where the exact test's do; the counters may
-        count the few nodes the widening lets in. Faster on the CPU.
+        it never culls a box the ray enters, whatever the variant (a box grows by up to five
+        units in the last place of the ray's origin and three of the scene's extent), and the
+        walk drops a popped child that a hit found since is nearer than. No hit is lost to
+        the box test; among hits at one distance another triangle may come first; a triangle
+        test's own false hit (Möller–Trumbore's, near an edge) can lie in a box the exact walk
+        culls; the counters count this walk's visits (fewer). Faster on the CPU.
     options, **kwargs
         As in :func:`bvhlab.trace.trace`.
 
