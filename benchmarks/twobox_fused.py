@@ -7,7 +7,7 @@ scalar BVH, on one thread, on the same primary and incoherent rays.
 
 tinybvh's test computes a plane's distance as ``plane * inv - origin * inv`` in one fused
 multiply-add, with ``origin * inv`` rounded once a ray, and folds the ray's interval into its
-min and max trees (``bvhlab.kernels.twobox.make_fused_enter_box``); the exact test computes
+min and max trees (``bvhlab.kernels.twobox.make_fma_enter_box``); the exact test computes
 ``(plane - origin) * inv``, the numpy reference's arithmetic; the bounded test is the fused one
 with the ray's offsets moved by a bound of its rounding (``bounded_offsets``). Prints Mrays/s
 (best of --repeat rounds, the calling thread's CPU time), each kernel's speed-up over the exact

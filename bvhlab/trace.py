@@ -127,9 +127,13 @@ def trace(
     check_backend(backend)
     if isinstance(target, BVH):
         target = in_layout(target, layout)
-    check_slab(slab, "twobox" if isinstance(target, twobox.TwoBoxBVH) else layout, backend)
-    if slab != "exact" and not isinstance(target, (BVH, twobox.TwoBoxBVH)):
-        check_slab(slab, "bvh2", backend)  # a TLAS or a wide tree
+    if isinstance(target, twobox.TwoBoxBVH):
+        traced = "twobox"
+    elif isinstance(target, BVH):
+        traced = layout
+    else:  # a TLAS or a wide tree: not the two-box layout
+        traced = "bvh2"
+    check_slab(slab, traced, backend)
     if isinstance(target, twobox.TwoBoxBVH):
         if backend == "numpy":
             return twobox.intersect(target, rays, options=options)

@@ -31,7 +31,7 @@ What differs is the cost of a step:
 * the stack holds (reference, count) pairs, so a popped leaf is tested without a fetch.
 
 A kernel can also be compiled with another slab test (:func:`closest_hit_kernel`): the
-*bounded* one (:func:`make_bounded_enter_box`, ``slab="bounded"`` in the backend) computes each
+*bounded* one (:func:`make_fma_enter_box`, ``slab="bounded"`` in the backend) computes each
 plane's distance in one fused multiply-add, as tinybvh does, from per-ray offsets moved by a
 bound of every rounding (:func:`bounded_offsets`), so it never culls a box the ray enters; its
 walk also keeps each pushed child's entry distance and drops a popped child that the closest
@@ -114,67 +114,19 @@ return __builtin_fmaf(a, b, c);
 def fused_multiply_add(a: float, b: float, c: float) -> float: ...
 
 
-def make_fused_enter_box(OCTANT: int, module: str | None = None):
-    """tinybvh's slab test, for measuring what bvhlab's exact one costs (not used by any
-    backend): each plane's distance is ``plane * inv - origin * inv`` in one fused multiply-add
-    (``near_offset`` holds ``origin * inv``, rounded once a ray: far from the world's origin that
-    rounding is larger than the distance's own), the ray's interval folded into the min and max
-    trees, no ``far_scale``. For one octant (``OCTANT`` >= 0) only."""
+def make_fma_enter_box(OCTANT: int, module: str | None = None):
+    """The slab test with one fused multiply-add a plane, ``plane * inv - offset``, from two
+    per-ray offsets (near planes, far planes) and the ray's interval folded into the min and
+    max trees, as tinybvh's test is: six multiply-adds and one comparison a box. With both
+    offsets ``origin * inv`` (rounded once a ray) it is tinybvh's test (``SLAB="fused"``): far
+    from the world's origin that rounding is larger than a distance's own, so it culls boxes
+    the ray enters. With the offsets of :func:`bounded_offsets` (``SLAB="bounded"``) the near
+    planes' offset is moved up and the far planes' down by more than every rounding of a
+    distance, so a box that the ray enters within ``[t_min, t_best]`` is never culled,
+    wherever the ray starts. For one octant (``OCTANT`` >= 0) only."""
     flip = (OCTANT & 1, (OCTANT >> 1) & 1, OCTANT >> 2)
 
-    def fused_enter_box(
-        near_offset: wp.vec3,
-        far_offset: wp.vec3,
-        inv_direction: wp.vec3,
-        negative: wp.vec3i,
-        box_min: wp.vec3,
-        box_max: wp.vec3,
-        far_scale: float,
-        t_min: float,
-        t_best_far: float,
-    ):
-        lo = wp.vec3(
-            fused_multiply_add(box_min[0], inv_direction[0], -near_offset[0]),
-            fused_multiply_add(box_min[1], inv_direction[1], -near_offset[1]),
-            fused_multiply_add(box_min[2], inv_direction[2], -near_offset[2]),
-        )
-        hi = wp.vec3(
-            fused_multiply_add(box_max[0], inv_direction[0], -near_offset[0]),
-            fused_multiply_add(box_max[1], inv_direction[1], -near_offset[1]),
-            fused_multiply_add(box_max[2], inv_direction[2], -near_offset[2]),
-        )
-        near = wp.vec3(
-            wp.where(wp.static(flip[0]) != 0, hi[0], lo[0]),
-            wp.where(wp.static(flip[1]) != 0, hi[1], lo[1]),
-            wp.where(wp.static(flip[2]) != 0, hi[2], lo[2]),
-        )
-        far = wp.vec3(
-            wp.where(wp.static(flip[0]) != 0, lo[0], hi[0]),
-            wp.where(wp.static(flip[1]) != 0, lo[1], hi[1]),
-            wp.where(wp.static(flip[2]) != 0, lo[2], hi[2]),
-        )
-        a = wp.where(near[0] > near[1], near[0], near[1])
-        b = wp.where(near[2] > t_min, near[2], t_min)
-        t_near = wp.where(a > b, a, b)
-        c = wp.where(far[0] < far[1], far[0], far[1])
-        d = wp.where(far[2] < t_best_far, far[2], t_best_far)
-        t_far = wp.where(c < d, c, d)
-        return wp.where(t_far >= t_near, t_near, NO_HIT)
-
-    return wp.func(fused_enter_box, module=module)
-
-
-def make_bounded_enter_box(OCTANT: int, module: str | None = None):
-    """The fused slab test made conservative: each plane's distance is one fused multiply-add,
-    ``plane * inv - offset``, as in tinybvh's test, but the near planes' offset is moved up from
-    ``origin * inv`` and the far planes' down, each by more than every rounding of a distance
-    (:func:`bounded_offsets`). So a box that the ray enters within ``[t_min, t_best]`` is never
-    culled, wherever the ray starts, and a box costs what tinybvh's test costs: six
-    multiply-adds, the ray's interval folded into the min and max trees, one comparison. For
-    one octant (``OCTANT`` >= 0) only."""
-    flip = (OCTANT & 1, (OCTANT >> 1) & 1, OCTANT >> 2)
-
-    def bounded_enter_box(
+    def fma_enter_box(
         near_offset: wp.vec3,
         far_offset: wp.vec3,
         inv_direction: wp.vec3,
@@ -209,7 +161,7 @@ def make_bounded_enter_box(OCTANT: int, module: str | None = None):
         t_far = wp.where(c < d, c, d)
         return wp.where(t_far >= t_near, t_near, NO_HIT)
 
-    return wp.func(bounded_enter_box, module=module)
+    return wp.func(fma_enter_box, module=module)
 
 
 @wp.func
@@ -413,9 +365,9 @@ def leaf_moller(
 def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exact"):
     """The kernel for one triangle test (a Python constant: the other test is not compiled in)
     and one slab test (:data:`SLAB_TESTS`): ``"exact"`` (the numpy reference's arithmetic);
-    ``"bounded"`` (:func:`make_bounded_enter_box`, conservative whatever the variant; a ray it
+    ``"bounded"`` (:func:`make_fma_enter_box` on :func:`bounded_offsets`, conservative whatever the variant; a ray it
     cannot take, with a direction component 0, takes the exact walk); ``"fused"``
-    (:func:`make_fused_enter_box`, for the benchmark's experiment). The fused tests are
+    (:func:`make_fma_enter_box` on ``origin * inv``, for the benchmark's experiment). The fused tests are
     compiled per octant only."""
     if SLAB not in SLAB_TESTS:
         raise ValueError(f"unknown slab test {SLAB!r}; choose from {', '.join(SLAB_TESTS)}")
@@ -436,11 +388,8 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exa
     def make_walk(OCTANT: int, WALK_SLAB: str):
         """The traversal of one ray, for one octant (or any, ``OCTANT = -1``): returns
         (t, u, v, slot, nodes visited, triangles tested)."""
-        enter = {
-            "exact": make_enter_box,
-            "fused": make_fused_enter_box,
-            "bounded": make_bounded_enter_box,
-        }[WALK_SLAB](OCTANT, module)
+        make_enter = make_enter_box if WALK_SLAB == "exact" else make_fma_enter_box
+        enter = make_enter(OCTANT, module)
 
         def walk(
             nodes: wp.array(dtype=TwoBoxNode),
@@ -475,11 +424,13 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exa
             if wp.static(LOCAL_EMPTY):
                 stack_ref = wp.empty(shape=STACK_SIZE, dtype=wp.int32)
                 stack_count = wp.empty(shape=STACK_SIZE, dtype=wp.int32)
-                stack_entry = wp.empty(shape=STACK_SIZE, dtype=float)
+                if wp.static(WALK_SLAB == "bounded"):
+                    stack_entry = wp.empty(shape=STACK_SIZE, dtype=float)
             else:
                 stack_ref = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
                 stack_count = wp.zeros(shape=STACK_SIZE, dtype=wp.int32)
-                stack_entry = wp.zeros(shape=STACK_SIZE, dtype=float)
+                if wp.static(WALK_SLAB == "bounded"):
+                    stack_entry = wp.zeros(shape=STACK_SIZE, dtype=float)
             depth = int(0)
             # box_a, box_b: the slab test's ray constants (exact: the origin; fused: origin *
             # inv; bounded: its two offsets)
@@ -695,6 +646,7 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exa
         box_b = origin
         if wp.static(SLAB == "fused"):
             box_a = wp.cw_mul(origin, inv_direction)
+            box_b = box_a
         if wp.static(SLAB == "bounded"):
             usable = int(0)
             box_a, box_b, usable = bounded_offsets(origin, inv_direction, root_min, root_max)

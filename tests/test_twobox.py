@@ -228,8 +228,7 @@ def box_test_kernel(slab):
     if slab in _box_tests:
         return _box_tests[slab]
     module = f"test_twobox_box_test_{slab}"
-    make = k.make_bounded_enter_box if slab == "bounded" else k.make_fused_enter_box
-    enters = [make(octant, module) for octant in range(8)]
+    enters = [k.make_fma_enter_box(octant, module) for octant in range(8)]
 
     def run(
         origins: wp.array(dtype=wp.vec3),
