@@ -54,14 +54,15 @@ def engines(mesh, tree):
                     intersection=intersection,
                     counters=counters,
                 )
-            else:
+            else:  # "bvh4-bounded": the vector kernel with the bounded slab test
                 launch = WideLaunch(
-                    wide.layout_of(tree, layout),
+                    wide.layout_of(tree, layout.removesuffix("-bounded")),
                     rays,
                     backend="warp-cpu",
                     intersection=intersection,
                     counters=counters,
                     kernel=kernel,
+                    slab="bounded" if layout.endswith("-bounded") else "exact",
                 )
             return (lambda: launch(1)), (lambda: launch.result())
 
@@ -105,8 +106,9 @@ def engines(mesh, tree):
         for intersection in ("watertight-conservative", "mt"):
             rows.append((f"bvhlab {layout} {intersection}", ours(layout, intersection)))
     # bvh4: the vector kernel (four child boxes as packed lanes; the default) and the generic one
-    for intersection in ("watertight-conservative", "mt"):
-        rows.append((f"bvhlab bvh4 {intersection}", ours("bvh4", intersection)))
+    for layout in ("bvh4", "bvh4-bounded"):
+        for intersection in ("watertight-conservative", "mt"):
+            rows.append((f"bvhlab {layout} {intersection}", ours(layout, intersection)))
     rows.append(
         (
             "bvhlab bvh4 generic watertight-conservative",
@@ -173,7 +175,7 @@ def main():
                 )
             del prepared
             counted = {}
-            for layout in ("bvh2", "twobox", "twobox-bounded", "bvh4", "bvh8"):
+            for layout in ("bvh2", "twobox", "twobox-bounded", "bvh4", "bvh4-bounded", "bvh8"):
                 run, fetch = ours(layout, "watertight-conservative", counters=True)(rays)
                 run()
                 hits = fetch()

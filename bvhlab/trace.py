@@ -65,14 +65,20 @@ def in_layout(bvh: BVH, layout: str) -> BVH | wide.WideBVH | twobox.TwoBoxBVH:
     return wide.layout_of(bvh, layout)
 
 
+#: The layouts whose warp kernels have the bounded slab test.
+BOUNDED_LAYOUTS = ("twobox", "bvh4")
+
+
 def check_slab(slab: str, layout: str, backend: str) -> None:
     """A clear error unless ``slab`` is a box test that ``layout`` offers on ``backend``: the
-    exact one everywhere, the bounded one on the two-box layout's warp kernels."""
+    exact one everywhere, the bounded one on the warp kernels of the two-box layout and of
+    the 4-wide layout (its vector kernel)."""
     warp_twobox.check_slab(slab)
-    if slab != "exact" and (layout != "twobox" or backend == "numpy"):
+    if slab != "exact" and (layout not in BOUNDED_LAYOUTS or backend == "numpy"):
         raise ValueError(
-            f"slab {slab!r} is a box test of the two-box layout's warp kernels: use layout "
-            "'twobox' with backend 'warp-cpu' or 'warp-cuda', or slab 'exact'"
+            f"slab {slab!r} is a box test of the warp kernels of the two-box and bvh4 layouts: "
+            "use layout 'twobox' or 'bvh4' with backend 'warp-cpu' or 'warp-cuda', or slab "
+            "'exact'"
         )
 
 
@@ -101,9 +107,10 @@ def trace(
         (:func:`bvhlab.twobox.from_bvh`, cached per tree: the same nodes, both child boxes in
         the parent).
     slab : {"exact", "bounded"}
-        The box test. ``"exact"`` everywhere; ``"bounded"`` (the two-box layout on a warp
-        backend only): one fused multiply-add a plane, widened by a bound of its rounding so
-        that no box the ray enters is culled (:func:`bvhlab.backends.warp_twobox.intersect`).
+        The box test. ``"exact"`` everywhere; ``"bounded"`` (the two-box and bvh4 layouts on a
+        warp backend only): one fused multiply-add a plane, widened by a bound of its rounding
+        so that no box the ray enters is culled (:func:`bvhlab.backends.warp_twobox.intersect`,
+        :func:`bvhlab.backends.warp_wide.intersect`).
     options : TraceOptions, optional
         ``any_hit``, ``order``, ``intersection`` (a name of :data:`INTERSECTIONS`; default
         ``"watertight-conservative"``, the series' test is ``"mt-series"``), ``counters``,
@@ -131,7 +138,9 @@ def trace(
         traced = "twobox"
     elif isinstance(target, BVH):
         traced = layout
-    else:  # a TLAS or a wide tree: not the two-box layout
+    elif isinstance(target, wide.WideBVH):
+        traced = target.layout
+    else:  # a TLAS: binary trees
         traced = "bvh2"
     check_slab(slab, traced, backend)
     if isinstance(target, twobox.TwoBoxBVH):
@@ -141,7 +150,7 @@ def trace(
     if isinstance(target, wide.WideBVH):
         if backend == "numpy":
             return wide.intersect(target, rays, options=options)
-        return warp_wide.intersect(target, rays, backend=backend, options=options)
+        return warp_wide.intersect(target, rays, backend=backend, slab=slab, options=options)
     if isinstance(target, _tlas.TLAS):
         if backend == "numpy":
             return _tlas.intersect(target, rays, options=options)

@@ -29,6 +29,12 @@ are the same bit for bit (``tests/test_wide4.py``):
   closest hit; interior children are pushed in reverse order, except the nearest, which is
   taken next if the interval still reaches it (what pushing it and popping it would do).
 
+With ``SLAB="bounded"`` (:func:`closest_hit_kernel`, made on demand) the lanes run the two-box
+kernels' bounded slab test instead: one multiply-add a plane from the ray's two offsets
+(:func:`bvhlab.kernels.twobox.bounded_offsets`), the interval folded into the min and max, which
+never culls a box the ray enters within ``[t_min, t_best]``; everything else is the same walk. A
+ray whose offsets are not finite (a direction component 0) keeps the exact test.
+
 The triangles are stored in wide leaf order in the record the test reads
 (:class:`~bvhlab.kernels.twobox.TriCorners` for the watertight test,
 :class:`~bvhlab.kernels.twobox.TriEdges` for Möller–Trumbore: 36 bytes, no centroid; the two-box
@@ -39,7 +45,13 @@ layout's records and leaf tests), and the kernel is compiled once per triangle t
 import warp as wp
 
 from bvhlab.kernels.traverse import LOCAL_EMPTY, MISS, NO_HIT, Hit, hit_record, intersect_box
-from bvhlab.kernels.twobox import TriCorners, TriEdges, leaf_moller, leaf_watertight
+from bvhlab.kernels.twobox import (
+    TriCorners,
+    TriEdges,
+    bounded_offsets,
+    leaf_moller,
+    leaf_watertight,
+)
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
@@ -47,6 +59,11 @@ wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 #: need about 26 (``WideBVH.stack_bound``) and a ray clears its stack before it starts; the
 #: backend sends a deeper tree to the generic kernel.
 STACK_SIZE = 64
+
+#: The box tests (``make_closest_hit``'s ``SLAB``): ``"exact"``, the numpy reference's
+#: arithmetic, and ``"bounded"``, the two-box kernels' bounded multiply-add test
+#: (:func:`bvhlab.kernels.twobox.bounded_offsets`).
+SLAB_TESTS = ("exact", "bounded")
 
 
 #: A node as 32 words (``bvhlab.wide.wide_node_dtype(4)``): the child boxes' planes (low x, y,
@@ -58,7 +75,9 @@ COUNT_WORD = wp.constant(28)
 # The four lanes of intersect_box in C++ on the node's words. On the host (clang) the lanes are
 # the compiler's 4-wide vectors: each line is one packed instruction for all four children
 # (``a > b ? a : b`` is exactly x86's max, NaN rule included). A CUDA thread runs the same
-# steps lane by lane.
+# steps lane by lane. With ``bounded`` set, the planes' distances are the bounded test's
+# multiply-adds (kernels.twobox.make_fma_enter_box) from the ray's two offsets, the interval
+# folded into the min and max: the ray-constant flag is one predictable branch a visit.
 _ENTER_CHILDREN = """
 const float* w = boxes.data + 32 * (long long)node;
 const int* ref = refs.data + 32 * (long long)node + 24;
@@ -81,47 +100,98 @@ __builtin_memcpy(&plane_far_x, w + (12 - near_x_row), 16);
 __builtin_memcpy(&plane_far_y, w + (20 - near_y_row), 16);
 __builtin_memcpy(&plane_far_z, w + (28 - near_z_row), 16);
 __builtin_memcpy(&child, ref, 16);
-const lanes o_x = {origin[0], origin[0], origin[0], origin[0]};
-const lanes o_y = {origin[1], origin[1], origin[1], origin[1]};
-const lanes o_z = {origin[2], origin[2], origin[2], origin[2]};
-const lanes near_x = (plane_near_x - o_x) * inv_direction[0];
-const lanes near_y = (plane_near_y - o_y) * inv_direction[1];
-const lanes near_z = (plane_near_z - o_z) * inv_direction[2];
-const lanes far_x = (plane_far_x - o_x) * inv_direction[0];
-const lanes far_y = (plane_far_y - o_y) * inv_direction[1];
-const lanes far_z = (plane_far_z - o_z) * inv_direction[2];
 const lanes none = {no_hit, no_hit, no_hit, no_hit};
-lanes t_near = near_x > -none ? near_x : -none;
-t_near = near_y > t_near ? near_y : t_near;
-t_near = near_z > t_near ? near_z : t_near;
-lanes t_far = far_x < none ? far_x : none;
-t_far = far_y < t_far ? far_y : t_far;
-t_far = far_z < t_far ? far_z : t_far;
-t_far = t_far * far_scale;
-lanes d = t_far >= t_near ? t_near : none;
-d = t_near <= t_best_far ? d : none;
-d = t_far >= t_min ? d : none;
+const lanes i_x = {inv_direction[0], inv_direction[0], inv_direction[0], inv_direction[0]};
+const lanes i_y = {inv_direction[1], inv_direction[1], inv_direction[1], inv_direction[1]};
+const lanes i_z = {inv_direction[2], inv_direction[2], inv_direction[2], inv_direction[2]};
+lanes d;
+if (bounded) {
+    const lanes n_x = {near_offset[0], near_offset[0], near_offset[0], near_offset[0]};
+    const lanes n_y = {near_offset[1], near_offset[1], near_offset[1], near_offset[1]};
+    const lanes n_z = {near_offset[2], near_offset[2], near_offset[2], near_offset[2]};
+    const lanes f_x = {far_offset[0], far_offset[0], far_offset[0], far_offset[0]};
+    const lanes f_y = {far_offset[1], far_offset[1], far_offset[1], far_offset[1]};
+    const lanes f_z = {far_offset[2], far_offset[2], far_offset[2], far_offset[2]};
+    const lanes low = {t_min, t_min, t_min, t_min};
+    const lanes high = {t_best, t_best, t_best, t_best};
+    const lanes near_x = __builtin_elementwise_fma(plane_near_x, i_x, -n_x);
+    const lanes near_y = __builtin_elementwise_fma(plane_near_y, i_y, -n_y);
+    const lanes near_z = __builtin_elementwise_fma(plane_near_z, i_z, -n_z);
+    const lanes far_x = __builtin_elementwise_fma(plane_far_x, i_x, -f_x);
+    const lanes far_y = __builtin_elementwise_fma(plane_far_y, i_y, -f_y);
+    const lanes far_z = __builtin_elementwise_fma(plane_far_z, i_z, -f_z);
+    const lanes near_xy = near_x > near_y ? near_x : near_y;
+    const lanes near_zl = near_z > low ? near_z : low;
+    const lanes t_near = near_xy > near_zl ? near_xy : near_zl;
+    const lanes far_xy = far_x < far_y ? far_x : far_y;
+    const lanes far_zh = far_z < high ? far_z : high;
+    const lanes t_far = far_xy < far_zh ? far_xy : far_zh;
+    d = t_far >= t_near ? t_near : none;
+} else {
+    const lanes o_x = {origin[0], origin[0], origin[0], origin[0]};
+    const lanes o_y = {origin[1], origin[1], origin[1], origin[1]};
+    const lanes o_z = {origin[2], origin[2], origin[2], origin[2]};
+    const lanes near_x = (plane_near_x - o_x) * i_x;
+    const lanes near_y = (plane_near_y - o_y) * i_y;
+    const lanes near_z = (plane_near_z - o_z) * i_z;
+    const lanes far_x = (plane_far_x - o_x) * i_x;
+    const lanes far_y = (plane_far_y - o_y) * i_y;
+    const lanes far_z = (plane_far_z - o_z) * i_z;
+    lanes t_near = near_x > -none ? near_x : -none;
+    t_near = near_y > t_near ? near_y : t_near;
+    t_near = near_z > t_near ? near_z : t_near;
+    lanes t_far = far_x < none ? far_x : none;
+    t_far = far_y < t_far ? far_y : t_far;
+    t_far = far_z < t_far ? far_z : t_far;
+    t_far = t_far * far_scale;
+    d = t_far >= t_near ? t_near : none;
+    d = t_near <= t_best_far ? d : none;
+    d = t_far >= t_min ? d : none;
+}
 d = child >= 0 ? d : none;
 return wp::vec_t<4, wp::float32>(d[0], d[1], d[2], d[3]);
 #else
 float dist[4];
 for (int k = 0; k < 4; ++k) {
-    const float near_x = (w[near_x_row + k] - origin[0]) * inv_direction[0];
-    const float near_y = (w[near_y_row + k] - origin[1]) * inv_direction[1];
-    const float near_z = (w[near_z_row + k] - origin[2]) * inv_direction[2];
-    const float far_x = (w[12 - near_x_row + k] - origin[0]) * inv_direction[0];
-    const float far_y = (w[20 - near_y_row + k] - origin[1]) * inv_direction[1];
-    const float far_z = (w[28 - near_z_row + k] - origin[2]) * inv_direction[2];
-    float t_near = near_x > -no_hit ? near_x : -no_hit;
-    t_near = near_y > t_near ? near_y : t_near;
-    t_near = near_z > t_near ? near_z : t_near;
-    float t_far = far_x < no_hit ? far_x : no_hit;
-    t_far = far_y < t_far ? far_y : t_far;
-    t_far = far_z < t_far ? far_z : t_far;
-    t_far = t_far * far_scale;
-    float d = t_far >= t_near ? t_near : no_hit;
-    d = t_near <= t_best_far ? d : no_hit;
-    d = t_far >= t_min ? d : no_hit;
+    const float plane_near_x = w[near_x_row + k];
+    const float plane_near_y = w[near_y_row + k];
+    const float plane_near_z = w[near_z_row + k];
+    const float plane_far_x = w[12 - near_x_row + k];
+    const float plane_far_y = w[20 - near_y_row + k];
+    const float plane_far_z = w[28 - near_z_row + k];
+    float d;
+    if (bounded) {
+        const float near_x = fmaf(plane_near_x, inv_direction[0], -near_offset[0]);
+        const float near_y = fmaf(plane_near_y, inv_direction[1], -near_offset[1]);
+        const float near_z = fmaf(plane_near_z, inv_direction[2], -near_offset[2]);
+        const float far_x = fmaf(plane_far_x, inv_direction[0], -far_offset[0]);
+        const float far_y = fmaf(plane_far_y, inv_direction[1], -far_offset[1]);
+        const float far_z = fmaf(plane_far_z, inv_direction[2], -far_offset[2]);
+        const float near_xy = near_x > near_y ? near_x : near_y;
+        const float near_zl = near_z > t_min ? near_z : t_min;
+        const float t_near = near_xy > near_zl ? near_xy : near_zl;
+        const float far_xy = far_x < far_y ? far_x : far_y;
+        const float far_zh = far_z < t_best ? far_z : t_best;
+        const float t_far = far_xy < far_zh ? far_xy : far_zh;
+        d = t_far >= t_near ? t_near : no_hit;
+    } else {
+        const float near_x = (plane_near_x - origin[0]) * inv_direction[0];
+        const float near_y = (plane_near_y - origin[1]) * inv_direction[1];
+        const float near_z = (plane_near_z - origin[2]) * inv_direction[2];
+        const float far_x = (plane_far_x - origin[0]) * inv_direction[0];
+        const float far_y = (plane_far_y - origin[1]) * inv_direction[1];
+        const float far_z = (plane_far_z - origin[2]) * inv_direction[2];
+        float t_near = near_x > -no_hit ? near_x : -no_hit;
+        t_near = near_y > t_near ? near_y : t_near;
+        t_near = near_z > t_near ? near_z : t_near;
+        float t_far = far_x < no_hit ? far_x : no_hit;
+        t_far = far_y < t_far ? far_y : t_far;
+        t_far = far_z < t_far ? far_z : t_far;
+        t_far = t_far * far_scale;
+        d = t_far >= t_near ? t_near : no_hit;
+        d = t_near <= t_best_far ? d : no_hit;
+        d = t_far >= t_min ? d : no_hit;
+    }
     dist[k] = ref[k] >= 0 ? d : no_hit;
 }
 return wp::vec_t<4, wp::float32>(dist[0], dist[1], dist[2], dist[3]);
@@ -135,11 +205,14 @@ def enter_children_native(
     refs: wp.array(dtype=wp.int32),
     node: int,
     origin: wp.vec3,
+    near_offset: wp.vec3,
+    far_offset: wp.vec3,
     inv_direction: wp.vec3,
     negative: wp.vec3i,
     far_scale: float,
     t_min: float,
     t_best: float,
+    bounded: int,
     no_hit: float,
 ) -> wp.vec4: ...
 
@@ -150,18 +223,36 @@ def enter_children(
     refs: wp.array(dtype=wp.int32),
     node: int,
     origin: wp.vec3,
+    near_offset: wp.vec3,
+    far_offset: wp.vec3,
     inv_direction: wp.vec3,
     negative: wp.vec3i,
     far_scale: float,
     t_min: float,
     t_best: float,
+    bounded: int,
 ):
     """The entry distances of the four children of ``node`` (NO_HIT where the ray misses or the
-    slot is empty): lane ``k`` is ``intersect_box`` on child ``k``, the same arithmetic in the
-    same order (see the module docstring). ``boxes`` and ``refs`` are the node array seen as
-    float32 and as int32 words; ``negative`` the signs of ``inv_direction``."""
+    slot is empty). ``bounded = 0``: lane ``k`` is ``intersect_box`` on child ``k``, the same
+    arithmetic in the same order (see the module docstring). ``bounded = 1``: the bounded slab
+    test of the two-box kernels (``kernels.twobox.make_fma_enter_box``) from the offsets of
+    ``kernels.twobox.bounded_offsets``, which never culls a box the ray enters within
+    ``[t_min, t_best]``. ``boxes`` and ``refs`` are the node array seen as float32 and as int32
+    words; ``negative`` the signs of ``inv_direction``."""
     return enter_children_native(
-        boxes, refs, node, origin, inv_direction, negative, far_scale, t_min, t_best, NO_HIT
+        boxes,
+        refs,
+        node,
+        origin,
+        near_offset,
+        far_offset,
+        inv_direction,
+        negative,
+        far_scale,
+        t_min,
+        t_best,
+        bounded,
+        NO_HIT,
     )
 
 
@@ -177,11 +268,19 @@ def order_pair(d_a: float, s_a: int, d_b: float, s_b: int):
     )
 
 
-def make_closest_hit(WATERTIGHT: bool):
-    """The kernel for one triangle test (a Python constant: the other test is not compiled in)."""
+def make_closest_hit(WATERTIGHT: bool, SLAB: str = "exact"):
+    """The kernel for one triangle test and one slab test of :data:`SLAB_TESTS` (Python
+    constants: the other tests are not compiled in)."""
+    if SLAB not in SLAB_TESTS:
+        raise ValueError(f"unknown slab test {SLAB!r}; choose from {', '.join(SLAB_TESTS)}")
     Tri = TriCorners if WATERTIGHT else TriEdges
+    # the exact kernels are made at import, in this module; the bounded ones on demand, after
+    # this module may have been loaded: in a module of their own, so this one is not rebuilt
+    module = None
+    if SLAB != "exact":
+        module = f"{__name__}.{'watertight' if WATERTIGHT else 'moller'}_{SLAB}"
+        wp.get_module(module).options.update({"enable_backward": False, "optimization_level": 3})
 
-    @wp.func
     def visit_leaf(
         tris: wp.array(dtype=Tri),
         first: int,
@@ -217,7 +316,8 @@ def make_closest_hit(WATERTIGHT: bool):
             return t, u, v, slot, any_hit != 0
         return t_best, hit_u, hit_v, hit_slot, False
 
-    @wp.func
+    visit_leaf = wp.func(visit_leaf, module=module)
+
     def walk(
         boxes: wp.array(dtype=float),
         refs: wp.array(dtype=wp.int32),
@@ -246,6 +346,15 @@ def make_closest_hit(WATERTIGHT: bool):
         hit_slot = int(-1)
         n_visited = int(0)
         n_tested = int(0)
+        # the bounded test's ray constants; a ray whose offsets are not finite (a direction
+        # component 0) keeps the exact test
+        near_offset = wp.vec3(0.0)
+        far_offset = wp.vec3(0.0)
+        bounded = int(0)
+        if wp.static(SLAB == "bounded"):
+            near_offset, far_offset, bounded = bounded_offsets(
+                origin, inv_direction, root_lo, root_hi
+            )
         if wp.static(LOCAL_EMPTY):  # written before read: no zeroing
             stack_node = wp.empty(shape=STACK_SIZE, dtype=wp.int32)
             stack_t = wp.empty(shape=STACK_SIZE, dtype=wp.float32)
@@ -267,11 +376,14 @@ def make_closest_hit(WATERTIGHT: bool):
                 refs,
                 node,
                 origin,
+                near_offset,
+                far_offset,
                 inv_direction,
                 negative,
                 far_scale,
                 t_min,
                 t_best,
+                bounded,
             )
             n_hit = (
                 int(dist[0] < NO_HIT)
@@ -357,7 +469,8 @@ def make_closest_hit(WATERTIGHT: bool):
                     break
         return t_best, hit_u, hit_v, hit_slot, n_visited, n_tested
 
-    @wp.kernel
+    walk = wp.func(walk, module=module)
+
     def closest_hit4(
         boxes: wp.array(dtype=float),
         refs: wp.array(dtype=wp.int32),
@@ -408,9 +521,19 @@ def make_closest_hit(WATERTIGHT: bool):
             visited[i] = n_visited
             tested[i] = n_tested
 
-    return closest_hit4
+    return wp.kernel(closest_hit4, module=module)
 
 
-#: The kernel with the watertight test, and the one with Möller–Trumbore.
+#: The kernel with the watertight test, and the one with Möller–Trumbore (the exact slab test).
 closest_hit4_watertight = make_closest_hit(True)
 closest_hit4_moller = make_closest_hit(False)
+_made = {("exact", True): closest_hit4_watertight, ("exact", False): closest_hit4_moller}
+
+
+def closest_hit_kernel(watertight: bool, slab: str = "exact"):
+    """The 4-wide vector kernel for one triangle test and one slab test of :data:`SLAB_TESTS`,
+    made once (the exact ones at import)."""
+    key = (slab, bool(watertight))
+    if key not in _made:
+        _made[key] = make_closest_hit(bool(watertight), SLAB=slab)
+    return _made[key]

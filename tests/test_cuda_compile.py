@@ -40,13 +40,13 @@ def test_the_kernel_module_compiles_for_cuda(name, tmp_path):
 
 
 @pytest.mark.parametrize("watertight", [True, False], ids=["watertight", "moller"])
-def test_the_bounded_two_box_kernels_compile_for_cuda(watertight, tmp_path):
+@pytest.mark.parametrize("layout", ["twobox", "wide4"])
+def test_the_bounded_kernels_compile_for_cuda(layout, watertight, tmp_path):
     # made on demand in modules of their own, so the loop over bvhlab.kernels does not see them
     if ARCH not in _nvrtc_targets():
         pytest.skip(f"this warp cannot compile for sm_{ARCH} (no CUDA support or no NVRTC)")
-    from bvhlab.kernels import twobox
-
-    kernel = twobox.closest_hit_kernel(watertight, "bounded")
-    assert kernel.module.name != "bvhlab.kernels.twobox"
+    kernels = importlib.import_module(f"bvhlab.kernels.{layout}")
+    kernel = kernels.closest_hit_kernel(watertight, "bounded")
+    assert kernel.module.name != f"bvhlab.kernels.{layout}"
     binaries = wp.compile_aot_module(kernel.module, arch=ARCH, module_dir=tmp_path)
     assert binaries and all(path.stat().st_size > 0 for path in binaries)

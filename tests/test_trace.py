@@ -119,15 +119,20 @@ def test_every_layout_traces_through_the_one_call(backend):
     assert in_layout(tree, "bvh2") is tree
     with pytest.raises(ValueError, match="unknown layout 'bvh3'.*twobox"):
         trace(tree, rays, backend=backend, layout="bvh3")
-    # the bounded box test: the two-box layout's warp kernels only, refused elsewhere
+    # the bounded box test: the warp kernels of the two-box and bvh4 layouts, refused elsewhere
     if backend == "warp-cpu":
-        hits = trace(tree, rays, backend=backend, layout="twobox", slab="bounded")
+        for layout in ("twobox", "bvh4"):
+            hits = trace(tree, rays, backend=backend, layout=layout, slab="bounded")
+            np.testing.assert_array_equal(hits.record, binary.record, err_msg=layout)
+        hits = trace(in_layout(tree, "bvh4"), rays, backend=backend, slab="bounded")
         np.testing.assert_array_equal(hits.record, binary.record)
-    for layout in ("bvh2", "bvh4") if backend == "warp-cpu" else TRACE_LAYOUTS:
-        with pytest.raises(ValueError, match="slab 'bounded' is a box test of the two-box"):
+    refused = ("bvh2", "bvh8", "cwbvh") if backend == "warp-cpu" else TRACE_LAYOUTS
+    for layout in refused:
+        with pytest.raises(ValueError, match="slab 'bounded' is a box test of the warp kernels"):
             trace(tree, rays, backend=backend, layout=layout, slab="bounded")
-    with pytest.raises(ValueError, match="slab 'bounded' is a box test of the two-box"):
-        trace(in_layout(tree, "bvh4"), rays, backend=backend, slab="bounded")
+        if layout in ("bvh4", "bvh8", "cwbvh"):  # a wide tree passed in
+            with pytest.raises(ValueError, match="slab 'bounded' is a box test of the warp"):
+                trace(in_layout(tree, layout), rays, backend=backend, slab="bounded")
     with pytest.raises(ValueError, match="unknown slab test 'fma'"):
         trace(tree, rays, backend=backend, slab="fma")
 
@@ -140,14 +145,15 @@ def test_the_trace_command_takes_the_twobox_layout(tmp_path, capsys):
     rays = Rays.random(load("icosphere:2000").bounds, 200, seed=3)
     np.savez(tmp_path / "rays.npz", origins=rays.origins, directions=rays.directions)
     outs = {}
-    for layout, slab in (("bvh2", "exact"), ("twobox", "exact"), ("twobox", "bounded")):
+    layouts = (("bvh2", "exact"), ("twobox", "exact"), ("twobox", "bounded"), ("bvh4", "bounded"))
+    for layout, slab in layouts:
         outs[layout, slab] = tmp_path / f"{layout}-{slab}.npz"
         argv = ["trace", "icosphere:2000", "--rays", str(tmp_path / "rays.npz")]
         argv += ["--out", str(outs[layout, slab]), "--backend", "warp-cpu", "--layout", layout]
         assert main([*argv, "--slab", slab]) == 0
     a = np.load(outs["bvh2", "exact"])
     assert np.isfinite(a["t"]).any()
-    for key in (("twobox", "exact"), ("twobox", "bounded")):
+    for key in layouts[1:]:
         b = np.load(outs[key])
         np.testing.assert_array_equal(a["t"], b["t"])
         np.testing.assert_array_equal(a["prim"], b["prim"])
@@ -156,5 +162,5 @@ def test_the_trace_command_takes_the_twobox_layout(tmp_path, capsys):
     argv += ["--out", str(tmp_path / "x.npz"), "--slab", "bounded"]
     capsys.readouterr()
     assert main(argv) != 0
-    assert "use layout 'twobox' with backend 'warp-cpu'" in capsys.readouterr().err
+    assert "use layout 'twobox' or 'bvh4' with backend 'warp-cpu'" in capsys.readouterr().err
     assert not (tmp_path / "x.npz").exists()

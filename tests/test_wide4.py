@@ -134,3 +134,197 @@ def test_threads_are_bit_identical_to_one_launch(monkeypatch):
     one = warp_wide.intersect(w, rays, threads=1)
     many = warp_wide.intersect(w, rays, threads=4)
     assert np.array_equal(one.record, many.record)
+
+
+# --- the bounded slab test (slab="bounded") ---------------------------------------------------
+
+
+def _lanes_kernel():
+    """A kernel that runs the vector kernel's box test (``wide4.enter_children``) on node i of a
+    word array, for ray i, with the bounded test's ray constants: the four lanes' entries."""
+    import warp as wp
+
+    from bvhlab.kernels import twobox as k
+    from bvhlab.kernels import wide4
+
+    def run(
+        boxes: wp.array(dtype=float),
+        refs: wp.array(dtype=wp.int32),
+        origins: wp.array(dtype=wp.vec3),
+        directions: wp.array(dtype=wp.vec3),
+        root_min: wp.vec3,
+        root_max: wp.vec3,
+        t_min: float,
+        t_best: float,
+        out: wp.array(dtype=wp.vec4),
+    ):
+        i = wp.tid()
+        origin = origins[i]
+        d = directions[i]
+        inv = wp.vec3(1.0 / d[0], 1.0 / d[1], 1.0 / d[2])
+        negative = wp.vec3i(int(inv[0] < 0.0), int(inv[1] < 0.0), int(inv[2] < 0.0))
+        near, far, usable = k.bounded_offsets(origin, inv, root_min, root_max)
+        out[i] = wide4.enter_children(
+            boxes, refs, i, origin, near, far, inv, negative, 1.0, t_min, t_best, usable
+        )
+
+    return wp.kernel(run, module="test_wide4_lanes")
+
+
+def test_the_bounded_lanes_are_the_two_box_kernels_bounded_test():
+    # the same multiply-adds and the same min/max folds, four boxes at once: each lane's entry
+    # is, bit for bit, the two-box kernels' bounded test on that box (whose pad
+    # test_twobox.py checks against exact arithmetic on rays that graze the boxes' edges)
+    import warp as wp
+    from test_twobox import box_test_kernel, grazing_rays_and_boxes
+
+    n = 8000
+    origins, directions, lo, hi = grazing_rays_and_boxes(4 * n, 1e4, seed=5)
+    # node i holds boxes 4i .. 4i + 3, the last slot of every eighth node empty; ray i is the
+    # one aimed at the edge of box 4i + i % 4 (the other three lanes mostly miss)
+    aimed = 4 * np.arange(n) + np.arange(n) % 4
+    origins, directions = origins[aimed], directions[aimed]
+    words = np.zeros((n, 32), np.float32)
+    words[:, 0:12] = lo.reshape(n, 4, 3).transpose(0, 2, 1).reshape(n, 12)
+    words[:, 12:24] = hi.reshape(n, 4, 3).transpose(0, 2, 1).reshape(n, 12)
+    refs = words.view(np.int32)
+    refs[:, 24:28] = 1
+    refs[::8, 27] = -1
+    root_min = np.minimum(lo.min(axis=0), 0).astype(np.float32)
+    root_max = hi.max(axis=0).astype(np.float32)
+    root = (wp.vec3(*root_min.tolist()), wp.vec3(*root_max.tolist()))
+    lanes = wp.zeros(n, dtype=wp.vec4, device="cpu")
+    flat = wp.array(words.ravel(), dtype=float, device="cpu")
+    wp.launch(
+        _lanes_kernel(),
+        dim=n,
+        inputs=[
+            flat,
+            wp.array(refs.ravel(), dtype=wp.int32, device="cpu"),
+            wp.array(origins, dtype=wp.vec3, device="cpu"),
+            wp.array(directions, dtype=wp.vec3, device="cpu"),
+            *root,
+            0.0,
+            float("inf"),
+            lanes,
+        ],
+        device="cpu",
+    )
+    single = wp.zeros(4 * n, dtype=float, device="cpu")
+    wp.launch(
+        box_test_kernel("bounded"),
+        dim=4 * n,
+        inputs=[
+            wp.array(np.repeat(origins, 4, axis=0), dtype=wp.vec3, device="cpu"),
+            wp.array(np.repeat(directions, 4, axis=0), dtype=wp.vec3, device="cpu"),
+            wp.array(lo, dtype=wp.vec3, device="cpu"),
+            wp.array(hi, dtype=wp.vec3, device="cpu"),
+            *root,
+            0.0,
+            float("inf"),
+            single,
+        ],
+        device="cpu",
+    )
+    got = lanes.numpy().reshape(n, 4)
+    want = single.numpy().reshape(n, 4)
+    want[::8, 3] = np.inf  # the empty slot
+    aimed_lane = want[np.arange(n), np.arange(n) % 4]
+    assert 0.2 < np.isfinite(aimed_lane).mean() < 0.99  # the aimed lanes: hits and misses
+    assert np.isinf(want).mean() > 0.5
+    assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("name", [*SCENES, "armadillo.tri"])
+def test_the_bounded_slab_test_agrees_with_the_oracle_and_the_exact_test(name):
+    # near the world's origin the widening is a few units in the last place: the conservative
+    # variant's hits are the exact test's, bit for bit, with about the same visits; with
+    # Möller–Trumbore the bounded walk agrees with the oracle wherever the exact one does on
+    # these sets
+    w = tree(name)
+    visits = {"exact": 0, "bounded": 0}
+    for key, (rays, t_ref) in oracle_answers(name).items():
+        for any_hit in (False, True):
+            opts = dict(any_hit=any_hit, counters=True)
+            exact = warp_wide.intersect(w, rays, **opts)
+            got = warp_wide.intersect(w, rays, slab="bounded", **opts)
+            where = f"{name}/{key}/any_hit={any_hit}"
+            if any_hit:
+                assert np.array_equal(got.hit, exact.hit), where
+            else:
+                assert np.array_equal(got.record, exact.record), where
+                assert oracle.agreement(got, t_ref).all(), where
+                visits["exact"] += int(exact.nodes_visited.sum())
+                visits["bounded"] += int(got.nodes_visited.sum())
+        exact = warp_wide.intersect(w, rays, intersection="mt")
+        got = warp_wide.intersect(w, rays, slab="bounded", intersection="mt")
+        agree = oracle.agreement(got, t_ref)
+        assert agree[oracle.agreement(exact, t_ref)].all(), f"{name}/{key}/mt"
+    assert abs(visits["bounded"] - visits["exact"]) <= 0.02 * visits["exact"], visits
+
+
+def test_the_bounded_slab_test_loses_no_hit_far_from_the_origin():
+    # closed spheres from 1e3 to 1e7 away from the world's origin, rays aimed at their edges:
+    # every ray must hit (the two-box kernels' fused test without the pad loses some of them)
+    import contextlib
+
+    from bvhlab.scenes import hardcases
+
+    for offset in (1e3, 1e5, 1e7):
+        with pytest.warns(Warning) if offset > 1e3 else contextlib.nullcontext():
+            case = hardcases.closed_mesh_case("edges", offset=offset, n=4000)
+        w = wide.layout_of(build_bvh(case.mesh, "binned"), "bvh4")
+        t_ref = oracle.intersect_brute(case.mesh, case.rays)[1]
+        must = np.isfinite(t_ref) if case.must_hit is None else case.must_hit
+        got = warp_wide.intersect(w, case.rays, slab="bounded")
+        assert oracle.agreement(got, t_ref).all(), offset
+        assert not (must & ~got.hit).any(), offset
+
+
+def test_rays_the_bounded_test_cannot_take_keep_the_exact_test():
+    # a direction component 0 makes origin * inv infinite or NaN: such rays keep the exact
+    # test, with its hits and its visits (the multiply-adds would let every box in)
+    from bvhlab.scenes import hardcases
+
+    case = hardcases.axis_parallel_case(n=2000)
+    assert (case.rays.directions == 0).any(axis=1).mean() > 0.9
+    w = wide.layout_of(build_bvh(case.mesh, "binned"), "bvh4")
+    exact = warp_wide.intersect(w, case.rays, counters=True)
+    got = warp_wide.intersect(w, case.rays, slab="bounded", counters=True)
+    assert np.array_equal(got.record, exact.record)
+    assert np.array_equal(got.nodes_visited, exact.nodes_visited)
+
+
+def test_the_bounded_slab_test_is_the_vector_kernels_only():
+    bvh = build_bvh(mesh_named("spiky:2000"), "binned")
+    rays, t_ref = oracle_answers("spiky:2000")["camera"]
+    w = wide.layout_of(bvh, "bvh4")
+    got = trace(bvh, rays, backend="warp-cpu", layout="bvh4", slab="bounded")
+    assert oracle.agreement(got, t_ref).all()
+    assert np.array_equal(got.record, trace(w, rays, backend="warp-cpu", slab="bounded").record)
+    with pytest.raises(ValueError, match="unknown slab test 'fast'; choose from exact, bounded"):
+        warp_wide.intersect(w, rays, slab="fast")
+    with pytest.raises(ValueError, match="not of the generic kernel"):
+        warp_wide.intersect(w, rays, kernel="generic", slab="bounded")
+    with pytest.raises(ValueError, match="4-wide"):
+        warp_wide.intersect(wide.layout_of(bvh, "bvh8"), rays, slab="bounded")
+    for layout in ("bvh8", "cwbvh"):
+        with pytest.raises(ValueError, match="slab 'bounded' is a box test"):
+            trace(bvh, rays, backend="warp-cpu", layout=layout, slab="bounded")
+    with pytest.raises(ValueError, match="slab 'bounded' is a box test"):
+        trace(w, rays, backend="numpy", slab="bounded")
+
+
+@pytest.mark.skipif(not warp_trace.cuda_available(), reason="no CUDA device")
+@pytest.mark.parametrize("name", ["spiky:2000", "armadillo.tri"])
+def test_cuda_with_the_bounded_slab_test_agrees_with_the_oracle(name):
+    # __fmaf_rn on a GPU, the host's fused multiply-add on the CPU: the same roundings, so the
+    # same boxes pass; the triangle tests may be fused differently
+    w = tree(name)
+    for key, (rays, t_ref) in oracle_answers(name).items():
+        got = warp_wide.intersect(
+            w, rays, backend="warp-cuda", kernel="vector", slab="bounded", counters=True
+        )
+        assert oracle.agreement(got, t_ref).all(), f"{name}/{key}"
+        ref = warp_wide.intersect(w, rays, slab="bounded", counters=True)
+        assert (got.nodes_visited == ref.nodes_visited).mean() >= 0.99, f"{name}/{key}"

@@ -9,6 +9,11 @@ Two kernels serve the 4-wide layout (``kernel=`` of :func:`intersect`, one of :d
 ``"vector"`` (the default, :mod:`bvhlab.kernels.wide4`) tests a node's four child boxes at once
 as 4-lane arithmetic, ``"generic"`` is the one traversal of every wide layout; both give the
 same hits and counters, bit for bit. The 8-wide layouts have the generic kernel only.
+
+The vector kernel has the two-box kernels' two slab tests (``slab=`` of :func:`intersect`, one
+of :data:`SLAB_TESTS`): ``"exact"`` (the default, the reference's arithmetic) and
+``"bounded"`` (one multiply-add a plane, widened by a bound of its rounding, so that no box the
+ray enters is culled: :func:`bvhlab.kernels.twobox.bounded_offsets`).
 """
 
 from __future__ import annotations
@@ -59,6 +64,23 @@ def wide_arrays(wide: WideBVH, device: str) -> dict:
 
 #: The kernels a 4-wide tree can be traced with (the first is the default).
 KERNELS = ("vector", "generic")
+
+#: The box tests of the vector kernel (``intersect``'s ``slab``; the generic kernel has the
+#: exact one only).
+SLAB_TESTS = ("exact", "bounded")
+
+
+def check_slab(slab: str, kernel: str) -> str:
+    """``slab`` if the wide ``kernel`` (a name of :data:`KERNELS`) has that box test, else a
+    clear error."""
+    if slab not in SLAB_TESTS:
+        raise ValueError(f"unknown slab test {slab!r}; choose from {', '.join(SLAB_TESTS)}")
+    if slab != "exact" and kernel != "vector":
+        raise ValueError(
+            f"slab {slab!r} is a box test of the 4-wide vector kernel, not of the {kernel} "
+            "kernel: pass kernel='vector' (a 4-wide tree) or slab='exact'"
+        )
+    return slab
 
 
 def check_kernel(wide: WideBVH, kernel: str | None, device: str = "cpu") -> str:
@@ -125,8 +147,8 @@ def _tri():
 class WideLaunch(RayLaunch):
     """Device arrays for one batch of rays against a wide tree, ready to launch again and again
     (benchmarks): ``WideLaunch(wide, rays, backend=..., options=..., child_order=...,
-    kernel=..., **kwargs)()`` traverses, :meth:`result` returns the hits (options as in
-    :func:`intersect`)."""
+    kernel=..., slab=..., **kwargs)()`` traverses, :meth:`result` returns the hits (options
+    as in :func:`intersect`)."""
 
     def __init__(
         self,
@@ -137,13 +159,17 @@ class WideLaunch(RayLaunch):
         options: TraceOptions | None = None,
         child_order: str | None = None,
         kernel: str | None = None,
+        slab: str = "exact",
         **kwargs,
     ):
         if not isinstance(wide, WideBVH):
             raise ValueError(f"wide must be a WideBVH, got {type(wide).__name__}")
+        if slab != "exact" and kernel is None:
+            kernel = "vector"  # the only kernel with another box test: asked for by name
         k = _kernels()
         self._prepare(rays, backend, options, kwargs, k)
         self.kernel_name = check_kernel(wide, kernel, self.device)
+        self.slab = check_slab(slab, self.kernel_name)
         self.octant_order = int(check_order(wide, child_order) == "octant")
         self.arrays = wide_arrays(wide, self.device)
         self.kernel = k.closest_hit_8 if wide.width == 8 else k.closest_hit_4
@@ -155,7 +181,7 @@ class WideLaunch(RayLaunch):
             watertight = bool(self.options.variant.watertight)
             self.records = leaf_records(wide, self.device, watertight)
             self.boxes, self.refs = node_words(wide, self.device)
-            self.kernel = wide4.closest_hit4_watertight if watertight else wide4.closest_hit4_moller
+            self.kernel = wide4.closest_hit_kernel(watertight, self.slab)
 
     def result(self) -> Hits:
         """Hits (with the counters, if asked for) of the last launch."""
@@ -222,13 +248,19 @@ def intersect(
     options: TraceOptions | None = None,
     child_order: str | None = None,
     kernel: str | None = None,
+    slab: str = "exact",
     **kwargs,
 ) -> Hits:
-    """Closest (or any) hits on a warp device; the same results as :func:`bvhlab.wide.intersect`.
+    """Closest (or any) hits on a warp device; the same results as :func:`bvhlab.wide.intersect`
+    with the exact slab test.
 
     ``child_order`` is that of :func:`bvhlab.wide.intersect`; ``kernel`` one of
     :data:`KERNELS` for a 4-wide tree (default ``"vector"``), ``None`` or ``"generic"`` for an
-    8-wide one.
+    8-wide one. ``slab`` is one of :data:`SLAB_TESTS`: ``"bounded"`` (the vector kernel only;
+    ``kernel=None`` then picks it, on CUDA too) tests a plane with one multiply-add, widened so
+    that no box the ray enters within ``[t_min, t_best]`` is culled, wherever the ray starts; its
+    hits are the exact test's up to a tie or a triangle test's rounding in a box only it enters,
+    and it visits other nodes (the counters then count its walk).
 
     Raises
     ------
@@ -244,6 +276,7 @@ def intersect(
         options=options,
         child_order=child_order,
         kernel=kernel,
+        slab=slab,
         **kwargs,
     )
     return launch().result()

@@ -48,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=SLAB_TESTS,
         default="exact",
         help="box test: exact, or bounded (one fused multiply-add a plane, widened by a bound "
-        "of its rounding; --layout twobox on a warp backend)",
+        "of its rounding; --layout twobox or bvh4 on a warp backend)",
     )
     add_intersect_arg(p)
     p.set_defaults(func=run)
