@@ -24,7 +24,7 @@ are the same bit for bit (``tests/test_wide4.py``):
   which keeps the host compiler from seeing four neighbouring words;
 * the children are ordered by (distance, slot), the stable order of ``np.argsort`` (misses
   last), by a five-step sorting network without branches; a visit that hits one child needs no
-  order;
+  order, one that hits two one comparison;
 * leaf children's triangles are tested in that order while each is still nearer than the
   closest hit; interior children are pushed in reverse order, except the nearest, which is
   taken next if the interval still reaches it (what pushing it and popping it would do).
@@ -419,7 +419,47 @@ def make_closest_hit(WATERTIGHT: bool, SLAB: str = "exact"):
                         tris, refs[NODE_WORDS * node + CHILD_WORD + s], n_tri, origin, direction,
                         t_min, det_epsilon, two_sided, any_hit, t_best, hit_u, hit_v, hit_slot,
                     )  # fmt: skip
-            elif n_hit > 1:
+            elif n_hit == 2:
+                # two children hit (the next commonest visit): one comparison orders them (a
+                # tie keeps slot order, as the network does)
+                s_a = wp.where(dist[0] < NO_HIT, 0, wp.where(dist[1] < NO_HIT, 1, 2))
+                s_b = wp.where(dist[3] < NO_HIT, 3, wp.where(dist[2] < NO_HIT, 2, 1))
+                d_a = wp.where(s_a == 0, dist[0], wp.where(s_a == 1, dist[1], dist[2]))
+                d_b = wp.where(s_b == 3, dist[3], wp.where(s_b == 2, dist[2], dist[1]))
+                swap = d_b < d_a
+                s0 = wp.where(swap, s_b, s_a)
+                s1 = wp.where(swap, s_a, s_b)
+                d0 = wp.where(swap, d_b, d_a)
+                d1 = wp.where(swap, d_a, d_b)
+                n0 = refs[NODE_WORDS * node + COUNT_WORD + s0]
+                n1 = refs[NODE_WORDS * node + COUNT_WORD + s1]
+                if n0 > 0 and d0 <= t_best:
+                    n_tested += n0
+                    t_best, hit_u, hit_v, hit_slot, done = visit_leaf(
+                        tris, refs[NODE_WORDS * node + CHILD_WORD + s0], n0, origin, direction,
+                        t_min, det_epsilon, two_sided, any_hit, t_best, hit_u, hit_v, hit_slot,
+                    )  # fmt: skip
+                if n1 > 0 and d1 <= t_best and not done:
+                    n_tested += n1
+                    t_best, hit_u, hit_v, hit_slot, done = visit_leaf(
+                        tris, refs[NODE_WORDS * node + CHILD_WORD + s1], n1, origin, direction,
+                        t_min, det_epsilon, two_sided, any_hit, t_best, hit_u, hit_v, hit_slot,
+                    )  # fmt: skip
+                if not done:
+                    if n1 == 0:
+                        next_node = refs[NODE_WORDS * node + CHILD_WORD + s1]
+                        next_t = d1
+                    if n0 == 0:
+                        if next_node >= 0:
+                            if depth < STACK_SIZE:
+                                stack_node[depth] = next_node
+                                stack_t[depth] = next_t
+                                depth += 1
+                            else:
+                                wp.atomic_add(overflow, 0, 1)
+                        next_node = refs[NODE_WORDS * node + CHILD_WORD + s0]
+                        next_t = d0
+            elif n_hit > 2:
                 # the visit order: (distance, slot), the misses (NO_HIT) last
                 d0, s0, d1, s1 = order_pair(dist[0], 0, dist[1], 1)
                 d2, s2, d3, s3 = order_pair(dist[2], 2, dist[3], 3)
