@@ -4,7 +4,7 @@ thread and embreex (one thread), on armadillo primary and incoherent rays, with 
     .venv/bin/python benchmarks/wide_cpu.py [MESH] [--size 512] [--incoherent 262144]
         [--kernel vector|generic]
 
-Prints Mrays/s (best of --repeat), ratios to wp.Mesh (1 thread) and Embree (1 thread), oracle
+Prints Mrays/s (best of --repeat rounds, each round running every engine once), ratios to wp.Mesh (1 thread) and Embree (1 thread), oracle
 agreement on a sample, and per ray: wide nodes visited, triangles tested, node bytes fetched.
 """
 
@@ -21,7 +21,7 @@ from bvhlab.builders import build_bvh
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 from bvhlab.lab import peers
-from bvhlab.lab.bench import best_of, incoherent_rays
+from bvhlab.lab.bench import best_of_rounds, incoherent_rays
 
 
 def main():
@@ -49,7 +49,7 @@ def main():
     samples = {k: rng.choice(len(r), args.sample, replace=False) for k, r in sets.items()}
     refs = {k: oracle.intersect_brute(mesh, r[samples[k]])[1] for k, r in sets.items()}
     layouts = {name: wide.layout_of(bvh, name) for name in wide.LAYOUTS}
-    print(f"{mesh.name}: {len(mesh)} triangles, warp-cpu, best of {args.repeat}")
+    print(f"{mesh.name}: {len(mesh)} triangles, warp-cpu, best of {args.repeat} rounds")
     for name, w in layouts.items():
         if name != "bvh2":
             s = w.stats()
@@ -59,8 +59,9 @@ def main():
                 f"{s['bytes_per_triangle']:.1f} B/tri, collapse {s['collapse_ms']:.0f} ms"
             )
     for key, rays in sets.items():
-        ref_rate = {}
-        rows = []
+        # every engine is prepared first, then timed in interleaved rounds (wall time: the
+        # two-thread rows run on more than the calling thread), so a change of load hits all
+        entries = []  # (label, threads, run, hits, counters)
         for label, make in (
             ("wp.Mesh sah", lambda: peers.warp_mesh(mesh, "cpu", "sah")),
             ("embreex", lambda: peers.embree(mesh)),
@@ -70,35 +71,39 @@ def main():
             except peers.Unavailable as err:
                 print(f"  (skipped {label}: {err})")
                 continue
-            sec = best_of(run, args.repeat, warm_up=True)[0]
-            ok = oracle.agreement(fetch()[samples[key]], refs[key]).mean()
-            ref_rate[label] = len(rays) / sec / 1e6
-            rows.append((label, 1, ref_rate[label], ok, None))
+            entries.append((label, 1, run, fetch, None))
         for name, w in layouts.items():
+            if name == "bvh2":
+                launch = Launch(bvh, rays, backend="warp-cpu")
+                counted = Launch(bvh, rays, backend="warp-cpu", counters=True)
+                node_bytes = 64  # a sibling pair
+            else:
+                kernel = args.kernel if w.width == 4 else None
+                launch = WideLaunch(w, rays, backend="warp-cpu", kernel=kernel)
+                counted = WideLaunch(w, rays, backend="warp-cpu", counters=True, kernel=kernel)
+                node_bytes = w.nodes.dtype.itemsize
+            counts = counted(1).result()
+            nv, nt = counts.nodes_visited, counts.tris_tested
+            c = (nv.mean(), nt.mean(), nv.mean() * node_bytes + nt.mean() * 48)
             for threads in (1, args.threads):
-                if name == "bvh2":
-                    launch = Launch(bvh, rays, backend="warp-cpu")
-                    counted = Launch(bvh, rays, backend="warp-cpu", counters=True)
-                    node_bytes = 64  # a sibling pair
-                else:
-                    kernel = args.kernel if w.width == 4 else None
-                    launch = WideLaunch(w, rays, backend="warp-cpu", kernel=kernel)
-                    counted = WideLaunch(w, rays, backend="warp-cpu", counters=True, kernel=kernel)
-                    node_bytes = w.nodes.dtype.itemsize
-                sec = best_of(lambda: launch(threads), args.repeat, warm_up=True)[0]
-                hits = launch.result()
-                ok = oracle.agreement(hits.t[samples[key]], refs[key]).mean()
-                counts = counted(threads).result()
-                nv, nt = counts.nodes_visited, counts.tris_tested
-                rows.append(
+                entries.append(
                     (
                         f"bvhlab {name}",
                         threads,
-                        len(rays) / sec / 1e6,
-                        ok,
-                        (nv.mean(), nt.mean(), nv.mean() * node_bytes + nt.mean() * 48),
+                        lambda launch=launch, threads=threads: launch(threads),
+                        lambda launch=launch: launch.result().t,
+                        c,
                     )
                 )
+        seconds = best_of_rounds([e[2] for e in entries], args.repeat)
+        ref_rate = {}
+        rows = []
+        for (label, threads, _, fetch, c), sec in zip(entries, seconds):
+            rate = len(rays) / sec / 1e6
+            if c is None:
+                ref_rate[label] = rate
+            ok = oracle.agreement(fetch()[samples[key]], refs[key]).mean()
+            rows.append((label, threads, rate, ok, c))
         print(f"\n{key}: {len(rays)} rays")
         print(
             f"{'engine':16s} {'thr':>3s} {'Mr/s':>7s} {'/wp.Mesh1':>9s} {'/embree1':>8s} "
