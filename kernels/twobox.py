@@ -362,6 +362,132 @@ def leaf_moller(
     return t_best, best_u, best_v, best_slot
 
 
+#: What a packed leaf test returns in its last lane where it did not run (a CUDA thread): the
+#: caller then runs the scalar test.
+NOT_PACKED = wp.constant(-2.0)
+
+# Möller–Trumbore on a leaf's triangles four at a time, in the host compiler's 4-wide vectors:
+# lane k is triangle ``first + g + k`` (a short group repeats its first triangle in the spare
+# lanes, which are masked off). Each line is one packed operation on the products and sums of
+# ``leaf_moller``, in the same order, so every lane's det, u, v and t are the scalar test's bit
+# for bit; the early exits become masks, and the lanes are then taken in slot order with the
+# scalar test's rule for an improving hit. Returns (t_best, u, v, offset of the hit from
+# ``first`` or -1); on CUDA it returns NOT_PACKED in the last lane at once.
+_LEAF_MOLLER_PACKED = """
+#if defined(__clang__) && !defined(__CUDA_ARCH__)
+typedef float lanes __attribute__((vector_size(16)));
+typedef int int_lanes __attribute__((vector_size(16)));
+float best_t = t_best, best_u = 0.0f, best_v = 0.0f;
+int best_offset = -1;
+int have = found;
+const lanes d_x = {direction[0], direction[0], direction[0], direction[0]};
+const lanes d_y = {direction[1], direction[1], direction[1], direction[1]};
+const lanes d_z = {direction[2], direction[2], direction[2], direction[2]};
+const lanes o_x = {origin[0], origin[0], origin[0], origin[0]};
+const lanes o_y = {origin[1], origin[1], origin[1], origin[1]};
+const lanes o_z = {origin[2], origin[2], origin[2], origin[2]};
+const lanes eps = {det_epsilon, det_epsilon, det_epsilon, det_epsilon};
+const lanes low = {t_min, t_min, t_min, t_min};
+const lanes zero = {0.0f, 0.0f, 0.0f, 0.0f};
+const lanes one = {1.0f, 1.0f, 1.0f, 1.0f};
+for (int g = 0; g < count; g += 4) {
+    const int n = count - g < 4 ? count - g : 4;
+    lanes v0_x, v0_y, v0_z, e1_x, e1_y, e1_z, e2_x, e2_y, e2_z;
+    for (int k = 0; k < 4; ++k) {
+        const auto& tri = tris.data[first + g + (k < n ? k : 0)];
+        v0_x[k] = tri.vertex0[0]; v0_y[k] = tri.vertex0[1]; v0_z[k] = tri.vertex0[2];
+        e1_x[k] = tri.edge1[0]; e1_y[k] = tri.edge1[1]; e1_z[k] = tri.edge1[2];
+        e2_x[k] = tri.edge2[0]; e2_y[k] = tri.edge2[1]; e2_z[k] = tri.edge2[2];
+    }
+    // h = cross(direction, edge2), det = dot(edge1, h)
+    const lanes h_x = d_y * e2_z - d_z * e2_y;
+    const lanes h_y = d_z * e2_x - d_x * e2_z;
+    const lanes h_z = d_x * e2_y - d_y * e2_x;
+    const lanes det = e1_x * h_x + e1_y * h_y + e1_z * h_z;
+    int_lanes skip;
+    if (two_sided != 0) {
+        skip = ((det > -eps) & (det < eps)) | (det == zero);
+    } else {
+        skip = (__builtin_elementwise_abs(det) < eps) | (det == zero);
+    }
+    const lanes f = one / det;
+    // s = origin - vertex0, u = f dot(s, h), q = cross(s, edge1), v = f dot(direction, q),
+    // t = f dot(edge2, q)
+    const lanes s_x = o_x - v0_x;
+    const lanes s_y = o_y - v0_y;
+    const lanes s_z = o_z - v0_z;
+    const lanes u = f * (s_x * h_x + s_y * h_y + s_z * h_z);
+    const lanes q_x = s_y * e1_z - s_z * e1_y;
+    const lanes q_y = s_z * e1_x - s_x * e1_z;
+    const lanes q_z = s_x * e1_y - s_y * e1_x;
+    const lanes v = f * (d_x * q_x + d_y * q_y + d_z * q_z);
+    const lanes t = f * (e2_x * q_x + e2_y * q_y + e2_z * q_z);
+    const int_lanes miss = (u < zero) | (u > one) | (v < zero) | (u + v > one);
+    const int_lanes hit = ~skip & ~miss & (t >= low);
+    for (int k = 0; k < n; ++k) {  // slot order, the scalar test's rule
+        if (hit[k] && t[k] < no_hit && (t[k] < best_t || (have == 0 && t[k] <= best_t))) {
+            best_t = t[k];
+            best_u = u[k];
+            best_v = v[k];
+            best_offset = g + k;
+            have = 1;
+        }
+    }
+}
+return wp::vec_t<4, wp::float32>(best_t, best_u, best_v, (float)best_offset);
+#else
+return wp::vec_t<4, wp::float32>(t_best, 0.0f, 0.0f, not_packed);
+#endif
+"""
+
+
+@wp.func_native(_LEAF_MOLLER_PACKED)
+def leaf_moller_packed_native(
+    tris: wp.array(dtype=TriEdges),
+    first: int,
+    count: int,
+    origin: wp.vec3,
+    direction: wp.vec3,
+    t_min: float,
+    det_epsilon: float,
+    two_sided: int,
+    t_best: float,
+    found: int,
+    no_hit: float,
+    not_packed: float,
+) -> wp.vec4: ...
+
+
+@wp.func
+def leaf_moller_packed(
+    tris: wp.array(dtype=TriEdges),
+    first: int,
+    count: int,
+    origin: wp.vec3,
+    direction: wp.vec3,
+    t_min: float,
+    det_epsilon: float,
+    two_sided: int,
+    t_best: float,
+    found: int,
+):
+    """:func:`leaf_moller`'s (t, u, v, slot), bit for bit, four triangles at a time in packed
+    lanes on the host (a leaf's triangles are tested without a branch a triangle); a CUDA
+    thread runs :func:`leaf_moller` itself."""
+    r = leaf_moller_packed_native(
+        tris, first, count, origin, direction, t_min, det_epsilon, two_sided, t_best, found,
+        NO_HIT, NOT_PACKED,
+    )  # fmt: skip
+    if r[3] == NOT_PACKED:
+        return leaf_moller(
+            tris, first, count, origin, direction, t_min, det_epsilon, two_sided, t_best, found
+        )
+    slot = int(-1)
+    if r[3] >= 0.0:
+        slot = first + int(r[3])
+    return r[0], r[1], r[2], slot
+
+
 def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exact"):
     """The kernel for one triangle test (a Python constant: the other test is not compiled in)
     and one slab test (:data:`SLAB_TESTS`): ``"exact"`` (the numpy reference's arithmetic);
@@ -478,7 +604,7 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exa
                             int(hit_slot >= 0),
                         )
                     else:
-                        t, u, v, slot = leaf_moller(
+                        t, u, v, slot = leaf_moller_packed(
                             tris,
                             ref,
                             count,

@@ -49,7 +49,7 @@ from bvhlab.kernels.twobox import (
     TriCorners,
     TriEdges,
     bounded_offsets,
-    leaf_moller,
+    leaf_moller_packed,
     leaf_watertight,
 )
 
@@ -309,7 +309,7 @@ def make_closest_hit(WATERTIGHT: bool, SLAB: str = "exact"):
                 tris, first, count, origin, direction, t_min, t_best, found
             )
         else:
-            t, u, v, slot = leaf_moller(
+            t, u, v, slot = leaf_moller_packed(
                 tris, first, count, origin, direction, t_min, det_epsilon, two_sided, t_best, found
             )
         if slot >= 0:
