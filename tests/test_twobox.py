@@ -165,6 +165,40 @@ def test_a_root_leaf_needs_no_node():
     np.testing.assert_array_equal(got.prim, [1, 0, -1])
 
 
+@pytest.mark.parametrize("name", list(INTERSECTIONS))
+def test_a_leaf_of_eleven_triangles_is_tested_four_at_a_time_as_one_by_one(name):
+    # the packed leaf test takes a leaf four triangles at a time (here 4 + 4 + 3, the spare
+    # lane masked): stacked triangles, some repeated (ties at one distance: the first in slot
+    # order wins) and some edge-on or backwards, hit from both sides, grazing and missing;
+    # the hits and counters are the numpy reference's, bit for bit
+    rng = np.random.default_rng(4)
+    heights = np.array([0.0, 0.5, 0.5, 1.0, 1.5, 2.0, 2.0, 2.5, 3.0, 3.5, 4.0])
+    base = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    tris = np.repeat(base[None], len(heights), axis=0)
+    tris[:, :, 2] = heights[:, None]
+    tris[4] = [[0.0, 0.0, 1.5], [1.0, 0.0, 1.5], [0.0, 0.0, 2.5]]  # edge-on to the z rays
+    tris[8] = tris[8][::-1]  # the other winding
+    tris = tris[rng.permutation(len(tris))]
+    mesh = Mesh.from_triangles(tris)
+    nodes = np.zeros(1, NODE_DTYPE)
+    nodes["aabb_min"], nodes["aabb_max"] = mesh.bounds
+    nodes["left_first"], nodes["tri_count"] = 0, len(tris)
+    bvh = BVH(mesh, nodes, np.arange(len(tris), dtype=np.uint32), "one leaf")
+    two = twobox.from_bvh(bvh)
+    n = 400
+    xy = rng.uniform(-0.2, 1.2, (n, 2))
+    xy[:50] = rng.uniform(0, 1, (50, 1)) * [1, 0]  # on the triangles' edge y = 0
+    up = rng.random(n) < 0.5
+    origins = np.column_stack([xy, np.where(up, -1.0, 5.0)])
+    directions = np.column_stack([rng.normal(0, 0.05, (n, 2)), np.where(up, 1.0, -1.0)])
+    rays = Rays(origins, directions)
+    got = warp_twobox.intersect(two, rays, intersection=name, counters=True)
+    ref = traverse.intersect(bvh, rays, intersection=name, counters=True)
+    assert got.hit.sum() > n // 4 and (~got.hit).sum() > 10
+    assert np.array_equal(got.record, ref.record)
+    assert np.array_equal(got.tris_tested, ref.tris_tested)
+
+
 def test_threads_are_bit_identical_to_one_launch(monkeypatch):
     two = twobox.from_bvh(tree("armadillo.tri"))
     rays = Rays.looking_at(two.mesh.bounds, 96, 96)
