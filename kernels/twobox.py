@@ -372,7 +372,10 @@ NOT_PACKED = wp.constant(-2.0)
 # ``leaf_moller``, in the same order, so every lane's det, u, v and t are the scalar test's bit
 # for bit; the early exits become masks, and the lanes are then taken in slot order with the
 # scalar test's rule for an improving hit. Returns (t_best, u, v, offset of the hit from
-# ``first`` or -1); on CUDA it returns NOT_PACKED in the last lane at once.
+# ``first`` or -1); on CUDA it returns NOT_PACKED in the last lane at once. The bvh4 vector
+# kernel tests its leaf children with it; the two-box walks keep the scalar tests (their leaf
+# is a step of its own, and the packed test inlined into each of the nine walks made them
+# slower).
 _LEAF_MOLLER_PACKED = """
 #if defined(__clang__) && !defined(__CUDA_ARCH__)
 typedef float lanes __attribute__((vector_size(16)));
@@ -482,6 +485,122 @@ def leaf_moller_packed(
         return leaf_moller(
             tris, first, count, origin, direction, t_min, det_epsilon, two_sided, t_best, found
         )
+    slot = int(-1)
+    if r[3] >= 0.0:
+        slot = first + int(r[3])
+    return r[0], r[1], r[2], slot
+
+
+# The watertight test on a leaf's triangles four at a time, as _LEAF_MOLLER_PACKED does for
+# Möller–Trumbore: the float32 shear in 4-wide float lanes, the edge functions, their sum and
+# the distance in 4-wide double lanes, each the scalar test's operation in the same order.
+_LEAF_WATERTIGHT_PACKED = """
+#if defined(__clang__) && !defined(__CUDA_ARCH__)
+typedef float lanes __attribute__((vector_size(16)));
+typedef int int_lanes __attribute__((vector_size(16)));
+typedef double wide_lanes __attribute__((vector_size(32)));
+typedef long long wide_int_lanes __attribute__((vector_size(32)));
+float best_t = t_best, best_u = 0.0f, best_v = 0.0f;
+int best_offset = -1;
+int have = found;
+const lanes o_x = {origin[0], origin[0], origin[0], origin[0]};
+const lanes o_y = {origin[1], origin[1], origin[1], origin[1]};
+const lanes o_z = {origin[2], origin[2], origin[2], origin[2]};
+const lanes shear_x = {sx, sx, sx, sx};
+const lanes shear_y = {sy, sy, sy, sy};
+const lanes dir_z = {dz, dz, dz, dz};
+const lanes low = {t_min, t_min, t_min, t_min};
+const wide_lanes zero = {0.0, 0.0, 0.0, 0.0};
+for (int g = 0; g < count; g += 4) {
+    const int n = count - g < 4 ? count - g : 4;
+    lanes a_x, a_y, a_z, b_x, b_y, b_z, c_x, c_y, c_z;
+    for (int k = 0; k < 4; ++k) {
+        const auto& tri = tris.data[first + g + (k < n ? k : 0)];
+        a_x[k] = tri.vertex0[0]; a_y[k] = tri.vertex0[1]; a_z[k] = tri.vertex0[2];
+        b_x[k] = tri.vertex1[0]; b_y[k] = tri.vertex1[1]; b_z[k] = tri.vertex1[2];
+        c_x[k] = tri.vertex2[0]; c_y[k] = tri.vertex2[1]; c_z[k] = tri.vertex2[2];
+    }
+    // the corners relative to the origin, then each picked by the frame's axes
+    const lanes ra_x = a_x - o_x, ra_y = a_y - o_y, ra_z = a_z - o_z;
+    const lanes rb_x = b_x - o_x, rb_y = b_y - o_y, rb_z = b_z - o_z;
+    const lanes rc_x = c_x - o_x, rc_y = c_y - o_y, rc_z = c_z - o_z;
+#define PICK(v, k) ((k) == 0 ? v##_x : ((k) == 1 ? v##_y : v##_z))
+    const lanes ra_k = PICK(ra, kz), rb_k = PICK(rb, kz), rc_k = PICK(rc, kz);
+    const wide_lanes ax = __builtin_convertvector(PICK(ra, kx) - shear_x * ra_k, wide_lanes);
+    const wide_lanes ay = __builtin_convertvector(PICK(ra, ky) - shear_y * ra_k, wide_lanes);
+    const wide_lanes bx = __builtin_convertvector(PICK(rb, kx) - shear_x * rb_k, wide_lanes);
+    const wide_lanes by = __builtin_convertvector(PICK(rb, ky) - shear_y * rb_k, wide_lanes);
+    const wide_lanes cx = __builtin_convertvector(PICK(rc, kx) - shear_x * rc_k, wide_lanes);
+    const wide_lanes cy = __builtin_convertvector(PICK(rc, ky) - shear_y * rc_k, wide_lanes);
+#undef PICK
+    const wide_lanes U = cx * by - cy * bx;
+    const wide_lanes V = ax * cy - ay * cx;
+    const wide_lanes W = bx * ay - by * ax;
+    const wide_int_lanes mixed = ((U < zero) | (V < zero) | (W < zero))
+        & ((U > zero) | (V > zero) | (W > zero));
+    const wide_lanes det = U + V + W;
+    const wide_lanes za = __builtin_convertvector(ra_k / dir_z, wide_lanes);
+    const wide_lanes zb = __builtin_convertvector(rb_k / dir_z, wide_lanes);
+    const wide_lanes zc = __builtin_convertvector(rc_k / dir_z, wide_lanes);
+    const lanes t = __builtin_convertvector((U * za + V * zb + W * zc) / det, lanes);
+    const lanes u = __builtin_convertvector(V / det, lanes);
+    const lanes v = __builtin_convertvector(W / det, lanes);
+    const int_lanes hit = ~__builtin_convertvector(mixed | (det == zero), int_lanes) & (t >= low);
+    for (int k = 0; k < n; ++k) {  // slot order, the scalar test's rule
+        if (hit[k] && (t[k] < best_t || (have == 0 && t[k] <= best_t))) {
+            best_t = t[k];
+            best_u = u[k];
+            best_v = v[k];
+            best_offset = g + k;
+            have = 1;
+        }
+    }
+}
+return wp::vec_t<4, wp::float32>(best_t, best_u, best_v, (float)best_offset);
+#else
+return wp::vec_t<4, wp::float32>(t_best, 0.0f, 0.0f, not_packed);
+#endif
+"""
+
+
+@wp.func_native(_LEAF_WATERTIGHT_PACKED)
+def leaf_watertight_packed_native(
+    tris: wp.array(dtype=TriCorners),
+    first: int,
+    count: int,
+    origin: wp.vec3,
+    t_min: float,
+    t_best: float,
+    found: int,
+    kx: int,
+    ky: int,
+    kz: int,
+    dz: float,
+    sx: float,
+    sy: float,
+    not_packed: float,
+) -> wp.vec4: ...
+
+
+@wp.func
+def leaf_watertight_packed(
+    tris: wp.array(dtype=TriCorners),
+    first: int,
+    count: int,
+    origin: wp.vec3,
+    direction: wp.vec3,
+    t_min: float,
+    t_best: float,
+    found: int,
+):
+    """:func:`leaf_watertight`'s (t, u, v, slot), bit for bit, four triangles at a time in
+    packed lanes on the host; a CUDA thread runs :func:`leaf_watertight` itself."""
+    kx, ky, kz, dz, sx, sy = watertight_frame(direction)
+    r = leaf_watertight_packed_native(
+        tris, first, count, origin, t_min, t_best, found, kx, ky, kz, dz, sx, sy, NOT_PACKED
+    )
+    if r[3] == NOT_PACKED:
+        return leaf_watertight(tris, first, count, origin, direction, t_min, t_best, found)
     slot = int(-1)
     if r[3] >= 0.0:
         slot = first + int(r[3])
@@ -604,7 +723,7 @@ def make_closest_hit(WATERTIGHT: bool, SPECIALISE: bool = True, SLAB: str = "exa
                             int(hit_slot >= 0),
                         )
                     else:
-                        t, u, v, slot = leaf_moller_packed(
+                        t, u, v, slot = leaf_moller(
                             tris,
                             ref,
                             count,

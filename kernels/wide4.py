@@ -49,8 +49,10 @@ from bvhlab.kernels.twobox import (
     TriCorners,
     TriEdges,
     bounded_offsets,
+    leaf_moller,
     leaf_moller_packed,
     leaf_watertight,
+    leaf_watertight_packed,
 )
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
@@ -268,17 +270,22 @@ def order_pair(d_a: float, s_a: int, d_b: float, s_b: int):
     )
 
 
-def make_closest_hit(WATERTIGHT: bool, SLAB: str = "exact"):
+def make_closest_hit(WATERTIGHT: bool, SLAB: str = "exact", PACKED: bool = True):
     """The kernel for one triangle test and one slab test of :data:`SLAB_TESTS` (Python
-    constants: the other tests are not compiled in)."""
+    constants: the other tests are not compiled in); ``PACKED`` tests a leaf child's triangles
+    four at a time in packed lanes on the host (the same results), ``PACKED=False`` one by one
+    (for benchmarks)."""
     if SLAB not in SLAB_TESTS:
         raise ValueError(f"unknown slab test {SLAB!r}; choose from {', '.join(SLAB_TESTS)}")
     Tri = TriCorners if WATERTIGHT else TriEdges
     # the exact kernels are made at import, in this module; the bounded ones on demand, after
     # this module may have been loaded: in a module of their own, so this one is not rebuilt
     module = None
-    if SLAB != "exact":
-        module = f"{__name__}.{'watertight' if WATERTIGHT else 'moller'}_{SLAB}"
+    if SLAB != "exact" or not PACKED:
+        module = (
+            f"{__name__}.{'watertight' if WATERTIGHT else 'moller'}_{SLAB}"
+            f"{'' if PACKED else '_scalar_leaves'}"
+        )
         wp.get_module(module).options.update({"enable_backward": False, "optimization_level": 3})
 
     def visit_leaf(
@@ -305,11 +312,11 @@ def make_closest_hit(WATERTIGHT: bool, SLAB: str = "exact"):
         slot = int(-1)
         found = int(hit_slot >= 0)
         if wp.static(WATERTIGHT):
-            t, u, v, slot = leaf_watertight(
+            t, u, v, slot = wp.static(leaf_watertight_packed if PACKED else leaf_watertight)(
                 tris, first, count, origin, direction, t_min, t_best, found
             )
         else:
-            t, u, v, slot = leaf_moller_packed(
+            t, u, v, slot = wp.static(leaf_moller_packed if PACKED else leaf_moller)(
                 tris, first, count, origin, direction, t_min, det_epsilon, two_sided, t_best, found
             )
         if slot >= 0:
@@ -570,10 +577,11 @@ closest_hit4_moller = make_closest_hit(False)
 _made = {("exact", True): closest_hit4_watertight, ("exact", False): closest_hit4_moller}
 
 
-def closest_hit_kernel(watertight: bool, slab: str = "exact"):
+def closest_hit_kernel(watertight: bool, slab: str = "exact", packed: bool = True):
     """The 4-wide vector kernel for one triangle test and one slab test of :data:`SLAB_TESTS`,
-    made once (the exact ones at import)."""
-    key = (slab, bool(watertight))
+    made once (the exact ones with packed leaf tests at import); ``packed=False`` tests leaf
+    triangles one by one (the same results; for benchmarks)."""
+    key = (slab, bool(watertight)) if packed else (slab, bool(watertight), "scalar leaves")
     if key not in _made:
-        _made[key] = make_closest_hit(bool(watertight), SLAB=slab)
+        _made[key] = make_closest_hit(bool(watertight), SLAB=slab, PACKED=packed)
     return _made[key]

@@ -165,38 +165,104 @@ def test_a_root_leaf_needs_no_node():
     np.testing.assert_array_equal(got.prim, [1, 0, -1])
 
 
+def _packed_kernel(watertight):
+    """A kernel running the packed leaf test and the scalar one on the same leaf for ray i
+    (the leaf ``[first, first + count)``, the hit state ``t_best``, ``found``), writing both
+    results as (t, u, v, slot)."""
+    import warp as wp
+
+    from bvhlab.kernels import twobox as k
+
+    Tri = k.TriCorners if watertight else k.TriEdges
+
+    def run(
+        tris: wp.array(dtype=Tri),
+        origins: wp.array(dtype=wp.vec3),
+        directions: wp.array(dtype=wp.vec3),
+        counts: wp.array(dtype=int),
+        t_bests: wp.array(dtype=float),
+        found: wp.array(dtype=int),
+        det_epsilon: float,
+        two_sided: int,
+        packed: wp.array(dtype=wp.vec4),
+        scalar: wp.array(dtype=wp.vec4),
+    ):
+        i = wp.tid()
+        o, d, n, t_best, f = origins[i], directions[i], counts[i], t_bests[i], found[i]
+        if wp.static(watertight):
+            t, u, v, slot = k.leaf_watertight_packed(tris, 1, n, o, d, 0.0, t_best, f)
+            packed[i] = wp.vec4(t, u, v, float(slot))
+            t, u, v, slot = k.leaf_watertight(tris, 1, n, o, d, 0.0, t_best, f)
+            scalar[i] = wp.vec4(t, u, v, float(slot))
+        else:
+            t, u, v, slot = k.leaf_moller_packed(
+                tris, 1, n, o, d, 0.0, det_epsilon, two_sided, t_best, f
+            )
+            packed[i] = wp.vec4(t, u, v, float(slot))
+            t, u, v, slot = k.leaf_moller(tris, 1, n, o, d, 0.0, det_epsilon, two_sided, t_best, f)
+            scalar[i] = wp.vec4(t, u, v, float(slot))
+
+    return wp.kernel(run, module=f"test_twobox_packed_{watertight}")
+
+
 @pytest.mark.parametrize("name", list(INTERSECTIONS))
-def test_a_leaf_of_eleven_triangles_is_tested_four_at_a_time_as_one_by_one(name):
-    # the packed leaf test takes a leaf four triangles at a time (here 4 + 4 + 3, the spare
-    # lane masked): stacked triangles, some repeated (ties at one distance: the first in slot
-    # order wins) and some edge-on or backwards, hit from both sides, grazing and missing;
-    # the hits and counters are the numpy reference's, bit for bit
+def test_the_packed_leaf_tests_are_the_scalar_ones_bit_for_bit(name):
+    # four triangles at a time, a short last group's spare lanes masked: stacked triangles,
+    # some repeated (ties at one distance: the first in slot order wins), one edge-on, one
+    # wound the other way, leaves of 1 to 11 triangles, hit from both sides, grazing the
+    # edge y = 0 and missing, with and without a hit found before (t_best, found)
+    import warp as wp
+
+    from bvhlab.core.intersection import intersection_named
+    from bvhlab.kernels.twobox import TriCorners, TriEdges
+
+    var = intersection_named(name)
     rng = np.random.default_rng(4)
     heights = np.array([0.0, 0.5, 0.5, 1.0, 1.5, 2.0, 2.0, 2.5, 3.0, 3.5, 4.0])
-    base = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-    tris = np.repeat(base[None], len(heights), axis=0)
-    tris[:, :, 2] = heights[:, None]
-    tris[4] = [[0.0, 0.0, 1.5], [1.0, 0.0, 1.5], [0.0, 0.0, 2.5]]  # edge-on to the z rays
-    tris[8] = tris[8][::-1]  # the other winding
-    tris = tris[rng.permutation(len(tris))]
-    mesh = Mesh.from_triangles(tris)
-    nodes = np.zeros(1, NODE_DTYPE)
-    nodes["aabb_min"], nodes["aabb_max"] = mesh.bounds
-    nodes["left_first"], nodes["tri_count"] = 0, len(tris)
-    bvh = BVH(mesh, nodes, np.arange(len(tris), dtype=np.uint32), "one leaf")
-    two = twobox.from_bvh(bvh)
-    n = 400
+    tris = np.repeat(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])[None], 12, 0)
+    tris[1:, :, 2] = heights[:, None]  # slot 0 lies before the leaf (first = 1)
+    tris[5] = [[0.0, 0.0, 1.5], [1.0, 0.0, 1.5], [0.0, 0.0, 2.5]]  # edge-on to the z rays
+    tris[9] = tris[9][::-1]  # the other winding
+    tris[1:] = tris[1:][rng.permutation(11)]
+    tris = tris.astype(np.float32)
+    n = 2000
     xy = rng.uniform(-0.2, 1.2, (n, 2))
-    xy[:50] = rng.uniform(0, 1, (50, 1)) * [1, 0]  # on the triangles' edge y = 0
+    xy[:300, 1] = 0.0  # on the edge y = 0
     up = rng.random(n) < 0.5
-    origins = np.column_stack([xy, np.where(up, -1.0, 5.0)])
+    origins = np.column_stack([xy, np.where(up, -1.0, 5.0)]).astype(np.float32)
     directions = np.column_stack([rng.normal(0, 0.05, (n, 2)), np.where(up, 1.0, -1.0)])
-    rays = Rays(origins, directions)
-    got = warp_twobox.intersect(two, rays, intersection=name, counters=True)
-    ref = traverse.intersect(bvh, rays, intersection=name, counters=True)
-    assert got.hit.sum() > n // 4 and (~got.hit).sum() > 10
-    assert np.array_equal(got.record, ref.record)
-    assert np.array_equal(got.tris_tested, ref.tris_tested)
+    directions = directions.astype(np.float32)
+    counts = rng.integers(1, 12, n)
+    t_bests = np.where(rng.random(n) < 0.3, rng.uniform(0.5, 6.0, n), np.inf).astype(np.float32)
+    found = (np.isfinite(t_bests) & (rng.random(n) < 0.5)).astype(np.int64)
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    if var.watertight:
+        records, Tri = np.stack([a, b, c], axis=1).reshape(-1, 9), TriCorners
+    else:
+        records, Tri = np.stack([a, b - a, c - a], axis=1).reshape(-1, 9), TriEdges
+    records = np.ascontiguousarray(records).view(Tri.numpy_dtype())[:, 0]
+    out = [wp.zeros(n, dtype=wp.vec4, device="cpu") for _ in range(2)]
+    wp.launch(
+        _packed_kernel(bool(var.watertight)),
+        dim=n,
+        inputs=[
+            wp.array(records, dtype=Tri, device="cpu"),
+            wp.array(origins, dtype=wp.vec3, device="cpu"),
+            wp.array(directions, dtype=wp.vec3, device="cpu"),
+            wp.array(counts, dtype=int, device="cpu"),
+            wp.array(t_bests, dtype=float, device="cpu"),
+            wp.array(found, dtype=int, device="cpu"),
+            float(var.det_epsilon),
+            int(var.two_sided),
+            *out,
+        ],
+        device="cpu",
+    )
+    packed, scalar = (o.numpy() for o in out)
+    hit = scalar[:, 3] >= 0
+    assert 0.2 < hit.mean() < 0.9  # hits and misses
+    assert (hit & (counts > 8)).sum() > 50  # hits in the last group of long leaves
+    assert np.array_equal(packed.view(np.uint32), scalar.view(np.uint32))
 
 
 def test_threads_are_bit_identical_to_one_launch(monkeypatch):

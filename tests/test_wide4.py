@@ -328,3 +328,20 @@ def test_cuda_with_the_bounded_slab_test_agrees_with_the_oracle(name):
         assert oracle.agreement(got, t_ref).all(), f"{name}/{key}"
         ref = warp_wide.intersect(w, rays, slab="bounded", counters=True)
         assert (got.nodes_visited == ref.nodes_visited).mean() >= 0.99, f"{name}/{key}"
+
+
+@pytest.mark.parametrize("slab", ["exact", "bounded"])
+def test_packed_and_one_by_one_leaf_tests_give_the_same_walk(slab):
+    # the kernel's leaf children are tested four triangles at a time in packed lanes; the
+    # kernel made with PACKED=False (the benchmarks' comparison) tests them one by one
+    from bvhlab.kernels import wide4
+
+    w = tree("armadillo.tri")
+    for key, (rays, _) in oracle_answers("armadillo.tri").items():
+        for watertight, intersection in ((True, "watertight-conservative"), (False, "mt")):
+            opts = dict(intersection=intersection, counters=True, slab=slab)
+            packed = warp_wide.WideLaunch(w, rays, **opts)
+            scalar = warp_wide.WideLaunch(w, rays, **opts)  # its own buffers
+            scalar.kernel = wide4.closest_hit_kernel(watertight, slab, packed=False)
+            assert scalar.kernel is not packed.kernel
+            _same(packed(1).result(), scalar(1).result(), f"{key}/{intersection}/{slab}")
