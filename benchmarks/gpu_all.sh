@@ -25,7 +25,7 @@ step() {
 { nvidia-smi --query-gpu=name,driver_version --format=csv,noheader; python3 -c "import warp; print('warp', warp.__version__)"; } | tee "$out/card.txt"
 STEP_S=${PYTEST_S:-${STEP_S:-150}} step pytest_cuda python3 -m pytest -q -p no:cacheprovider -rs -k "cuda" tests/test_kernels.py \
     tests/test_gpu_build.py tests/test_wide.py tests/test_whitted.py tests/test_tlas.py \
-    tests/test_warp_binned.py tests/test_twobox.py
+    tests/test_warp_binned.py tests/test_twobox.py tests/test_wide4.py
 step warp_binned python3 "$src/benchmarks/warp_binned.py" "$armadillo" sphere:1300000 \
     --backend warp-cuda --threads 1 --repeat 5 --levels --json "$out/warp_binned.json"
 step intersection_default python3 "$src/benchmarks/intersection_default.py" "$armadillo" \

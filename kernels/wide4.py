@@ -38,8 +38,12 @@ ray whose offsets are not finite (a direction component 0) keeps the exact test.
 The triangles are stored in wide leaf order in the record the test reads
 (:class:`~bvhlab.kernels.twobox.TriCorners` for the watertight test,
 :class:`~bvhlab.kernels.twobox.TriEdges` for Möller–Trumbore: 36 bytes, no centroid; the two-box
-layout's records and leaf tests), and the kernel is compiled once per triangle test
-(``wp.static``), so neither test is a branch in the loop.
+layout's records), and the kernel is compiled once per triangle test (``wp.static``), so
+neither test is a branch in the loop. A leaf child's triangles are tested four at a time in
+packed lanes on the host (:func:`bvhlab.kernels.twobox.leaf_moller_packed`,
+:func:`bvhlab.kernels.twobox.leaf_watertight_packed`: the scalar tests' operations lane by
+lane, bit for bit, the early exits as masks); ``PACKED=False`` keeps the one-by-one tests for
+benchmarks, and a CUDA thread runs the one-by-one tests.
 """
 
 import warp as wp
