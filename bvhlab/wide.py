@@ -15,9 +15,15 @@ opening the largest box is the step that lowers the cost most, and the greedy st
 steps; the dynamic programme needs a cost table of ``width`` entries per binary node and a
 distribute step that is a small knapsack per node (about 10x the work), and on the series'
 SAH trees it changes the cost by a few percent (the paper's figure). Leaves: a binary subtree
-of at most ``max_leaf`` triangles becomes one wide leaf when its SAH cost as a leaf
-(``C_INT * n * A``) is no more than its cost as a binary subtree (the one DP-like decision kept:
-computed bottom-up, one level at a time).
+of at most ``max_leaf`` triangles becomes one wide leaf when its SAH cost as a leaf is no more
+than its cost as a binary subtree whose own subtrees are merged the same way (the one DP-like
+decision kept: computed bottom-up, one level at a time). A leaf's cost counts *blocks* of
+``leaf_block`` triangles, ``C_INT * ceil(n / leaf_block) * A``, as Embree's SAH builders count
+their four-triangle leaf blocks: the ``bvh4`` layout's vector kernel tests a leaf's triangles
+four at a time in packed lanes, so a leaf of four costs it about what a leaf of one does, and
+the 4-wide collapse merges subtrees of up to four triangles into one leaf
+(:data:`LEAF_BLOCK`, :data:`MAX_LEAF`); the 8-wide layouts' kernels test triangles one by one
+(``leaf_block = 1``, the paper's leaves of at most 3).
 
 **Child order.** In the 8-wide layouts a node's children are placed in slots by the octant rule
 of the paper: slot ``s`` (bits x, y, z) takes the child lying furthest towards the corner of
@@ -75,8 +81,12 @@ from bvhlab.traverse import improves, intersect_boxes, inverse_directions, test_
 #: The layouts by name: the binary tree itself, and the collapsed ones (width, compressed?).
 LAYOUTS = ("bvh2", "bvh4", "bvh8", "cwbvh")
 WIDTH = {"bvh4": 4, "bvh8": 8, "cwbvh": 8}
-#: Largest triangle count of a leaf made by merging a binary subtree (the paper's 3).
-MAX_LEAF = 3
+#: Largest triangle count of a leaf made by merging a binary subtree, per layout (the paper's 3;
+#: one packed group of four for ``bvh4``); binary leaves keep their size.
+MAX_LEAF = {"bvh4": 4, "bvh8": 3, "cwbvh": 3}
+#: Triangles a leaf test handles as one step, per layout (the collapse's leaf cost counts blocks
+#: of this many): four for ``bvh4``, whose vector kernel tests a leaf four triangles at a time.
+LEAF_BLOCK = {"bvh4": 4, "bvh8": 1, "cwbvh": 1}
 #: Entries of the per-ray stack (== kernels.wide.STACK_SIZE); the collapse checks that the
 #: tree's worst path fits (each node pushes at most width - 1 entries more than it pops).
 STACK_SIZE = 128
@@ -243,6 +253,9 @@ class WideBVH:
             "mean_children": float((self.child_kind > 0).sum(axis=1).mean()),
             "leaf_size_histogram": np.bincount(sizes).tolist(),
             "sah_cost": wide_sah_cost(self),
+            # the collapse's objective: a leaf costs one test per block of leaf_block triangles
+            "leaf_block": int(self.params.get("leaf_block", 1)),
+            "block_sah_cost": wide_sah_cost(self, leaf_block=int(self.params.get("leaf_block", 1))),
             "binary_sah_cost": float(_binary_sah(self.bvh)),
             "stack_bound": self.stack_bound,
             "collapse_ms": 1e3 * self.collapse_seconds,
@@ -263,7 +276,9 @@ def _binary_sah(bvh: BVH) -> float:
     return sah_cost(bvh)
 
 
-def collapse(bvh: BVH, layout: str = "bvh8", *, max_leaf: int = MAX_LEAF) -> WideBVH:
+def collapse(
+    bvh: BVH, layout: str = "bvh8", *, max_leaf: int | None = None, leaf_block: int | None = None
+) -> WideBVH:
     """Collapse the binary ``bvh`` into the wide ``layout`` (see the module docstring).
 
     Parameters
@@ -271,27 +286,35 @@ def collapse(bvh: BVH, layout: str = "bvh8", *, max_leaf: int = MAX_LEAF) -> Wid
     bvh : BVH
         From any of bvhlab's builders.
     layout : {"bvh4", "bvh8", "cwbvh"}
-    max_leaf : int
-        Largest wide leaf made by merging a binary subtree (binary leaves keep their size).
+    max_leaf : int, optional
+        Largest wide leaf made by merging a binary subtree (binary leaves keep their size);
+        default :data:`MAX_LEAF` of the layout.
+    leaf_block : int, optional
+        The leaf cost counts blocks of this many triangles (``C_INT * ceil(n / leaf_block) *
+        area``); default :data:`LEAF_BLOCK` of the layout.
 
     Raises
     ------
     ValueError
-        On an unknown layout, or a tree whose stack bound exceeds :data:`STACK_SIZE`.
+        On an unknown layout, ``max_leaf`` or ``leaf_block`` below 1, or a tree whose stack
+        bound exceeds :data:`STACK_SIZE`.
     """
     if layout not in WIDTH:
         raise ValueError(f"layout must be one of {tuple(WIDTH)}, got {layout!r}")
     if not isinstance(bvh, BVH):
         raise ValueError(f"bvh must be a bvhlab BVH, got {type(bvh).__name__}")
-    if int(max_leaf) < 1:
-        raise ValueError(f"max_leaf must be >= 1, got {max_leaf}")
+    max_leaf = MAX_LEAF[layout] if max_leaf is None else max_leaf
+    leaf_block = LEAF_BLOCK[layout] if leaf_block is None else leaf_block
+    for name, value in (("max_leaf", max_leaf), ("leaf_block", leaf_block)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     start = time.perf_counter()
     width = WIDTH[layout]
     nodes = bvh.nodes
     lo_all = nodes["aabb_min"].astype(np.float32)
     hi_all = nodes["aabb_max"].astype(np.float32)
     area = box_area(lo_all, hi_all)
-    as_leaf = _wide_leaves(bvh, area, int(max_leaf))
+    as_leaf = _wide_leaves(bvh, area, int(max_leaf), int(leaf_block))
     left = nodes["left_first"].astype(np.int64)
 
     # greedy top-down, one level of wide nodes at a time
@@ -379,12 +402,12 @@ def collapse(bvh: BVH, layout: str = "bvh8", *, max_leaf: int = MAX_LEAF) -> Wid
         node_depth=depth,
         stack_bound=int(bound),
         collapse_seconds=time.perf_counter() - start,
-        params={"max_leaf": int(max_leaf)},
+        params={"max_leaf": int(max_leaf), "leaf_block": int(leaf_block)},
         _built_here=True,
     )
 
 
-def _wide_leaves(bvh: BVH, area: np.ndarray, max_leaf: int) -> np.ndarray:
+def _wide_leaves(bvh: BVH, area: np.ndarray, max_leaf: int, leaf_block: int) -> np.ndarray:
     """(N,) bool: binary nodes that are leaves of the wide tree (the highest of the subtrees
     that are cheaper as one leaf, and all binary leaves below none of those)."""
     nodes = bvh.nodes
@@ -393,13 +416,21 @@ def _wide_leaves(bvh: BVH, area: np.ndarray, max_leaf: int) -> np.ndarray:
     leaf = count > 0
     left = nodes["left_first"].astype(np.int64)
     subtree_count = count.copy()
-    cost = np.where(leaf, C_INT * count * area, 0.0)
+
+    def leaf_cost(n, a):
+        return C_INT * -(-n // leaf_block) * a  # ceil(n / leaf_block) blocks
+
+    # cost: the subtree's SAH cost with its own subtrees merged where cheaper
+    cost = np.where(leaf, leaf_cost(count, area), 0.0)
     for d in range(int(depth.max()) - 1, -1, -1):  # bottom-up, a loop over levels
         at = np.flatnonzero((depth == d) & ~leaf)
         kids = left[at]
         subtree_count[at] = subtree_count[kids] + subtree_count[kids + 1]
-        cost[at] = C_TRAV * area[at] + cost[kids] + cost[kids + 1]
-    cheaper = (subtree_count <= max_leaf) & (C_INT * subtree_count * area <= cost) | leaf
+        as_inner = C_TRAV * area[at] + cost[kids] + cost[kids + 1]
+        mergeable = subtree_count[at] <= max_leaf
+        as_one = leaf_cost(subtree_count[at], area[at])
+        cost[at] = np.where(mergeable, np.minimum(as_one, as_inner), as_inner)
+    cheaper = (subtree_count <= max_leaf) & (leaf_cost(subtree_count, area) <= cost) | leaf
     # keep the highest: a node is a wide leaf if cheaper and no ancestor is
     as_leaf = np.zeros(len(nodes), bool)
     below = np.zeros(len(nodes), bool)  # some ancestor is a wide leaf
@@ -594,17 +625,25 @@ def decoded_children(wide: WideBVH) -> tuple[np.ndarray, np.ndarray]:
     return ref, meta
 
 
-def wide_sah_cost(wide: WideBVH, c_trav: float = C_TRAV, c_int: float = C_INT) -> float:
+def wide_sah_cost(
+    wide: WideBVH, c_trav: float = C_TRAV, c_int: float = C_INT, *, leaf_block: int = 1
+) -> float:
     """SAH cost of the wide tree: ``c_trav * sum(A_node) / A_root + c_int * sum(n_leaf *
     A_leaf) / A_root`` (one traversal step per wide node, as a wide node is one fetch; the
-    boxes exact, not quantized)."""
+    boxes exact, not quantized). With ``leaf_block`` > 1 a leaf counts ``ceil(n_leaf /
+    leaf_block)`` tests (the collapse's leaf cost, :data:`LEAF_BLOCK`)."""
+    if isinstance(leaf_block, bool) or not isinstance(leaf_block, (int, np.integer)):
+        raise ValueError(f"leaf_block must be an integer >= 1, got {leaf_block!r}")
+    if leaf_block < 1:
+        raise ValueError(f"leaf_block must be an integer >= 1, got {leaf_block!r}")
     kind = wide.child_kind
     root_area = float(box_area(wide.root_box[0], wide.root_box[1]))
     child_area = box_area(wide.child_lo, wide.child_hi)
     if root_area <= 0:
         root_area, child_area = 1.0, np.ones_like(child_area)
     inner_area = root_area + child_area[kind == 1].sum()
-    leaf_area = (wide.child_count * child_area)[kind == 2].sum()
+    tests = -(-wide.child_count // int(leaf_block))  # ceil(n / leaf_block)
+    leaf_area = (tests * child_area)[kind == 2].sum()
     return float((c_trav * inner_area + c_int * leaf_area) / root_area)
 
 
