@@ -1,6 +1,7 @@
 """The bvh4 vector kernel with its leaf children's triangles tested four at a time in packed
 lanes (the default) against the same kernel testing them one by one, per slab test and
-triangle test, on one thread, in interleaved rounds (thread CPU time), on the same rays.
+triangle test, on one thread, in interleaved rounds (thread CPU time; each round starts one
+run later, so no run always follows the same one), on the same rays.
 
     .venv/bin/python benchmarks/packed_leaves.py [MESH ...] [--size 512] [--incoherent 262144]
         [--repeat 10]
@@ -56,10 +57,11 @@ def main():
             for launch in runs:
                 launch(1)
             seconds = np.zeros((args.repeat, len(runs)))
-            for r in range(args.repeat):  # a loop over rounds
-                for j, launch in enumerate(runs):
+            for r in range(args.repeat):  # a loop over rounds, each starting one run later
+                for i in range(len(runs)):
+                    j = (r + i) % len(runs)
                     start = time.thread_time()
-                    launch(1)
+                    runs[j](1)
                     seconds[r, j] = time.thread_time() - start
             print(f"  {key} ({len(rays)} rays)")
             for i, (label, packed, single) in enumerate(rows):

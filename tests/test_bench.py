@@ -16,5 +16,13 @@ def test_best_of_rounds_times_every_run_once_a_round_after_a_warm_up():
         return run
 
     best = best_of_rounds([make("a"), make("b")], 3, clock=lambda: clock_now[0])
-    assert calls == ["a", "b"] * 4  # one untimed round, then each round runs both in turn
+    # one untimed round, then each round runs both, starting one run later than the last
+    assert calls == ["a", "b", "a", "b", "b", "a", "a", "b"]
     assert best == [2, 4]  # the warm-up's 9 and 1 are not counted
+
+
+def test_best_of_rounds_rotates_which_run_goes_first():
+    calls = []
+    runs = [lambda name=name: calls.append(name) for name in "abc"]
+    best_of_rounds(runs, 3, clock=lambda: 0.0)
+    assert calls == list("abc") + list("abc") + list("bca") + list("cab")

@@ -90,15 +90,18 @@ def best_of(fn, repeat: int, *, warm_up: bool = False):
 
 def best_of_rounds(runs: Sequence[Callable], repeat: int, clock=time.perf_counter) -> list[float]:
     """The shortest time of each of ``runs`` over ``repeat`` rounds, each round running every
-    one once (after one untimed round), so a change of load hits all of them alike; ``clock``
-    (``time.thread_time`` for the calling thread's CPU time) reads the time."""
+    one once (after one untimed round), so a change of load hits all of them alike, and round
+    ``r`` starting at run ``r mod len(runs)``, so no run always follows the same one (what ran
+    just before moves a run's time on a shared machine); ``clock`` (``time.thread_time`` for
+    the calling thread's CPU time) reads the time."""
     for run in runs:
         run()
     best = [np.inf] * len(runs)
-    for _ in range(max(1, repeat)):  # a loop over rounds
-        for k, run in enumerate(runs):
+    for r in range(max(1, repeat)):  # a loop over rounds
+        for i in range(len(runs)):  # a loop over the runs, rotated
+            k = (r + i) % len(runs)
             start = clock()
-            run()
+            runs[k]()
             best[k] = min(best[k], clock() - start)
     return best
 
