@@ -16,7 +16,8 @@ normalised count cost, a marker per builder, the fit line, r in the legend.
 
 Runs like :mod:`bvhlab.lab.compare`: the untimed work (builds, metrics, counters) one job a
 cell through joblib (``n_jobs`` workers), then the timings one cell at a time in this process.
-Every layout of a (mesh, builder) is collapsed from one binary build; EPO is computed by the
+Every layout of a (mesh, builder) is collapsed from one binary build, with the per-triangle
+leaf cost (``leaf_block=1, max_leaf=3``: the metrics count triangles); EPO is computed by the
 warp kernel on the CPU by default (:data:`EPO_BACKENDS`). Runs made apart (a large mesh beside
 the small ones, say) become one study with :func:`combine`
 (``python -m bvhlab.lab.metric_study A.json B.json --json J --html H``).
@@ -130,7 +131,9 @@ def _cached_tree(name: str, setting: Setting, layout: str):
     every layout collapses the one binary build."""
     if layout == "bvh2":
         return _binary_tree(_mesh(name), setting)
-    return wide.collapse(_cached_tree(name, setting, "bvh2"), layout)
+    # the per-triangle leaf cost (bvh4's default counts blocks of four, what its vector kernel
+    # tests at once): the metrics and the count cost count triangles, so the collapse does too
+    return wide.collapse(_cached_tree(name, setting, "bvh2"), layout, leaf_block=1, max_leaf=3)
 
 
 def _binary_tree(mesh, setting: Setting):
