@@ -24,6 +24,7 @@ from bvhlab.backends.warp_wide import WideLaunch
 from bvhlab.builders import build_bvh
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
+from bvhlab.lab.bench import timed_rounds
 from bvhlab.lab.raysets import incoherent_rays
 
 TESTS = ("watertight-conservative", "mt")
@@ -70,15 +71,9 @@ def main():
                         WideLaunch(tree, rays, counters=True, **opts)().result()
                         for tree in trees.values()
                     ]
-                    for launch in runs:
-                        launch(1)
-                    seconds = np.zeros((args.repeat, len(runs)))
-                    for r in range(args.repeat):  # a loop over rounds, each starting one later
-                        for i in range(len(runs)):
-                            j = (r + i) % len(runs)
-                            start = time.thread_time()
-                            runs[j](1)
-                            seconds[r, j] = time.thread_time() - start
+                    seconds = timed_rounds(
+                        [lambda run=run: run(1) for run in runs], args.repeat, time.thread_time
+                    )
                     same = np.array_equal(counted[0].t, counted[1].t)
                     visits = " / ".join(
                         f"{h.nodes_visited.mean():.2f} visits {h.tris_tested.mean():.2f} tests"

@@ -23,6 +23,7 @@ from bvhlab.builders import build_bvh
 from bvhlab.core.loaders import load
 from bvhlab.core.rays import Rays
 from bvhlab.kernels import wide4
+from bvhlab.lab.bench import timed_rounds
 from bvhlab.lab.raysets import incoherent_rays
 
 TESTS = (("watertight-conservative", True), ("mt", False))
@@ -54,15 +55,9 @@ def main():
                     single.kernel = wide4.closest_hit_kernel(watertight, slab, packed=False)
                     rows.append((f"{slab} {intersection}", packed, single))
             runs = [launch for _, p, s in rows for launch in (p, s)]
-            for launch in runs:
-                launch(1)
-            seconds = np.zeros((args.repeat, len(runs)))
-            for r in range(args.repeat):  # a loop over rounds, each starting one run later
-                for i in range(len(runs)):
-                    j = (r + i) % len(runs)
-                    start = time.thread_time()
-                    runs[j](1)
-                    seconds[r, j] = time.thread_time() - start
+            seconds = timed_rounds(
+                [lambda run=run: run(1) for run in runs], args.repeat, time.thread_time
+            )
             print(f"  {key} ({len(rays)} rays)")
             for i, (label, packed, single) in enumerate(rows):
                 tp, ts = seconds[:, 2 * i], seconds[:, 2 * i + 1]

@@ -1,6 +1,6 @@
 """The benchmark helpers of :mod:`bvhlab.lab.bench` (the measurements themselves are not tests)."""
 
-from bvhlab.lab.bench import best_of_rounds
+from bvhlab.lab.bench import best_of_rounds, timed_rounds
 
 
 def test_best_of_rounds_times_every_run_once_a_round_after_a_warm_up():
@@ -26,3 +26,18 @@ def test_best_of_rounds_rotates_which_run_goes_first():
     runs = [lambda name=name: calls.append(name) for name in "abc"]
     best_of_rounds(runs, 3, clock=lambda: 0.0)
     assert calls == list("abc") + list("abc") + list("bca") + list("cab")
+
+
+def test_timed_rounds_keeps_each_rounds_time_in_its_runs_column():
+    clock_now = [0.0]
+    costs = {"a": iter([5, 1, 2, 3]), "b": iter([6, 4, 7, 8])}  # warm-up, then three rounds
+
+    def make(name):
+        def run():
+            clock_now[0] += next(costs[name])
+
+        return run
+
+    seconds = timed_rounds([make("a"), make("b")], 3, clock=lambda: clock_now[0])
+    assert seconds.shape == (3, 2)
+    assert seconds[:, 0].tolist() == [1, 2, 3] and seconds[:, 1].tolist() == [4, 7, 8]

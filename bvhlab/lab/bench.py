@@ -88,22 +88,27 @@ def best_of(fn, repeat: int, *, warm_up: bool = False):
     return best, result
 
 
-def best_of_rounds(runs: Sequence[Callable], repeat: int, clock=time.perf_counter) -> list[float]:
-    """The shortest time of each of ``runs`` over ``repeat`` rounds, each round running every
-    one once (after one untimed round), so a change of load hits all of them alike, and round
-    ``r`` starting at run ``r mod len(runs)``, so no run always follows the same one (what ran
-    just before moves a run's time on a shared machine); ``clock`` (``time.thread_time`` for
-    the calling thread's CPU time) reads the time."""
+def timed_rounds(runs: Sequence[Callable], repeat: int, clock=time.perf_counter) -> np.ndarray:
+    """(repeat, len(runs)) float64: the time of each of ``runs`` in each of ``repeat`` rounds,
+    each round running every one once (after one untimed round), so a change of load hits all
+    of them alike, and round ``r`` starting at run ``r mod len(runs)``, so no run always
+    follows the same one (what ran just before moves a run's time on a shared machine);
+    ``clock`` (``time.thread_time`` for the calling thread's CPU time) reads the time."""
     for run in runs:
         run()
-    best = [np.inf] * len(runs)
+    seconds = np.zeros((max(1, repeat), len(runs)))
     for r in range(max(1, repeat)):  # a loop over rounds
         for i in range(len(runs)):  # a loop over the runs, rotated
             k = (r + i) % len(runs)
             start = clock()
             runs[k]()
-            best[k] = min(best[k], clock() - start)
-    return best
+            seconds[r, k] = clock() - start
+    return seconds
+
+
+def best_of_rounds(runs: Sequence[Callable], repeat: int, clock=time.perf_counter) -> list[float]:
+    """The shortest time of each of ``runs`` over the rounds of :func:`timed_rounds`."""
+    return timed_rounds(runs, repeat, clock).min(axis=0).tolist()
 
 
 def mesh_list(meshes: Sequence[str] | None = None, *, data: str | None = None) -> list[str]:
